@@ -3,6 +3,7 @@ gonio_add_module(NAME drivers
   SOURCES
     src/aravis_camera.cpp
     src/colour.cpp
+    src/devices.cpp
     src/gantry.cpp
     src/hdr.cpp
     src/kinematics.cpp
@@ -14,6 +15,7 @@ gonio_add_module(NAME drivers
     src/register_profile.cpp
     src/response.cpp
     src/rig_config.cpp
+    src/safety.cpp
     src/v4l2_camera.cpp
   PUBLIC Eigen3::Eigen
   PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo)

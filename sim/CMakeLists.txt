@@ -2,7 +2,7 @@
 # the virtual camera (in process, and at the gantry's pose over GigE Vision) and the
 # ground-truth materials.
 gonio_add_module(NAME sim
-  SOURCES src/materials.cpp src/scene.cpp src/sim_server.cpp src/simulated_camera.cpp src/virtual_camera.cpp
+  SOURCES src/devices.cpp src/in_process.cpp src/materials.cpp src/scene.cpp src/sim_server.cpp src/simulated_camera.cpp src/virtual_camera.cpp
           src/virtual_gige_camera.cpp
   PUBLIC gonio::drivers gonio::planner
   PRIVATE gonio::gpu PkgConfig::MODBUS PkgConfig::ARAVIS)

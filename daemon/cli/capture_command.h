@@ -1,7 +1,7 @@
 #pragma once
 #include <string>
 
-#include "gonio/drivers/gantry.h"
+#include "gonio/daemon/rig.h"
 
 namespace gonio::cli {
 
@@ -14,10 +14,9 @@ struct CaptureOptions {
 
 // Writes the image and F.json (exposure, gain, frame id, pose, light). Throws on bad input or
 // a camera or light fault.
-int run_capture(drivers::Gantry& gantry, const CaptureOptions& options);
+int run_capture(daemon::Rig& rig, const CaptureOptions& options);
 
-// Recovers the camera's response curve from a bracket of 7 exposures (x1/8 ... x8) of the
-// scene as it stands, light on, and writes it to `out` (JSON), for [camera] response.
-int run_response(drivers::Gantry& gantry, const std::string& out, double exposure);
+// Recovers the camera's response curve (see daemon::save_response) into `out`.
+int run_response(daemon::Rig& rig, const std::string& out, double exposure);
 
 }  // namespace gonio::cli

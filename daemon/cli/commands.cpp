@@ -1,5 +1,6 @@
 #include "commands.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -18,8 +19,9 @@
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/scan.h"
 #include "gonio/planner/search.h"
-#include "image_files.h"
-#include "uncertainty_png.h"
+#include "gonio/daemon/image_files.h"
+#include "gonio/daemon/planning.h"
+#include "gonio/daemon/uncertainty_png.h"
 
 namespace gonio::cli {
 
@@ -29,37 +31,21 @@ using nlohmann::json;
 namespace gp = gonio::planner;
 constexpr double kDegree = std::numbers::pi / 180.0;
 
+// Runs `parse` on an option's text; its refusal names the option.
+template <class Parse>
+auto option(const std::string& flag, Parse parse, const std::string& text) {
+  try {
+    return parse(text);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(flag + " " + e.what());
+  }
+}
+
 gp::UncertaintyOptions uncertainty_options(const std::string& norm, const std::string& continuation) {
   gp::UncertaintyOptions u;
-  if (norm == "2") {
-    u.norm = gp::CovarianceNorm::two;
-  } else if (norm == "frob") {
-    u.norm = gp::CovarianceNorm::frobenius;
-  } else {
-    throw std::invalid_argument("--norm must be 2 or frob, not '" + norm + "'");
-  }
-  if (continuation == "exponential") {
-    u.continuation = gp::RankContinuation::exponential;
-  } else if (continuation == "linear") {
-    u.continuation = gp::RankContinuation::linear;
-  } else {
-    throw std::invalid_argument("--continuation must be exponential or linear, not '" + continuation + "'");
-  }
+  u.norm = option("--norm", gp::parse_covariance_norm, norm);
+  u.continuation = option("--continuation", gp::parse_rank_continuation, continuation);
   return u;
-}
-
-gp::Refinement refinement(const std::string& name) {
-  if (name == "nelder-mead") return gp::Refinement::nelder_mead;
-  if (name == "powell") return gp::Refinement::powell;
-  if (name == "none") return gp::Refinement::none;
-  throw std::invalid_argument("--refine must be nelder-mead, powell or none, not '" + name + "'");
-}
-
-gp::UvSource uv_source(const std::string& name) {
-  if (name == "auto") return gp::UvSource::automatic;
-  if (name == "mesh") return gp::UvSource::mesh;
-  if (name == "generated") return gp::UvSource::generated;
-  throw std::invalid_argument("--uv must be auto, mesh or generated, not '" + name + "'");
 }
 
 std::vector<double> parse_beta(const std::string& text, const gp::BrdfModel& model) {
@@ -67,8 +53,6 @@ std::vector<double> parse_beta(const std::string& text, const gp::BrdfModel& mod
   if (auto why = model.check(beta); !why.empty()) throw std::invalid_argument("--beta: " + why);
   return beta;
 }
-
-json vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
 Eigen::Vector3d read_vec(const json& j, const std::string& where) {
   if (!j.is_array() || j.size() != 3)
@@ -128,60 +112,59 @@ std::string triple(const Eigen::Vector3d& v) {
   return buf;
 }
 
-// Everything `plan` and `replay` need: the object, the evaluator, the reachable set.
-struct ObjectSession {
-  gp::PreparedObject object;
-  std::unique_ptr<gp::Evaluator> evaluator;
-  std::shared_ptr<const gp::Reachability> reach;
-  double distance = 3.0;  // of camera and light in the planner, bounding-sphere radii
-  gp::EvaluatorOptions options;
-  std::string evaluator_note;  // which evaluator, and why
-};
-
-ObjectSession open_object(const ObjectCommand& c) {
-  if (c.mesh.empty()) throw std::invalid_argument("--mesh is required");
-  auto model = std::make_shared<gp::LafortuneModel>();
-  const auto beta = parse_beta(c.beta, *model);
-  if (!(c.distance > 1.0) || !std::isfinite(c.distance))
-    throw std::invalid_argument("--distance must be more than 1 (bounding-sphere radii)");
-  if (!(c.fov_degrees >= 0.0 && c.fov_degrees < 180.0))
-    throw std::invalid_argument("--fov must lie in (0, 180) degrees");
-  ObjectSession s;
-  s.options.uncertainty = uncertainty_options(c.norm, c.continuation);
-  if (c.objective == "spatially-varying") {
-    s.options.objective = gp::Objective::spatially_varying;
-  } else if (c.objective == "homogeneous") {
-    s.options.objective = gp::Objective::homogeneous;
-  } else {
-    throw std::invalid_argument("--objective must be spatially-varying or homogeneous");
-  }
-  s.options.camera_fov = c.fov_degrees * kDegree;
-  s.options.min_separation = c.min_separation_degrees * kDegree;
-  s.options.threads = c.threads;
-  if (auto why = s.options.validate(); !why.empty()) throw std::invalid_argument(why);
-  s.distance = c.distance;
-  if (!c.rig.empty()) {
-    // The rig decides what is reachable, and how far its camera is (in object radii).
-    const auto rig = gonio::drivers::RigConfig::load(c.rig);
-    s.reach = std::make_shared<gonio::daemon::RigReachability>(rig);
-    s.distance = rig.camera_radius / rig.scene.radius;
-  } else {
-    s.reach = std::make_shared<gp::ElevationLimits>(c.min_elevation_degrees * kDegree, c.max_elevation_degrees * kDegree,
-                                                    c.min_separation_degrees * kDegree);
-  }
-  gp::AtlasOptions atlas;
-  atlas.resolution = c.atlas;
-  atlas.uv = uv_source(c.uv);
-  s.object = gp::prepare_object(c.mesh, atlas, model, beta);
-  s.evaluator = gonio::gpu::make_evaluator(c.evaluator, s.object.surface, s.options, &s.evaluator_note);
-  return s;
+// The planning options of `plan` and `replay`; a problem names its command-line flag.
+daemon::PlanningOptions planning_options(const ObjectCommand& c) {
+  daemon::PlanningOptions o;
+  o.atlas = c.atlas;
+  o.uv = c.uv;
+  o.norm = c.norm;
+  o.continuation = c.continuation;
+  o.objective = c.objective;
+  o.beta = parse_numbers(c.beta, "--beta");
+  o.distance = c.distance;
+  o.fov = c.fov_degrees * kDegree;
+  o.min_separation = c.min_separation_degrees * kDegree;
+  o.min_elevation = c.min_elevation_degrees * kDegree;
+  o.max_elevation = c.max_elevation_degrees * kDegree;
+  o.threads = c.threads;
+  o.evaluator = c.evaluator;
+  return o;
 }
 
-void print_header(const ObjectCommand& c, const ObjectSession& s, const std::string& what) {
-  std::cout << "gonio " << what << ": " << c.mesh << " (" << s.object.mesh.triangles.size()
-            << " triangles), atlas " << c.atlas << "x" << c.atlas << " from " << s.object.atlas.source
-            << ", " << s.object.atlas.texels.size() << " surface points; evaluator "
-            << s.evaluator_note << "\n";
+void check(const daemon::PlanningOptions& o) {
+  if (auto p = o.validate()) {
+    std::string flag = p->key;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    throw std::invalid_argument("--" + flag + " " + p->message);
+  }
+}
+
+std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, daemon::PlanningOptions o) {
+  if (c.mesh.empty()) throw std::invalid_argument("--mesh is required");
+  daemon::ObjectSpec spec{c.mesh, c.units, c.up, 0.0, c.radius_mm / 1000.0};
+  if (auto p = spec.validate()) throw std::invalid_argument("--" + (p->first == "radius_mm" ? "radius-mm" : p->first) + " " + p->second);
+  check(o);
+  daemon::LoadedObject object = daemon::load_object(spec);
+  std::shared_ptr<const gp::Reachability> reach;
+  if (!c.rig.empty()) {
+    // The rig decides what is reachable, and how far its camera is in object radii.
+    if (object.radius <= 0)
+      throw std::invalid_argument("--rig needs the object's size: give --radius-mm for a built-in shape");
+    const auto rig = gonio::drivers::RigConfig::load(c.rig);
+    reach = std::make_shared<gonio::daemon::RigReachability>(rig);
+    o.distance = rig.camera_radius / object.radius;
+    if (!(o.distance > 1.0))
+      throw std::invalid_argument("the object (radius " + std::to_string(object.radius * 1000) +
+                                  " mm) does not fit inside the camera arm's reach");
+  }
+  return std::make_unique<daemon::PlanningSession>(std::move(object.mesh), o, reach);
+}
+
+void print_header(const ObjectCommand& c, const daemon::PlanningSession& s, const std::string& what) {
+  std::cout << "gonio " << what << ": " << c.mesh << " (" << s.object().mesh.triangles.size()
+            << " triangles), atlas " << c.atlas << "x" << c.atlas << " from " << s.object().atlas.source
+            << ", " << s.object().atlas.texels.size() << " surface points; evaluator "
+            << s.evaluator_note() << "\n";
   std::cout << "view  camera                 light                  gain        "
                "rank 0/1/2/3/4 %               seen %  med log10 U  evals  plan s\n";
 }
@@ -199,32 +182,20 @@ void print_row(std::size_t index, const gp::ViewRecord& r) {
   std::fflush(stdout);
 }
 
-json view_json(const gp::ViewRecord& r) {
-  return {{"camera", vec(r.view.camera)},
-          {"light", vec(r.view.light)},
-          {"gain", r.gain},
-          {"rank_fraction", r.metrics.rank_fraction},
-          {"mean_rank", r.metrics.mean_rank},
-          {"seen_fraction", r.metrics.seen_fraction},
-          {"median_log10_cov", r.metrics.median_log10_cov},
-          {"plan_seconds", r.plan_seconds},
-          {"evaluations", r.evaluations}};
-}
-
-void finish_object(const ObjectCommand& c, const ObjectSession& s, const std::vector<gp::ViewRecord>& records,
+void finish_object(const ObjectCommand& c, daemon::PlanningSession& s, const std::vector<gp::ViewRecord>& records,
                    json extra) {
   if (!c.json_path.empty()) {
     json j = std::move(extra);
     j["mesh"] = c.mesh;
     j["atlas"] = {{"resolution", c.atlas},
-                  {"source", s.object.atlas.source},
-                  {"surface_points", s.object.atlas.texels.size()}};
-    j["evaluator"] = s.evaluator->name();
+                  {"source", s.object().atlas.source},
+                  {"surface_points", s.object().atlas.texels.size()}};
+    j["evaluator"] = s.evaluator().name();
     j["views"] = json::array();
-    for (const auto& r : records) j["views"].push_back(view_json(r));
+    for (const auto& r : records) j["views"].push_back(daemon::to_json(r));
     write_json_file(c.json_path, j);
   }
-  if (!c.png_path.empty()) write_uncertainty_png(c.png_path, s.object.atlas, s.evaluator->field());
+  if (!c.png_path.empty()) daemon::write_uncertainty_png(c.png_path, s.object().atlas, s.evaluator().field());
 }
 
 }  // namespace
@@ -249,25 +220,25 @@ std::vector<double> parse_numbers(const std::string& text, const std::string& wh
 }
 
 int run_plan(const PlanCommand& c) {
-  if (c.views <= 0) throw std::invalid_argument("--views must be a positive number of views");
-  ObjectSession s = open_object(c);
-  gp::SearchOptions so;
-  so.distance = s.distance;
-  so.sphere_points = c.sphere_points;
-  so.refinement = refinement(c.refine);
-  so.refine_evaluations = c.refine_evaluations;
-  so.stop_gain = c.stop_gain;
-  so.views = c.views;
-  so.seed = c.seed;
-  auto strategy = gp::make_strategy(c.strategy, so, s.reach);
-  print_header(c, s, "plan (" + c.strategy + ")");
+  daemon::PlanningOptions o = planning_options(c);
+  o.views = c.views;
+  o.strategy = c.strategy;
+  o.seed = c.seed;
+  o.sphere_points = c.sphere_points;
+  o.refine = c.refine;
+  o.refine_evaluations = c.refine_evaluations;
+  o.stop_gain = c.stop_gain;
+  if (o.strategy == "views") throw std::invalid_argument("--strategy views is gonio replay");
+  const auto s = open_object(c, o);
+  auto strategy = s->make_strategy();
+  print_header(c, *s, "plan (" + c.strategy + ")");
   std::size_t index = 0;
-  const auto records = gp::plan_views(*s.evaluator, *strategy, c.views,
+  const auto records = gp::plan_views(s->evaluator(), *strategy, c.views,
                                       [&](const gp::ViewRecord& r) { print_row(++index, r); });
   if (records.size() < static_cast<std::size_t>(c.views))
     std::cout << "stopped after " << records.size() << " views: no view gains more than "
               << c.stop_gain << "\n";
-  finish_object(c, s, records, {{"strategy", c.strategy}, {"seed", c.seed}});
+  finish_object(c, *s, records, {{"strategy", c.strategy}, {"seed", c.seed}});
   return 0;
 }
 
@@ -287,7 +258,7 @@ int run_render(const RenderCommand& c) {
 
   gp::AtlasOptions atlas_options;
   atlas_options.resolution = c.atlas;
-  atlas_options.uv = uv_source(c.uv);
+  atlas_options.uv = option("--uv", gp::parse_uv_source, c.uv);
   gp::Mesh mesh = gp::load_mesh_or_builtin(c.mesh);
   gp::normalise_to_unit_sphere(mesh);
   const gp::SurfaceAtlas atlas = gp::build_atlas(mesh, atlas_options);
@@ -320,20 +291,20 @@ int run_render(const RenderCommand& c) {
     shadow[i] = img.shadow[i];
   }
   if (ext == ".exr") {
-    write_exr(c.out, img.width, img.height, {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
+    daemon::write_exr(c.out, img.width, img.height, {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
     std::cout << "wrote " << c.out << ": linear radiance (Y, W/(m^2 sr) for the light's intensity) and masks";
   } else {
     // Linear 16-bit, the brightest pixel at full scale; masks beside it as 8-bit images.
     std::vector<std::uint16_t> grey(n);
     for (std::size_t i = 0; i < n; ++i)
       grey[i] = static_cast<std::uint16_t>(std::lround(peak > 0 ? 65535.0 * img.radiance[i] / peak : 0.0));
-    write_png(c.out, img.width, img.height, 1, 16, grey.data());
+    daemon::write_png(c.out, img.width, img.height, 1, 16, grey.data());
     const std::string stem = c.out.substr(0, c.out.size() - 4);
     std::vector<std::uint8_t> m(n);
     for (std::size_t i = 0; i < n; ++i) m[i] = img.object[i] ? 255 : 0;
-    write_png(stem + ".object.png", img.width, img.height, 1, 8, m.data());
+    daemon::write_png(stem + ".object.png", img.width, img.height, 1, 8, m.data());
     for (std::size_t i = 0; i < n; ++i) m[i] = img.shadow[i] ? 255 : 0;
-    write_png(stem + ".shadow.png", img.width, img.height, 1, 8, m.data());
+    daemon::write_png(stem + ".shadow.png", img.width, img.height, 1, 8, m.data());
     std::cout << "wrote " << c.out << " (linear, 65535 = " << peak << " W/(m^2 sr)), " << stem << ".object.png, "
               << stem << ".shadow.png";
   }
@@ -352,11 +323,11 @@ int run_replay(const ReplayCommand& c) {
       if (!(p->norm() > 1.0))
         throw std::invalid_argument(where + ": positions must lie outside the bounding sphere (|p| > 1)");
   }
-  ObjectSession s = open_object(c);
-  print_header(c, s, "replay of " + c.views_file);
+  const auto s = open_object(c, planning_options(c));
+  print_header(c, *s, "replay of " + c.views_file);
   std::size_t index = 0;
-  const auto records = gp::replay_views(*s.evaluator, views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
-  finish_object(c, s, records, {{"views_file", c.views_file}});
+  const auto records = gp::replay_views(s->evaluator(), views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
+  finish_object(c, *s, records, {{"views_file", c.views_file}});
   return 0;
 }
 
@@ -384,7 +355,7 @@ int run_pixel(const PixelCommand& c) {
     gp::SearchOptions so;
     so.distance = 2.0;  // any: the one point sits at the origin
     so.sphere_points = c.sphere_points;
-    so.refinement = refinement(c.refine);
+    so.refinement = option("--refine", gp::parse_refinement, c.refine);
     so.refine_evaluations = c.refine_evaluations;
     so.views = c.views;
     so.seed = c.seed;
@@ -411,8 +382,8 @@ int run_pixel(const PixelCommand& c) {
     for (double v : sv) svs += sci(v) + " ";
     std::printf("%4zu  %s  %s  %4d  %s %10s  %10s\n", k + 1, triple(wi).c_str(), triple(wo).c_str(), f.rank(0),
                 svs.c_str(), sci(n2).c_str(), sci(nf).c_str());
-    out["views"].push_back({{"wi", vec(wi)},
-                            {"wo", vec(wo)},
+    out["views"].push_back({{"wi", daemon::to_json(wi)},
+                            {"wo", daemon::to_json(wo)},
                             {"rank", f.rank(0)},
                             {"cov_singular_values", sv},
                             {"norm2", n2},

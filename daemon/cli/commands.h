@@ -10,6 +10,9 @@ namespace gonio::cli {
 // Options shared by `plan` and `replay`.
 struct ObjectCommand {
   std::string mesh;
+  std::string units = "mm";  // the mesh file's length unit
+  std::string up = "z";      // the mesh file's up axis
+  double radius_mm = 0.0;    // the object's bounding-sphere radius (0: from the mesh and its units)
   int atlas = 128;
   std::string uv = "auto";
   std::string norm = "2";

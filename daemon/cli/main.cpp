@@ -5,11 +5,15 @@
 #include <CLI/CLI.hpp>
 
 #include "commands.h"
+#include "gonio/sim/devices.h"
 
 namespace {
 
 void add_object_options(CLI::App* app, gonio::cli::ObjectCommand& c) {
   app->add_option("--mesh", c.mesh, "object mesh (OBJ, PLY, OFF, STL) or built-in 'sphere' / 'torus'")->required();
+  app->add_option("--units", c.units, "the mesh file's length unit: mm, cm, m or in")->capture_default_str();
+  app->add_option("--up", c.up, "the mesh file's up axis: z or y (OBJ, glTF)")->capture_default_str();
+  app->add_option("--radius-mm", c.radius_mm, "the object's bounding-sphere radius (default: from the mesh and --units)");
   app->add_option("--atlas", c.atlas, "atlas resolution (texels per side)")->capture_default_str();
   app->add_option("--uv", c.uv, "atlas layout: auto, mesh (its UVs) or generated")->capture_default_str();
   app->add_option("--norm", c.norm, "covariance norm: 2 or frob")->capture_default_str();
@@ -117,6 +121,7 @@ int main(int argc, char** argv) {
     std::cerr << "gonio: error: " << e.what() << " (see gonio --help)\n";
     return e.get_exit_code();
   }
+  gonio::sim::register_devices();  // the virtual camera and light of config/sim.toml
   try {
     if (*plan_cmd) return gonio::cli::run_plan(plan);
     if (*replay_cmd) return gonio::cli::run_replay(replay);

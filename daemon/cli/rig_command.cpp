@@ -54,9 +54,10 @@ int print_status(gd::Gantry& g) {
 }  // namespace
 
 int run_rig(const RigCommand& c) {
-  gd::RigConfig rig = gd::RigConfig::load(c.config);
-  if (c.port > 0) rig.connection.port = c.port;
-  gd::Gantry g(rig);
+  gd::RigConfig config = gd::RigConfig::load(c.config);
+  if (c.port > 0) config.connection.port = c.port;
+  daemon::Rig rig(std::move(config));
+  gd::Gantry& g = rig.gantry();
   try {
     g.connect();
     if (c.action == "status") {
@@ -75,9 +76,9 @@ int run_rig(const RigCommand& c) {
       j[axis->config().role] += c.delta_degrees * kDeg;
       g.move_to(j);
     } else if (c.action == "capture") {
-      return run_capture(g, {c.out, c.hdr, c.dark, c.exposure_ms / 1000.0});
+      return run_capture(rig, {c.out, c.hdr, c.dark, c.exposure_ms / 1000.0});
     } else if (c.action == "response") {
-      return run_response(g, c.out, c.exposure_ms / 1000.0);
+      return run_response(rig, c.out, c.exposure_ms / 1000.0);
     } else if (c.action == "estop") {
       g.estop();
     } else if (c.action == "clear") {
@@ -97,6 +98,9 @@ int run_rig(const RigCommand& c) {
     return 1;
   } catch (const gd::LightError& e) {
     std::cerr << "gonio: light fault: " << e.what() << "\n";
+    return 1;
+  } catch (const gd::ConfigError& e) {
+    std::cerr << "gonio: error: " << e.what() << "\n";
     return 1;
   }
   return print_status(g) == 0 || c.action == "estop" ? 0 : 1;

@@ -2,18 +2,25 @@
 
 #include <chrono>
 #include <cmath>
-#include <numbers>
-#include <sstream>
 #include <thread>
+
+#include "gonio/drivers/safety.h"
 
 namespace gonio::drivers {
 
 namespace {
 constexpr AxisRole kRoles[] = {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth,
                                AxisRole::light_elevation};
-constexpr double kDeg = std::numbers::pi / 180.0;
 // How often moving axes are polled: the drive is the clock, this only paces the questions.
 constexpr auto kPollInterval = std::chrono::milliseconds(2);
+
+// Marks the gantry busy for the scope of a move, homing or connect, for estop() from another
+// thread: it then leaves the axes to this thread.
+struct Busy {
+  std::atomic<bool>& flag;
+  explicit Busy(std::atomic<bool>& f) : flag(f) { flag = true; }
+  ~Busy() { flag = false; }
+};
 }  // namespace
 
 Gantry::Gantry(RigConfig rig)
@@ -34,11 +41,16 @@ std::vector<ModbusAxis*> Gantry::axes() {
 }
 
 void Gantry::connect() {
+  Busy busy(busy_);
   link_->connect();
   for (auto& a : axes_) {
     a->sync();
     estopped_ = estopped_ || a->state() == AxisState::estopped;  // latched in the drive
   }
+  // An e-stop here (perhaps while the link was down, or during this connect): into the drives
+  // that do not hold it yet, and onto every axis.
+  if (estopped_)
+    for (auto& a : axes_) a->quick_stop();
 }
 
 void Gantry::wait_all(const std::vector<ModbusAxis*>& moving) {
@@ -70,13 +82,6 @@ void Gantry::wait_all(const std::vector<ModbusAxis*>& moving) {
   }
 }
 
-// Marks the gantry busy for the scope of a move, for estop() from another thread.
-struct Busy {
-  std::atomic<bool>& flag;
-  explicit Busy(std::atomic<bool>& f) : flag(f) { flag = true; }
-  ~Busy() { flag = false; }
-};
-
 void Gantry::home() {
   if (estopped_) throw AxisFault("the gantry is e-stopped: clear it first");
   Busy busy(busy_);
@@ -87,15 +92,8 @@ void Gantry::home() {
 std::string Gantry::why_unsafe(const Joints& t) const {
   if (estopped_) return "the gantry is e-stopped: clear it first";
   for (const auto& a : axes_)
-    if (auto why = a->why_refused(t[a->config().role]); !why.empty()) return a->name() + ": " + why;
-  const double sep = kinematics_.forward(t).separation();
-  if (sep < rig_.min_separation) {
-    std::ostringstream s;
-    s << "the arms would be " << sep / kDeg << " deg apart, less than the minimum " << rig_.min_separation / kDeg
-      << " deg";
-    return s.str();
-  }
-  return {};
+    if (auto why = a->why_not_ready(); !why.empty()) return a->name() + ": " + why;
+  return drivers::why_unsafe(rig_, kinematics_, t);
 }
 
 void Gantry::move_to(const Joints& target) {

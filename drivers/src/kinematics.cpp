@@ -17,13 +17,13 @@ Eigen::Matrix3d rz(double a) { return Eigen::AngleAxisd(a, Eigen::Vector3d::Unit
 
 // The angle equivalent to `a` (modulo a full turn) nearest `near` among those within the axis's
 // soft limits, or nearest `near` outright where none is (the safety check then refuses it).
-double nearest_turn(double a, double near, const AxisConfig& axis) {
+double nearest_turn(double a, double near, double soft_min, double soft_max) {
   const double base = a + 2 * kPi * std::round((near - a) / (2 * kPi));
   double best = base;
   bool inside = false;
   for (int k = -3; k <= 3; ++k) {
     const double c = base + 2 * kPi * k;
-    if (c < axis.soft_min || c > axis.soft_max) continue;
+    if (c < soft_min || c > soft_max) continue;
     if (!inside || std::abs(c - near) < std::abs(best - near)) best = c;
     inside = true;
   }
@@ -85,13 +85,17 @@ double& Joints::operator[](AxisRole r) {
 }
 double Joints::operator[](AxisRole r) const { return const_cast<Joints&>(*this)[r]; }
 
-GantryKinematics::GantryKinematics(const RigConfig& rig) : rig_(rig) {}
+GantryKinematics::GantryKinematics(const RigConfig& rig)
+    : camera_{rig.camera_radius, rig.camera_pivot_height, rig.camera_side_offset},
+      light_{rig.light_radius, rig.light_pivot_height, rig.light_side_offset},
+      turntable_{rig.axis(AxisRole::turntable).soft_min, rig.axis(AxisRole::turntable).soft_max},
+      light_azimuth_{rig.axis(AxisRole::light_azimuth).soft_min, rig.axis(AxisRole::light_azimuth).soft_max} {}
 
 RigPose GantryKinematics::forward(const Joints& j) const {
   const Eigen::Vector3d cam_world =
-      arm_mount(0.0, j.camera_elevation, rig_.camera_pivot_height, rig_.camera_radius, rig_.camera_side_offset);
+      arm_mount(0.0, j.camera_elevation, camera_.pivot_height, camera_.radius, camera_.side_offset);
   const Eigen::Vector3d light_world =
-      arm_mount(j.light_azimuth, j.light_elevation, rig_.light_pivot_height, rig_.light_radius, rig_.light_side_offset);
+      arm_mount(j.light_azimuth, j.light_elevation, light_.pivot_height, light_.radius, light_.side_offset);
   const Eigen::Matrix3d object_from_world = rz(-j.turntable);
   RigPose pose;
   pose.camera_in_object = object_from_world * cam_world;
@@ -110,30 +114,30 @@ std::variant<Joints, std::string> GantryKinematics::inverse(const Eigen::Vector3
   if (!camera.allFinite() || !light.allFinite()) return std::string("a position is not finite");
   Joints j;
   // The turntable brings the camera into the camera arm's reach (its plane at world azimuth 0).
-  const auto cam = arm_angles("camera", camera, rig_.camera_pivot_height, rig_.camera_radius, rig_.camera_side_offset);
+  const auto cam = arm_angles("camera", camera, camera_.pivot_height, camera_.radius, camera_.side_offset);
   if (auto* why = std::get_if<std::string>(&cam)) return *why;
   const bool cam_on_axis = std::hypot(camera.x(), camera.y()) <= 1e-12;  // any turn will do
   j.turntable = cam_on_axis ? near.turntable
-                            : nearest_turn(-std::get<ArmAngles>(cam).turn, near.turntable, rig_.axis(AxisRole::turntable));
+                            : nearest_turn(-std::get<ArmAngles>(cam).turn, near.turntable, turntable_.min, turntable_.max);
   j.camera_elevation = std::get<ArmAngles>(cam).tilt;
   const Eigen::Vector3d light_world = rz(j.turntable) * light;
-  const auto lamp = arm_angles("light", light_world, rig_.light_pivot_height, rig_.light_radius, rig_.light_side_offset);
+  const auto lamp = arm_angles("light", light_world, light_.pivot_height, light_.radius, light_.side_offset);
   if (auto* why = std::get_if<std::string>(&lamp)) return *why;
   j.light_elevation = std::get<ArmAngles>(lamp).tilt;
   j.light_azimuth = std::hypot(light_world.x(), light_world.y()) <= 1e-12
                         ? near.light_azimuth
-                        : nearest_turn(std::get<ArmAngles>(lamp).turn, near.light_azimuth, rig_.axis(AxisRole::light_azimuth));
+                        : nearest_turn(std::get<ArmAngles>(lamp).turn, near.light_azimuth, light_azimuth_.min, light_azimuth_.max);
   return j;
 }
 
 Eigen::Vector3d GantryKinematics::camera_along(const Eigen::Vector3d& d) const {
   const Eigen::Vector3d u = d.normalized();
-  return reach_along(u, rig_.camera_pivot_height, std::hypot(rig_.camera_radius, rig_.camera_side_offset)) * u;
+  return reach_along(u, camera_.pivot_height, std::hypot(camera_.radius, camera_.side_offset)) * u;
 }
 
 Eigen::Vector3d GantryKinematics::light_along(const Eigen::Vector3d& d) const {
   const Eigen::Vector3d u = d.normalized();
-  return reach_along(u, rig_.light_pivot_height, std::hypot(rig_.light_radius, rig_.light_side_offset)) * u;
+  return reach_along(u, light_.pivot_height, std::hypot(light_.radius, light_.side_offset)) * u;
 }
 
 }  // namespace gonio::drivers

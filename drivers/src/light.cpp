@@ -27,6 +27,7 @@ class FixedLight final : public Light {
   }
   LightState state() const override { return LightState::on; }
   double intensity() const override { return 1.0; }
+  bool switchable() const override { return false; }
 };
 
 std::string hex(std::uint16_t v) {

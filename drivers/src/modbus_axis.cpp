@@ -6,6 +6,8 @@
 #include <numbers>
 #include <sstream>
 
+#include "gonio/drivers/safety.h"
+
 namespace gonio::drivers {
 
 namespace {
@@ -122,9 +124,12 @@ void ModbusAxis::home() {
 }
 
 std::string ModbusAxis::why_refused(double position) const {
-  if (!std::isfinite(position)) return "target is not a finite number";
-  if (position < c_.soft_min || position > c_.soft_max)
-    return "target " + deg(position) + " is beyond the soft limits [" + deg(c_.soft_min) + ", " + deg(c_.soft_max) + "]";
+  if (auto why = why_beyond_soft_limits(c_, position); !why.empty()) return why;
+  if (auto why = why_not_ready(); !why.empty()) return "axis '" + c_.name + "': " + why;
+  return {};
+}
+
+std::string ModbusAxis::why_not_ready() const {
   if (state_ == AxisState::fault) return "the axis is in fault (" + fault_ + "): clear it first";
   if (state_ == AxisState::estopped) return "the axis is e-stopped: clear it first";
   if (!homed_) return "the axis is not homed";
@@ -133,7 +138,7 @@ std::string ModbusAxis::why_refused(double position) const {
 }
 
 void ModbusAxis::start_move(double position, double velocity, double acceleration) {
-  if (auto why = why_refused(position); !why.empty()) throw AxisFault("axis '" + c_.name + "': " + why);
+  if (auto why = why_refused(position); !why.empty()) throw AxisFault(why);
   const RegisterProfile& p = c_.profile;
   // Whole register steps, rounded down so no command exceeds the maxima (the configuration
   // makes sure one step does not).
@@ -223,7 +228,7 @@ void ModbusAxis::halt() const {
   // The drive stays enabled: holding torque keeps the arms where they stopped.
   const std::uint16_t bits = c_.profile.enable | c_.profile.quick_stop;
   try {
-    link_->write(c_.unit, c_.profile.control, 1, &bits);
+    link_->write_urgent(c_.unit, c_.profile.control, 1, &bits);
   } catch (const LinkError&) {
   }
 }

@@ -7,115 +7,16 @@
 #include <set>
 #include <sstream>
 
-#include <toml++/toml.h>
+#include "gonio/drivers/config_table.h"
 
 namespace gonio::drivers {
 
 namespace {
 
+using config::Table;
+using config::describe;
+
 constexpr double kDeg = std::numbers::pi / 180.0;
-
-// Reads keys of one table, remembers which were read, and reports the rest as unknown.
-class Table {
- public:
-  Table(const toml::table& t, std::string path, const std::string& file) : t_(t), path_(std::move(path)), file_(file) {}
-
-  [[noreturn]] void fail(const toml::node* at, const std::string& key, const std::string& why) const {
-    std::ostringstream s;
-    s << file_;
-    const auto& src = at ? at->source() : t_.source();
-    if (src.begin.line) s << ":" << src.begin.line;
-    s << ": " << (path_.empty() ? key : path_ + "." + key) << ": " << why;
-    throw ConfigError(s.str());
-  }
-
-  const toml::node* find(const std::string& key) {
-    used_.insert(key);
-    return t_.get(key);
-  }
-
-  double number(const std::string& key, double fallback, double lo, double hi, bool required = false) {
-    const toml::node* n = find(key);
-    if (!n) {
-      if (required) fail(nullptr, key, "missing");
-      return fallback;
-    }
-    double v;
-    if (auto i = n->value<std::int64_t>(); i && n->is_integer()) {
-      v = static_cast<double>(*i);
-    } else if (auto d = n->value<double>(); d && n->is_floating_point()) {
-      v = *d;
-    } else {
-      fail(n, key, "must be a number");
-    }
-    if (!std::isfinite(v) || v < lo || v > hi) {
-      std::ostringstream s;
-      s << v << " is out of range [" << lo << ", " << hi << "]";
-      fail(n, key, s.str());
-    }
-    return v;
-  }
-
-  int integer(const std::string& key, int fallback, int lo, int hi) {
-    const toml::node* n = find(key);
-    if (!n) return fallback;
-    if (!n->is_integer()) fail(n, key, "must be an integer");
-    const auto v = *n->value<std::int64_t>();
-    if (v < lo || v > hi) fail(n, key, std::to_string(v) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
-    return static_cast<int>(v);
-  }
-
-  std::string text(const std::string& key, const std::string& fallback, bool required = false) {
-    const toml::node* n = find(key);
-    if (!n) {
-      if (required) fail(nullptr, key, "missing");
-      return fallback;
-    }
-    if (!n->is_string()) fail(n, key, "must be a string");
-    return *n->value<std::string>();
-  }
-
-  std::vector<double> numbers(const std::string& key, std::vector<double> fallback, double lo, double hi) {
-    const toml::node* n = find(key);
-    if (!n) return fallback;
-    if (!n->is_array()) fail(n, key, "must be an array of numbers");
-    std::vector<double> out;
-    for (const auto& e : *n->as_array()) {
-      double v;
-      if (e.is_integer()) v = static_cast<double>(*e.value<std::int64_t>());
-      else if (e.is_floating_point()) v = *e.value<double>();
-      else fail(&e, key, "must be an array of numbers");
-      if (!std::isfinite(v) || v < lo || v > hi) fail(&e, key, "holds a value out of range");
-      out.push_back(v);
-    }
-    return out;
-  }
-
-  std::vector<std::uint8_t> bytes(const std::string& key) {
-    std::vector<std::uint8_t> out;
-    for (double v : numbers(key, {}, 0, 255)) out.push_back(static_cast<std::uint8_t>(v));
-    return out;
-  }
-
-  bool flag(const std::string& key, bool fallback) {
-    const toml::node* n = find(key);
-    if (!n) return fallback;
-    if (!n->is_boolean()) fail(n, key, "must be true or false");
-    return *n->value<bool>();
-  }
-
-  // Throws for the first key that was never read.
-  void no_unknown_keys() const {
-    for (const auto& [k, v] : t_)
-      if (!used_.count(std::string(k.str()))) fail(&v, std::string(k.str()), "unknown key");
-  }
-
- private:
-  const toml::table& t_;
-  std::string path_;
-  const std::string& file_;
-  std::set<std::string> used_;
-};
 
 RegisterProfile read_profile(Table& t) {
   RegisterProfile p = RegisterProfile::gonio();
@@ -191,9 +92,7 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
   try {
     root = toml::parse(text, file);
   } catch (const toml::parse_error& e) {
-    std::ostringstream s;
-    s << file << ":" << e.source().begin.line << ": " << e.description();
-    throw ConfigError(s.str());
+    throw ConfigError(describe(e, file));
   }
   Table top(root, "", file);
   RigConfig c;
@@ -363,6 +262,9 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
       c.scene.material = t.text("material", c.scene.material);
     }
     c.scene.radius = t.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
+    c.scene.up = t.text("up", "z");
+    if (c.scene.up != "z" && c.scene.up != "y") t.fail(t.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");
+    c.scene.turn = t.number("turn_deg", 0, -360, 360) * kDeg;
     t.no_unknown_keys();
   }
   top.no_unknown_keys();

@@ -9,6 +9,14 @@
 
 namespace gonio::planner {
 
+UvSource parse_uv_source(std::string_view name) {
+  if (name == "auto") return UvSource::automatic;
+  if (name == "mesh") return UvSource::mesh;
+  if (name == "generated") return UvSource::generated;
+  throw std::invalid_argument("must be auto, mesh or generated, not '" + std::string(name) + "'");
+}
+
+
 namespace {
 
 Eigen::Vector3d any_perpendicular(const Eigen::Vector3d& n) {

@@ -67,8 +67,14 @@ std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View>
 PreparedObject prepare_object(std::string_view mesh_name, const AtlasOptions& atlas_options,
                               std::shared_ptr<const BrdfModel> model, std::span<const double> beta) {
   if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument(why);
+  return prepare_object(load_mesh_or_builtin(mesh_name), atlas_options, std::move(model), beta);
+}
+
+PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas_options, std::shared_ptr<const BrdfModel> model,
+                              std::span<const double> beta) {
+  if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument(why);
   PreparedObject o;
-  o.mesh = load_mesh_or_builtin(mesh_name);
+  o.mesh = std::move(mesh);
   o.radius = normalise_to_unit_sphere(o.mesh);
   o.atlas = build_atlas(o.mesh, atlas_options);
   o.surface.texels = o.atlas.texels;

@@ -40,12 +40,15 @@ Eigen::VectorXd angles_of(const View& v) {
 class Planner final : public ViewStrategy {
  public:
   Planner(const SearchOptions& o, std::shared_ptr<const Reachability> reach)
-      : o_(o), reach_(std::move(reach)), rng_(o.seed), sphere_(fibonacci_sphere(o.sphere_points)) {}
+      : o_(o), reach_(std::move(reach)), sphere_(fibonacci_sphere(o.sphere_points)) {
+    seed_ = o.seed;
+  }
   std::string name() const override { return "planner"; }
 
-  std::optional<PlannedView> next(Evaluator& ev) override {
+ protected:
+  std::optional<PlannedView> plan(Evaluator& ev, int, std::mt19937_64& rng) override {
     const std::size_t before = ev.evaluations();
-    const Eigen::Matrix3d R = random_rotation(rng_);
+    const Eigen::Matrix3d R = random_rotation(rng);
     std::vector<Eigen::Vector3d> positions;
     for (const auto& d : sphere_) positions.push_back(o_.distance * (R * d));
     std::vector<View> pairs;
@@ -73,7 +76,7 @@ class Planner final : public ViewStrategy {
       const Eigen::VectorXd x0 = angles_of(best.view);
       const MinimiseResult r =
           o_.refinement == Refinement::nelder_mead
-              ? minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng_)
+              ? minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
               : minimise_powell(f, x0, step, o_.refine_evaluations);
       if (-r.value > best.gain) {
         best.view = view_from(r.x, o_.distance);
@@ -88,7 +91,6 @@ class Planner final : public ViewStrategy {
  private:
   SearchOptions o_;
   std::shared_ptr<const Reachability> reach_;
-  std::mt19937_64 rng_;
   std::vector<Eigen::Vector3d> sphere_;
 };
 
@@ -96,16 +98,20 @@ class Planner final : public ViewStrategy {
 class Baseline : public ViewStrategy {
  public:
   Baseline(const SearchOptions& o, std::shared_ptr<const Reachability> reach)
-      : o_(o), reach_(std::move(reach)), rng_(o.seed) {}
+      : o_(o), reach_(std::move(reach)) {
+    seed_ = o.seed;
+  }
 
-  std::optional<PlannedView> next(Evaluator& ev) override {
+ protected:
+  std::optional<PlannedView> plan(Evaluator& ev, int index, std::mt19937_64& rng) override {
     const std::size_t before = ev.evaluations();
+    index_ = index;
+    rng_ = &rng;
     for (int attempt = 0; attempt < 10000; ++attempt) {
       const View v = propose();
       if (!reach_->reachable(v)) continue;
       PlannedView p{v, ev.evaluate(v), 0};
       p.evaluations = ev.evaluations() - before;
-      ++index_;
       return p;
     }
     throw std::runtime_error(name() + " baseline found no reachable view");
@@ -116,9 +122,10 @@ class Baseline : public ViewStrategy {
   double clamp_elevation(double e) const {
     return std::clamp(e, reach_->min_elevation(), reach_->max_elevation());
   }
+  double uniform() { return gonio::planner::uniform(*rng_); }
   SearchOptions o_;
   std::shared_ptr<const Reachability> reach_;
-  std::mt19937_64 rng_;
+  std::mt19937_64* rng_ = nullptr;  // the stream of the view being proposed
   int index_ = 0;
 };
 
@@ -130,8 +137,8 @@ class RandomViews final : public Baseline {
  private:
   Eigen::Vector3d random_position() {
     const double zlo = std::sin(reach_->min_elevation()), zhi = std::sin(reach_->max_elevation());
-    const double el = std::asin(zlo + (zhi - zlo) * uniform(rng_));
-    return o_.distance * direction(2 * std::numbers::pi * uniform(rng_), el);
+    const double el = std::asin(zlo + (zhi - zlo) * uniform());
+    return o_.distance * direction(2 * std::numbers::pi * uniform(), el);
   }
   View propose() override { return {random_position(), random_position()}; }
 };
@@ -168,10 +175,10 @@ class FrontViews final : public Baseline {
 
  private:
   View propose() override {
-    const double az = (100.0 * uniform(rng_) - 50.0) * kDegree;
-    const double el = clamp_elevation(40.0 * uniform(rng_) * kDegree);
-    const double side = (uniform(rng_) < 0.5 ? -1.0 : 1.0) * (20.0 + 40.0 * uniform(rng_)) * kDegree;
-    const double lel = clamp_elevation((20.0 + 40.0 * uniform(rng_)) * kDegree);
+    const double az = (100.0 * uniform() - 50.0) * kDegree;
+    const double el = clamp_elevation(40.0 * uniform() * kDegree);
+    const double side = (uniform() < 0.5 ? -1.0 : 1.0) * (20.0 + 40.0 * uniform()) * kDegree;
+    const double lel = clamp_elevation((20.0 + 40.0 * uniform()) * kDegree);
     return {o_.distance * direction(az, el), o_.distance * direction(az + side, lel)};
   }
 };
@@ -230,6 +237,52 @@ std::string SearchOptions::validate() const {
   if (views <= 0) return "the number of views must be positive";
   if (!std::isfinite(stop_gain)) return "the stopping gain must be a finite number";
   return {};
+}
+
+std::mt19937_64 view_rng(std::uint64_t seed, int index) {
+  // splitmix64: neighbouring seeds and indices give unrelated streams.
+  std::uint64_t z = seed + 0x9e3779b97f4a7c15ull * (static_cast<std::uint64_t>(index) + 1);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return std::mt19937_64(z ^ (z >> 31));
+}
+
+std::optional<PlannedView> ViewStrategy::next(Evaluator& evaluator) {
+  std::mt19937_64 rng = view_rng(seed_, index_);
+  auto p = plan(evaluator, index_, rng);
+  if (p) ++index_;
+  return p;
+}
+
+Refinement parse_refinement(std::string_view name) {
+  if (name == "nelder-mead") return Refinement::nelder_mead;
+  if (name == "powell") return Refinement::powell;
+  if (name == "none") return Refinement::none;
+  throw std::invalid_argument("must be nelder-mead, powell or none, not '" + std::string(name) + "'");
+}
+
+namespace {
+class ListedViews final : public ViewStrategy {
+ public:
+  explicit ListedViews(std::vector<View> views) : views_(std::move(views)) {}
+  std::string name() const override { return "views"; }
+
+ protected:
+  std::optional<PlannedView> plan(Evaluator& ev, int index, std::mt19937_64&) override {
+    if (index < 0 || index >= static_cast<int>(views_.size())) return std::nullopt;
+    const std::size_t before = ev.evaluations();
+    PlannedView p{views_[index], ev.evaluate(views_[index]), 0};
+    p.evaluations = ev.evaluations() - before;
+    return p;
+  }
+
+ private:
+  std::vector<View> views_;
+};
+}  // namespace
+
+std::unique_ptr<ViewStrategy> make_listed_strategy(std::vector<View> views) {
+  return std::make_unique<ListedViews>(std::move(views));
 }
 
 std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,

@@ -14,6 +14,7 @@ struct Scene::Impl {
 Scene::Scene(const drivers::RigConfig& rig) : impl_(std::make_unique<Impl>()) {
   impl_->rig = rig;
   planner::Mesh mesh = planner::load_mesh_or_builtin(rig.scene.mesh);
+  planner::orient_mesh(mesh, planner::parse_up_axis(rig.scene.up), rig.scene.turn);
   planner::normalise_to_unit_sphere(mesh);
   const auto atlas = planner::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);

@@ -180,14 +180,14 @@ TEST(GonioCli, RefusesBadInputClearly) {
   expect_refused("plan --mesh sphere --beta 0.3,-0.8,0.8", "4 parameters");
   expect_refused("plan --mesh sphere --norm 3", "--norm must be 2 or frob");
   expect_refused("plan --mesh sphere --distance 0.5", "--distance must be more than 1");
-  expect_refused("plan --mesh sphere --strategy clever", "unknown strategy 'clever'");
-  expect_refused("plan --mesh sphere --atlas 2", "atlas resolution");
+  expect_refused("plan --mesh sphere --strategy clever", "--strategy must be planner, random, uniform, front or views, not 'clever'");
+  expect_refused("plan --mesh sphere --atlas 2", "--atlas must lie in [8, 4096] texels per side");
   expect_refused("plan --mesh sphere --views ten", "--views");
   expect_refused("replay --mesh sphere --views-file " + bad_json, "not valid JSON");
   expect_refused("replay --mesh sphere --views-file " + short_view, "view 1 needs \"camera\" and \"light\"");
   expect_refused("replay --mesh sphere --views-file " + inside, "outside the bounding sphere");
   expect_refused("pixel --replay /no/such.json", "cannot open '/no/such.json'");
-  expect_refused("plan --mesh sphere --evaluator tpu", "the evaluator must be cpu, gpu or auto");
+  expect_refused("plan --mesh sphere --evaluator tpu", "--evaluator must be cpu, gpu or auto, not 'tpu'");
   expect_refused("render --mesh sphere --camera 0,-3,0 --light 1,1,2 --out x.jpg", "--out must name a .png or .exr file");
   expect_refused("render --mesh sphere --camera 0,-3 --light 1,1,2 --out x.png", "--camera takes x,y,z");
   expect_refused("render --mesh sphere --camera 0,-0.5,0 --light 1,1,2 --out x.png", "outside the bounding sphere");

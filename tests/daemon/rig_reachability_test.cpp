@@ -48,7 +48,7 @@ TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
   const std::string below = reach.why_unreachable({Eigen::Vector3d(1, 0, -1.7), Eigen::Vector3d(0, 1, 0.5)});
   EXPECT_NE(below.find("camera_arm would go to -59.5"), std::string::npos) << below;
   const std::string close = reach.why_unreachable({Eigen::Vector3d(1, 0, 0.3), Eigen::Vector3d(1, 0.05, 0.3)});
-  EXPECT_NE(close.find("apart, less than 8"), std::string::npos) << close;
+  EXPECT_NE(close.find("apart, less than the minimum 8 deg"), std::string::npos) << close;
 }
 
 TEST(RigReachability, ThePlannerKeepsToTheRig) {

@@ -1,5 +1,12 @@
 // Motion against gonio-sim over real Modbus TCP on loopback.
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -8,6 +15,7 @@
 #include <gtest/gtest.h>
 
 #include "gonio/drivers/gantry.h"
+#include "gonio/drivers/safety.h"
 #include "gonio/sim/sim_server.h"
 #include "../planner/test_support.h"
 
@@ -32,6 +40,24 @@ struct Rig {
     gantry->connect();
   }
 };
+
+// A loopback port nothing listens on (until a test starts a server there); 0 if none was had.
+int free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return 0;
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t n = sizeof a;
+  const bool ok = ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
+                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0;
+  ::close(fd);
+  return ok ? ntohs(a.sin_port) : 0;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
 
 // The least a rig file needs: geometry and one axis of each role.
 std::string minimal_geometry() { return "[geometry]\ncamera_radius_mm = 600\nlight_radius_mm = 600\n"; }
@@ -199,6 +225,59 @@ TEST(Kinematics, InverseUndoesForwardEverywhere) {
                        "the camera position lies 0.0100 m from the turntable's axis; its mount sits 0.0400 m beside the arm"));
 }
 
+// It keeps its geometry: what becomes of the configuration it was made from changes nothing.
+TEST(Kinematics, OutlivesTheConfigurationItWasMadeFrom) {
+  const RigConfig original = sim_rig();
+  const GantryKinematics reference(original);
+  auto config = std::make_unique<RigConfig>(original);
+  const GantryKinematics k(*config);
+  config->camera_radius = 5.0;
+  config->light_pivot_height = 1.0;
+  config->axes.clear();
+  config.reset();
+  const GantryKinematics from_temporary(sim_rig());
+  const Joints j{200 * kDeg, 30 * kDeg, -150 * kDeg, 60 * kDeg};
+  const Eigen::Vector3d camera = reference.forward(j).camera_in_object, light = reference.forward(j).light_in_object;
+  for (const GantryKinematics* other : {&k, &from_temporary}) {
+    EXPECT_EQ(other->forward(j).camera_in_object, camera);
+    EXPECT_EQ(other->forward(j).light_in_object, light);
+    // The turntable's and the light azimuth's soft limits choose among equivalent turns.
+    const auto back = other->inverse(camera, light, {});
+    ASSERT_TRUE(std::holds_alternative<Joints>(back)) << std::get<std::string>(back);
+    EXPECT_EQ(std::get<Joints>(back), std::get<Joints>(reference.inverse(camera, light, {})));
+  }
+}
+
+TEST(Safety, NamesTheAxisAndTheLimitOrTheSeparation) {
+  const RigConfig rig = sim_rig();
+  const GantryKinematics k(rig);
+  const Joints safe{0.0, 30 * kDeg, 90 * kDeg, 30 * kDeg};
+  EXPECT_EQ(why_unsafe(rig, k, safe), "");
+  Joints j = safe;
+  j.camera_elevation = 90 * kDeg;
+  EXPECT_EQ(why_unsafe(rig, k, j), "camera_arm would go to 90 deg, beyond the soft limits [-10, 85] deg");
+  j = safe;
+  j.light_azimuth = -171 * kDeg;
+  EXPECT_EQ(why_unsafe(rig, k, j), "light_turn would go to -171 deg, beyond the soft limits [-170, 170] deg");
+  j = safe;
+  j.turntable = NAN;
+  EXPECT_EQ(why_unsafe(rig, k, j), "turntable: target is not a finite number");
+  j.turntable = INFINITY;
+  EXPECT_EQ(why_unsafe(rig, k, j), "turntable: target is not a finite number");
+  j = safe;
+  j.light_azimuth = 0.0;  // over the camera's arm, 4 deg above the camera
+  j.light_elevation = 34 * kDeg;
+  EXPECT_EQ(why_unsafe(rig, k, j), "the arms would be 4 deg apart, less than the minimum 8 deg");
+  j.light_elevation = 38.01 * kDeg;
+  EXPECT_EQ(why_unsafe(rig, k, j), "");
+  // The soft limits themselves are within them.
+  for (const AxisConfig& a : rig.axes) {
+    EXPECT_EQ(why_beyond_soft_limits(a, a.soft_min), "") << a.name;
+    EXPECT_EQ(why_beyond_soft_limits(a, a.soft_max), "") << a.name;
+    EXPECT_NE(why_beyond_soft_limits(a, std::nextafter(a.soft_max, INFINITY)), "") << a.name;
+  }
+}
+
 TEST(Gantry, HomesAndReachesPlannedViews) {
   Rig rig;
   Gantry& g = *rig.gantry;
@@ -232,7 +311,17 @@ TEST(Gantry, RefusesUnsafeMovesWithNothingSent) {
     g.move_to(j);
     FAIL() << "moved";
   } catch (const AxisFault& e) {
-    EXPECT_TRUE(Contains(e.what(), "camera_arm: target 95 deg is beyond the soft limits [-10 deg, 85 deg]"));
+    EXPECT_TRUE(Contains(e.what(), "move refused: camera_arm would go to 95 deg, beyond the soft limits [-10, 85] deg"))
+        << e.what();
+  }
+  // A ready gantry refuses what the pure check refuses, in its words; so does the axis itself,
+  // the last guard before the wire.
+  EXPECT_EQ(g.why_unsafe(j), why_unsafe(rig.config, g.kinematics(), j));
+  try {
+    g.axis(AxisRole::camera_elevation).start_move(j.camera_elevation);
+    FAIL() << "moved";
+  } catch (const AxisFault& e) {
+    EXPECT_STREQ(e.what(), "camera_arm would go to 95 deg, beyond the soft limits [-10, 85] deg");
   }
   j = g.position();
   j.light_azimuth = j.turntable;  // light over the camera: the arms collide
@@ -359,6 +448,82 @@ TEST(Gantry, EstopFromAnotherThreadHaltsAMoveInProgress) {
   for (auto* a : g.axes()) EXPECT_EQ(a->state(), AxisState::estopped) << a->name();
   g.clear();
   EXPECT_EQ(g.axis(AxisRole::turntable).state(), AxisState::ready);
+}
+
+// A rig on a loopback port nothing listens on yet, reconnecting slowly: a first retry after
+// 0.4 s, five retries (12.4 s of back-off in all).
+RigConfig slow_to_reconnect_rig() {
+  RigConfig config = sim_rig();
+  config.connection.port = free_port();
+  config.connection.reconnect_backoff = 0.4;
+  config.connection.reconnect_attempts = 5;
+  return config;
+}
+
+// An e-stop while another thread reconnects: that thread sleeps out its back-off without holding
+// the link, so the e-stop neither waits for the back-off nor goes through one of its own.
+TEST(Gantry, EstopDoesNotWaitForAReconnectsBackoff) {
+  const RigConfig config = slow_to_reconnect_rig();
+  ASSERT_GT(config.connection.port, 0);
+  Gantry g(config);
+  std::string error;
+  std::atomic<bool> connect_returned{false};
+  std::thread connector([&] {
+    try {
+      g.connect();
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    connect_returned = true;
+  });
+  // Its first attempt is refused: it backs off now, 0.4 s (bounded, should it never try).
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (g.link().failed_attempts() == 0 && std::chrono::steady_clock::now() < give_up) std::this_thread::yield();
+  EXPECT_EQ(g.link().failed_attempts(), 1);
+  sim::SimServer server(config, sim::SimOptions{config.connection.port, 50.0, ""});
+  server.start();
+  const auto t0 = std::chrono::steady_clock::now();
+  g.estop();
+  const double latency = seconds_since(t0);
+  const bool measured_during_backoff = !connect_returned;
+  connector.join();
+  EXPECT_LT(latency, 0.2) << "the e-stop waited for the reconnect's back-off";
+  EXPECT_TRUE(measured_during_backoff) << "the connect had ended before the e-stop: nothing was measured";
+  EXPECT_EQ(error, "");
+  // The reconnecting thread found the link connected (by the e-stop) and took the latch over.
+  EXPECT_EQ(g.link().failed_attempts(), 1);
+  EXPECT_TRUE(g.estopped());
+  for (auto* a : g.axes()) EXPECT_EQ(a->state(), AxisState::estopped) << a->name();
+  // The latch lives in the drives.
+  Gantry other(config);
+  other.connect();
+  EXPECT_TRUE(other.estopped());
+  RecordProperty("estop_ms", std::to_string(latency * 1e3));
+}
+
+// With nothing to talk to, an e-stop makes one connection attempt per write and no back-off;
+// it latches in the gantry, and the next connect passes the latch on to the drives.
+TEST(Gantry, EstopWithTheLinkDownLatchesAndReachesTheDrivesOnConnect) {
+  const RigConfig config = slow_to_reconnect_rig();
+  ASSERT_GT(config.connection.port, 0);
+  Gantry g(config);
+  const auto t0 = std::chrono::steady_clock::now();
+  g.estop();
+  const double latency = seconds_since(t0);
+  EXPECT_LT(latency, 0.2) << "a single back-off is 0.4 s";
+  EXPECT_GT(g.link().failed_attempts(), 0);
+  EXPECT_FALSE(g.link().connected());
+  EXPECT_TRUE(g.estopped());
+  for (auto* a : g.axes()) EXPECT_EQ(a->state(), AxisState::estopped) << a->name();
+  sim::SimServer server(config, sim::SimOptions{config.connection.port, 50.0, ""});
+  server.start();
+  g.connect();
+  Gantry other(config);
+  other.connect();
+  EXPECT_TRUE(other.estopped()) << "the latch never reached the drives";
+  g.clear();
+  EXPECT_FALSE(g.estopped());
+  RecordProperty("estop_ms", std::to_string(latency * 1e3));
 }
 
 TEST(Gantry, ReportsStallAndDriveFaultsAsFaults) {

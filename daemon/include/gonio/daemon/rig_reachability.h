@@ -19,11 +19,13 @@ class RigReachability final : public planner::Reachability {
   std::string why_unreachable(const planner::View& view) const override;
   double min_elevation() const override { return min_; }
   double max_elevation() const override { return max_; }
-  // The joints that take the view, or nullopt where it is unreachable.
-  std::optional<drivers::Joints> joints(const planner::View& view) const;
+  // The joints that take the view, choosing among equivalent turns those nearest `near`; or
+  // nullopt where it is unreachable.
+  std::optional<drivers::Joints> joints(const planner::View& view, const drivers::Joints& near = {}) const;
+  const drivers::GantryKinematics& kinematics() const { return kinematics_; }
 
  private:
-  std::variant<drivers::Joints, std::string> solve(const planner::View& view) const;
+  std::variant<drivers::Joints, std::string> solve(const planner::View& view, const drivers::Joints& near = {}) const;
   drivers::RigConfig rig_;
   drivers::GantryKinematics kinematics_;
   double min_, max_;

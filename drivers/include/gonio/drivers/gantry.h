@@ -32,7 +32,8 @@ class Gantry {
   void connect();
   // Homes every axis (together) and waits until all are homed. Throws AxisFault.
   void home();
-  // Why these joints may not be commanded (empty: they may).
+  // Why these joints may not be commanded (empty: they may): the e-stop, then each axis's
+  // state (ModbusAxis::why_not_ready), then the soft limits and separation (safety.h).
   std::string why_unsafe(const Joints& target) const;
   // Moves all axes to `target` together and returns once all are in position; refuses unsafe
   // targets with nothing sent. On any axis fault the others are stopped and AxisFault thrown.
@@ -41,7 +42,9 @@ class Gantry {
   void move_to_view(const Eigen::Vector3d& camera, const Eigen::Vector3d& light);
   Joints position();
   // Halts every axis and latches until clear(). The one call that may come from another thread
-  // while the gantry moves: the move in progress then ends with AxisFault.
+  // while the gantry moves, homes or connects: the move in progress then ends with AxisFault;
+  // a connect in progress passes the latch on to every axis. It never waits out a reconnect's
+  // back-off (ModbusLink::write_urgent).
   void estop();
   bool estopped() const { return estopped_; }
   void clear();

@@ -33,6 +33,7 @@ struct RigPose {
 
 class GantryKinematics {
  public:
+  // Copies what it needs of `rig`: it may outlive it.
   explicit GantryKinematics(const RigConfig& rig);
 
   RigPose forward(const Joints& j) const;
@@ -48,7 +49,14 @@ class GantryKinematics {
   Eigen::Vector3d light_along(const Eigen::Vector3d& direction) const;
 
  private:
-  const RigConfig& rig_;
+  struct Arm {
+    double radius, pivot_height, side_offset;  // metres, as in RigConfig
+  };
+  struct Limits {
+    double min, max;  // soft limits, radians
+  };
+  Arm camera_, light_;
+  Limits turntable_, light_azimuth_;  // to choose among equivalent turns
 };
 
 }  // namespace gonio::drivers

@@ -27,6 +27,8 @@ class Light {
   virtual void set_intensity(double fraction) = 0;  // 0 ... 1
   virtual LightState state() const = 0;
   virtual double intensity() const = 0;
+  // Whether off() makes it dark (a fixed lamp cannot): where not, no dark frames are taken.
+  virtual bool switchable() const { return true; }
 };
 
 // A lamp that is always on at full intensity: off() and dimming are refused, so that nothing

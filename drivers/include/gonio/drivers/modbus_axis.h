@@ -61,11 +61,17 @@ class ModbusAxis {
   void quick_stop();  // and latch: the axis stays estopped until clear()
   // Sends the quick stop only, changing nothing here: safe to call from another thread while
   // the owner moves the axis (the drive latches it; the owner sees it at its next read()).
+  // Through ModbusLink::write_urgent: with the link down it makes one connection attempt and
+  // never waits out a reconnect's back-off. A link error is swallowed: callers latch the
+  // e-stop all the same.
   void halt() const;
   void clear();
 
-  // Why a target would be refused (empty: it would not).
+  // Why a target would be refused by start_move, naming the axis (empty: it would not): the
+  // soft limits (why_beyond_soft_limits, the last guard before the wire), then why_not_ready().
   std::string why_refused(double position) const;
+  // Why the axis cannot take any move now: in fault, e-stopped, not homed, homing (empty: it can).
+  std::string why_not_ready() const;
   std::int64_t counts(double radians) const;
   double radians(std::int64_t counts) const;
 

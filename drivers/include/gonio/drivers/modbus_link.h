@@ -2,6 +2,7 @@
 // One Modbus connection (TCP, or RTU on a serial line) that the axes on it share, each with its
 // own unit id.
 
+#include <atomic>
 #include <cstdint>
 #include <mutex>
 #include <stdexcept>
@@ -27,27 +28,43 @@ class ModbusLink {
   ModbusLink& operator=(const ModbusLink&) = delete;
 
   // Connects if not connected: up to reconnect_attempts retries, the delay doubling from
-  // reconnect_backoff. Throws LinkError.
+  // reconnect_backoff. Throws LinkError. The back-off sleeps with the link released, so that
+  // write_urgent() from another thread need not wait for it; each connection attempt holds the
+  // link (a TCP attempt is bounded by `timeout`).
   void connect();
   bool connected() const;
+  // Counts since construction, readable from any thread without waiting for the link:
+  // connections made after the first, and connection attempts that failed (retries included).
   int reconnections() const { return reconnections_; }
+  int failed_attempts() const { return failed_attempts_; }
   const std::string& peer() const { return peer_; }
 
   // Holding registers. A failure throws LinkError and drops the connection, so that the next
-  // request reconnects: a caller never carries on as if nothing had happened.
+  // request reconnects: a caller never carries on as if nothing had happened. Not connected,
+  // a request first connects as connect() does, back-off included.
   void read(int unit, int address, int count, std::uint16_t* out);
   void write(int unit, int address, int count, const std::uint16_t* values);
+  // The same write for the e-stop, which must not wait seconds behind a reconnect: not
+  // connected, it makes one connection attempt, with no back-off; throws LinkError if that or
+  // the write fails. It waits only for a request or a connection attempt already on the link
+  // (each bounded by `timeout`), never for another caller's back-off.
+  void write_urgent(int unit, int address, int count, const std::uint16_t* values);
 
  private:
-  void open_locked();
+  // Connects if not connected, unlocking `lock` for each back-off sleep (another caller may
+  // connect meanwhile); at most 1 + retries attempts. Throws LinkError.
+  void open_locked(std::unique_lock<std::mutex>& lock, int retries);
+  // One connection attempt; false with `why` set when it fails.
+  bool attempt_locked(std::string& why);
   void close_locked();
+  void write_locked(int unit, int address, int count, const std::uint16_t* values);
   [[noreturn]] void fail_locked(const std::string& what);
 
   Connection c_;
   std::string peer_;
   modbus_t* ctx_ = nullptr;
   bool ever_connected_ = false;
-  int reconnections_ = 0;
+  std::atomic<int> reconnections_{0}, failed_attempts_{0};
   mutable std::mutex mutex_;
 };
 

@@ -82,6 +82,8 @@ struct SceneConfig {
   std::string material = "mixed";  // empty: `numbers`
   std::vector<double> numbers;
   double radius = 0.1;
+  std::string up = "z";  // the mesh file's up axis: "z" or "y"
+  double turn = 0.0;     // about the turntable's axis, radians
 };
 
 struct RigConfig {

@@ -1,4 +1,5 @@
 #pragma once
+#include <string_view>
 // The object's surface sampled on a texture atlas: every valid texel is one surface point of
 // the planner, with position, normal and the surface area it stands for (section 7.1).
 
@@ -26,6 +27,8 @@ enum class UvSource {
   mesh,       // the mesh's UVs even where uneven; an error where they overlap or tile
   generated,  // always generated
 };
+// "auto", "mesh" or "generated"; throws std::invalid_argument naming the choices.
+UvSource parse_uv_source(std::string_view name);
 
 struct AtlasOptions {
   int resolution = 128;

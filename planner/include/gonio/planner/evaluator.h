@@ -7,6 +7,7 @@
 #include <numbers>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -32,6 +33,8 @@ enum class Objective {
   spatially_varying,  // sum over points of U(H_i) - U(H_i + dH_i)     (Eq. 5, default)
   homogeneous,        // U(sum_i H_i) - U(sum_i (H_i + dH_i))           (one BRDF for all)
 };
+// "spatially-varying" or "homogeneous"; throws std::invalid_argument naming the choices.
+Objective parse_objective(std::string_view name);
 
 struct EvaluatorOptions {
   UncertaintyOptions uncertainty;

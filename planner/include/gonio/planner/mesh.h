@@ -45,6 +45,15 @@ Mesh make_torus(double major = 1.0, double minor = 0.4, int rings = 48, int side
 // Recomputes corner normals from the geometry with the given crease angle (radians).
 void compute_corner_normals(Mesh& mesh, double crease_angle);
 
+// The axis a mesh file calls up. gonio's object frame has z up, along the turntable's axis;
+// OBJ and glTF files usually have y up.
+enum class UpAxis { z, y };
+// "z" or "y"; throws std::invalid_argument naming the choices.
+UpAxis parse_up_axis(std::string_view name);
+// Turns a mesh whose file has `up` as its up axis so that z is up, then by `turn` radians about
+// z (where the object's +x faces at turntable angle 0).
+void orient_mesh(Mesh& mesh, UpAxis up, double turn);
+
 // Moves the mesh into its object frame: bounding sphere centred at the origin, radius 1.
 // Returns the radius it had (a length in the mesh's own unit).
 double normalise_to_unit_sphere(Mesh& mesh);

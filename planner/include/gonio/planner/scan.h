@@ -54,6 +54,9 @@ struct PreparedObject {
 // visibility and one parameter vector for every texel.
 PreparedObject prepare_object(std::string_view mesh, const AtlasOptions& atlas,
                               std::shared_ptr<const BrdfModel> model, std::span<const double> beta);
+// The same for a mesh already loaded (and oriented).
+PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
+                              std::span<const double> beta);
 
 // The one-pixel object of section 5: one point at the origin with normal +z; nothing occludes.
 PlanningSurface one_pixel_surface(std::shared_ptr<const BrdfModel> model, std::span<const double> beta);

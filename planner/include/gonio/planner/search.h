@@ -6,6 +6,7 @@
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <random>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -48,6 +49,8 @@ class ElevationLimits final : public Reachability {
 };
 
 enum class Refinement { none, nelder_mead, powell };
+// "nelder-mead", "powell" or "none"; throws std::invalid_argument naming the choices.
+Refinement parse_refinement(std::string_view name);
 
 struct SearchOptions {
   double distance = 3.0;  // of camera and light from the centre, in bounding-sphere radii
@@ -66,18 +69,36 @@ struct PlannedView {
   std::size_t evaluations = 0;  // candidates evaluated to choose it
 };
 
+// Each view's random choices come from the seed and the view's index alone, so a scan resumed
+// at view k (its state rebuilt from views 0 ... k-1) plans what an uninterrupted one would.
 class ViewStrategy {
  public:
   virtual ~ViewStrategy() = default;
   virtual std::string name() const = 0;
-  // The next view for the evaluator's current state; nullopt when the strategy stops.
-  virtual std::optional<PlannedView> next(Evaluator& evaluator) = 0;
+  // The next view (index() of them planned before it) for the evaluator's current state;
+  // nullopt when the strategy stops.
+  std::optional<PlannedView> next(Evaluator& evaluator);
+  int index() const { return index_; }
+  // Plans view `index` next, as after that many views.
+  void seek(int index) { index_ = index; }
+
+ protected:
+  virtual std::optional<PlannedView> plan(Evaluator& evaluator, int index, std::mt19937_64& rng) = 0;
+  std::uint64_t seed_ = 1;
+
+ private:
+  int index_ = 0;
 };
+
+// The random stream of view `index` of a scan seeded `seed` (splitmix64 of both).
+std::mt19937_64 view_rng(std::uint64_t seed, int index);
 
 // "planner", "random", "uniform" (Fibonacci cameras, light at a fixed offset turning around
 // them) or "front" (views bunched at the object's front, light from above, as placed by hand;
 // the front is +x). Throws std::invalid_argument for another name.
 std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,
                                             std::shared_ptr<const Reachability> reach);
+// Takes the given views in order (their gains measured), then stops.
+std::unique_ptr<ViewStrategy> make_listed_strategy(std::vector<View> views);
 
 }  // namespace gonio::planner

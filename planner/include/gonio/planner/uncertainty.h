@@ -1,4 +1,5 @@
 #pragma once
+#include <string_view>
 // Per-point parameter uncertainty (Lensch et al. 2003, sections 4-6).
 //
 // Every surface point accumulates the Gauss-Newton Hessian H = sum of w g g^T over its samples,
@@ -14,6 +15,8 @@
 namespace gonio::planner {
 
 enum class CovarianceNorm { two, frobenius };
+// "2" or "frob"; throws std::invalid_argument naming the choices.
+CovarianceNorm parse_covariance_norm(std::string_view name);
 
 // How the uncertainty continues while rank k < L (Inf = options.inf):
 //   exponential (default): U = Inf * sum_{j=k+1..L} 10^(L-j) + 10^(L-k) ||H^+||
@@ -21,6 +24,8 @@ enum class CovarianceNorm { two, frobenius };
 // A view that raises the rank from k-1 to k then gains about 10^(L-k) (Inf - ||H^+||), resp.
 // Inf - ||H^+||: the paper's F(k <= L).
 enum class RankContinuation { exponential, linear };
+// "exponential" or "linear"; throws std::invalid_argument naming the choices.
+RankContinuation parse_rank_continuation(std::string_view name);
 
 struct UncertaintyOptions {
   // Eigenvalues of H at or below 1/inf do not count towards its rank and are cut from H^+.

@@ -7,7 +7,7 @@
 #include <utility>
 #include <vector>
 
-namespace gonio::cli {
+namespace gonio::daemon {
 
 // channels: 1 (grey) or 3 (RGB); depth 8 or 16 (16: samples in host order, stored big-endian).
 void write_png(const std::string& path, int width, int height, int channels, int depth, const void* samples);
@@ -16,4 +16,4 @@ void write_png(const std::string& path, int width, int height, int channels, int
 void write_exr(const std::string& path, int width, int height,
                const std::vector<std::pair<std::string, const float*>>& channels);
 
-}  // namespace gonio::cli
+}  // namespace gonio::daemon

@@ -1,12 +1,12 @@
-#include "uncertainty_png.h"
+#include "gonio/daemon/uncertainty_png.h"
 
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
-#include "image_files.h"
+#include "gonio/daemon/image_files.h"
 
-namespace gonio::cli {
+namespace gonio::daemon {
 
 namespace {
 
@@ -45,4 +45,4 @@ void write_uncertainty_png(const std::string& path, const planner::SurfaceAtlas&
   write_png(path, R, R, 3, 8, rgb.data());
 }
 
-}  // namespace gonio::cli
+}  // namespace gonio::daemon

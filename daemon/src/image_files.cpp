@@ -1,4 +1,4 @@
-#include "image_files.h"
+#include "gonio/daemon/image_files.h"
 
 #include <cstdio>
 #include <memory>
@@ -10,7 +10,7 @@
 #include <ImfOutputFile.h>
 #include <png.h>
 
-namespace gonio::cli {
+namespace gonio::daemon {
 
 void write_png(const std::string& path, int width, int height, int channels, int depth, const void* samples) {
   std::unique_ptr<FILE, int (*)(FILE*)> file(std::fopen(path.c_str(), "wb"), &std::fclose);
@@ -55,4 +55,4 @@ void write_exr(const std::string& path, int width, int height,
   }
 }
 
-}  // namespace gonio::cli
+}  // namespace gonio::daemon

@@ -4,7 +4,7 @@
 #include "gonio/planner/atlas.h"
 #include "gonio/planner/uncertainty.h"
 
-namespace gonio::cli {
+namespace gonio::daemon {
 
 // The atlas coloured by log10 ||CoV|| (jet: blue certain, red uncertain), black where a point
 // has not reached full rank, white where the atlas holds no surface (the paper's figure 6).
@@ -12,4 +12,4 @@ namespace gonio::cli {
 void write_uncertainty_png(const std::string& path, const planner::SurfaceAtlas& atlas,
                            const planner::UncertaintyField& field);
 
-}  // namespace gonio::cli
+}  // namespace gonio::daemon

@@ -1,0 +1,140 @@
+// goniod: the scan daemon. Runs the scans in its state directory's journal (resuming any that
+// were running when it stopped); with --run, one scan to its end, printing each view.
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include <pthread.h>
+
+#include <CLI/CLI.hpp>
+
+#include "gonio/daemon/daemon_config.h"
+#include "gonio/daemon/log.h"
+#include "gonio/daemon/scan_engine.h"
+#include "gonio/sim/in_process.h"
+
+namespace {
+
+namespace gdm = gonio::daemon;
+
+void print_view(const gdm::ViewReport& r) {
+  std::string ranks;
+  for (double f : r.metrics.rank_fraction) {
+    char b[16];
+    std::snprintf(b, sizeof b, "%5.1f ", 100.0 * f);
+    ranks += b;
+  }
+  std::printf("%4d/%-3d (%5.2f %5.2f %5.2f)  (%5.2f %5.2f %5.2f)  %6.2f  %6.2f  %7.2f  %6.2f  %s %6.1f  %7.0f\n", r.index + 1,
+              r.total, r.view.camera.x(), r.view.camera.y(), r.view.camera.z(), r.view.light.x(), r.view.light.y(),
+              r.view.light.z(), r.plan_seconds, r.move_seconds, r.capture_seconds, r.planner_wait_seconds, ranks.c_str(),
+              100.0 * r.metrics.seen_fraction, r.eta_seconds);
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"goniod: runs planned reflectance scans on a BRDF gantry"};
+  std::string config_path, rig_path, state_dir, run_path, log_level;
+  bool sim = false, once = false;
+  double time_scale = 0.0;
+  app.add_option("--config", config_path, "daemon configuration (TOML; see config/goniod.toml)");
+  app.add_flag("--sim", sim, "the simulated gantry, lamp and camera in process (gonio-sim's, on loopback)");
+  app.add_option("--rig", rig_path, "rig configuration, overriding the daemon configuration's");
+  app.add_option("--state-dir", state_dir, "state directory (journal, frames); default: the user's state dir");
+  app.add_option("--run", run_path, "run this scan (TOML) to its end, print each view, and exit");
+  app.add_flag("--once", once, "exit once no scan is queued or running");
+  app.add_option("--time-scale", time_scale, "--sim: simulated seconds per second (default: the rig file's)");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical or off");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+
+  // Signals are taken by sigwait on this thread alone: block them before any thread starts.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGUSR1);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  try {
+    gdm::DaemonConfig config = config_path.empty() ? gdm::DaemonConfig{} : gdm::DaemonConfig::load(config_path);
+    gdm::set_log_level(log_level.empty() ? config.log_level : log_level);
+    auto log = gdm::logger("goniod");
+    if (!rig_path.empty()) config.rig = rig_path;
+    if (config.rig.empty()) {
+      if (!sim) throw std::invalid_argument("no rig file: give --rig or rig = \"...\" in the daemon configuration (or --sim)");
+      config.rig = GONIO_DEFAULT_SIM_RIG;
+    }
+    gonio::drivers::RigConfig rig = gonio::drivers::RigConfig::load(config.rig);
+    std::optional<gdm::ScanSpec> spec;
+    if (!run_path.empty()) spec = gdm::ScanSpec::load(run_path);
+
+    std::unique_ptr<gonio::sim::InProcessSim> simulated;
+    if (sim) {
+      if (spec) {  // the simulator puts the scan's object on its turntable
+        rig.scene.mesh = spec->object.mesh;
+        rig.scene.up = spec->object.up;
+        rig.scene.turn = spec->object.turn;
+        if (const double r = gdm::load_object(spec->object).radius; r > 0) rig.scene.radius = r;
+      }
+      simulated = std::make_unique<gonio::sim::InProcessSim>(rig, time_scale > 0 ? time_scale : config.sim_time_scale);
+      rig = simulated->rig();
+      log->info("simulated gantry on 127.0.0.1:{}", rig.connection.port);
+    }
+    std::filesystem::path dir = !state_dir.empty() ? std::filesystem::path(state_dir) : config.state_dir;
+    if (dir.empty()) dir = gdm::default_state_dir() / (sim ? "sim" : "");
+
+    gdm::EngineOptions options;
+    options.state_dir = dir;
+    options.evaluator = config.evaluator;
+    std::string watched;  // the --run scan
+    options.on_view = [&](const gdm::ViewReport& r) {
+      if (r.scan == watched) print_view(r);
+    };
+    gdm::ScanEngine engine(std::make_unique<gdm::Rig>(rig), options);
+    log->info("state directory {}", dir.string());
+
+    if (spec) {
+      watched = engine.create(spec->text, run_path);
+      const gdm::Validation v = engine.validate(watched);
+      if (!v.ok()) {
+        for (const auto& p : v.problems) std::cerr << "goniod: " << run_path << ": " << p << "\n";
+        return 2;
+      }
+      std::printf("goniod: scan %s of %s (%d views), predicted %.0f s (motion %.0f s, exposures %.1f s)\n", watched.c_str(),
+                  spec->object.mesh.c_str(), spec->budget.views, v.predicted_seconds, v.motion_seconds, v.exposure_seconds);
+      std::printf("view     camera               light                  plan s  move s  capture  wait s  "
+                  "rank 0/1/2/3/4 %%                seen %%   ETA s\n");
+      std::fflush(stdout);
+      engine.start(watched);
+      once = true;
+    }
+    std::thread idle_watch;
+    if (once)
+      idle_watch = std::thread([&] {
+        engine.wait_idle();
+        kill(getpid(), SIGUSR1);
+      });
+    int sig = 0;
+    sigwait(&signals, &sig);
+    if (sig != SIGUSR1) log->info("signal {}: stopping", sig);
+    engine.stop();  // a scan still running is left queued, resumed at the next start
+    int code = 0;
+    if (!watched.empty()) {
+      const gdm::ScanInfo i = engine.info(watched);
+      std::printf("goniod: scan %s %s after %d views%s%s\n", watched.c_str(), gdm::to_string(i.state), i.views_done,
+                  i.message.empty() ? "" : ": ", i.message.c_str());
+      code = i.state == gdm::ScanState::completed ? 0 : 1;
+    }
+    if (idle_watch.joinable()) idle_watch.join();
+    return code;
+  } catch (const std::exception& e) {
+    std::cerr << "goniod: error: " << e.what() << "\n";
+    return 1;
+  }
+}

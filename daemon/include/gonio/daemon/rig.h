@@ -1,0 +1,80 @@
+#pragma once
+// A rig built from its configuration: the gantry, and the light and camera opened by driver name
+// (drivers/devices.h), with what a view needs of them — the light switched, a frame, an HDR
+// bracket merged to radiance.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gonio/drivers/gantry.h"
+#include "gonio/drivers/hdr.h"
+#include "gonio/drivers/light.h"
+
+namespace gonio::daemon {
+
+class Rig {
+ public:
+  // Makes the gantry; connects and opens nothing yet.
+  explicit Rig(drivers::RigConfig config);
+  ~Rig();
+  Rig(const Rig&) = delete;
+  Rig& operator=(const Rig&) = delete;
+
+  const drivers::RigConfig& config() const { return gantry_.rig(); }
+  drivers::Gantry& gantry() { return gantry_; }
+  // Opens the light, then the camera, if not open: ConfigError for an unknown driver, else the
+  // driver's error. The gantry must be connected for devices on its bus.
+  void open_devices();
+  bool devices_open() const { return camera_ != nullptr; }
+  // Closes them, so that the next open_devices() opens them afresh (after a device fault).
+  void close_devices();
+  drivers::Camera& camera();
+  drivers::Light& light();
+  // "driver id", for metadata.
+  std::string camera_name() const;
+
+  void switch_light(bool on);
+  drivers::Frame capture(double exposure, double timeout);
+
+ private:
+  drivers::Gantry gantry_;
+  std::unique_ptr<drivers::Light> light_;
+  std::unique_ptr<drivers::Camera> camera_;
+};
+
+// How a view's HDR radiance is taken: `frames` exposures, factors of `step` apart around
+// `exposure`, and as many dark frames with the light off where it can be switched off.
+struct HdrSettings {
+  double exposure = 0.01;  // seconds, the middle of the bracket
+  int frames = 5;
+  double step = 4.0;
+  bool dark_frames = true;
+  double timeout = 5.0;  // per frame, seconds
+  std::vector<float> response;  // the camera's response curve (empty: linear)
+  std::string validate() const;
+};
+
+struct HdrCapture {
+  std::vector<double> exposures;
+  std::vector<drivers::Frame> bracket, darks;  // darks empty where the light cannot go dark
+  drivers::HdrImage image;
+  double valid_fraction = 0.0;
+};
+
+// A bracket with the light on, then the darks, then the light on again; merged.
+HdrCapture capture_hdr(Rig& rig, const HdrSettings& settings);
+
+// The response curve written by save_response, for frames of `format`. Throws
+// std::invalid_argument naming the file and what is wrong with it.
+std::vector<float> load_response(const std::string& path, drivers::PixelFormat format);
+// Recovers the camera's response curve from 7 exposures (x1/8 ... x8 of `exposure`) of the
+// scene as it stands, light on, and writes it as JSON.
+void save_response(Rig& rig, const std::string& path, double exposure);
+
+// Files of a capture: a frame as PNG (raw values; a mosaic demosaiced to RGB), HDR radiance as
+// EXR (Y, or R G B, and "valid": 1 where every value of the pixel is valid).
+void write_frame_png(const std::string& path, const drivers::Frame& frame);
+void write_radiance_exr(const std::string& path, const drivers::HdrImage& image);
+
+}  // namespace gonio::daemon

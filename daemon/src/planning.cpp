@@ -1,0 +1,132 @@
+#include "gonio/daemon/planning.h"
+
+#include <cmath>
+
+#include <nlohmann/json.hpp>
+
+#include "gonio/gpu/gpu_evaluator.h"
+
+namespace gonio::daemon {
+
+namespace gp = gonio::planner;
+
+namespace {
+
+double metres_per_unit(const std::string& units) {
+  if (units == "mm") return 1e-3;
+  if (units == "cm") return 1e-2;
+  if (units == "m") return 1.0;
+  if (units == "in") return 0.0254;
+  return 0.0;
+}
+
+bool builtin(const std::string& mesh) { return mesh == "sphere" || mesh == "torus"; }
+
+// The message of a parser's std::invalid_argument, or empty where it accepts `text`.
+template <class Parse>
+std::string refusal(Parse parse, const std::string& text) {
+  try {
+    parse(text);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return {};
+}
+}  // namespace
+
+std::optional<std::pair<std::string, std::string>> ObjectSpec::validate() const {
+  if (mesh.empty()) return std::pair<std::string, std::string>{"mesh", "is required"};
+  if (metres_per_unit(units) == 0.0) return std::pair<std::string, std::string>{"units", "must be mm, cm, m or in, not '" + units + "'"};
+  if (auto why = refusal(gp::parse_up_axis, up); !why.empty()) return std::pair<std::string, std::string>{"up", why};
+  if (!std::isfinite(turn)) return std::pair<std::string, std::string>{"turn_deg", "must be a finite number"};
+  if (!(radius >= 0.0 && radius < 10.0)) return std::pair<std::string, std::string>{"radius_mm", "must lie in (0, 10000) mm"};
+  return std::nullopt;
+}
+
+LoadedObject load_object(const ObjectSpec& spec) {
+  if (auto p = spec.validate()) throw std::invalid_argument(p->first + " " + p->second);
+  LoadedObject o;
+  o.mesh = gp::load_mesh_or_builtin(spec.mesh);
+  gp::orient_mesh(o.mesh, gp::parse_up_axis(spec.up), spec.turn);
+  if (spec.radius > 0) {
+    o.radius = spec.radius;
+  } else if (!builtin(spec.mesh)) {
+    gp::Mesh copy = o.mesh;
+    o.radius = gp::normalise_to_unit_sphere(copy) * metres_per_unit(spec.units);
+  }
+  return o;
+}
+
+std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
+  auto problem = [](std::string key, std::string message) { return std::optional<Problem>(Problem{std::move(key), std::move(message)}); };
+  if (atlas < 8 || atlas > 4096) return problem("atlas", "must lie in [8, 4096] texels per side");
+  for (auto [key, why] : {std::pair{"uv", refusal(gp::parse_uv_source, uv)}, {"norm", refusal(gp::parse_covariance_norm, norm)},
+                          {"continuation", refusal(gp::parse_rank_continuation, continuation)},
+                          {"objective", refusal(gp::parse_objective, objective)},
+                          {"refine", refusal(gp::parse_refinement, refine)}})
+    if (!why.empty()) return problem(key, why);
+  if (auto why = gp::LafortuneModel().check(beta); !why.empty()) return problem("beta", why);
+  if (!(distance > 1.0) || !std::isfinite(distance)) return problem("distance", "must be more than 1 (bounding-sphere radii)");
+  if (!(fov >= 0.0 && fov < std::numbers::pi)) return problem("fov", "must lie in (0, 180) degrees");
+  if (!(min_separation >= 0.0 && min_separation < std::numbers::pi)) return problem("min_separation", "must lie in [0, 180) degrees");
+  if (!(min_elevation >= -std::numbers::pi / 2 && max_elevation <= std::numbers::pi / 2 && min_elevation < max_elevation))
+    return problem("min_elevation", "the elevations must satisfy -90 <= min < max <= 90 degrees");
+  if (threads < 0) return problem("threads", "must be 0 (all cores) or more");
+  if (evaluator != "auto" && evaluator != "cpu" && evaluator != "gpu")
+    return problem("evaluator", "must be cpu, gpu or auto, not '" + evaluator + "'");
+  if (strategy != "planner" && strategy != "random" && strategy != "uniform" && strategy != "front" && strategy != "views")
+    return problem("strategy", "must be planner, random, uniform, front or views, not '" + strategy + "'");
+  if (sphere_points < 4 || sphere_points > 2000) return problem("sphere_points", "must lie in [4, 2000]");
+  if (refine_evaluations < 0) return problem("refine_evaluations", "must be 0 or more");
+  if (!std::isfinite(stop_gain)) return problem("stop_gain", "must be a finite number");
+  if (views <= 0) return problem("views", "must be a positive number of views");
+  return std::nullopt;
+}
+
+PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::shared_ptr<const gp::Reachability> reach)
+    : options_(o), reach_(std::move(reach)) {
+  if (auto p = o.validate()) throw std::invalid_argument(p->key + " " + p->message);
+  gp::EvaluatorOptions eo;
+  eo.uncertainty.norm = gp::parse_covariance_norm(o.norm);
+  eo.uncertainty.continuation = gp::parse_rank_continuation(o.continuation);
+  eo.objective = gp::parse_objective(o.objective);
+  eo.camera_fov = o.fov;
+  eo.min_separation = o.min_separation;
+  eo.threads = o.threads;
+  if (auto why = eo.validate(); !why.empty()) throw std::invalid_argument(why);
+  if (!reach_) reach_ = std::make_shared<gp::ElevationLimits>(o.min_elevation, o.max_elevation, o.min_separation);
+  gp::AtlasOptions atlas;
+  atlas.resolution = o.atlas;
+  atlas.uv = gp::parse_uv_source(o.uv);
+  object_ = gp::prepare_object(std::move(mesh), atlas, std::make_shared<gp::LafortuneModel>(), o.beta);
+  evaluator_ = gonio::gpu::make_evaluator(o.evaluator, object_.surface, eo, &evaluator_note_);
+}
+
+std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp::View> listed) const {
+  if (options_.strategy == "views") return gp::make_listed_strategy(std::move(listed));
+  gp::SearchOptions so;
+  so.distance = options_.distance;
+  so.sphere_points = options_.sphere_points;
+  so.refinement = gp::parse_refinement(options_.refine);
+  so.refine_evaluations = options_.refine_evaluations;
+  so.stop_gain = options_.stop_gain;
+  so.views = options_.views;
+  so.seed = options_.seed;
+  return gp::make_strategy(options_.strategy, so, reach_);
+}
+
+nlohmann::json to_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }
+
+nlohmann::json to_json(const gp::ViewRecord& r) {
+  return {{"camera", to_json(r.view.camera)},
+          {"light", to_json(r.view.light)},
+          {"gain", r.gain},
+          {"rank_fraction", r.metrics.rank_fraction},
+          {"mean_rank", r.metrics.mean_rank},
+          {"seen_fraction", r.metrics.seen_fraction},
+          {"median_log10_cov", r.metrics.median_log10_cov},
+          {"plan_seconds", r.plan_seconds},
+          {"evaluations", r.evaluations}};
+}
+
+}  // namespace gonio::daemon

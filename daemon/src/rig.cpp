@@ -1,0 +1,167 @@
+#include "gonio/daemon/rig.h"
+
+#include <cmath>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "gonio/daemon/image_files.h"
+#include "gonio/drivers/colour.h"
+#include "gonio/drivers/devices.h"
+
+namespace gonio::daemon {
+
+namespace gd = gonio::drivers;
+
+Rig::Rig(gd::RigConfig config) : gantry_(std::move(config)) {}
+Rig::~Rig() = default;
+
+void Rig::open_devices() {
+  if (!light_) light_ = gd::open_light({config(), gantry_, nullptr});
+  if (!camera_) camera_ = gd::open_camera({config(), gantry_, light_.get()});
+}
+
+void Rig::close_devices() {
+  camera_.reset();
+  light_.reset();
+}
+
+gd::Camera& Rig::camera() {
+  open_devices();
+  return *camera_;
+}
+
+gd::Light& Rig::light() {
+  open_devices();
+  return *light_;
+}
+
+std::string Rig::camera_name() const {
+  const auto& c = config().camera;
+  return c.driver + (c.id.empty() ? "" : " " + c.id);
+}
+
+void Rig::switch_light(bool on) {
+  if (on) {
+    light().on();
+  } else {
+    light().off();
+  }
+}
+
+gd::Frame Rig::capture(double exposure, double timeout) {
+  camera().set_exposure(exposure);
+  return camera().capture(timeout);
+}
+
+std::string HdrSettings::validate() const {
+  if (!(exposure > 0) || !std::isfinite(exposure)) return "the exposure must be a positive number of seconds";
+  if (frames < 1 || frames > 15) return "an HDR bracket takes 1 to 15 frames";
+  if (!(step > 1 && step <= 16)) return "the bracket's step must lie in (1, 16]";
+  if (!(timeout > 0)) return "the frame timeout must be positive";
+  return {};
+}
+
+HdrCapture capture_hdr(Rig& rig, const HdrSettings& s) {
+  if (auto why = s.validate(); !why.empty()) throw std::invalid_argument(why);
+  HdrCapture c;
+  for (int k = 0; k < s.frames; ++k) c.exposures.push_back(s.exposure * std::pow(s.step, k - (s.frames - 1) / 2.0));
+  rig.switch_light(true);
+  for (double e : c.exposures) c.bracket.push_back(rig.capture(e, s.timeout));
+  if (s.dark_frames && rig.light().switchable()) {
+    rig.switch_light(false);
+    for (double e : c.exposures) c.darks.push_back(rig.capture(e, s.timeout));
+    rig.switch_light(true);
+  }
+  gd::HdrOptions options;
+  options.response = s.response;
+  c.image = gd::merge_bracket(c.bracket, c.darks, options);
+  std::size_t good = 0;
+  for (auto f : c.image.flags) good += (f & gd::kHdrValid) != 0;
+  c.valid_fraction = double(good) / double(std::max<std::size_t>(1, c.image.flags.size()));
+  return c;
+}
+
+std::vector<float> load_response(const std::string& path, gd::PixelFormat format) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument("cannot read the response curve '" + path + "'");
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument("the response curve '" + path + "' is not JSON: " + e.what());
+  }
+  if (!j.contains("format") || !j["format"].is_string() || !j.contains("response") || !j["response"].is_array())
+    throw std::invalid_argument("the response curve '" + path + "' has no format and response");
+  const std::string made_for = j["format"].get<std::string>();
+  if (made_for != gd::to_string(format))
+    throw std::invalid_argument("the response curve '" + path + "' is for " + made_for + " frames; the camera gives " +
+                                gd::to_string(format));
+  std::vector<float> curve;
+  for (const auto& v : j["response"]) {
+    if (!v.is_number()) throw std::invalid_argument("the response curve '" + path + "' holds a value that is not a number");
+    curve.push_back(v.get<float>());
+  }
+  if (curve.size() != 256u * gd::channels(format))
+    throw std::invalid_argument("the response curve '" + path + "' has " + std::to_string(curve.size()) + " values, not " +
+                                std::to_string(256 * gd::channels(format)));
+  return curve;
+}
+
+void save_response(Rig& rig, const std::string& path, double exposure) {
+  rig.switch_light(true);
+  std::vector<gd::Frame> bracket;
+  std::vector<double> exposures;
+  for (int k = -3; k <= 3; ++k) {
+    exposures.push_back(exposure * std::pow(2.0, k));
+    bracket.push_back(rig.capture(exposures.back(), 5.0));
+  }
+  const std::vector<float> curve = gd::calibrate_response(bracket);
+  const nlohmann::json j = {{"camera", rig.camera_name()},
+                            {"format", gd::to_string(bracket.front().format)},
+                            {"channels", gd::channels(bracket.front().format)},
+                            {"exposures_s", exposures},
+                            {"response", curve}};
+  std::ofstream file(path);
+  file << j.dump(1) << "\n";
+  if (!file) throw std::runtime_error("cannot write '" + path + "'");
+}
+
+void write_frame_png(const std::string& path, const gd::Frame& f) {
+  const gd::Frame image = gd::is_bayer(f.format) ? gd::to_rgb(f) : f;
+  const int ch = gd::channels(image.format);
+  if (gd::bits_per_value(image.format) == 16) {
+    write_png(path, image.width, image.height, ch, 16, image.pixels.data());
+  } else {
+    std::vector<std::uint8_t> p(image.pixels.begin(), image.pixels.end());
+    write_png(path, image.width, image.height, ch, 8, p.data());
+  }
+}
+
+void write_radiance_exr(const std::string& path, const gd::HdrImage& img) {
+  const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
+  std::vector<float> valid01(img.flags.size());
+  for (std::size_t i = 0; i < valid01.size(); ++i) valid01[i] = (img.flags[i] & gd::kHdrValid) ? 1.0f : 0.0f;
+  std::vector<float> rgb = img.radiance, rgb_valid = valid01;
+  if (gd::is_bayer(img.format)) {
+    rgb = gd::demosaic(img.radiance, img.width, img.height, img.format);
+    rgb_valid = gd::demosaic(valid01, img.width, img.height, img.format);
+  }
+  const int ch = gd::is_bayer(img.format) ? 3 : gd::channels(img.format);
+  std::vector<std::string> names = ch == 3 ? std::vector<std::string>{"R", "G", "B"} : std::vector<std::string>{"Y"};
+  names.push_back("valid");
+  std::vector<std::vector<float>> planes(ch + 1, std::vector<float>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    bool all = true;
+    for (int c = 0; c < ch; ++c) {
+      planes[c][i] = rgb[i * ch + c];
+      all = all && rgb_valid[i * ch + c] == 1.0f;  // a mean of ones and zeros is one only if all are
+    }
+    planes[ch][i] = all ? 1.0f : 0.0f;
+  }
+  std::vector<std::pair<std::string, const float*>> channels;
+  for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
+  write_exr(path, img.width, img.height, channels);
+}
+
+}  // namespace gonio::daemon

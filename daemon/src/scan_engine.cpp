@@ -1,0 +1,672 @@
+#include "gonio/daemon/scan_engine.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <sstream>
+
+#include "gonio/daemon/bounded_queue.h"
+#include "gonio/daemon/log.h"
+#include "gonio/daemon/rig_reachability.h"
+
+namespace gonio::daemon {
+
+namespace gd = gonio::drivers;
+namespace gp = gonio::planner;
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr const char* kStates[] = {"created", "validated", "queued", "running", "paused", "completed", "aborted", "failed"};
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+gd::Joints home_joints(const gd::RigConfig& rig) {
+  gd::Joints j;
+  for (const auto& a : rig.axes) j[a.role] = a.home_position;
+  return j;
+}
+
+nlohmann::json joints_json(const gd::Joints& j) {
+  return {j.turntable / kDeg, j.camera_elevation / kDeg, j.light_azimuth / kDeg, j.light_elevation / kDeg};
+}
+
+gd::Joints joints_of(const nlohmann::json& degrees) {
+  gd::Joints j;
+  j.turntable = degrees.at(0).get<double>() * kDeg;
+  j.camera_elevation = degrees.at(1).get<double>() * kDeg;
+  j.light_azimuth = degrees.at(2).get<double>() * kDeg;
+  j.light_elevation = degrees.at(3).get<double>() * kDeg;
+  return j;
+}
+
+Eigen::Vector3d vec_of(const nlohmann::json& v) { return {v.at(0).get<double>(), v.at(1).get<double>(), v.at(2).get<double>()}; }
+
+nlohmann::json metrics_json(const gp::ViewMetrics& m) {
+  return {{"rank_fraction", m.rank_fraction},
+          {"mean_rank", m.mean_rank},
+          {"seen_fraction", m.seen_fraction},
+          {"median_log10_cov", m.median_log10_cov}};
+}
+
+// The 90th percentile over the points of log10 U.
+double p90_log10_u(const gp::UncertaintyField& field) {
+  std::vector<double> logs(field.size());
+  for (std::size_t i = 0; i < logs.size(); ++i) logs[i] = std::log10(field.uncertainty(i));
+  if (logs.empty()) return 0.0;
+  const std::size_t k = std::min(logs.size() - 1, static_cast<std::size_t>(std::ceil(0.9 * logs.size())) - 1);
+  std::nth_element(logs.begin(), logs.begin() + k, logs.end());
+  return logs[k];
+}
+
+// A view chosen and committed to the planner's state, on its way to the gantry.
+struct Planned {
+  int index = 0;
+  gp::View view;
+  gd::Joints joints;
+  double gain = 0.0, plan_seconds = 0.0;
+  std::size_t evaluations = 0;
+  gp::ViewMetrics metrics;
+};
+
+// A view photographed, on its way to the disk.
+struct Captured {
+  Planned planned;
+  double wait_seconds = 0.0, move_seconds = 0.0, capture_seconds = 0.0;
+  gd::RigPose pose;
+  gd::Joints reached;
+  HdrCapture capture;
+};
+
+// How a run of a scan ended: its next state and why.
+struct Outcome {
+  ScanState state = ScanState::completed;
+  std::string message;
+};
+
+}  // namespace
+
+const char* to_string(ScanState s) { return kStates[static_cast<int>(s)]; }
+
+ScanState parse_scan_state(std::string_view name) {
+  for (int i = 0; i < 8; ++i)
+    if (name == kStates[i]) return static_cast<ScanState>(i);
+  throw std::invalid_argument("unknown scan state '" + std::string(name) + "'");
+}
+
+struct ScanEngine::Impl {
+  enum class Request { none, pause, abort };
+
+  std::unique_ptr<Rig> rig;
+  EngineOptions options;
+  std::unique_ptr<Journal> journal;
+  std::shared_ptr<RigReachability> reach;
+  std::shared_ptr<spdlog::logger> log = logger("engine");
+
+  mutable std::mutex mutex;  // guards what follows
+  std::condition_variable changed;
+  std::deque<std::string> queue;
+  std::string active;  // the running scan
+  Request request = Request::none;
+  bool shutdown = false;
+  std::thread supervisor;
+
+  // Held by a running scan for its whole run and by each manual call: one owner of the rig.
+  std::mutex rig_mutex;
+
+  Impl(std::unique_ptr<Rig> r, EngineOptions o)
+      : rig(std::move(r)), options(std::move(o)), journal(std::make_unique<Journal>(options.state_dir)),
+        reach(std::make_shared<RigReachability>(rig->config())) {
+    for (const auto& s : journal->scans()) {
+      const ScanState st = parse_scan_state(s.state);
+      if (st == ScanState::running || st == ScanState::queued) {
+        log->info("scan {} was {} when goniod stopped: resuming it", s.id, s.state);
+        journal->set_state(s.id, "queued", s.state == "running" ? "resumed after a restart" : "");
+        queue.push_back(s.id);
+      }
+    }
+    supervisor = std::thread([this] { supervise(); });
+  }
+
+  ~Impl() { stop(); }
+
+  void stop() {
+    {
+      std::lock_guard lock(mutex);
+      shutdown = true;
+      if (!active.empty()) request = Request::pause;
+    }
+    changed.notify_all();
+    if (supervisor.joinable()) supervisor.join();
+  }
+
+  ScanRow row(const std::string& id) const {
+    auto r = journal->scan(id);
+    if (!r) throw ScanError("there is no scan '" + id + "'");
+    return *r;
+  }
+
+  ScanInfo info(const ScanRow& r) const {
+    ScanInfo i;
+    i.id = r.id;
+    i.state = parse_scan_state(r.state);
+    i.message = r.message;
+    i.views_done = static_cast<int>(journal->views(r.id).size());
+    try {
+      const ScanSpec spec = ScanSpec::parse(r.spec, r.id);
+      i.name = spec.name;
+      i.views_total = spec.budget.views;
+    } catch (const std::exception&) {
+      // A spec that was accepted always parses again; nothing to add if it does not.
+    }
+    return i;
+  }
+
+  void set_state(const std::string& id, ScanState s, const std::string& message = {}) {
+    journal->set_state(id, to_string(s), message);
+    if (message.empty()) {
+      log->info("scan {}: {}", id, to_string(s));
+    } else {
+      log->info("scan {}: {} ({})", id, to_string(s), message);
+    }
+    if (options.on_state) options.on_state(info(row(id)));
+    changed.notify_all();
+  }
+
+  void supervise() {
+    for (;;) {
+      std::string id;
+      {
+        std::unique_lock lock(mutex);
+        changed.wait(lock, [&] { return shutdown || !queue.empty(); });
+        if (shutdown) return;
+        id = queue.front();
+        queue.pop_front();
+        active = id;
+        request = Request::none;
+      }
+      set_state(id, ScanState::running);
+      Outcome o;
+      try {
+        o = run(id);
+      } catch (const std::exception& e) {  // the run's own bookkeeping: the journal itself failed
+        o = {ScanState::paused, std::string("journal: ") + e.what()};
+      }
+      bool stopping;
+      {
+        std::lock_guard lock(mutex);
+        active.clear();
+        stopping = shutdown;
+      }
+      // goniod stopping mid-scan leaves it to be resumed at the next start.
+      if (stopping && o.state == ScanState::paused && o.message == "paused") o = {ScanState::queued, "goniod stopped"};
+      set_state(id, o.state, o.message);
+      {
+        std::lock_guard lock(mutex);
+        if (shutdown) return;
+      }
+    }
+  }
+
+  // Connects, clears nothing, homes where an axis is not ready. Throws the device's error.
+  void prepare_rig() {
+    gd::Gantry& g = rig->gantry();
+    if (!g.link().connected()) g.connect();
+    if (g.estopped()) throw gd::AxisFault("the gantry is e-stopped: clear it, then resume");
+    bool ready = true;
+    for (auto* a : g.axes()) ready = ready && a->state() == gd::AxisState::ready;
+    if (!ready) {
+      log->info("homing the gantry");
+      g.home();
+    }
+    rig->open_devices();
+  }
+
+  HdrSettings hdr_settings(const ScanSpec& spec) {
+    const gd::CameraConfig& c = rig->config().camera;
+    HdrSettings h;
+    h.exposure = spec.capture.exposure > 0 ? spec.capture.exposure : c.exposure;
+    h.frames = spec.capture.frames;
+    h.step = spec.capture.step;
+    h.dark_frames = spec.capture.dark_frames;
+    if (!c.response.empty()) h.response = load_response(c.response, c.format);
+    return h;
+  }
+
+  // Planner units (bounding-sphere radii) of the rig for this object.
+  double planning_distance(const LoadedObject& object) const {
+    if (!(object.radius > 0))
+      throw std::invalid_argument("the object's size is unknown: give radius_mm in [object] for a built-in shape");
+    const double d = rig->config().camera_radius / object.radius;
+    if (!(d > 1.0)) throw std::invalid_argument("the object does not fit inside the camera arm's reach");
+    return d;
+  }
+
+  Outcome run(const std::string& id) {
+    const ScanSpec spec = ScanSpec::parse(row(id).spec, journal->scan_dir(id).string() + "/scan.toml");
+    if (int n = journal->discard_uncommitted(id)) log->info("scan {}: discarded {} uncommitted view folder(s)", id, n);
+    const std::vector<ViewRow> done = journal->views(id);
+    const int first = static_cast<int>(done.size()), total = spec.budget.views;
+    if (first >= total) return {ScanState::completed, ""};
+
+    std::unique_lock rig_lock(rig_mutex);
+    HdrSettings hdr;
+    try {
+      prepare_rig();
+      hdr = hdr_settings(spec);
+    } catch (const std::exception& e) {
+      return {ScanState::paused, std::string("fault: ") + e.what()};
+    }
+    double earlier = 0.0;  // seconds the scan ran before this run
+    for (const auto& v : done) earlier += v.record.value("wait_s", 0.0) + v.record.value("move_s", 0.0) + v.record.value("capture_s", 0.0);
+
+    BoundedQueue<Planned> to_acquire(1);
+    BoundedQueue<Captured> to_process(2);
+    std::mutex outcome_mutex;
+    std::optional<Outcome> outcome;  // the first fault or failure wins
+    auto stop_with = [&](Outcome o) {
+      {
+        std::lock_guard lock(outcome_mutex);
+        if (!outcome) outcome = std::move(o);
+      }
+      to_acquire.close();
+      to_process.close();
+    };
+    std::string planner_note;  // why the planner ended early
+    const auto started = std::chrono::steady_clock::now();
+
+    std::thread planner_thread([&] {
+      try {
+        LoadedObject object = load_object(spec.object);
+        PlanningOptions po = spec.planner;
+        if (po.evaluator == "auto" && !options.evaluator.empty()) po.evaluator = options.evaluator;
+        po.distance = planning_distance(object);
+        PlanningSession session(std::move(object.mesh), po, reach);
+        std::vector<gp::View> listed;
+        for (const auto& v : spec.views) listed.push_back({po.distance * v.camera, po.distance * v.light});
+        auto strategy = session.make_strategy(listed);
+        gp::Evaluator& ev = session.evaluator();
+        gd::Joints near = home_joints(rig->config());
+        for (const auto& v : done) {  // the state after the committed views, as planned
+          ev.commit({vec_of(v.record.at("camera")), vec_of(v.record.at("light"))});
+          near = joints_of(v.record.at("joints_deg"));
+        }
+        strategy->seek(first);
+        for (int k = first; k < total; ++k) {
+          if (!to_acquire.wait_empty()) return;  // plan only once the gantry has taken the last one
+          const auto t0 = std::chrono::steady_clock::now();
+          const auto p = strategy->next(ev);
+          if (!p) {
+            planner_note = "stopped after " + std::to_string(k) + " views: no view gains more than " +
+                           std::to_string(po.stop_gain);
+            break;
+          }
+          ev.commit(p->view);
+          Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field())};
+          const auto joints = reach->joints(p->view, near);
+          if (!joints) throw std::logic_error("planned view " + std::to_string(k) + " is unreachable: " + reach->why_unreachable(p->view));
+          item.joints = near = *joints;
+          item.plan_seconds = seconds_since(t0);
+          const bool full_rank = spec.budget.full_rank_fraction > 0 &&
+                                 item.metrics.rank_fraction.back() >= spec.budget.full_rank_fraction;
+          const bool certain = spec.budget.p90_log10_u && p90_log10_u(ev.field()) < *spec.budget.p90_log10_u;
+          if (!to_acquire.push(std::move(item))) return;
+          if (full_rank || certain) {
+            planner_note = full_rank ? "target reached: full rank on the requested fraction of points"
+                                     : "target reached: p90 of log10 U below the requested value";
+            break;
+          }
+        }
+        to_acquire.close();
+      } catch (const std::exception& e) {
+        stop_with({ScanState::failed, std::string("planning: ") + e.what()});
+      }
+    });
+
+    std::thread acquisition_thread([&] {
+      gd::Gantry& g = rig->gantry();
+      try {
+        for (;;) {
+          const auto t_wait = std::chrono::steady_clock::now();
+          auto item = to_acquire.pop();
+          const double wait = seconds_since(t_wait);
+          if (!item) break;
+          {
+            std::lock_guard lock(mutex);
+            if (request != Request::none) break;
+          }
+          if (spec.budget.time > 0 && earlier + seconds_since(started) >= spec.budget.time) {
+            planner_note = "the time budget is spent";
+            break;
+          }
+          Captured c;
+          c.planned = std::move(*item);
+          c.wait_seconds = wait;
+          auto t = std::chrono::steady_clock::now();
+          g.move_to(c.planned.joints);
+          c.move_seconds = seconds_since(t);
+          t = std::chrono::steady_clock::now();
+          c.reached = g.position();
+          c.pose = g.kinematics().forward(c.reached);
+          c.capture = capture_hdr(*rig, hdr);
+          c.capture_seconds = seconds_since(t);
+          if (!to_process.push(std::move(c))) break;
+        }
+      } catch (const gd::AxisFault& e) {
+        stop_with({ScanState::paused, std::string("fault: motion: ") + e.what()});
+      } catch (const gd::LinkError& e) {
+        stop_with({ScanState::paused, std::string("fault: no answer from the rig: ") + e.what()});
+      } catch (const gd::CameraError& e) {
+        rig->close_devices();  // opened afresh on resume
+        stop_with({ScanState::paused, std::string("fault: camera: ") + e.what()});
+      } catch (const gd::LightError& e) {
+        rig->close_devices();
+        stop_with({ScanState::paused, std::string("fault: light: ") + e.what()});
+      } catch (const std::exception& e) {
+        stop_with({ScanState::paused, std::string("fault: ") + e.what()});
+      }
+      to_process.close();
+      to_acquire.close();
+    });
+
+    int committed = first;
+    double segment_view_seconds = 0.0;
+    std::thread processing_thread([&] {
+      while (auto c = to_process.pop()) {
+        const Planned& p = c->planned;
+        nlohmann::json record = {
+            {"index", p.index},
+            {"camera", to_json(p.view.camera)},
+            {"light", to_json(p.view.light)},
+            {"joints_deg", joints_json(p.joints)},
+            {"reached_joints_deg", joints_json(c->reached)},
+            {"camera_in_object_m", to_json(c->pose.camera_in_object)},
+            {"light_in_object_m", to_json(c->pose.light_in_object)},
+            {"gain", p.gain},
+            {"evaluations", p.evaluations},
+            {"metrics", metrics_json(p.metrics)},
+            {"plan_s", p.plan_seconds},
+            {"wait_s", c->wait_seconds},
+            {"move_s", c->move_seconds},
+            {"capture_s", c->capture_seconds},
+            {"exposures_s", c->capture.exposures},
+            {"dark_frames", !c->capture.darks.empty()},
+            {"format", gd::to_string(c->capture.image.format)},
+            {"width", c->capture.image.width},
+            {"height", c->capture.image.height},
+            {"valid_fraction", c->capture.valid_fraction},
+            {"camera_device", rig->camera_name()}};
+        try {
+          journal->commit_view(id, p.index, record, [&](const std::filesystem::path& dir) {
+            write_radiance_exr((dir / "radiance.exr").string(), c->capture.image);
+            for (std::size_t k = 0; k < c->capture.bracket.size(); ++k)
+              write_frame_png((dir / ("lit_" + std::to_string(k) + ".png")).string(), c->capture.bracket[k]);
+            for (std::size_t k = 0; k < c->capture.darks.size(); ++k)
+              write_frame_png((dir / ("dark_" + std::to_string(k) + ".png")).string(), c->capture.darks[k]);
+            std::ofstream meta(dir / "view.json");
+            meta << record.dump(2) << "\n";
+            if (!meta) throw JournalError("cannot write '" + (dir / "view.json").string() + "'");
+          });
+        } catch (const std::exception& e) {
+          stop_with({ScanState::paused, std::string("fault: storage: ") + e.what()});
+          return;
+        }
+        ++committed;
+        segment_view_seconds = seconds_since(started);
+        if (options.processor) {
+          try {
+            options.processor->process(id, p.index, c->capture, journal->view_dir(id, p.index));
+          } catch (const std::exception& e) {
+            stop_with({ScanState::paused, std::string("fault: processing: ") + e.what()});
+            return;
+          }
+        }
+        ViewReport r;
+        r.scan = id;
+        r.index = p.index;
+        r.total = total;
+        r.view = p.view;
+        r.joints = p.joints;
+        r.gain = p.gain;
+        r.plan_seconds = p.plan_seconds;
+        r.move_seconds = c->move_seconds;
+        r.capture_seconds = c->capture_seconds;
+        r.planner_wait_seconds = c->wait_seconds;
+        r.metrics = p.metrics;
+        r.eta_seconds = segment_view_seconds / (committed - first) * (total - committed);
+        log->info("scan {}: view {} of {} committed", id, p.index + 1, total);
+        if (options.on_view) options.on_view(r);
+      }
+    });
+
+    planner_thread.join();
+    acquisition_thread.join();
+    processing_thread.join();
+
+    if (outcome) return *outcome;
+    Request asked;
+    {
+      std::lock_guard lock(mutex);
+      asked = request;
+    }
+    if (asked == Request::abort) return {ScanState::aborted, "aborted after " + std::to_string(committed) + " views"};
+    if (committed >= total || !planner_note.empty()) return {ScanState::completed, planner_note};
+    return {ScanState::paused, "paused"};
+  }
+
+  Validation validate(const std::string& id) {
+    const ScanSpec spec = ScanSpec::parse(row(id).spec, id);
+    Validation v;
+    try {
+      const LoadedObject object = load_object(spec.object);
+      if (object.mesh.triangles.empty()) v.problems.push_back("[object] mesh: has no triangles");
+      const double distance = planning_distance(object);
+      const gd::RigConfig& rc = rig->config();
+      gd::Joints at = home_joints(rc);
+      auto add_move = [&](const gd::Joints& to) {
+        double t = 0.0;
+        for (const auto& a : rc.axes)
+          t = std::max(t, gd::trapezoid_time(to[a.role] - at[a.role], a.max_velocity, a.max_acceleration));
+        v.motion_seconds += t;
+        at = to;
+      };
+      if (spec.planner.strategy == "views") {
+        for (std::size_t k = 0; k < spec.views.size(); ++k) {
+          const gp::View view{distance * spec.views[k].camera, distance * spec.views[k].light};
+          if (auto why = reach->why_unreachable(view); !why.empty()) {
+            v.problems.push_back("view " + std::to_string(k + 1) + ": " + why);
+          } else {
+            add_move(*reach->joints(view, at));
+          }
+        }
+      } else {
+        // Planned views are not known yet: moves between seeded random reachable views.
+        std::mt19937_64 rng(spec.planner.seed);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        int moves = 0;
+        for (int tries = 0; moves < spec.budget.views && tries < 100000; ++tries) {
+          const gp::View view{distance * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized(),
+                              distance * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()};
+          if (auto j = reach->joints(view, at); j && reach->why_unreachable(view).empty()) {
+            add_move(*j);
+            ++moves;
+          }
+        }
+      }
+      const HdrSettings h = hdr_settings(spec);
+      double bracket = 0.0;
+      for (int k = 0; k < h.frames; ++k) bracket += h.exposure * std::pow(h.step, k - (h.frames - 1) / 2.0);
+      const bool darks = h.dark_frames && rc.light.driver != "fixed";
+      v.exposure_seconds = spec.budget.views * bracket * (darks ? 2.0 : 1.0);
+      v.predicted_seconds = v.motion_seconds + v.exposure_seconds;
+    } catch (const std::exception& e) {
+      v.problems.push_back(e.what());
+    }
+    return v;
+  }
+};
+
+ScanEngine::ScanEngine(std::unique_ptr<Rig> rig, EngineOptions options)
+    : impl_(std::make_unique<Impl>(std::move(rig), std::move(options))) {}
+
+ScanEngine::~ScanEngine() = default;
+
+std::string ScanEngine::create(const std::string& spec_text, const std::string& source_name,
+                               const std::filesystem::path& base) {
+  const ScanSpec spec = ScanSpec::parse(spec_text, source_name, base);
+  const std::string id = impl_->journal->create_scan(spec.text);
+  impl_->log->info("scan {} created from {}", id, source_name);
+  return id;
+}
+
+Validation ScanEngine::validate(const std::string& id) {
+  const ScanState s = parse_scan_state(impl_->row(id).state);
+  if (s != ScanState::created && s != ScanState::validated)
+    throw ScanError("scan " + id + " is " + to_string(s) + ": only a created scan is validated");
+  Validation v = impl_->validate(id);
+  if (v.ok()) {
+    impl_->set_state(id, ScanState::validated);
+  } else {
+    std::string all;
+    for (const auto& p : v.problems) all += (all.empty() ? "" : "; ") + p;
+    impl_->journal->set_state(id, "created", all);
+  }
+  return v;
+}
+
+void ScanEngine::start(const std::string& id) {
+  ScanState s = parse_scan_state(impl_->row(id).state);
+  if (s == ScanState::created) {
+    const Validation v = validate(id);
+    if (!v.ok()) throw ScanError("scan " + id + " is not valid: " + impl_->row(id).message);
+    s = ScanState::validated;
+  }
+  if (s != ScanState::validated) throw ScanError("scan " + id + " is " + to_string(s) + ": only a validated scan starts");
+  {
+    std::lock_guard lock(impl_->mutex);
+    impl_->queue.push_back(id);
+  }
+  impl_->set_state(id, ScanState::queued);
+}
+
+void ScanEngine::pause(const std::string& id) {
+  std::unique_lock lock(impl_->mutex);
+  if (impl_->active == id) {
+    impl_->request = Impl::Request::pause;
+    return;  // the run ends after the view in flight
+  }
+  auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
+  if (it == impl_->queue.end()) throw ScanError("scan " + id + " is " + to_string(info(id).state) + ": only a running or queued scan pauses");
+  impl_->queue.erase(it);
+  lock.unlock();
+  impl_->set_state(id, ScanState::paused, "paused");
+}
+
+void ScanEngine::resume(const std::string& id) {
+  const ScanState s = parse_scan_state(impl_->row(id).state);
+  if (s != ScanState::paused) throw ScanError("scan " + id + " is " + to_string(s) + ": only a paused scan resumes");
+  {
+    std::lock_guard lock(impl_->mutex);
+    impl_->queue.push_back(id);
+  }
+  impl_->set_state(id, ScanState::queued);
+}
+
+void ScanEngine::abort(const std::string& id) {
+  std::unique_lock lock(impl_->mutex);
+  if (impl_->active == id) {
+    impl_->request = Impl::Request::abort;
+    return;
+  }
+  auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
+  if (it != impl_->queue.end()) impl_->queue.erase(it);
+  lock.unlock();
+  const ScanState s = parse_scan_state(impl_->row(id).state);
+  if (s == ScanState::completed || s == ScanState::aborted || s == ScanState::failed)
+    throw ScanError("scan " + id + " is " + to_string(s) + " already");
+  impl_->set_state(id, ScanState::aborted, "aborted");
+}
+
+void ScanEngine::remove(const std::string& id) {
+  const ScanState s = parse_scan_state(impl_->row(id).state);
+  if (s == ScanState::queued || s == ScanState::running)
+    throw ScanError("scan " + id + " is " + to_string(s) + ": pause or abort it first");
+  impl_->journal->remove_scan(id);
+}
+
+ScanInfo ScanEngine::info(const std::string& id) const { return impl_->info(impl_->row(id)); }
+
+std::vector<ScanInfo> ScanEngine::scans() const {
+  std::vector<ScanInfo> out;
+  for (const auto& r : impl_->journal->scans()) out.push_back(impl_->info(r));
+  return out;
+}
+
+std::vector<ViewRow> ScanEngine::views(const std::string& id) const {
+  impl_->row(id);
+  return impl_->journal->views(id);
+}
+
+Journal& ScanEngine::journal() { return *impl_->journal; }
+
+void ScanEngine::wait_idle() {
+  std::unique_lock lock(impl_->mutex);
+  impl_->changed.wait(lock, [&] { return impl_->shutdown || (impl_->queue.empty() && impl_->active.empty()); });
+}
+
+void ScanEngine::stop() { impl_->stop(); }
+
+namespace {
+// The rig for a manual call, or ScanError while a scan holds it.
+std::unique_lock<std::mutex> manual(std::mutex& m) {
+  std::unique_lock lock(m, std::try_to_lock);
+  if (!lock.owns_lock()) throw ScanError("a scan is running: pause or abort it first (e-stop is always allowed)");
+  return lock;
+}
+}  // namespace
+
+void ScanEngine::home() {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!g.link().connected()) g.connect();
+  g.home();
+}
+
+void ScanEngine::move(const planner::View& d) {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!g.link().connected()) g.connect();
+  g.move_to_view(g.kinematics().camera_along(d.camera), g.kinematics().light_along(d.light));
+}
+
+void ScanEngine::estop() { impl_->rig->gantry().estop(); }
+
+void ScanEngine::clear() {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!g.link().connected()) g.connect();
+  g.clear();
+}
+
+std::string ScanEngine::rig_status() {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!g.link().connected()) g.connect();
+  std::ostringstream s;
+  for (auto* a : g.axes()) {
+    const auto r = a->read();
+    s << a->name() << " " << gd::to_string(a->state()) << " " << r.position / kDeg << " deg";
+    if (!a->fault_message().empty()) s << " (" << a->fault_message() << ")";
+    s << "\n";
+  }
+  return s.str();
+}
+
+}  // namespace gonio::daemon

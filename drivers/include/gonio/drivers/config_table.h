@@ -1,0 +1,128 @@
+#pragma once
+// Strict reading of TOML configuration: every key is read through a Table, which checks its
+// type and range and says, for anything wrong, the file, the line and the key; keys that were
+// never read are reported as unknown. For the rig file and every other file gonio reads.
+
+#include <cmath>
+#include <cstdint>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <toml++/toml.h>
+
+#include "gonio/drivers/rig_config.h"
+
+namespace gonio::drivers::config {
+
+// "file:line: description" of a TOML syntax error.
+inline std::string describe(const toml::parse_error& e, const std::string& file) {
+  std::ostringstream s;
+  s << file << ":" << e.source().begin.line << ": " << e.description();
+  return s.str();
+}
+
+// Reads keys of one table, remembers which were read, and reports the rest as unknown.
+class Table {
+ public:
+  Table(const toml::table& t, std::string path, std::string file) : t_(t), path_(std::move(path)), file_(std::move(file)) {}
+
+  [[noreturn]] void fail(const toml::node* at, const std::string& key, const std::string& why) const {
+    std::ostringstream s;
+    s << file_;
+    const auto& src = at ? at->source() : t_.source();
+    if (src.begin.line) s << ":" << src.begin.line;
+    s << ": " << (path_.empty() ? key : path_ + "." + key) << ": " << why;
+    throw ConfigError(s.str());
+  }
+
+  const toml::node* find(const std::string& key) {
+    used_.insert(key);
+    return t_.get(key);
+  }
+
+  double number(const std::string& key, double fallback, double lo, double hi, bool required = false) {
+    const toml::node* n = find(key);
+    if (!n) {
+      if (required) fail(nullptr, key, "missing");
+      return fallback;
+    }
+    double v;
+    if (auto i = n->value<std::int64_t>(); i && n->is_integer()) {
+      v = static_cast<double>(*i);
+    } else if (auto d = n->value<double>(); d && n->is_floating_point()) {
+      v = *d;
+    } else {
+      fail(n, key, "must be a number");
+    }
+    if (!std::isfinite(v) || v < lo || v > hi) {
+      std::ostringstream s;
+      s << v << " is out of range [" << lo << ", " << hi << "]";
+      fail(n, key, s.str());
+    }
+    return v;
+  }
+
+  int integer(const std::string& key, int fallback, int lo, int hi) {
+    const toml::node* n = find(key);
+    if (!n) return fallback;
+    if (!n->is_integer()) fail(n, key, "must be an integer");
+    const auto v = *n->value<std::int64_t>();
+    if (v < lo || v > hi) fail(n, key, std::to_string(v) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return static_cast<int>(v);
+  }
+
+  std::string text(const std::string& key, const std::string& fallback, bool required = false) {
+    const toml::node* n = find(key);
+    if (!n) {
+      if (required) fail(nullptr, key, "missing");
+      return fallback;
+    }
+    if (!n->is_string()) fail(n, key, "must be a string");
+    return *n->value<std::string>();
+  }
+
+  std::vector<double> numbers(const std::string& key, std::vector<double> fallback, double lo, double hi) {
+    const toml::node* n = find(key);
+    if (!n) return fallback;
+    if (!n->is_array()) fail(n, key, "must be an array of numbers");
+    std::vector<double> out;
+    for (const auto& e : *n->as_array()) {
+      double v;
+      if (e.is_integer()) v = static_cast<double>(*e.value<std::int64_t>());
+      else if (e.is_floating_point()) v = *e.value<double>();
+      else fail(&e, key, "must be an array of numbers");
+      if (!std::isfinite(v) || v < lo || v > hi) fail(&e, key, "holds a value out of range");
+      out.push_back(v);
+    }
+    return out;
+  }
+
+  std::vector<std::uint8_t> bytes(const std::string& key) {
+    std::vector<std::uint8_t> out;
+    for (double v : numbers(key, {}, 0, 255)) out.push_back(static_cast<std::uint8_t>(v));
+    return out;
+  }
+
+  bool flag(const std::string& key, bool fallback) {
+    const toml::node* n = find(key);
+    if (!n) return fallback;
+    if (!n->is_boolean()) fail(n, key, "must be true or false");
+    return *n->value<bool>();
+  }
+
+  // Throws for the first key that was never read.
+  void no_unknown_keys() const {
+    for (const auto& [k, v] : t_)
+      if (!used_.count(std::string(k.str()))) fail(&v, std::string(k.str()), "unknown key");
+  }
+
+ private:
+  const toml::table& t_;
+  std::string path_;
+  std::string file_;
+  std::set<std::string> used_;
+};
+
+}  // namespace gonio::drivers::config

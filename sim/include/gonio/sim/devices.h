@@ -1,0 +1,45 @@
+#pragma once
+// The simulator's devices for a rig in process, registered by driver name beside the real ones
+// (drivers/devices.h): the "virtual" camera renders the rig's scene from where the gantry's
+// arms are, lit as the rig's light is, whenever it captures; the "virtual" light is a lamp on
+// the light arm that switches and dims in process.
+
+#include <memory>
+#include <thread>
+#include <vector>
+
+#include "gonio/drivers/devices.h"
+#include "gonio/drivers/kinematics.h"
+
+namespace gonio::sim {
+
+class Scene;
+
+// The rig's scene rendered for a pose and a lamp setting, rendered again only when either
+// changed. The scene (and the GL context it renders with) is made on the thread that first asks,
+// and made again if another thread asks.
+class PoseRenderer {
+ public:
+  explicit PoseRenderer(drivers::RigConfig rig);
+  ~PoseRenderer();
+  PoseRenderer(const PoseRenderer&) = delete;
+  PoseRenderer& operator=(const PoseRenderer&) = delete;
+
+  // Radiance of a width x height image (W m^-2 sr^-1) with the lamp at `lamp` (0 ... 1).
+  const std::vector<float>& radiance(const drivers::Joints& joints, double lamp, int width, int height);
+
+ private:
+  drivers::RigConfig rig_;
+  drivers::GantryKinematics kinematics_;
+  std::unique_ptr<Scene> scene_;
+  std::thread::id scene_thread_;
+  drivers::Joints rendered_at_;
+  double rendered_lamp_ = -1;
+  int width_ = 0, height_ = 0;
+  std::vector<float> radiance_;
+};
+
+// Registers the "virtual" camera and the "virtual" light. Idempotent.
+void register_devices();
+
+}  // namespace gonio::sim

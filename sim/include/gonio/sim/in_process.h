@@ -1,0 +1,30 @@
+#pragma once
+// The simulated rig inside another process (goniod --sim, the tests): gonio-sim's Modbus server
+// on an ephemeral loopback port, serving until destroyed, its virtual devices registered, and
+// the rig configuration pointed at it — so everything else runs the real drivers on it.
+
+#include <memory>
+
+#include "gonio/drivers/rig_config.h"
+#include "gonio/sim/sim_server.h"
+
+namespace gonio::sim {
+
+class InProcessSim {
+ public:
+  // time_scale: simulated seconds per wall-clock second (0: the configuration's).
+  explicit InProcessSim(drivers::RigConfig rig, double time_scale = 0.0);
+  ~InProcessSim();
+  InProcessSim(const InProcessSim&) = delete;
+  InProcessSim& operator=(const InProcessSim&) = delete;
+
+  // The configuration with its connection on the server's port.
+  const drivers::RigConfig& rig() const { return rig_; }
+  SimServer& server() { return *server_; }
+
+ private:
+  drivers::RigConfig rig_;
+  std::unique_ptr<SimServer> server_;
+};
+
+}  // namespace gonio::sim

@@ -1,0 +1,86 @@
+#include "gonio/sim/devices.h"
+
+#include "gonio/drivers/gantry.h"
+#include "gonio/sim/scene.h"
+#include "gonio/sim/virtual_camera.h"
+
+namespace gonio::sim {
+
+PoseRenderer::PoseRenderer(drivers::RigConfig rig) : rig_(std::move(rig)), kinematics_(rig_) {}
+PoseRenderer::~PoseRenderer() = default;
+
+const std::vector<float>& PoseRenderer::radiance(const drivers::Joints& joints, double lamp, int width, int height) {
+  if (!scene_ || scene_thread_ != std::this_thread::get_id()) {
+    scene_ = std::make_unique<Scene>(rig_);
+    scene_thread_ = std::this_thread::get_id();
+    rendered_lamp_ = -1;
+  }
+  if (joints != rendered_at_ || lamp != rendered_lamp_ || width != width_ || height != height_) {
+    radiance_ = scene_->radiance(kinematics_.forward(joints), lamp, width, height);
+    rendered_at_ = joints;
+    rendered_lamp_ = lamp;
+    width_ = width;
+    height_ = height;
+  }
+  return radiance_;
+}
+
+namespace {
+
+// The virtual sensor looking at the rig's scene from the gantry's present pose.
+class RigCamera final : public drivers::Camera {
+ public:
+  RigCamera(const drivers::DeviceContext& d)
+      : gantry_(d.gantry), light_(d.light), renderer_(d.rig), sensor_(sensor_model(d.rig), [this](int w, int h) {
+          const double lamp = light_ ? (light_->state() == drivers::LightState::on ? light_->intensity() : 0.0) : 1.0;
+          return renderer_.radiance(gantry_.position(), lamp, w, h);
+        }) {}
+  RigCamera(const RigCamera&) = delete;
+  RigCamera& operator=(const RigCamera&) = delete;
+
+  std::string id() const override { return "virtual"; }
+  void set_exposure(double seconds) override { sensor_.set_exposure(seconds); }
+  void set_gain(double db) override { sensor_.set_gain(db); }
+  void set_format(drivers::PixelFormat f) override { sensor_.set_format(f); }
+  void set_region(const drivers::Region& r) override { sensor_.set_region(r); }
+  drivers::Frame capture(double timeout) override { return sensor_.capture(timeout); }
+  void reconnect() override {}
+
+ private:
+  static SensorModel sensor_model(const drivers::RigConfig& rig) {
+    SensorModel s;
+    s.width = rig.camera.width;
+    s.height = rig.camera.height;
+    return s;
+  }
+  drivers::Gantry& gantry_;
+  drivers::Light* light_;
+  PoseRenderer renderer_;
+  VirtualCamera sensor_;
+};
+
+// A lamp on the light arm, in process: it does what it is told.
+class VirtualLight final : public drivers::Light {
+ public:
+  void on() override { state_ = drivers::LightState::on; }
+  void off() override { state_ = drivers::LightState::off; }
+  void set_intensity(double f) override {
+    if (!(f >= 0.0 && f <= 1.0)) throw drivers::LightError("the intensity must lie in [0, 1]");
+    intensity_ = f;
+  }
+  drivers::LightState state() const override { return state_; }
+  double intensity() const override { return intensity_; }
+
+ private:
+  drivers::LightState state_ = drivers::LightState::off;
+  double intensity_ = 1.0;
+};
+
+}  // namespace
+
+void register_devices() {
+  drivers::register_camera_driver("virtual", [](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d); });
+  drivers::register_light_driver("virtual", [](const drivers::DeviceContext&) { return std::make_unique<VirtualLight>(); });
+}
+
+}  // namespace gonio::sim
