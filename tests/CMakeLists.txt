@@ -120,3 +120,19 @@ gonio_add_test(NAME daemon_tests
   LIBS gonio::daemon
   LABELS daemon)
 target_compile_definitions(daemon_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The scan engine against the simulated gantry in process.
+gonio_add_test(NAME scan_engine_tests
+  SOURCES daemon/scan_engine_test.cpp
+  LIBS gonio::daemon gonio::sim gonio::gpu
+  LABELS daemon)
+target_compile_definitions(scan_engine_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# goniod as a process, killed and restarted.
+gonio_add_test(NAME goniod_tests
+  SOURCES daemon/goniod_crash_test.cpp
+  LIBS gonio::daemon
+  LABELS daemon)
+target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                 GONIOD_BINARY="$<TARGET_FILE:goniod>")
+add_dependencies(goniod_tests goniod)
