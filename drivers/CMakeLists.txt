@@ -1,3 +1,4 @@
+find_package(spdlog REQUIRED)
 # Motion (Modbus axes, kinematics, safety, the rig's configuration), cameras, HDR, lights.
 gonio_add_module(NAME drivers
   SOURCES
@@ -8,6 +9,7 @@ gonio_add_module(NAME drivers
     src/hdr.cpp
     src/kinematics.cpp
     src/light.cpp
+    src/log.cpp
     src/modbus_axis.cpp
     src/modbus_light.cpp
     src/modbus_link.cpp
@@ -17,5 +19,5 @@ gonio_add_module(NAME drivers
     src/rig_config.cpp
     src/safety.cpp
     src/v4l2_camera.cpp
-  PUBLIC Eigen3::Eigen
+  PUBLIC Eigen3::Eigen spdlog::spdlog
   PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo)

@@ -28,6 +28,8 @@ gonio_add_benchmark(gpu_bench bench/gpu_bench.cpp gonio::gpu)
 gonio_add_benchmark(motion_bench bench/motion_bench.cpp gonio::drivers gonio::sim)
 target_compile_definitions(motion_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gonio_add_benchmark(capture_bench bench/capture_bench.cpp gonio::sim)
+gonio_add_benchmark(scan_bench bench/scan_bench.cpp gonio::daemon gonio::sim)
+target_compile_definitions(scan_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 find_package(nlohmann_json 3.10 REQUIRED)
 gonio_add_test(NAME cli_tests
@@ -116,7 +118,7 @@ gonio_add_test(NAME materials_tests
   LABELS imaging)
 
 gonio_add_test(NAME daemon_tests
-  SOURCES daemon/rig_reachability_test.cpp
+  SOURCES daemon/config_test.cpp daemon/rig_reachability_test.cpp
   LIBS gonio::daemon
   LABELS daemon)
 target_compile_definitions(daemon_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,5 +1,7 @@
 #include "gonio/drivers/gantry.h"
 
+#include "gonio/drivers/log.h"
+
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -66,7 +68,9 @@ void Gantry::wait_all(const std::vector<ModbusAxis*>& moving) {
           if (other != moving[k] && other->state() == AxisState::moving) {
             try {
               other->stop();
-            } catch (const std::exception&) {
+            } catch (const std::exception& e) {  // the first fault is the one thrown; this one is told
+              logger("motion")->error("stopping {} after {}'s fault failed too: {}", other->name(), moving[k]->name(),
+                                      e.what());
             }
           }
         throw;

@@ -1,5 +1,7 @@
 #include "gonio/drivers/modbus_axis.h"
 
+#include "gonio/drivers/log.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -229,7 +231,9 @@ void ModbusAxis::halt() const {
   const std::uint16_t bits = c_.profile.enable | c_.profile.quick_stop;
   try {
     link_->write_urgent(c_.unit, c_.profile.control, 1, &bits);
-  } catch (const LinkError&) {
+  } catch (const LinkError& e) {
+    // Latched in the gantry all the same; it reaches the drive when the link is back (connect).
+    logger("motion")->error("axis '{}': the quick stop did not reach the drive: {}", c_.name, e.what());
   }
 }
 

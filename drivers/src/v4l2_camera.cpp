@@ -1,5 +1,7 @@
 #include "gonio/drivers/v4l2_camera.h"
 
+#include "gonio/drivers/log.h"
+
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <poll.h>
@@ -93,7 +95,8 @@ class V4l2Camera final : public Camera {
       format_ = before;  // streaming again as it was, if the device still lets it
       try {
         negotiate();
-      } catch (const CameraError&) {
+      } catch (const CameraError& e) {
+        logger("camera")->error("{}: the format it had could not be restored either: {}", path_, e.what());
       }
       throw;
     }

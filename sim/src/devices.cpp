@@ -2,6 +2,7 @@
 
 #include "gonio/drivers/gantry.h"
 #include "gonio/sim/scene.h"
+#include "gonio/sim/sim_server.h"
 #include "gonio/sim/virtual_camera.h"
 
 namespace gonio::sim {
@@ -30,8 +31,8 @@ namespace {
 // The virtual sensor looking at the rig's scene from the gantry's present pose.
 class RigCamera final : public drivers::Camera {
  public:
-  RigCamera(const drivers::DeviceContext& d)
-      : gantry_(d.gantry), light_(d.light), renderer_(d.rig), sensor_(sensor_model(d.rig), [this](int w, int h) {
+  RigCamera(const drivers::DeviceContext& d, const SimServer* server)
+      : gantry_(d.gantry), light_(d.light), server_(server), renderer_(d.rig), sensor_(sensor_model(d.rig), [this](int w, int h) {
           const double lamp = light_ ? (light_->state() == drivers::LightState::on ? light_->intensity() : 0.0) : 1.0;
           return renderer_.radiance(gantry_.position(), lamp, w, h);
         }) {}
@@ -43,7 +44,11 @@ class RigCamera final : public drivers::Camera {
   void set_gain(double db) override { sensor_.set_gain(db); }
   void set_format(drivers::PixelFormat f) override { sensor_.set_format(f); }
   void set_region(const drivers::Region& r) override { sensor_.set_region(r); }
-  drivers::Frame capture(double timeout) override { return sensor_.capture(timeout); }
+  drivers::Frame capture(double timeout) override {
+    if (server_ && server_->camera_failed())
+      throw drivers::CameraError("the virtual camera delivered no frame within " + std::to_string(timeout) + " s");
+    return sensor_.capture(timeout);
+  }
   void reconnect() override {}
 
  private:
@@ -55,6 +60,7 @@ class RigCamera final : public drivers::Camera {
   }
   drivers::Gantry& gantry_;
   drivers::Light* light_;
+  const SimServer* server_;
   PoseRenderer renderer_;
   VirtualCamera sensor_;
 };
@@ -78,8 +84,9 @@ class VirtualLight final : public drivers::Light {
 
 }  // namespace
 
-void register_devices() {
-  drivers::register_camera_driver("virtual", [](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d); });
+void register_devices(const SimServer* server) {
+  drivers::register_camera_driver("virtual",
+                                  [server](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d, server); });
   drivers::register_light_driver("virtual", [](const drivers::DeviceContext&) { return std::make_unique<VirtualLight>(); });
 }
 

@@ -170,6 +170,8 @@ struct SimServer::Impl {
   Clock::time_point hang_until{};
   double reply_delay = 0;
   bool drop = false;
+  bool lamp_failed = false;    // the lamp's unit answers every request with a device failure
+  std::atomic<bool> camera_failed{false};
   std::atomic<bool> stopping{false};
   std::thread thread;
   std::vector<ReceivedTarget> targets;
@@ -222,6 +224,11 @@ struct SimServer::Impl {
     if (!map) {
       lock.unlock();
       modbus_reply_exception(ctx, query, MODBUS_EXCEPTION_GATEWAY_TARGET);
+      return;
+    }
+    if (map == lamp_map && lamp_failed) {
+      lock.unlock();
+      modbus_reply_exception(ctx, query, MODBUS_EXCEPTION_SLAVE_OR_SERVER_FAILURE);
       return;
     }
     if (axis) axis->publish();
@@ -395,6 +402,13 @@ void SimServer::hit_limit(const std::string& axis, bool high) {
   a->moving = a->homing = false;
   a->publish();
 }
+void SimServer::lamp_fault(bool failed) {
+  std::lock_guard lock(impl_->mutex);
+  impl_->lamp_failed = failed;
+}
+void SimServer::camera_fault(bool failed) { impl_->camera_failed = failed; }
+bool SimServer::camera_failed() const { return impl_->camera_failed; }
+
 drivers::Joints SimServer::joints() {
   std::lock_guard lock(impl_->mutex);
   impl_->advance();

@@ -1,17 +1,9 @@
 #pragma once
-// One spdlog logger per module ("gonio.engine", "gonio.goniod", ...), all writing to stderr
-// through one sink, so a person can raise or lower one module's level.
+// The daemon's modules log through the drivers' per-module loggers.
 
-#include <memory>
-#include <string>
-
-#include <spdlog/spdlog.h>
+#include "gonio/drivers/log.h"
 
 namespace gonio::daemon {
-
-// The module's logger, made on first use. Thread-safe.
-std::shared_ptr<spdlog::logger> logger(const std::string& module);
-// Sets every gonio logger's level ("trace" ... "off"); throws std::invalid_argument otherwise.
-void set_log_level(const std::string& level);
-
+using drivers::logger;
+using drivers::set_log_level;
 }  // namespace gonio::daemon

@@ -39,7 +39,10 @@ class PoseRenderer {
   std::vector<float> radiance_;
 };
 
-// Registers the "virtual" camera and the "virtual" light. Idempotent.
-void register_devices();
+class SimServer;
+// Registers the "virtual" camera and the "virtual" light. With a server, the camera times out
+// while the server says it has failed (SimServer::camera_fault). Replaces an earlier
+// registration.
+void register_devices(const SimServer* server = nullptr);
 
 }  // namespace gonio::sim

@@ -48,6 +48,11 @@ class SimServer {
   void stall(const std::string& axis, bool stalled);  // the motor stops following: following error
   void drive_fault(const std::string& axis, int code);
   void hit_limit(const std::string& axis, bool high);
+  // The Modbus lamp fails (its unit answers with a device failure) or works again.
+  void lamp_fault(bool failed);
+  // The simulated camera stops delivering frames (each capture times out) or delivers again.
+  void camera_fault(bool failed);
+  bool camera_failed() const;
 
   std::vector<ReceivedTarget> received_targets() const;
 

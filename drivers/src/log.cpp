@@ -1,10 +1,10 @@
-#include "gonio/daemon/log.h"
+#include "gonio/drivers/log.h"
 
 #include <mutex>
 
 #include <spdlog/sinks/stdout_sinks.h>
 
-namespace gonio::daemon {
+namespace gonio::drivers {
 
 namespace {
 std::mutex g_mutex;
@@ -34,4 +34,4 @@ void set_log_level(const std::string& level) {
   });
 }
 
-}  // namespace gonio::daemon
+}  // namespace gonio::drivers

@@ -1,0 +1,107 @@
+// The daemon's and the scans' configuration files: the bundled ones load, bad ones are refused
+// naming the file, the line and the key.
+
+#include <gtest/gtest.h>
+
+#include <numbers>
+
+#include "gonio/daemon/daemon_config.h"
+#include "gonio/daemon/scan_spec.h"
+#include "gonio/drivers/rig_config.h"
+#include "../planner/test_support.h"
+
+namespace gonio::daemon {
+namespace {
+
+using gonio::planner::test::Contains;
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+std::string refusal(const std::string& text) {
+  try {
+    ScanSpec::parse(text, "s.toml");
+  } catch (const drivers::ConfigError& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
+TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
+  const ScanSpec s = ScanSpec::load(std::string(GONIO_SOURCE_DIR) + "/config/scan.toml");
+  EXPECT_EQ(s.object.mesh, "torus");
+  EXPECT_NEAR(s.object.radius, 0.1, 1e-12);
+  EXPECT_EQ(s.budget.views, 12);
+  EXPECT_EQ(s.planner.views, 12);
+  EXPECT_EQ(s.planner.strategy, "planner");
+  EXPECT_EQ(s.planner.atlas, 128);
+  EXPECT_NEAR(s.planner.min_separation, 5 * kDeg, 1e-12);
+  EXPECT_EQ(s.capture.frames, 5);
+  EXPECT_FALSE(s.budget.p90_log10_u.has_value());
+  // Every key it documents is the default, except those marked as examples.
+  const ScanSpec d = ScanSpec::parse("[object]\nmesh = \"torus\"\n", "d.toml");
+  EXPECT_EQ(d.planner.beta, s.planner.beta);
+  EXPECT_EQ(d.planner.refine_evaluations, s.planner.refine_evaluations);
+  EXPECT_EQ(d.capture.step, s.capture.step);
+  EXPECT_EQ(d.object.units, "mm");
+}
+
+TEST(ScanSpec, RefusesBadSpecsNamingFileLineAndKey) {
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\ncolour = 3\n"), "s.toml:3: object.colour: unknown key"));
+  EXPECT_TRUE(Contains(refusal("[object]\nunits = \"mm\"\n"), "s.toml:1: object.mesh: missing"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\nunits = \"furlong\"\n"),
+                       "s.toml:3: object.units: must be mm, cm, m or in, not 'furlong'"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nnorm = \"3\"\n"),
+                       "s.toml:4: planner.norm: must be 2 or frob, not '3'"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[budget]\nviews = -1\n"),
+                       "s.toml:4: budget.views: -1 is out of range [1, 10000]"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nbeta = [0.3, -0.8, 0.8]\n"), "planner.beta"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[[view]]\ncamera = [1, 0, 0]\nlight = [0, 1, 0]\n"),
+                       "given views need strategy = \"views\""));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n"),
+                       "strategy \"views\" needs [[view]] entries"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n[[view]]\ncamera = [0, 0, 0]\n"
+                               "light = [0, 1, 0]\n"),
+                       "s.toml:6: view[1].camera: must not be zero"));
+  EXPECT_TRUE(Contains(refusal("[object\nmesh = 1\n"), "s.toml:1:"));
+}
+
+TEST(ScanSpec, ListedViewsAreDirectionsAndBoundTheBudget) {
+  const ScanSpec s = ScanSpec::parse(
+      "[object]\nmesh = \"sphere\"\nradius_mm = 50\n[planner]\nstrategy = \"views\"\n"
+      "[[view]]\ncamera = [2, 0, 0]\nlight = [0, 0, 3]\n[[view]]\ncamera = [0, 1, 1]\nlight = [1, 0, 1]\n",
+      "v.toml");
+  ASSERT_EQ(s.views.size(), 2u);
+  EXPECT_EQ(s.budget.views, 2);
+  EXPECT_NEAR((s.views[0].camera - Eigen::Vector3d(1, 0, 0)).norm(), 0, 1e-15);
+  EXPECT_NEAR(s.views[1].light.norm(), 1, 1e-15);
+}
+
+TEST(ScanSpec, ARelativeMeshIsNamedAsFoundInTheAcceptedSpec) {
+  const ScanSpec s = ScanSpec::parse("[object]\nmesh = \"meshes/duck.obj\"\n", "/lab/scans/duck.toml", "/lab/scans");
+  EXPECT_EQ(s.object.mesh, "/lab/scans/meshes/duck.obj");
+  // What the journal keeps reads back to the same mesh from anywhere.
+  EXPECT_EQ(ScanSpec::parse(s.text, "journal").object.mesh, "/lab/scans/meshes/duck.obj");
+}
+
+TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
+  const DaemonConfig c = DaemonConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/goniod.toml");
+  EXPECT_TRUE(c.rig.empty());
+  EXPECT_TRUE(c.state_dir.empty());
+  EXPECT_EQ(c.evaluator, "auto");
+  EXPECT_EQ(c.log_level, "info");
+  EXPECT_EQ(DaemonConfig::parse("rig = \"lab.toml\"\n", "g.toml", "/etc/gonio").rig, "/etc/gonio/lab.toml");
+  try {
+    DaemonConfig::parse("rig = \"a\"\nevaluator = \"tpu\"\n", "g.toml");
+    FAIL();
+  } catch (const drivers::ConfigError& e) {
+    EXPECT_TRUE(Contains(e.what(), "g.toml:2: evaluator: must be cpu, gpu or auto, not 'tpu'")) << e.what();
+  }
+  try {
+    DaemonConfig::parse("port = 8080\n", "g.toml");
+    FAIL();
+  } catch (const drivers::ConfigError& e) {
+    EXPECT_TRUE(Contains(e.what(), "g.toml:1: port: unknown key")) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace gonio::daemon
