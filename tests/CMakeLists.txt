@@ -123,17 +123,21 @@ gonio_add_test(NAME daemon_tests
   LABELS daemon)
 target_compile_definitions(daemon_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-# The scan engine against the simulated gantry in process.
+# The scan engine against the simulated gantry in process (it reads the views' EXR and PNG files).
+find_package(OpenEXR REQUIRED)
+find_package(PNG REQUIRED)
 gonio_add_test(NAME scan_engine_tests
   SOURCES daemon/scan_engine_test.cpp
-  LIBS gonio::daemon gonio::sim gonio::gpu
+  LIBS gonio::daemon gonio::sim gonio::gpu OpenEXR::OpenEXR PNG::PNG
   LABELS daemon)
 target_compile_definitions(scan_engine_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-# goniod as a process, killed and restarted.
+# goniod as a process, killed and restarted (its journal read with SQLite directly). The soak:
+# tests/soak/crash-soak.sh.
+find_package(SQLite3 REQUIRED)
 gonio_add_test(NAME goniod_tests
   SOURCES daemon/goniod_crash_test.cpp
-  LIBS gonio::daemon
+  LIBS gonio::daemon SQLite::SQLite3
   LABELS daemon)
 target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                  GONIOD_BINARY="$<TARGET_FILE:goniod>")

@@ -549,11 +549,13 @@ void ScanEngine::start(const std::string& id) {
     s = ScanState::validated;
   }
   if (s != ScanState::validated) throw ScanError("scan " + id + " is " + to_string(s) + ": only a validated scan starts");
+  // Queued in the journal before the supervisor can take it, so "running" never comes first.
+  impl_->set_state(id, ScanState::queued);
   {
     std::lock_guard lock(impl_->mutex);
     impl_->queue.push_back(id);
   }
-  impl_->set_state(id, ScanState::queued);
+  impl_->changed.notify_all();
 }
 
 void ScanEngine::pause(const std::string& id) {
@@ -572,11 +574,12 @@ void ScanEngine::pause(const std::string& id) {
 void ScanEngine::resume(const std::string& id) {
   const ScanState s = parse_scan_state(impl_->row(id).state);
   if (s != ScanState::paused) throw ScanError("scan " + id + " is " + to_string(s) + ": only a paused scan resumes");
+  impl_->set_state(id, ScanState::queued);  // before the supervisor can take it, as in start()
   {
     std::lock_guard lock(impl_->mutex);
     impl_->queue.push_back(id);
   }
-  impl_->set_state(id, ScanState::queued);
+  impl_->changed.notify_all();
 }
 
 void ScanEngine::abort(const std::string& id) {
