@@ -10,5 +10,4 @@ gonio_add_module(NAME planner
     src/thread_pool.cpp
     src/uncertainty.cpp
     src/visibility.cpp
-  PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE OpenMeshCore)
+  PUBLIC Eigen3::Eigen Threads::Threads)

@@ -165,6 +165,7 @@ void print_header(const ObjectCommand& c, const daemon::PlanningSession& s, cons
             << " triangles), atlas " << c.atlas << "x" << c.atlas << " from " << s.object().atlas.source
             << ", " << s.object().atlas.texels.size() << " surface points; evaluator "
             << s.evaluator_note() << "\n";
+  if (const auto note = s.object().mesh.load_note(); !note.empty()) std::cout << "mesh: " << note << "\n";
   std::cout << "view  camera                 light                  gain        "
                "rank 0/1/2/3/4 %               seen %  med log10 U  evals  plan s\n";
 }

@@ -173,7 +173,7 @@ TEST(GonioCli, RefusesBadInputClearly) {
   const std::string inside = write_temp("inside.json", "{\"views\": [{\"camera\": [0.5, 0, 0], \"light\": [0, 3, 0]}]}").string();
   expect_refused("plan --mesh /no/such/mesh.obj", "mesh '/no/such/mesh.obj': no such file");
   expect_refused("plan --mesh " + empty, "the file is empty");
-  expect_refused("plan --mesh " + broken, "no faces could be read");
+  expect_refused("plan --mesh " + broken, "broken.off': the header declares 3 vertices and 1 face");
   expect_refused("plan --mesh sphere --views 0", "--views must be a positive number");
   expect_refused("plan --mesh sphere --views -3", "--views must be a positive number");
   expect_refused("plan --mesh sphere --beta 0.3,-0.8,zero,10", "'zero' is not a finite number");

@@ -1,8 +1,9 @@
 #pragma once
-// Triangle meshes of the objects to be measured: loading (OBJ, PLY, OFF, STL through OpenMesh)
-// and the bundled procedural shapes.
+// Triangle meshes of the objects to be measured: loading (OBJ, PLY, OFF, STL) and the bundled
+// procedural shapes.
 
 #include <array>
+#include <cstddef>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -23,8 +24,16 @@ struct Mesh {
   // Texture coordinates per triangle corner; empty when the mesh has none.
   std::vector<Eigen::Vector2d> corner_uvs;
 
+  // What load_mesh tolerated and dropped: triangles of (numerically) zero area, and triangles
+  // repeating an earlier one's corner positions in the same order (the reverse order, a sheet's
+  // other side, is kept).
+  std::size_t degenerate_triangles = 0;
+  std::size_t duplicate_triangles = 0;
+
   bool has_uvs() const { return !corner_uvs.empty(); }
   double area() const;
+  // For people: "" when nothing was dropped, else e.g. "dropped 1999 duplicate triangles".
+  std::string load_note() const;
 };
 
 class MeshError : public std::runtime_error {
@@ -32,9 +41,14 @@ class MeshError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Reads OBJ, PLY, OFF or STL. Non-manifold faces are kept (their vertices duplicated), open
-// boundaries are fine, degenerate triangles are dropped. Throws MeshError naming the file and
-// the problem: missing, unreadable, no faces, non-finite coordinates.
+// Reads OBJ, PLY (ascii or binary), OFF (ascii) or STL (ascii or binary), in time and memory
+// proportional to the file's size. Polygons are fanned into triangles; non-manifold edges and
+// open boundaries are fine; zero-area and duplicate triangles are dropped and counted (above).
+// Anything else wrong is refused, never repaired: throws MeshError naming the file, the line
+// (or byte offset) and the element, e.g. a count the file cannot hold, a missing end_header, a
+// coordinate not finite or above 1e12 in magnitude, a vertex index out of range, fewer or more
+// vertices or faces than the header declares. Vertices and faces are numbered as the format
+// numbers them (OFF, PLY from 0; OBJ from 1).
 Mesh load_mesh(const std::filesystem::path& path);
 
 // "sphere" (an icosphere, convex), "torus" (non-convex, shadows itself), or a file path.
