@@ -163,8 +163,8 @@ struct ScanEngine::Impl {
       const ScanSpec spec = ScanSpec::parse(r.spec, r.id);
       i.name = spec.name;
       i.views_total = spec.budget.views;
-    } catch (const std::exception&) {
-      // A spec that was accepted always parses again; nothing to add if it does not.
+    } catch (const std::exception& e) {  // an accepted spec parses again, unless the journal was edited
+      log->error("scan {}: its spec no longer parses: {}", r.id, e.what());
     }
     return i;
   }
@@ -202,16 +202,17 @@ struct ScanEngine::Impl {
       bool stopping;
       {
         std::lock_guard lock(mutex);
-        active.clear();
         stopping = shutdown;
       }
       // goniod stopping mid-scan leaves it to be resumed at the next start.
       if (stopping && o.state == ScanState::paused && o.message == "paused") o = {ScanState::queued, "goniod stopped"};
-      set_state(id, o.state, o.message);
+      set_state(id, o.state, o.message);  // before the scan stops being active: wait_idle() sees it
       {
         std::lock_guard lock(mutex);
+        active.clear();
         if (shutdown) return;
       }
+      changed.notify_all();
     }
   }
 
@@ -268,7 +269,7 @@ struct ScanEngine::Impl {
     for (const auto& v : done) earlier += v.record.value("wait_s", 0.0) + v.record.value("move_s", 0.0) + v.record.value("capture_s", 0.0);
 
     BoundedQueue<Planned> to_acquire(1);
-    BoundedQueue<Captured> to_process(2);
+    BoundedQueue<Captured> to_process(1);  // the gantry runs at most one view ahead of the disk
     std::mutex outcome_mutex;
     std::optional<Outcome> outcome;  // the first fault or failure wins
     auto stop_with = [&](Outcome o) {
@@ -279,7 +280,10 @@ struct ScanEngine::Impl {
       to_acquire.close();
       to_process.close();
     };
-    std::string planner_note;  // why the planner ended early
+    // Each written by one thread and read after the joins.
+    std::string planner_note;  // why the planner ended before the budget (a stop gain, a target)
+    int planned = first;       // views planned by the end of this run
+    bool time_spent = false;   // the time budget ended the run
     const auto started = std::chrono::steady_clock::now();
 
     std::thread planner_thread([&] {
@@ -318,6 +322,7 @@ struct ScanEngine::Impl {
                                  item.metrics.rank_fraction.back() >= spec.budget.full_rank_fraction;
           const bool certain = spec.budget.p90_log10_u && p90_log10_u(ev.field()) < *spec.budget.p90_log10_u;
           if (!to_acquire.push(std::move(item))) return;
+          planned = k + 1;
           if (full_rank || certain) {
             planner_note = full_rank ? "target reached: full rank on the requested fraction of points"
                                      : "target reached: p90 of log10 U below the requested value";
@@ -343,7 +348,7 @@ struct ScanEngine::Impl {
             if (request != Request::none) break;
           }
           if (spec.budget.time > 0 && earlier + seconds_since(started) >= spec.budget.time) {
-            planner_note = "the time budget is spent";
+            time_spent = true;
             break;
           }
           Captured c;
@@ -457,7 +462,9 @@ struct ScanEngine::Impl {
       asked = request;
     }
     if (asked == Request::abort) return {ScanState::aborted, "aborted after " + std::to_string(committed) + " views"};
-    if (committed >= total || !planner_note.empty()) return {ScanState::completed, planner_note};
+    if (committed >= total) return {ScanState::completed, ""};
+    if (!planner_note.empty() && committed >= planned) return {ScanState::completed, planner_note};
+    if (time_spent) return {ScanState::completed, "the time budget is spent after " + std::to_string(committed) + " views"};
     return {ScanState::paused, "paused"};
   }
 

@@ -7,7 +7,10 @@
 namespace gonio::drivers {
 
 namespace {
-int full_scale(const Frame& f) { return bits_per_value(f.format) == 8 ? 255 : 65535; }
+int full_scale(const Frame& f) {
+  const int format_max = bits_per_value(f.format) == 8 ? 255 : 65535;
+  return f.max_value > 0 ? std::min(f.max_value, format_max) : format_max;
+}
 }  // namespace
 
 std::string HdrOptions::validate() const {

@@ -75,30 +75,54 @@ void ModbusLink::fail_locked(const std::string& what) {
   throw LinkError(what + " on " + peer_ + " failed: " + why);
 }
 
-void ModbusLink::read(int unit, int address, int count, std::uint16_t* out) {
-  std::unique_lock lock(mutex_);
-  open_locked(lock, c_.reconnect_attempts);
-  modbus_set_slave(ctx_, unit);
-  if (modbus_read_registers(ctx_, address, count, out) != count)
-    fail_locked("reading " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit));
+namespace {
+// The peer closed the connection (it restarted, something between dropped it): worth one more
+// try on a fresh connection. A timeout is not: a peer that hangs must become a fault quickly.
+bool connection_lost(int err) { return err == ECONNRESET || err == EPIPE || err == ENOTCONN || err == EBADF; }
+}  // namespace
+
+template <class Request>
+void ModbusLink::request_locked(std::unique_lock<std::mutex>& lock, int retries, const std::string& what, Request r) {
+  for (int attempt = 0;; ++attempt) {
+    open_locked(lock, retries);
+    if (r()) return;
+    if (attempt == 0 && connection_lost(errno)) {
+      close_locked();
+      continue;
+    }
+    fail_locked(what);
+  }
 }
 
-void ModbusLink::write_locked(int unit, int address, int count, const std::uint16_t* values) {
-  modbus_set_slave(ctx_, unit);
-  if (modbus_write_registers(ctx_, address, count, values) != count)
-    fail_locked("writing " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit));
+void ModbusLink::read(int unit, int address, int count, std::uint16_t* out) {
+  std::unique_lock lock(mutex_);
+  request_locked(lock, c_.reconnect_attempts,
+                 "reading " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit),
+                 [&] {
+                   modbus_set_slave(ctx_, unit);
+                   return modbus_read_registers(ctx_, address, count, out) == count;
+                 });
+}
+
+void ModbusLink::write_locked(std::unique_lock<std::mutex>& lock, int retries, int unit, int address, int count,
+                              const std::uint16_t* values) {
+  // Holding registers take the same values twice without harm, so a write may be repeated.
+  request_locked(lock, retries,
+                 "writing " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit),
+                 [&] {
+                   modbus_set_slave(ctx_, unit);
+                   return modbus_write_registers(ctx_, address, count, values) == count;
+                 });
 }
 
 void ModbusLink::write(int unit, int address, int count, const std::uint16_t* values) {
   std::unique_lock lock(mutex_);
-  open_locked(lock, c_.reconnect_attempts);
-  write_locked(unit, address, count, values);
+  write_locked(lock, c_.reconnect_attempts, unit, address, count, values);
 }
 
 void ModbusLink::write_urgent(int unit, int address, int count, const std::uint16_t* values) {
   std::unique_lock lock(mutex_);
-  open_locked(lock, 0);  // one attempt: no retry, so no back-off
-  write_locked(unit, address, count, values);
+  write_locked(lock, 0, unit, address, count, values);  // one connection attempt: no back-off
 }
 
 }  // namespace gonio::drivers

@@ -83,9 +83,10 @@ GlContext::GlContext(void* display, void* context, std::string description, bool
     : display_(display), context_(context), description_(std::move(description)), software_(software) {}
 
 GlContext::~GlContext() {
-  eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+  // Only this context: another one may be current here, and the display (one per device, shared
+  // by every context in the process) stays initialised for them.
+  if (eglGetCurrentContext() == context_) eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
   eglDestroyContext(display_, context_);
-  eglTerminate(display_);
 }
 
 void GlContext::make_current() const {

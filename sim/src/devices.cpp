@@ -12,6 +12,7 @@ PoseRenderer::~PoseRenderer() = default;
 
 const std::vector<float>& PoseRenderer::radiance(const drivers::Joints& joints, double lamp, int width, int height) {
   if (!scene_ || scene_thread_ != std::this_thread::get_id()) {
+    scene_.reset();  // its GL context goes before the next one is made
     scene_ = std::make_unique<Scene>(rig_);
     scene_thread_ = std::this_thread::get_id();
     rendered_lamp_ = -1;

@@ -85,7 +85,8 @@ struct Axis {
     t += dt;
     const double D = std::abs(target - from);
     const double s = covered(D, vmax, amax, t);
-    commanded = from + (target >= from ? s : -s);
+    // Exactly the target once the distance is covered: from + D need not round back to it.
+    commanded = s >= D ? target : from + (target >= from ? s : -s);
     if (!stalled) pos = commanded;
     if (std::abs(commanded - pos) > following) {
       fault = kFollowing;

@@ -62,6 +62,7 @@ drivers::Frame VirtualCamera::capture(double) {
   f.timestamp = static_cast<double>(frames_) * exposure_;
   const int ch = drivers::channels(format_);
   const bool bayer = drivers::is_bayer(format_), eight = drivers::bits_per_value(format_) == 8;
+  f.max_value = eight ? 255 : static_cast<int>(top);  // the converter's top in 16-bit frames
   // The filter in front of each value: one per channel (RGB), per site of the 2 x 2 cell (Bayer),
   // or none (grey).
   double filter[2][2][3];

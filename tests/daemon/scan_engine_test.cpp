@@ -511,8 +511,8 @@ TEST(ScanEngine, EndToEnd) {
 // The rule of a pause: the acquisition thread looks for a pause (or an abort) each time it takes
 // the next planned view, before it moves; every view the gantry has been sent to is then
 // photographed and committed, and none after. A scan is a pipeline: while the processing
-// thread writes view k, up to two captured views wait for it (the queue holds two) and a third
-// waits to be queued, so a pause asked once view k is committed ends with k + 1 ... k + 4 views,
+// thread writes view k, one captured view waits for it (the queue holds one) and a second waits
+// to be queued, so a pause asked once view k is committed ends with k + 1 ... k + 3 views,
 // always as many as the gantry's view moves.
 TEST(ScanEngine, PauseResumeAbort) {
   REQUIRE_GL();
@@ -525,10 +525,10 @@ TEST(ScanEngine, PauseResumeAbort) {
   ASSERT_TRUE(h.rec.wait_held());
   EXPECT_EQ(e.info(a).state, ScanState::running);
   EXPECT_THROW(e.remove(a), ScanError);  // refused while running
-  // With view k held in on_view the pipeline fills: views k+1 and k+2 queued for the processing
-  // thread, k+3 moved to and photographed. Then nothing more moves (bounded wait).
-  ASSERT_TRUE(poll_until([&] { return h.moves() >= kPauseAt + 4; }));
-  ASSERT_EQ(h.moves(), kPauseAt + 4);
+  // With view k held in on_view the pipeline fills: view k+1 queued for the processing thread,
+  // k+2 moved to and photographed. Then nothing more moves (bounded wait).
+  ASSERT_TRUE(poll_until([&] { return h.moves() >= kPauseAt + 3; }));
+  ASSERT_EQ(h.moves(), kPauseAt + 3);
   e.pause(a);
   h.rec.release();
   ASSERT_TRUE(h.rec.wait_state(a, ScanState::paused));
@@ -536,7 +536,7 @@ TEST(ScanEngine, PauseResumeAbort) {
   ScanInfo i = e.info(a);
   EXPECT_EQ(i.state, ScanState::paused);
   EXPECT_EQ(i.message, "paused");
-  EXPECT_EQ(i.views_done, kPauseAt + 4) << "the views in the pipeline are committed, and no more";
+  EXPECT_EQ(i.views_done, kPauseAt + 3) << "the views in the pipeline are committed, and no more";
   EXPECT_EQ(i.views_done, h.moves()) << "a view the gantry was sent to was not committed, or one was committed unmoved";
   const int paused_after = i.views_done;
   RecordProperty("paused_after_views", paused_after);
@@ -579,9 +579,9 @@ TEST(ScanEngine, PauseResumeAbort) {
   e.wait_idle();
   i = e.info(b);
   EXPECT_EQ(i.state, ScanState::aborted);
-  // Asked at once, wherever the pipeline stood: between k + 1 and k + 4, as many as were moved to.
+  // Asked at once, wherever the pipeline stood: between k + 1 and k + 3, as many as were moved to.
   EXPECT_GE(i.views_done, kAbortAt + 1);
-  EXPECT_LE(i.views_done, kAbortAt + 4);
+  EXPECT_LE(i.views_done, kAbortAt + 3);
   EXPECT_EQ(i.views_done, h.moves() - moves_before);
   EXPECT_EQ(i.message, "aborted after " + std::to_string(i.views_done) + " views");
   std::cout << "[ figures  ] abort asked at view index " << kAbortAt << ": aborted with " << i.views_done << " views\n";
@@ -939,15 +939,42 @@ TEST(ScanEngineFaults, StorageFailure) {
                 }});
 }
 
-// The server drops every connection once. The link reconnects on the request after the one that
-// met the closed socket, but that one fails, and a failed request pauses the scan: it does not
-// simply complete. Cleared and resumed, it does.
-TEST(ScanEngineFaults, DroppedConnection) {
+// The server drops every connection once, mid-scan: the request that meets the closed socket is
+// made again on a new connection, and the scan completes as if nothing had happened.
+TEST(ScanEngineFaults, DroppedConnectionIsTakenAgain) {
   REQUIRE_GL();
-  RunFaultCase({[](Harness& h) { h.sim.server().drop_connections(); },
+  Harness h(kTimeScale);
+  ScanEngine& e = *h.engine;
+  const std::string id = e.create(listed_spec(listed_views()), "drop.toml");
+  h.rec.arm(id, 1);
+  e.start(id);
+  ASSERT_TRUE(h.rec.wait_held());
+  h.sim.server().drop_connections();
+  h.rec.release();
+  ASSERT_TRUE(h.rec.wait_state(id, ScanState::completed));
+  e.wait_idle();
+  const ScanInfo done = e.info(id);
+  EXPECT_EQ(done.views_done, 6);
+  EXPECT_EQ(done.message, "");
+  EXPECT_EQ(h.rec.view_indices(id), (std::vector<int>{0, 1, 2, 3, 4, 5}));
+}
+
+// The lamp's controller fails (its Modbus unit answers with a device failure): paused, named.
+TEST(ScanEngineFaults, LampFault) {
+  REQUIRE_GL();
+  RunFaultCase({[](Harness& h) { h.sim.server().lamp_fault(true); },
                 {},
-                {"fault: "},
-                [](Harness&) {}});
+                {"fault: light: "},
+                [](Harness& h) { h.sim.server().lamp_fault(false); }});
+}
+
+// The camera delivers no frames: each capture times out; paused, named; reopened on resume.
+TEST(ScanEngineFaults, CameraTimeout) {
+  REQUIRE_GL();
+  RunFaultCase({[](Harness& h) { h.sim.server().camera_fault(true); },
+                {},
+                {"fault: camera: the virtual camera delivered no frame within"},
+                [](Harness& h) { h.sim.server().camera_fault(false); }});
 }
 
 }  // namespace

@@ -572,19 +572,12 @@ TEST(Gantry, ReconnectsAfterADroppedConnection) {
   g.home();
   const Joints before = g.position();
   rig.server->drop_connections();
-  // The request that meets the dropped socket fails; the next one reconnects.
-  bool failed = false;
-  for (int i = 0; i < 50 && !failed; ++i) {
-    try {
-      g.position();
-    } catch (const LinkError&) {
-      failed = true;
-    }
-  }
-  EXPECT_TRUE(failed);
-  const Joints after = g.position();
+  // The request that meets the dropped socket is made again on a new connection: none fails.
+  Joints after;
+  for (int i = 0; i < 200 && g.link().reconnections() == 0; ++i) EXPECT_NO_THROW(after = g.position());
   EXPECT_EQ(g.link().reconnections(), 1);
   EXPECT_NEAR(after.turntable, before.turntable, 1e-9);
+  // A peer that hangs is not asked twice: that stays a fault, quickly (DetectsAHungServerByTimeout).
 }
 
 TEST(Gantry, DetectsAHungServerByTimeout) {

@@ -47,6 +47,9 @@ struct Frame {
   double gain = 0;          // dB
   std::uint64_t frame_id = 0;
   double timestamp = 0;     // seconds, the camera's clock
+  // The largest raw value the sensor gives, where it is less than the format's (a 12-bit sensor
+  // in 16-bit frames: 4095), so that HDR knows where it clips; 0: the format's full scale.
+  int max_value = 0;
 };
 
 class Camera {

@@ -39,8 +39,10 @@ class ModbusLink {
   int failed_attempts() const { return failed_attempts_; }
   const std::string& peer() const { return peer_; }
 
-  // Holding registers. A failure throws LinkError and drops the connection, so that the next
-  // request reconnects: a caller never carries on as if nothing had happened. Not connected,
+  // Holding registers. A request that meets a connection the peer closed is made again once on
+  // a new connection; any other failure (a timeout, an exception from the device) throws
+  // LinkError and drops the connection, so that the next request reconnects: a caller never
+  // carries on as if nothing had happened. Not connected,
   // a request first connects as connect() does, back-off included.
   void read(int unit, int address, int count, std::uint16_t* out);
   void write(int unit, int address, int count, const std::uint16_t* values);
@@ -57,7 +59,12 @@ class ModbusLink {
   // One connection attempt; false with `why` set when it fails.
   bool attempt_locked(std::string& why);
   void close_locked();
-  void write_locked(int unit, int address, int count, const std::uint16_t* values);
+  // A request on the connection (opened with up to `retries` retries), taken again once on a
+  // fresh connection where the peer had closed it. Throws LinkError.
+  template <class Request>
+  void request_locked(std::unique_lock<std::mutex>& lock, int retries, const std::string& what, Request request);
+  void write_locked(std::unique_lock<std::mutex>& lock, int retries, int unit, int address, int count,
+                    const std::uint16_t* values);
   [[noreturn]] void fail_locked(const std::string& what);
 
   Connection c_;
