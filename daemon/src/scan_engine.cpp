@@ -656,6 +656,31 @@ void ScanEngine::move(const planner::View& d) {
   g.move_to_view(g.kinematics().camera_along(d.camera), g.kinematics().light_along(d.light));
 }
 
+void ScanEngine::jog(const std::string& axis, double radians) {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!std::isfinite(radians)) throw gd::AxisFault("a jog must be a finite angle");
+  gd::ModbusAxis* a = nullptr;
+  for (auto* candidate : g.axes())
+    if (candidate->name() == axis) a = candidate;
+  if (!a) throw ScanError("the rig has no axis '" + axis + "'");
+  if (!g.link().connected()) g.connect();
+  gd::Joints j = g.position();
+  j[a->config().role] += radians;
+  g.move_to(j);
+}
+
+HdrCapture ScanEngine::capture(HdrSettings settings) {
+  auto lock = manual(impl_->rig_mutex);
+  gd::Gantry& g = impl_->rig->gantry();
+  if (!g.link().connected()) g.connect();
+  impl_->rig->open_devices();
+  const gd::CameraConfig& c = impl_->rig->config().camera;
+  if (!(settings.exposure > 0)) settings.exposure = c.exposure;
+  if (settings.response.empty() && !c.response.empty()) settings.response = load_response(c.response, c.format);
+  return capture_hdr(*impl_->rig, settings);
+}
+
 void ScanEngine::estop() { impl_->rig->gantry().estop(); }
 
 void ScanEngine::clear() {

@@ -977,5 +977,55 @@ TEST(ScanEngineFaults, CameraTimeout) {
                 [](Harness& h) { h.sim.server().camera_fault(false); }});
 }
 
+// Manual control while no scan runs: home, jog (by the gantry's safety, never past a soft limit),
+// a capture at the present pose, the e-stop latch and its clear; all but the e-stop refused while
+// a scan runs.
+TEST(ScanEngine, ManualControlWhileIdle) {
+  REQUIRE_GL();
+  Harness h;
+  ScanEngine& e = *h.engine;
+  e.home();
+  const gd::Joints homed = h.sim.server().joints();
+  e.jog("turntable", 10 * kDeg);
+  EXPECT_NEAR(h.sim.server().joints().turntable - homed.turntable, 10 * kDeg, 1e-3);
+  const std::size_t targets = h.sim.server().received_targets().size();
+  try {
+    e.jog("camera_arm", 200 * kDeg);
+    FAIL() << "jogged past the soft limit";
+  } catch (const gd::AxisFault& f) {
+    EXPECT_TRUE(Contains(f.what(), "beyond the soft limits")) << f.what();
+  }
+  EXPECT_EQ(h.sim.server().received_targets().size(), targets) << "a refused jog reached the wire";
+  EXPECT_THROW(e.jog("elbow", 1 * kDeg), ScanError);
+  EXPECT_THROW(e.jog("turntable", std::nan("")), gd::AxisFault);
+  const HdrCapture c = e.capture({});
+  EXPECT_EQ(c.exposures.size(), 5u);
+  EXPECT_EQ(c.darks.size(), 5u);  // the Modbus lamp switches off
+  EXPECT_EQ(c.image.width, 320);
+  EXPECT_EQ(c.image.height, 240);
+  EXPECT_GT(c.valid_fraction, 0.05);  // the lit object; the black background is below the noise floor
+  e.estop();
+  try {
+    e.jog("turntable", 1 * kDeg);
+    FAIL() << "moved while e-stopped";
+  } catch (const gd::AxisFault& f) {
+    EXPECT_TRUE(Contains(f.what(), "e-stopped")) << f.what();
+  }
+  e.clear();
+  e.home();
+  e.jog("turntable", -5 * kDeg);
+  EXPECT_NEAR(h.sim.server().joints().turntable - homed.turntable, -5 * kDeg, 1e-3);
+
+  const std::string id = e.create(planned_spec(4), "manual.toml");
+  h.rec.arm(id, 0);
+  e.start(id);
+  ASSERT_TRUE(h.rec.wait_held());
+  EXPECT_THROW(e.jog("turntable", 1 * kDeg), ScanError);
+  EXPECT_THROW(e.capture({}), ScanError);
+  EXPECT_THROW(e.clear(), ScanError);
+  h.rec.release();
+  ASSERT_TRUE(h.rec.wait_state(id, ScanState::completed));
+}
+
 }  // namespace
 }  // namespace gonio::daemon

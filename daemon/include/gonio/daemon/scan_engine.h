@@ -117,9 +117,13 @@ class ScanEngine {
   // after a crash, but with nothing to discard), and runs nothing more. Idempotent.
   void stop();
 
-  // Manual control: refused with ScanError while a scan runs, except estop().
+  // Manual control: refused with ScanError while a scan runs, except estop(). Motion is the
+  // gantry's: refused with AxisFault beyond a soft limit or too close together.
   void home();
   void move(const planner::View& directions);
+  void jog(const std::string& axis, double radians);
+  // An HDR capture at the gantry's present pose (settings.exposure 0: the rig's).
+  HdrCapture capture(HdrSettings settings);
   void estop();  // any time, from any thread
   void clear();
   std::string rig_status();
