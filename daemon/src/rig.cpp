@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <numbers>
 
 #include <nlohmann/json.hpp>
 
@@ -162,6 +163,22 @@ void write_radiance_exr(const std::string& path, const gd::HdrImage& img) {
   std::vector<std::pair<std::string, const float*>> channels;
   for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
   write_exr(path, img.width, img.height, channels);
+}
+
+nlohmann::json joints_to_json(const gd::Joints& j) {
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  return {j.turntable / kDeg, j.camera_elevation / kDeg, j.light_azimuth / kDeg, j.light_elevation / kDeg};
+}
+
+gd::Joints joints_from_json(const nlohmann::json& degrees) {
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  if (!degrees.is_array() || degrees.size() != 4) throw nlohmann::json::other_error::create(501, "joints take 4 numbers", &degrees);
+  gd::Joints j;
+  j.turntable = degrees.at(0).get<double>() * kDeg;
+  j.camera_elevation = degrees.at(1).get<double>() * kDeg;
+  j.light_azimuth = degrees.at(2).get<double>() * kDeg;
+  j.light_elevation = degrees.at(3).get<double>() * kDeg;
+  return j;
 }
 
 }  // namespace gonio::daemon

@@ -34,19 +34,6 @@ gd::Joints home_joints(const gd::RigConfig& rig) {
   return j;
 }
 
-nlohmann::json joints_json(const gd::Joints& j) {
-  return {j.turntable / kDeg, j.camera_elevation / kDeg, j.light_azimuth / kDeg, j.light_elevation / kDeg};
-}
-
-gd::Joints joints_of(const nlohmann::json& degrees) {
-  gd::Joints j;
-  j.turntable = degrees.at(0).get<double>() * kDeg;
-  j.camera_elevation = degrees.at(1).get<double>() * kDeg;
-  j.light_azimuth = degrees.at(2).get<double>() * kDeg;
-  j.light_elevation = degrees.at(3).get<double>() * kDeg;
-  return j;
-}
-
 Eigen::Vector3d vec_of(const nlohmann::json& v) { return {v.at(0).get<double>(), v.at(1).get<double>(), v.at(2).get<double>()}; }
 
 nlohmann::json metrics_json(const gp::ViewMetrics& m) {
@@ -300,7 +287,7 @@ struct ScanEngine::Impl {
         gd::Joints near = home_joints(rig->config());
         for (const auto& v : done) {  // the state after the committed views, as planned
           ev.commit({vec_of(v.record.at("camera")), vec_of(v.record.at("light"))});
-          near = joints_of(v.record.at("joints_deg"));
+          near = joints_from_json(v.record.at("joints_deg"));
         }
         strategy->seek(first);
         for (int k = first; k < total; ++k) {
@@ -390,8 +377,8 @@ struct ScanEngine::Impl {
             {"index", p.index},
             {"camera", to_json(p.view.camera)},
             {"light", to_json(p.view.light)},
-            {"joints_deg", joints_json(p.joints)},
-            {"reached_joints_deg", joints_json(c->reached)},
+            {"joints_deg", joints_to_json(p.joints)},
+            {"reached_joints_deg", joints_to_json(c->reached)},
             {"camera_in_object_m", to_json(c->pose.camera_in_object)},
             {"light_in_object_m", to_json(c->pose.light_in_object)},
             {"gain", p.gain},

@@ -267,15 +267,6 @@ std::string listed_spec(const std::vector<Dir>& views) {
   return s.str();
 }
 
-gd::Joints joints_of(const nlohmann::json& degrees) {
-  gd::Joints j;
-  j.turntable = degrees.at(0).get<double>() * kDeg;
-  j.camera_elevation = degrees.at(1).get<double>() * kDeg;
-  j.light_azimuth = degrees.at(2).get<double>() * kDeg;
-  j.light_elevation = degrees.at(3).get<double>() * kDeg;
-  return j;
-}
-
 // Every committed view of the scan, by index: exactly 0 ... n-1, each once.
 void ExpectIndices(const std::vector<ViewRow>& rows, int n) {
   ASSERT_EQ(static_cast<int>(rows.size()), n);
@@ -418,7 +409,7 @@ TEST(ScanEngine, EndToEnd) {
     EXPECT_EQ(r.at("width").get<int>(), rig.camera.width);
     EXPECT_EQ(r.at("height").get<int>(), rig.camera.height);
     EXPECT_GT(r.at("valid_fraction").get<double>(), 0.1) << k;
-    const gd::Joints planned = joints_of(r.at("joints_deg")), reached = joints_of(r.at("reached_joints_deg"));
+    const gd::Joints planned = joints_from_json(r.at("joints_deg")), reached = joints_from_json(r.at("reached_joints_deg"));
     for (gd::AxisRole role : roles) {
       const gd::AxisConfig& a = rig.axis(role);
       EXPECT_GE(reached[role], a.soft_min) << k << " " << a.name;
@@ -440,7 +431,7 @@ TEST(ScanEngine, EndToEnd) {
   gonio::sim::Scene scene(rig);
   const gd::GantryKinematics kin(rig);
   auto render = [&](int k) {
-    return scene.radiance(kin.forward(joints_of(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,
+    return scene.radiance(kin.forward(joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,
                           rig.camera.height);
   };
   // Each view against itself, and against the view whose joints lie farthest from its own. The
@@ -471,11 +462,11 @@ TEST(ScanEngine, EndToEnd) {
     }
     ASSERT_GT(n_object, 5000) << k;
     ASSERT_GT(n_unclipped, 5000) << k;
-    const gd::Joints mine = joints_of(rows[k].record.at("reached_joints_deg"));
+    const gd::Joints mine = joints_from_json(rows[k].record.at("reached_joints_deg"));
     int other = -1;
     double farthest = 0;
     for (int m = 0; m < 12; ++m) {
-      const gd::Joints j = joints_of(rows[m].record.at("reached_joints_deg"));
+      const gd::Joints j = joints_from_json(rows[m].record.at("reached_joints_deg"));
       const double d = std::abs(j.turntable - mine.turntable) + std::abs(j.camera_elevation - mine.camera_elevation) +
                        std::abs(j.light_azimuth - mine.light_azimuth) + std::abs(j.light_elevation - mine.light_elevation);
       if (d > farthest) farthest = d, other = m;

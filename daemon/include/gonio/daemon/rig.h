@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "gonio/drivers/gantry.h"
 #include "gonio/drivers/hdr.h"
 #include "gonio/drivers/light.h"
@@ -76,5 +78,11 @@ void save_response(Rig& rig, const std::string& path, double exposure);
 // EXR (Y, or R G B, and "valid": 1 where every value of the pixel is valid).
 void write_frame_png(const std::string& path, const drivers::Frame& frame);
 void write_radiance_exr(const std::string& path, const drivers::HdrImage& image);
+
+// Joints in the journal and in view metadata: [turntable, camera elevation, light azimuth,
+// light elevation] in degrees.
+nlohmann::json joints_to_json(const drivers::Joints& joints);
+// Throws nlohmann::json::exception where `degrees` is not four numbers.
+drivers::Joints joints_from_json(const nlohmann::json& degrees);
 
 }  // namespace gonio::daemon
