@@ -5,7 +5,6 @@
 #include <CLI/CLI.hpp>
 
 #include "commands.h"
-#include "gonio/sim/devices.h"
 
 namespace {
 
@@ -121,7 +120,6 @@ int main(int argc, char** argv) {
     std::cerr << "gonio: error: " << e.what() << " (see gonio --help)\n";
     return e.get_exit_code();
   }
-  gonio::sim::register_devices();  // the virtual camera and light of config/sim.toml
   try {
     if (*plan_cmd) return gonio::cli::run_plan(plan);
     if (*replay_cmd) return gonio::cli::run_replay(replay);

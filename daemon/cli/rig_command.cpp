@@ -9,6 +9,7 @@
 #include "gonio/drivers/camera.h"
 #include "gonio/drivers/gantry.h"
 #include "gonio/drivers/light.h"
+#include "gonio/sim/devices.h"
 
 namespace gonio::cli {
 
@@ -56,6 +57,8 @@ int print_status(gd::Gantry& g) {
 int run_rig(const RigCommand& c) {
   gd::RigConfig config = gd::RigConfig::load(c.config);
   if (c.port > 0) config.connection.port = c.port;
+  // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
+  sim::register_devices(sim::SimConfig::load(c.config));
   daemon::Rig rig(std::move(config));
   gd::Gantry& g = rig.gantry();
   try {

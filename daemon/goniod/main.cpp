@@ -76,13 +76,14 @@ int main(int argc, char** argv) {
 
     std::unique_ptr<gonio::sim::InProcessSim> simulated;
     if (sim) {
+      gonio::sim::SimConfig simulator = gonio::sim::SimConfig::load(config.rig);
       if (spec) {  // the simulator puts the scan's object on its turntable
-        rig.scene.mesh = spec->object.mesh;
-        rig.scene.up = spec->object.up;
-        rig.scene.turn = spec->object.turn;
-        if (const double r = gdm::load_object(spec->object).radius; r > 0) rig.scene.radius = r;
+        simulator.scene.mesh = spec->object.mesh;
+        simulator.scene.up = spec->object.up;
+        simulator.scene.turn = spec->object.turn;
+        if (const double r = gdm::load_object(spec->object).radius; r > 0) simulator.scene.radius = r;
       }
-      simulated = std::make_unique<gonio::sim::InProcessSim>(rig, time_scale > 0 ? time_scale : config.sim_time_scale);
+      simulated = std::make_unique<gonio::sim::InProcessSim>(rig, simulator, time_scale > 0 ? time_scale : config.sim_time_scale);
       rig = simulated->rig();
       log->info("simulated gantry on 127.0.0.1:{}", rig.connection.port);
     }

@@ -97,7 +97,7 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
   Table top(root, "", file);
   RigConfig c;
   c.name = top.text("name", "rig");
-  c.time_scale = top.number("time_scale", 1.0, 1e-3, 1e4);
+  top.find("sim");  // the simulator's
 
   std::map<std::string, RegisterProfile> profiles{{"gonio", RegisterProfile::gonio()}};
   if (const auto* n = top.find("profiles")) {
@@ -170,7 +170,6 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     a.max_velocity = t.number("max_velocity_deg_s", 0, 1e-3, 1e5, true) * kDeg;
     a.max_acceleration = t.number("max_acceleration_deg_s2", 0, 1e-3, 1e6, true) * kDeg;
     a.tolerance = t.number("tolerance_deg", 0.01, 1e-6, 10) * kDeg;
-    a.following_error = t.number("following_error_deg", 2, 1e-3, 360) * kDeg;
     a.home_position = t.number("home_deg", 0, -3600, 3600) * kDeg;
     if (a.home_position < a.soft_min || a.home_position > a.soft_max)
       t.fail(t.find("home_deg"), "home_deg", "lies outside the soft limits");
@@ -213,7 +212,6 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     c.camera.format = *pf;
     c.camera.width = t.integer("width", 640, 1, 16384);
     c.camera.height = t.integer("height", 480, 1, 16384);
-    c.camera.fov = t.number("fov_deg", 30, 0.1, 170) * kDeg;
     if (const std::string r = t.text("response", ""); !r.empty()) {
       const std::filesystem::path p(r);
       c.camera.response = (p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p).string();
@@ -226,7 +224,6 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     c.light.driver = t.text("driver", "virtual");
     if (c.light.driver != "virtual" && c.light.driver != "fixed" && c.light.driver != "usb" && c.light.driver != "modbus")
       t.fail(t.find("driver"), "driver", "'" + c.light.driver + "' is not virtual, fixed, usb or modbus");
-    c.light.intensity = t.number("intensity_w_sr", 10, 0, 1e6);
     c.light.vendor = static_cast<std::uint16_t>(t.integer("vendor", 0, 0, 65535));
     c.light.product = static_cast<std::uint16_t>(t.integer("product", 0, 0, 65535));
     c.light.interface = t.integer("interface", 0, 0, 255);
@@ -248,23 +245,6 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
       if (c.light.switch_register == c.light.intensity_register)
         t.fail(t.find("intensity_register"), "intensity_register", "is the switch register");
     }
-    t.no_unknown_keys();
-  }
-  if (const auto* n = top.find("scene")) {
-    if (!n->is_table()) top.fail(n, "scene", "must be a table");
-    Table t(*n->as_table(), "scene", file);
-    c.scene.mesh = t.text("mesh", "sphere");
-    if (const toml::node* m = t.find("material"); m && m->is_array()) {
-      c.scene.material.clear();
-      c.scene.numbers = t.numbers("material", {}, -1e6, 1e6);
-      if (c.scene.numbers.size() != 4) t.fail(m, "material", "takes rho_d, c_xy, c_z, N");
-    } else {
-      c.scene.material = t.text("material", c.scene.material);
-    }
-    c.scene.radius = t.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
-    c.scene.up = t.text("up", "z");
-    if (c.scene.up != "z" && c.scene.up != "y") t.fail(t.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");
-    c.scene.turn = t.number("turn_deg", 0, -360, 360) * kDeg;
     t.no_unknown_keys();
   }
   top.no_unknown_keys();

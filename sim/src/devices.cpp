@@ -7,13 +7,13 @@
 
 namespace gonio::sim {
 
-PoseRenderer::PoseRenderer(drivers::RigConfig rig) : rig_(std::move(rig)), kinematics_(rig_) {}
+PoseRenderer::PoseRenderer(const drivers::RigConfig& rig, SimConfig sim) : sim_(std::move(sim)), kinematics_(rig) {}
 PoseRenderer::~PoseRenderer() = default;
 
 const std::vector<float>& PoseRenderer::radiance(const drivers::Joints& joints, double lamp, int width, int height) {
   if (!scene_ || scene_thread_ != std::this_thread::get_id()) {
     scene_.reset();  // its GL context goes before the next one is made
-    scene_ = std::make_unique<Scene>(rig_);
+    scene_ = std::make_unique<Scene>(sim_);
     scene_thread_ = std::this_thread::get_id();
     rendered_lamp_ = -1;
   }
@@ -32,8 +32,8 @@ namespace {
 // The virtual sensor looking at the rig's scene from the gantry's present pose.
 class RigCamera final : public drivers::Camera {
  public:
-  RigCamera(const drivers::DeviceContext& d, const SimServer* server)
-      : gantry_(d.gantry), light_(d.light), server_(server), renderer_(d.rig), sensor_(sensor_model(d.rig), [this](int w, int h) {
+  RigCamera(const drivers::DeviceContext& d, const SimConfig& sim, const SimServer* server)
+      : gantry_(d.gantry), light_(d.light), server_(server), renderer_(d.rig, sim), sensor_(sensor_model(d.rig), [this](int w, int h) {
           const double lamp = light_ ? (light_->state() == drivers::LightState::on ? light_->intensity() : 0.0) : 1.0;
           return renderer_.radiance(gantry_.position(), lamp, w, h);
         }) {}
@@ -85,9 +85,9 @@ class VirtualLight final : public drivers::Light {
 
 }  // namespace
 
-void register_devices(const SimServer* server) {
-  drivers::register_camera_driver("virtual",
-                                  [server](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d, server); });
+void register_devices(const SimConfig& sim, const SimServer* server) {
+  drivers::register_camera_driver(
+      "virtual", [sim, server](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d, sim, server); });
   drivers::register_light_driver("virtual", [](const drivers::DeviceContext&) { return std::make_unique<VirtualLight>(); });
 }
 

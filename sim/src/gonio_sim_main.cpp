@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
   double time_scale = 0;
   app.add_option("--config", config, "rig configuration (TOML)")->capture_default_str();
   app.add_option("--port", o.port, "TCP port on 127.0.0.1 (0: pick a free one)")->capture_default_str();
-  app.add_option("--time-scale", time_scale, "simulated seconds per second (default: the configuration's)");
+  app.add_option("--time-scale", time_scale, "simulated seconds per second (default: the configuration's [sim] time_scale)");
   app.add_option("--target-log", o.target_log, "append every target received to this file");
   std::string gige;
   app.add_option("--gige", gige,
@@ -37,10 +37,12 @@ int main(int argc, char** argv) {
   }
   try {
     const auto rig = gonio::drivers::RigConfig::load(config);
-    o.time_scale = time_scale > 0 ? time_scale : rig.time_scale;
+    const auto sim = gonio::sim::SimConfig::load(config);
+    o.time_scale = time_scale > 0 ? time_scale : sim.time_scale;
+    o.following_error = sim.following_error;
     gonio::sim::SimServer server(rig, o);
     std::unique_ptr<gonio::sim::SimulatedCamera> camera;
-    if (!gige.empty()) camera = std::make_unique<gonio::sim::SimulatedCamera>(server, rig, gige);
+    if (!gige.empty()) camera = std::make_unique<gonio::sim::SimulatedCamera>(server, rig, sim, gige);
     g_server = &server;
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);

@@ -329,7 +329,7 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     a.map = modbus_mapping_new(0, 0, registers, 0);
     a.hard_min = c.soft_min - kHardLimitMargin;
     a.hard_max = c.soft_max + kHardLimitMargin;
-    a.following = c.following_error * c.counts_per_radian;
+    a.following = options.following_error * c.counts_per_radian;
     a.home = std::llround(c.home_position * c.counts_per_radian);
     a.publish();
     m.axes.push_back(a);

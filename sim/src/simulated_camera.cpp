@@ -15,7 +15,7 @@ struct SimulatedCamera::Impl {
   std::unique_ptr<VirtualCamera> sensor;
   std::unique_ptr<VirtualGigECamera> gige;
 
-  Impl(SimServer& s, const drivers::RigConfig& r) : server(s), renderer(r) {}
+  Impl(SimServer& s, const drivers::RigConfig& r, const SimConfig& c) : server(s), renderer(r, c) {}
 
   void fill(int w, int h, double exposure, double gain, drivers::PixelFormat format, std::uint16_t* out) {
     if (!sensor || sensor->sensor().width != w || sensor->sensor().height != h) {
@@ -33,8 +33,9 @@ struct SimulatedCamera::Impl {
   }
 };
 
-SimulatedCamera::SimulatedCamera(SimServer& server, const drivers::RigConfig& rig, const std::string& serial)
-    : impl_(std::make_unique<Impl>(server, rig)) {
+SimulatedCamera::SimulatedCamera(SimServer& server, const drivers::RigConfig& rig, const SimConfig& sim,
+                                 const std::string& serial)
+    : impl_(std::make_unique<Impl>(server, rig, sim)) {
   Impl* m = impl_.get();
   m->gige = std::make_unique<VirtualGigECamera>(
       serial, [m](int w, int h, double e, double g, drivers::PixelFormat f, std::uint16_t* out) { m->fill(w, h, e, g, f, out); });

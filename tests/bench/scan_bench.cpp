@@ -34,7 +34,7 @@ void BM_Scan(benchmark::State& state) {
   for (auto _ : state) {
     const auto dir = std::filesystem::temp_directory_path() / ("gonio-scan-bench-" + std::to_string(::getpid()));
     std::filesystem::remove_all(dir);
-    gonio::sim::InProcessSim sim(gonio::drivers::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml"), time_scale);
+    gonio::sim::InProcessSim sim(GONIO_SOURCE_DIR "/config/sim.toml", time_scale);
     std::mutex m;
     std::vector<gdm::ViewReport> views;
     gdm::EngineOptions options;

@@ -60,7 +60,7 @@ TEST(RigReachability, ThePlannerKeepsToTheRig) {
     auto ev = planner::make_cpu_evaluator(o.surface, {});
     planner::SearchOptions so;
     so.views = 4;
-    so.distance = rig.camera_radius / rig.scene.radius;
+    so.distance = rig.camera_radius / 0.12;  // the simulator's torus, 120 mm
     auto s = planner::make_strategy(strategy, so, reach);
     const auto views = planner::plan_views(*ev, *s, 4);
     ASSERT_EQ(views.size(), 4u) << strategy;

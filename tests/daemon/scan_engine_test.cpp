@@ -172,7 +172,7 @@ struct Harness {
   gonio::sim::InProcessSim sim;
   std::unique_ptr<ScanEngine> engine;
 
-  explicit Harness(double time_scale = kTimeScale) : sim(sim_rig(), time_scale) {
+  explicit Harness(double time_scale = kTimeScale) : sim(GONIO_SOURCE_DIR "/config/sim.toml", time_scale) {
     EngineOptions o;
     o.state_dir = dir.path;
     o.on_state = [this](const ScanInfo& i) { rec.on_state(i); };
@@ -428,7 +428,7 @@ TEST(ScanEngine, EndToEnd) {
 
   // The frames show the object lit from where the journal says: the measured radiance against
   // the scene rendered at the record's reached joints, over the pixels the HDR found valid.
-  gonio::sim::Scene scene(rig);
+  gonio::sim::Scene scene(h.sim.sim());
   const gd::GantryKinematics kin(rig);
   auto render = [&](int k) {
     return scene.radiance(kin.forward(joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,

@@ -16,6 +16,7 @@
 
 #include "gonio/drivers/gantry.h"
 #include "gonio/drivers/safety.h"
+#include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
 #include "../planner/test_support.h"
 
@@ -81,12 +82,43 @@ TEST(RigConfig, LoadsTheSimulatedRigInSiUnits) {
   EXPECT_NEAR(cam.counts_per_radian, 1000 / kDeg, 1e-6);
   EXPECT_NEAR(c.axis(AxisRole::light_azimuth).home_position, 90 * kDeg, 1e-12);
   EXPECT_EQ(c.camera.driver, "virtual");
-  EXPECT_EQ(c.scene.material, "mixed");
-  EXPECT_NEAR(c.scene.radius, 0.12, 1e-12);
-  const RigConfig numbered =
-      RigConfig::parse(minimal_geometry() + "[scene]\nmaterial = [0.3, -0.8, 0.8, 10]\n" + minimal_axes(), "numbered.toml");
+}
+
+// The simulator's settings are its own [sim] table: the drivers leave it unread, the simulator
+// reads it as strictly as the drivers read the rest.
+TEST(SimConfig, TheSimulatorReadsItsOwnTable) {
+  const sim::SimConfig s = sim::SimConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+  EXPECT_NEAR(s.time_scale, 1.0, 1e-12);
+  EXPECT_NEAR(s.camera_fov, 20 * kDeg, 1e-12);
+  EXPECT_NEAR(s.lamp_intensity, 5.0, 1e-12);
+  EXPECT_NEAR(s.following_error, 2 * kDeg, 1e-12);
+  EXPECT_EQ(s.scene.mesh, "torus");
+  EXPECT_EQ(s.scene.material, "mixed");
+  EXPECT_NEAR(s.scene.radius, 0.12, 1e-12);
+  const std::string rig = minimal_geometry() + minimal_axes();
+  const sim::SimConfig numbered = sim::SimConfig::parse(rig + "[sim.scene]\nmaterial = [0.3, -0.8, 0.8, 10]\n", "n.toml");
   EXPECT_EQ(numbered.scene.material, "");
   EXPECT_EQ(numbered.scene.numbers, (std::vector<double>{0.3, -0.8, 0.8, 10}));
+  EXPECT_NO_THROW(RigConfig::parse(rig + "[sim]\nwhatever = 1\n", "r.toml"));  // not the drivers' to judge
+  EXPECT_TRUE(sim::SimConfig::parse(rig, "plain.toml").scene.mesh == "sphere");  // a real rig: defaults
+  auto refusal = [&](const std::string& table) {
+    try {
+      sim::SimConfig::parse(rig + table, "s.toml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_TRUE(Contains(refusal("[sim]\nwhatever = 1\n"), "sim.whatever: unknown key"));
+  EXPECT_TRUE(Contains(refusal("[sim.scene]\nmaterial = \"velvet\"\n"), "sim.scene.material: 'velvet' is not clay, paint"));
+  EXPECT_TRUE(Contains(refusal("[sim]\ntime_scale = 0\n"), "sim.time_scale: 0 is out of range"));
+  // Simulator settings where the drivers' keys are: refused there by name.
+  try {
+    RigConfig::parse(rig + "[scene]\nmesh = \"torus\"\n", "old.toml");
+    FAIL() << "accepted a [scene] table outside [sim]";
+  } catch (const ConfigError& e) {
+    EXPECT_TRUE(Contains(e.what(), "scene: unknown key")) << e.what();
+  }
 }
 
 TEST(RigConfig, LoadsTheExampleRig) {

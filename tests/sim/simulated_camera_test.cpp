@@ -81,7 +81,8 @@ TEST(SimulatedCamera, FramesFollowTheGantrysPoseAndTheLamp) {
   drivers::RigConfig rig = sim_rig();
   SimServer server(rig, SimOptions{0, 100.0, ""});
   server.start();
-  SimulatedCamera camera(server, rig, "GONIOS" + std::to_string(getpid()));
+  const SimConfig sim = SimConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+  SimulatedCamera camera(server, rig, sim, "GONIOS" + std::to_string(getpid()));
   rig.connection.port = server.port();
   drivers::Gantry g(rig);
   g.connect();
@@ -96,7 +97,7 @@ TEST(SimulatedCamera, FramesFollowTheGantrysPoseAndTheLamp) {
   const double exposure = 0.05;
   aravis->set_exposure(exposure);
 
-  Scene scene(rig);  // the same scene, rendered here to compare with
+  Scene scene(sim);  // the same scene, rendered here to compare with
   const drivers::GantryKinematics& k = g.kinematics();
   std::vector<float> previous;
   for (const auto& [cam, light] : {std::pair{Eigen::Vector3d(1, -0.3, 0.4), Eigen::Vector3d(0.6, 0.6, 0.8)},

@@ -32,7 +32,6 @@ struct AxisConfig {
   double soft_min = 0, soft_max = 0;  // radians
   double max_velocity = 0, max_acceleration = 0;  // rad/s, rad/s^2
   double tolerance = 0;         // in-position tolerance, radians
-  double following_error = 0;   // largest lag between commanded profile and position, radians
   double home_position = 0;     // the joint's angle after homing, radians
   RegisterProfile profile;
 };
@@ -47,8 +46,8 @@ struct Connection {
   int reconnect_attempts = 5;
 };
 
-// The camera the rig photographs with: "virtual" (gonio-sim's: renders `scene`), "aravis" (by
-// Aravis id) or "v4l2" (a /dev/video node).
+// The camera the rig photographs with: "virtual" (the simulator's: renders its scene), "aravis"
+// (by Aravis id) or "v4l2" (a /dev/video node).
 struct CameraConfig {
   std::string driver = "virtual";
   std::string id;
@@ -56,7 +55,6 @@ struct CameraConfig {
   double gain = 0.0;       // dB (Aravis), device units (V4L2)
   PixelFormat format = PixelFormat::mono16;
   int width = 640, height = 480;
-  double fov = 0.5;        // horizontal field of view of the virtual camera, radians
   // An 8-bit camera that is not linear: its response curve (written by `gonio rig response`),
   // a path relative to the rig file's folder unless absolute. Empty: the camera is linear.
   std::string response;
@@ -66,24 +64,11 @@ struct CameraConfig {
 // "usb" (a lamp controller through libusb).
 struct LightConfig {
   std::string driver = "virtual";
-  double intensity = 10.0;  // the simulated lamp's at full intensity, W/sr
   std::uint16_t vendor = 0, product = 0;
   int interface = 0, endpoint = 1;
   std::vector<std::uint8_t> on_command, off_command, intensity_prefix;
   // "modbus": the unit and registers of its relay or dimmer (see ModbusLightConfig).
   int unit = 0, switch_register = 0, intensity_register = 1, intensity_full_scale = 1000;
-};
-
-// What the virtual camera photographs: a mesh (file or "sphere" / "torus"), its material — a
-// name gonio-sim knows ("clay", "paint", "metal", "mixed") or four Lafortune numbers — and its
-// bounding sphere's radius, metres, centred over the turntable.
-struct SceneConfig {
-  std::string mesh = "sphere";
-  std::string material = "mixed";  // empty: `numbers`
-  std::vector<double> numbers;
-  double radius = 0.1;
-  std::string up = "z";  // the mesh file's up axis: "z" or "y"
-  double turn = 0.0;     // about the turntable's axis, radians
 };
 
 struct RigConfig {
@@ -95,15 +80,14 @@ struct RigConfig {
   // How far the camera and the lamp sit beside their arms' planes (along the tilt axis), metres.
   double camera_side_offset = 0.0, light_side_offset = 0.0;
   double min_separation = 0.0;  // least angle between camera and light seen from the centre, radians
-  double time_scale = 1.0;      // gonio-sim only: simulated seconds per wall-clock second
   std::vector<AxisConfig> axes;
   CameraConfig camera;
   LightConfig light;
-  SceneConfig scene;
 
   const AxisConfig& axis(AxisRole role) const;
   // Strict: an unknown key, a wrong type, a missing axis or an out-of-range value is an error
-  // naming the file, line and key.
+  // naming the file, line and key. The [sim] table is the simulator's (sim/sim_config.h): it is
+  // left to it, unread here.
   static RigConfig load(const std::filesystem::path& path);
   static RigConfig parse(const std::string& text, const std::string& source_name);
 };

@@ -10,6 +10,7 @@
 
 #include "gonio/drivers/devices.h"
 #include "gonio/drivers/kinematics.h"
+#include "gonio/sim/sim_config.h"
 
 namespace gonio::sim {
 
@@ -20,7 +21,7 @@ class Scene;
 // and made again if another thread asks.
 class PoseRenderer {
  public:
-  explicit PoseRenderer(drivers::RigConfig rig);
+  PoseRenderer(const drivers::RigConfig& rig, SimConfig sim);
   ~PoseRenderer();
   PoseRenderer(const PoseRenderer&) = delete;
   PoseRenderer& operator=(const PoseRenderer&) = delete;
@@ -29,7 +30,7 @@ class PoseRenderer {
   const std::vector<float>& radiance(const drivers::Joints& joints, double lamp, int width, int height);
 
  private:
-  drivers::RigConfig rig_;
+  SimConfig sim_;
   drivers::GantryKinematics kinematics_;
   std::unique_ptr<Scene> scene_;
   std::thread::id scene_thread_;
@@ -40,9 +41,9 @@ class PoseRenderer {
 };
 
 class SimServer;
-// Registers the "virtual" camera and the "virtual" light. With a server, the camera times out
-// while the server says it has failed (SimServer::camera_fault). Replaces an earlier
-// registration.
-void register_devices(const SimServer* server = nullptr);
+// Registers the "virtual" camera (photographing `sim`'s scene) and the "virtual" light. With a
+// server, the camera times out while the server says it has failed (SimServer::camera_fault).
+// Replaces an earlier registration.
+void register_devices(const SimConfig& sim, const SimServer* server = nullptr);
 
 }  // namespace gonio::sim

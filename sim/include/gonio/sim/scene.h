@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "gonio/drivers/kinematics.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/sim/sim_config.h"
 
 namespace gonio::sim {
 
@@ -15,7 +15,7 @@ class Scene {
  public:
   // Loads the mesh and builds the renderer, whose GL context is current on the calling thread:
   // render on that thread. Throws std::runtime_error (a mesh that will not load, no GL).
-  explicit Scene(const drivers::RigConfig& rig);
+  explicit Scene(const SimConfig& sim);
   ~Scene();
   Scene(const Scene&) = delete;
   Scene& operator=(const Scene&) = delete;

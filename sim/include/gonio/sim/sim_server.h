@@ -19,6 +19,7 @@ struct SimOptions {
   int port = 0;             // 0: pick a free one (see port())
   double time_scale = 1.0;  // simulated seconds per wall-clock second
   std::string target_log;   // if set, every target received is appended here, one per line
+  double following_error = 0.0349;  // radians of lag at which a drive reports a stall (SimConfig's)
 };
 
 // One target register write as received: which unit, the value in counts.

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "gonio/drivers/rig_config.h"
+#include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
 
 namespace gonio::sim {
@@ -14,7 +15,7 @@ namespace gonio::sim {
 class SimulatedCamera {
  public:
   // Serves until destroyed; `server` must outlive it. Throws std::runtime_error.
-  SimulatedCamera(SimServer& server, const drivers::RigConfig& rig, const std::string& serial);
+  SimulatedCamera(SimServer& server, const drivers::RigConfig& rig, const SimConfig& sim, const std::string& serial);
   ~SimulatedCamera();
   SimulatedCamera(const SimulatedCamera&) = delete;
   SimulatedCamera& operator=(const SimulatedCamera&) = delete;

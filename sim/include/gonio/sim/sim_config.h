@@ -1,0 +1,37 @@
+#pragma once
+// The simulator's own settings: the [sim] table of a rig file, which the drivers leave unread.
+// What the virtual camera photographs and how, the simulated lamp, the simulated drives'
+// following error and the time scale. Strict like the rest of the file: an unknown key or a
+// value out of range is refused naming the file, line and key.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace gonio::sim {
+
+// The object on the simulated turntable: a mesh (file or "sphere" / "torus"), its ground-truth
+// material — a name (materials.h) or four Lafortune numbers — its bounding sphere's radius,
+// centred over the turntable, the file's up axis and its turn about the turntable's axis.
+struct SceneConfig {
+  std::string mesh = "sphere";
+  std::string material = "mixed";  // empty: `numbers`
+  std::vector<double> numbers;
+  double radius = 0.1;   // metres
+  std::string up = "z";  // "z" or "y"
+  double turn = 0.0;     // radians
+};
+
+struct SimConfig {
+  double time_scale = 1.0;        // simulated seconds per wall-clock second
+  double camera_fov = 0.5236;     // the virtual camera's horizontal field of view, radians (30 deg)
+  double lamp_intensity = 10.0;   // the simulated lamp's at full output, W/sr
+  double following_error = 0.0349;  // lag at which a simulated drive reports a stall, radians (2 deg)
+  SceneConfig scene;
+
+  // The [sim] table of a rig file (defaults where it has none). Throws drivers::ConfigError.
+  static SimConfig load(const std::filesystem::path& rig_file);
+  static SimConfig parse(const std::string& text, const std::string& source_name);
+};
+
+}  // namespace gonio::sim

@@ -1,0 +1,65 @@
+#include "gonio/sim/sim_config.h"
+
+#include <fstream>
+#include <numbers>
+#include <sstream>
+
+#include "gonio/drivers/config_table.h"
+#include "gonio/sim/materials.h"
+
+namespace gonio::sim {
+
+namespace {
+constexpr double kDeg = std::numbers::pi / 180.0;
+using drivers::config::Table;
+}  // namespace
+
+SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
+  toml::table root;
+  try {
+    root = toml::parse(text, file);
+  } catch (const toml::parse_error& e) {
+    throw drivers::ConfigError(drivers::config::describe(e, file));
+  }
+  SimConfig c;
+  const toml::node* n = root.get("sim");
+  if (!n) return c;
+  if (!n->is_table()) Table(root, "", file).fail(n, "sim", "must be a table");
+  Table t(*n->as_table(), "sim", file);
+  c.time_scale = t.number("time_scale", 1.0, 1e-3, 1e4);
+  c.camera_fov = t.number("camera_fov_deg", 30, 0.1, 170) * kDeg;
+  c.lamp_intensity = t.number("lamp_intensity_w_sr", 10, 0, 1e6);
+  c.following_error = t.number("following_error_deg", 2, 1e-3, 360) * kDeg;
+  if (const toml::node* sn = t.find("scene")) {
+    if (!sn->is_table()) t.fail(sn, "scene", "must be a table");
+    Table s(*sn->as_table(), "sim.scene", file);
+    c.scene.mesh = s.text("mesh", c.scene.mesh);
+    if (const toml::node* m = s.find("material"); m && m->is_array()) {
+      c.scene.material.clear();
+      c.scene.numbers = s.numbers("material", {}, -1e6, 1e6);
+      if (c.scene.numbers.size() != 4) s.fail(m, "material", "takes rho_d, c_xy, c_z, N");
+    } else {
+      c.scene.material = s.text("material", c.scene.material);
+      bool known = c.scene.material == "mixed";
+      for (const auto& b : bundled_materials()) known = known || b.name == c.scene.material;
+      if (!known) s.fail(m, "material", "'" + c.scene.material + "' is not clay, paint, metal, mixed or [rho_d, c_xy, c_z, N]");
+    }
+    c.scene.radius = s.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
+    c.scene.up = s.text("up", "z");
+    if (c.scene.up != "z" && c.scene.up != "y") s.fail(s.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");
+    c.scene.turn = s.number("turn_deg", 0, -360, 360) * kDeg;
+    s.no_unknown_keys();
+  }
+  t.no_unknown_keys();
+  return c;
+}
+
+SimConfig SimConfig::load(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw drivers::ConfigError("cannot read the rig configuration '" + path.string() + "'");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse(text.str(), path.string());
+}
+
+}  // namespace gonio::sim
