@@ -101,18 +101,29 @@ int main(int argc, char** argv) {
     log->info("state directory {}", dir.string());
 
     if (spec) {
-      watched = engine.create(spec->text, run_path);
-      const gdm::Validation v = engine.validate(watched);
-      if (!v.ok()) {
-        for (const auto& p : v.problems) std::cerr << "goniod: " << run_path << ": " << p << "\n";
-        return 2;
+      // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.
+      const auto earlier = engine.unfinished(spec->text);
+      watched = earlier ? *earlier : engine.create(spec->text, run_path);
+      const gdm::ScanInfo found = engine.info(watched);
+      if (found.state == gdm::ScanState::created || found.state == gdm::ScanState::validated) {
+        const gdm::Validation v = engine.validate(watched);
+        if (!v.ok()) {
+          for (const auto& p : v.problems) std::cerr << "goniod: " << run_path << ": " << p << "\n";
+          return 2;
+        }
+        std::printf("goniod: scan %s of %s (%d views), predicted %.0f s (motion %.0f s, exposures %.1f s)\n",
+                    watched.c_str(), spec->object.mesh.c_str(), spec->budget.views, v.predicted_seconds, v.motion_seconds,
+                    v.exposure_seconds);
+        engine.start(watched);
+      } else {
+        std::printf("goniod: scan %s of %s goes on after %d of %d views (%s%s%s)\n", watched.c_str(),
+                    spec->object.mesh.c_str(), found.views_done, found.views_total, gdm::to_string(found.state),
+                    found.message.empty() ? "" : ": ", found.message.c_str());
+        if (found.state == gdm::ScanState::paused) engine.resume(watched);
       }
-      std::printf("goniod: scan %s of %s (%d views), predicted %.0f s (motion %.0f s, exposures %.1f s)\n", watched.c_str(),
-                  spec->object.mesh.c_str(), spec->budget.views, v.predicted_seconds, v.motion_seconds, v.exposure_seconds);
       std::printf("view     camera               light                  plan s  move s  capture  wait s  "
                   "rank 0/1/2/3/4 %%                seen %%   ETA s\n");
       std::fflush(stdout);
-      engine.start(watched);
       once = true;
     }
     std::thread idle_watch;

@@ -600,6 +600,15 @@ void ScanEngine::remove(const std::string& id) {
 
 ScanInfo ScanEngine::info(const std::string& id) const { return impl_->info(impl_->row(id)); }
 
+std::optional<std::string> ScanEngine::unfinished(const std::string& spec_text) const {
+  std::optional<std::string> found;
+  for (const auto& r : impl_->journal->scans()) {
+    const ScanState s = parse_scan_state(r.state);
+    if (r.spec == spec_text && s != ScanState::completed && s != ScanState::aborted && s != ScanState::failed) found = r.id;
+  }
+  return found;
+}
+
 std::vector<ScanInfo> ScanEngine::scans() const {
   std::vector<ScanInfo> out;
   for (const auto& r : impl_->journal->scans()) out.push_back(impl_->info(r));

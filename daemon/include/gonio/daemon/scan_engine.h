@@ -108,6 +108,9 @@ class ScanEngine {
   void remove(const std::string& id);  // not while queued or running
 
   ScanInfo info(const std::string& id) const;
+  // The newest scan of exactly this spec (as accepted) that is neither completed, aborted nor
+  // failed: what a restarted `goniod --run` goes on with instead of starting again.
+  std::optional<std::string> unfinished(const std::string& spec_text) const;
   std::vector<ScanInfo> scans() const;
   std::vector<ViewRow> views(const std::string& id) const;
   Journal& journal();
