@@ -89,6 +89,10 @@ void Gantry::wait_all(const std::vector<ModbusAxis*>& moving) {
 void Gantry::home() {
   if (estopped_) throw AxisFault("the gantry is e-stopped: clear it first");
   Busy busy(busy_);
+  // All refused, before any axis starts, if one would home towards a pressed limit switch.
+  for (auto& a : axes_)
+    if (auto why = a->why_towards_switch(a->config().home_position); !why.empty())
+      throw AxisFault("homing refused: " + why);
   for (auto& a : axes_) a->home();
   wait_all(axes());
 }
@@ -97,6 +101,8 @@ std::string Gantry::why_unsafe(const Joints& t) const {
   if (estopped_) return "the gantry is e-stopped: clear it first";
   for (const auto& a : axes_)
     if (auto why = a->why_not_ready(); !why.empty()) return a->name() + ": " + why;
+  for (const auto& a : axes_)
+    if (auto why = a->why_towards_switch(t[a->config().role]); !why.empty()) return why;
   return drivers::why_unsafe(rig_, kinematics_, t);
 }
 

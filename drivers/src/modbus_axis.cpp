@@ -88,6 +88,9 @@ AxisReading ModbusAxis::read() {
   r.limit_high = status & p.limit_high;
   r.fault_code = code;
   r.quick_stopped = status & p.quick_stopped;
+  limit_low_ = r.limit_low;
+  limit_high_ = r.limit_high;
+  position_ = r.position;
   if (r.quick_stopped && state_ != AxisState::fault) state_ = AxisState::estopped;
   if (r.fault && state_ != AxisState::fault && state_ != AxisState::estopped)
     fault("drive fault " + std::to_string(code) + (r.limit_low || r.limit_high ? " (limit switch)" : ""));
@@ -117,6 +120,7 @@ void ModbusAxis::enable() {
 void ModbusAxis::home() {
   if (state_ == AxisState::fault || state_ == AxisState::estopped)
     throw AxisFault("axis '" + c_.name + "' is " + to_string(state_) + ": clear it first");
+  if (auto why = why_towards_switch(c_.home_position); !why.empty()) throw AxisFault("homing refused: " + why);
   control(c_.profile.enable);
   control(c_.profile.enable | c_.profile.home);
   state_ = AxisState::homing;
@@ -128,7 +132,15 @@ void ModbusAxis::home() {
 std::string ModbusAxis::why_refused(double position) const {
   if (auto why = why_beyond_soft_limits(c_, position); !why.empty()) return why;
   if (auto why = why_not_ready(); !why.empty()) return "axis '" + c_.name + "': " + why;
-  return {};
+  return why_towards_switch(position);
+}
+
+std::string ModbusAxis::why_towards_switch(double position) const {
+  const bool high = limit_high_ && position > position_, low = limit_low_ && position < position_;
+  if (!high && !low) return {};
+  return "axis '" + c_.name + "': the " + (high ? "high" : "low") + " limit switch is pressed: " + deg(position) +
+         " is towards it from " + deg(position_) + "; only motion away from it (" + (high ? "below" : "above") +
+         " " + deg(position_) + ") is allowed until the switch is released";
 }
 
 std::string ModbusAxis::why_not_ready() const {

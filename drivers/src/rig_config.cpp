@@ -6,6 +6,7 @@
 #include <numbers>
 #include <set>
 #include <sstream>
+#include <vector>
 
 #include "gonio/drivers/config_table.h"
 
@@ -61,6 +62,47 @@ RegisterProfile read_profile(Table& t) {
   return p;
 }
 
+// The profile's quantities as register ranges; none may overlap another or run past register
+// 65535. Blames the key of the range set in the file (the later of two where both are).
+void check_layout(Table& t, const toml::table& table, const RegisterProfile& p) {
+  struct Range {
+    const char* key;
+    int first, words;
+  };
+  std::vector<Range> ranges = {{"target_position", p.target_position, p.words()},
+                               {"actual_position", p.actual_position, p.words()},
+                               {"velocity", p.velocity, RegisterProfile::words(p.velocity_width)},
+                               {"acceleration", p.acceleration, RegisterProfile::words(p.acceleration_width)},
+                               {"control", p.control, 1},
+                               {"status", p.status, 1},
+                               {"fault_code", p.fault_code, 1}};
+  if (p.position_band >= 0) ranges.push_back({"position_band", p.position_band, p.words()});
+  auto span = [](const Range& r) {
+    return r.words == 1 ? "register " + std::to_string(r.first)
+                        : "registers " + std::to_string(r.first) + "-" + std::to_string(r.first + r.words - 1);
+  };
+  for (const Range& r : ranges)
+    if (r.first + r.words - 1 > 65535)
+      t.fail(table.get(r.key), r.key,
+             "register " + std::to_string(r.first) + " holds a " + std::to_string(16 * r.words) +
+                 "-bit value in " + span(r) + ", past the last register (65535)");
+  for (std::size_t i = 0; i < ranges.size(); ++i)
+    for (std::size_t j = i + 1; j < ranges.size(); ++j) {
+      const Range &a = ranges[i], &b = ranges[j];
+      if (a.first < b.first + b.words && b.first < a.first + a.words) {
+        const bool b_set = table.get(b.key) != nullptr;
+        const Range& blamed = b_set || !table.get(a.key) ? b : a;
+        const Range& other = &blamed == &b ? a : b;
+        t.fail(table.get(blamed.key), blamed.key,
+               span(blamed) + (blamed.words == 1 ? " overlaps " : " overlap ") + other.key + " (" + span(other) + ")");
+      }
+    }
+}
+
+// The largest magnitude a signed register of `bits` holds, each way.
+std::int64_t register_max(int bits) { return bits == 16 ? 32767 : 2147483647; }
+std::int64_t register_min(int bits) { return bits == 16 ? -32768 : -2147483648LL; }
+
 }  // namespace
 
 const char* to_string(AxisRole role) {
@@ -112,6 +154,7 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
       p.name = name;
       t.no_unknown_keys();
       if (auto why = p.validate(); !why.empty()) t.fail(&v, "", why);
+      check_layout(t, *v.as_table(), p);
       profiles[name] = p;
     }
   }
@@ -177,6 +220,27 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     auto it = profiles.find(profile);
     if (it == profiles.end()) t.fail(t.find("profile"), "profile", "no profile '" + profile + "' under [profiles]");
     a.profile = it->second;
+    // Every value gonio writes must fit its register (RegisterProfile::encode refuses one that
+    // does not, signed): the soft limits and home as targets, the tolerance as the position
+    // band, the maxima as velocity and acceleration steps. Otherwise every move would fault.
+    auto fits = [&](const char* key, double value, int bits, const std::string& what) {
+      const std::int64_t n = std::llround(value);
+      if (n >= register_min(bits) && n <= register_max(bits)) return;
+      std::ostringstream s;
+      s.precision(10);
+      s << "is " << n << " " << what << " at " << a.counts_per_radian * kDeg << " counts/deg, beyond the " << bits
+        << "-bit register of profile '" << profile << "' (" << register_min(bits) << " to " << register_max(bits) << ")";
+      t.fail(t.find(key), key, s.str());
+    };
+    const int pw = a.profile.width;
+    fits("soft_min_deg", a.soft_min * a.counts_per_radian, pw, "counts");
+    fits("soft_max_deg", a.soft_max * a.counts_per_radian, pw, "counts");
+    fits("home_deg", a.home_position * a.counts_per_radian, pw, "counts");
+    if (a.profile.position_band >= 0) fits("tolerance_deg", a.tolerance * a.counts_per_radian, pw, "counts");
+    fits("max_velocity_deg_s", std::floor(a.max_velocity * a.counts_per_radian / a.profile.velocity_unit),
+         a.profile.velocity_width, "velocity steps");
+    fits("max_acceleration_deg_s2", std::floor(a.max_acceleration * a.counts_per_radian / a.profile.acceleration_unit),
+         a.profile.acceleration_width, "acceleration steps");
     // Commands are rounded down to whole register steps, never above the maxima; a maximum
     // below one step could not be commanded at all.
     const double v_step = a.profile.velocity_unit / a.counts_per_radian, a_step = a.profile.acceleration_unit / a.counts_per_radian;

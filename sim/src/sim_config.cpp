@@ -1,6 +1,8 @@
 #include "gonio/sim/sim_config.h"
 
+#include <filesystem>
 #include <fstream>
+#include <system_error>
 #include <numbers>
 #include <sstream>
 
@@ -34,6 +36,16 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
     if (!sn->is_table()) t.fail(sn, "scene", "must be a table");
     Table s(*sn->as_table(), "sim.scene", file);
     c.scene.mesh = s.text("mesh", c.scene.mesh);
+    if (c.scene.mesh != "sphere" && c.scene.mesh != "torus") {
+      // A file, relative to the rig file (as [camera] response): refused now, not at capture.
+      const std::filesystem::path p(c.scene.mesh);
+      const std::filesystem::path resolved = p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p;
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(resolved, ec))
+        s.fail(s.find("mesh"), "mesh", "'" + c.scene.mesh + "' is neither sphere, torus nor a file (looked for " +
+                                            resolved.string() + ")");
+      c.scene.mesh = resolved.string();
+    }
     if (const toml::node* m = s.find("material"); m && m->is_array()) {
       c.scene.material.clear();
       c.scene.numbers = s.numbers("material", {}, -1e6, 1e6);

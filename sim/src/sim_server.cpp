@@ -55,13 +55,21 @@ struct Axis {
   // The move in progress: a trapezoid from rest at `from` to `target`, t seconds in.
   double from = 0, t = 0, vmax = 1, amax = 1;
 
-  void begin(double to, double v, double a) {
+  // A pressed limit switch lets the drive move only away from it: a move towards it is refused
+  // with the limit fault (false).
+  bool begin(double to, double v, double a) {
+    if ((limit_high && to > commanded) || (limit_low && to < commanded)) {
+      fault = kLimit;
+      moving = homing = false;
+      return false;
+    }
     from = commanded;
     target = to;
     vmax = std::max(1.0, v);
     amax = std::max(1.0, a);
     t = 0;
     moving = target != commanded;
+    return true;
   }
 
   // Distance covered after t seconds of a trapezoidal move of length D from rest.
@@ -92,11 +100,17 @@ struct Axis {
       fault = kFollowing;
       moving = homing = false;
     }
-    if (pos / cfg.counts_per_radian < hard_min || pos / cfg.counts_per_radian > hard_max) {
-      (pos < 0 ? limit_low : limit_high) = true;
+    // An end stop trips moving outwards; moving back (the only way a pressed switch allows)
+    // releases it once the axis is inside its hard limit again.
+    const double at = pos / cfg.counts_per_radian;
+    const bool up = target > from;
+    if ((at < hard_min && !up) || (at > hard_max && up)) {
+      (at < hard_min ? limit_low : limit_high) = true;
       fault = kLimit;
       moving = homing = false;
     }
+    if (limit_high && pos < from && at <= hard_max) limit_high = false;
+    if (limit_low && pos > from && at >= hard_min) limit_low = false;
     if (moving && s >= D && pos == target) {
       moving = false;
       if (homing) {
@@ -111,7 +125,9 @@ struct Axis {
     const std::uint16_t rising = w & ~last_control;
     last_control = w;
     if (rising & p.fault_reset) {
-      if (!stalled && !limit_low && !limit_high) fault = kNone;
+      // As real drives: the fault clears with a limit switch still pressed (the status keeps
+      // the switch's bit), so that the axis can be moved off it; a stall persists.
+      if (!stalled) fault = kNone;
       if (fault == kNone) commanded = pos;
       quick_stopped = false;
     }
@@ -130,10 +146,12 @@ struct Axis {
     }
     if (!(w & p.enable) || fault) return;
     if (rising & p.home) {
-      homed = false;
-      begin(home, cfg.max_velocity * cfg.counts_per_radian, cfg.max_acceleration * cfg.counts_per_radian);
-      homing = true;
-      moving = true;
+      if (begin(home, cfg.max_velocity * cfg.counts_per_radian, cfg.max_acceleration * cfg.counts_per_radian)) {
+        homed = false;
+        homing = true;
+        moving = true;
+        // Already at home: done at the next step.
+      }
     }
     if ((rising & p.start) && may_start()) begin_commanded();
   }
@@ -310,6 +328,10 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     if (!m.log) throw std::runtime_error("cannot write the target log '" + options.target_log + "'");
   }
   for (const auto& c : rig.axes) {
+    // The drivers know nothing of the simulator, so its reserved unit is refused here.
+    if (c.unit == kControlUnit)
+      throw std::runtime_error("gonio-sim: axis '" + c.name + "' is on unit " + std::to_string(kControlUnit) +
+                               ", the simulator's control unit: give it another unit id");
     Axis a;
     a.cfg = c;
     a.p = c.profile;
@@ -326,9 +348,16 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
                                  "' uses registers 32-34, which the simulator keeps for fault injection");
       registers = std::max(registers, address + n);
     }
-    a.map = modbus_mapping_new(0, 0, registers, 0);
     a.hard_min = c.soft_min - kHardLimitMargin;
     a.hard_max = c.soft_max + kHardLimitMargin;
+    // The end stops lie beyond the soft limits; the actual position must be reportable there.
+    for (double end : {a.hard_min, a.hard_max}) {
+      const double n = std::abs(end * c.counts_per_radian) + 1;
+      if (n > (p.width == 16 ? 32767.0 : 2147483647.0))
+        throw std::runtime_error("gonio-sim: axis '" + c.name + "': its end stops (5 deg beyond the soft limits) lie beyond the " +
+                                 std::to_string(p.width) + "-bit position register of profile '" + p.name + "'");
+    }
+    a.map = modbus_mapping_new(0, 0, registers, 0);
     a.following = options.following_error * c.counts_per_radian;
     a.home = std::llround(c.home_position * c.counts_per_radian);
     a.publish();
@@ -392,6 +421,7 @@ void SimServer::drive_fault(const std::string& axis, int code) {
   std::lock_guard lock(impl_->mutex);
   Axis* a = impl_->axis_by_name(axis);
   a->fault = static_cast<std::uint16_t>(code ? kDrive : kNone);
+  if (!code) a->limit_low = a->limit_high = false;  // healthy again: no switch pressed either
   a->moving = a->homing = false;
   a->publish();
 }

@@ -869,8 +869,8 @@ TEST(ScanEngineFaults, Stall) {
                 [](Harness& h) { h.sim.server().stall("turntable", false); }});
 }
 
-// The simulator latches a limit switch for good (nothing releases it); clearing the drive's
-// fault code lets the axis work again, as after backing a real axis off its switch.
+// The drive's fault cleared in the simulator (drive_fault 0) is a healthy drive again, its switches
+// released, as after a real axis has been backed off its switch.
 TEST(ScanEngineFaults, LimitSwitch) {
   REQUIRE_GL();
   RunFaultCase({[](Harness& h) { h.sim.server().hit_limit("camera_arm", true); },

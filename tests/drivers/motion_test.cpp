@@ -112,6 +112,11 @@ TEST(SimConfig, TheSimulatorReadsItsOwnTable) {
   EXPECT_TRUE(Contains(refusal("[sim]\nwhatever = 1\n"), "sim.whatever: unknown key"));
   EXPECT_TRUE(Contains(refusal("[sim.scene]\nmaterial = \"velvet\"\n"), "sim.scene.material: 'velvet' is not clay, paint"));
   EXPECT_TRUE(Contains(refusal("[sim]\ntime_scale = 0\n"), "sim.time_scale: 0 is out of range"));
+  // A mesh file that is not there is refused at load, not at the first capture.
+  EXPECT_TRUE(Contains(refusal("[sim.scene]\nmesh = \"no-such-part.obj\"\n"),
+                       "s.toml:41: sim.scene.mesh: 'no-such-part.obj' is neither sphere, torus nor a file"));
+  const std::string here = std::string(GONIO_SOURCE_DIR) + "/config/sim.toml";  // a file (its format is the loader's)
+  EXPECT_EQ(sim::SimConfig::parse(rig + "[sim.scene]\nmesh = \"" + here + "\"\n", "s.toml").scene.mesh, here);
   // Simulator settings where the drivers' keys are: refused there by name.
   try {
     RigConfig::parse(rig + "[scene]\nmesh = \"torus\"\n", "old.toml");
@@ -179,6 +184,69 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
   slow.insert(slow.find("counts_per_degree"), "profile = \"p\"\n");
   EXPECT_TRUE(Contains(config_error("[profiles.p]\nacceleration_unit = 9800\n" + geometry + slow),
                        "axis[0].max_acceleration_deg_s2: is below one acceleration step of profile 'p' (98.0"));
+}
+
+// Register layouts that cannot work are refused at load, naming the key: overlapping
+// quantities (each as wide as its width in words) and a 32-bit value past register 65535.
+TEST(RigConfig, RefusesOverlappingRegistersAndTheEndOfTheAddressSpace) {
+  const std::string geometry = minimal_geometry(), axes = minimal_axes();
+  EXPECT_EQ(config_error("[profiles.p]\ntarget_position = 2\n" + geometry + axes),
+            "rig.toml:2: profiles.p.target_position: registers 2-3 overlap actual_position (registers 2-3)");
+  EXPECT_EQ(config_error("[profiles.p]\ncontrol = 9\n" + geometry + axes),
+            "rig.toml:2: profiles.p.control: register 9 overlaps status (register 9)");
+  // Widths count: a 32-bit target at 0 takes register 1 too; a 16-bit one does not.
+  EXPECT_EQ(config_error("[profiles.p]\nactual_position = 1\n" + geometry + axes),
+            "rig.toml:2: profiles.p.actual_position: registers 1-2 overlap target_position (registers 0-1)");
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 16\nactual_position = 1\n" + geometry + axes), "(no error)");
+  EXPECT_EQ(config_error("[profiles.p]\nacceleration = 5\n" + geometry + axes),
+            "rig.toml:2: profiles.p.acceleration: registers 5-6 overlap velocity (registers 4-5)");
+  EXPECT_EQ(config_error("[profiles.p]\nposition_band = 10\n" + geometry + axes),
+            "rig.toml:2: profiles.p.position_band: registers 10-11 overlap fault_code (register 10)");
+  EXPECT_EQ(config_error("[profiles.p]\ntarget_position = 65535\n" + geometry + axes),
+            "rig.toml:2: profiles.p.target_position: register 65535 holds a 32-bit value in registers 65535-65536, "
+            "past the last register (65535)");
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 16\ntarget_position = 65535\n" + geometry + axes), "(no error)");
+}
+
+// Counts per degree times the soft limits must fit the position register, signed as
+// RegisterProfile::encode writes it; likewise the velocity and acceleration steps.
+TEST(RigConfig, RefusesLimitsBeyondThePositionRegistersWidth) {
+  const std::string geometry = minimal_geometry();
+  auto axes = [](const std::string& cpd, const std::string& soft_max) {
+    std::string a = minimal_axes();
+    const std::string first = "counts_per_degree = 100\nsoft_min_deg = -10\nsoft_max_deg = 80\n";
+    a.replace(a.find(first), first.size(), "profile = \"p\"\ncounts_per_degree = " + cpd + "\nsoft_min_deg = -10\nsoft_max_deg = " + soft_max + "\n");
+    return a;
+  };
+  // 16 bits: 40 deg at 1000 counts/deg is 40000 counts, beyond 32767 though it would fit unsigned.
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 16\n" + geometry + axes("1000", "40")),
+            "rig.toml:13: axis[0].soft_max_deg: is 40000 counts at 1000 counts/deg, beyond the 16-bit register of "
+            "profile 'p' (-32768 to 32767)");
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 16\n" + geometry + axes("1000", "30")), "(no error)");
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 16\n" + geometry + axes("4000", "5")),
+            "rig.toml:12: axis[0].soft_min_deg: is -40000 counts at 4000 counts/deg, beyond the 16-bit register of "
+            "profile 'p' (-32768 to 32767)");
+  // 32 bits: 80 deg at 3e7 counts/deg is 2.4e9 counts.
+  EXPECT_TRUE(Contains(config_error("[profiles.p]\n" + geometry + axes("3e7", "80")),
+                       "rig.toml:12: axis[0].soft_max_deg: is 2400000000 counts at 30000000 counts/deg, beyond the "
+                       "32-bit register of profile 'p' (-2147483648 to 2147483647)"));
+  // The velocity register: 10 deg/s at 4000 counts/deg in a 16-bit register is 40000 steps.
+  EXPECT_EQ(config_error("[profiles.p]\nwidth = 32\nvelocity_width = 16\n" + geometry + axes("4000", "5")),
+            "rig.toml:15: axis[0].max_velocity_deg_s: is 40000 velocity steps at 4000 counts/deg, beyond the 16-bit "
+            "register of profile 'p' (-32768 to 32767)");
+}
+
+// The simulator keeps unit 100 for its control registers (the drivers know nothing of it).
+TEST(SimServer, RefusesAnAxisOnItsControlUnit) {
+  std::string axes = minimal_axes();
+  axes.replace(axes.find("unit = 2\n"), 9, "unit = 100\n");
+  const RigConfig rig = RigConfig::parse(minimal_geometry() + axes, "rig.toml");
+  try {
+    sim::SimServer server(rig, sim::SimOptions{});
+    FAIL() << "served";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "gonio-sim: axis 'a1' is on unit 100, the simulator's control unit: give it another unit id");
+  }
 }
 
 TEST(SimServer, RefusesAProfileOnItsFaultInjectionRegisters) {
@@ -596,6 +664,84 @@ TEST(Gantry, ReportsALimitSwitchAndTakesInjectionsOverTheWire) {
   const std::uint16_t hang_ms = 600;
   g.link().write(sim::SimServer::kControlUnit, 1, 1, &hang_ms);
   EXPECT_THROW(g.axis(AxisRole::light_azimuth).read(), LinkError);
+}
+
+// After a limit switch trips: a clear resets the drive's fault but the switch stays pressed;
+// only motion away from it is allowed (a move or homing towards it is refused, nothing sent),
+// and once the axis is off the switch everything is allowed again.
+TEST(Gantry, RecoversFromATrippedLimitSwitchByMovingAwayFromIt) {
+  Rig rig;
+  Gantry& g = *rig.gantry;
+  g.home();
+  ModbusAxis& cam = g.axis(AxisRole::camera_elevation);
+  rig.server->hit_limit("camera_arm", true);
+  EXPECT_THROW(g.position(), AxisFault);
+  EXPECT_THROW(g.home(), AxisFault);  // in fault: clear first
+  g.clear();
+  EXPECT_EQ(cam.state(), AxisState::ready);
+  EXPECT_TRUE(cam.read().limit_high);
+  const std::size_t sent = rig.server->received_targets().size();
+  Joints j = g.position();
+  j.camera_elevation = 20 * kDeg;
+  try {
+    g.move_to(j);
+    FAIL() << "moved towards the pressed switch";
+  } catch (const AxisFault& e) {
+    EXPECT_STREQ(e.what(),
+                 "move refused: axis 'camera_arm': the high limit switch is pressed: 20 deg is towards it from 0 deg; "
+                 "only motion away from it (below 0 deg) is allowed until the switch is released");
+  }
+  EXPECT_THROW(cam.start_move(20 * kDeg), AxisFault);
+  EXPECT_EQ(rig.server->received_targets().size(), sent);
+  EXPECT_EQ(cam.state(), AxisState::ready);
+  // Away from it: allowed, and the drive releases the switch.
+  j.camera_elevation = -5 * kDeg;
+  ASSERT_NO_THROW(g.move_to(j));
+  EXPECT_FALSE(cam.read().limit_high);
+  j.camera_elevation = 30 * kDeg;
+  ASSERT_NO_THROW(g.move_to(j));
+  EXPECT_NEAR(g.position().camera_elevation, 30 * kDeg, cam.config().tolerance);
+
+  // The low switch of the light arm, above its home: homing would run into it and is refused;
+  // a move up releases it, then homing works.
+  j = g.position();
+  j.light_elevation = 60 * kDeg;
+  ASSERT_NO_THROW(g.move_to(j));
+  rig.server->hit_limit("light_arm", false);
+  EXPECT_THROW(g.position(), AxisFault);
+  g.clear();
+  try {
+    g.home();
+    FAIL() << "homed towards the pressed switch";
+  } catch (const AxisFault& e) {
+    EXPECT_STREQ(e.what(),
+                 "homing refused: axis 'light_arm': the low limit switch is pressed: 45 deg is towards it from 60 deg; "
+                 "only motion away from it (above 60 deg) is allowed until the switch is released");
+  }
+  j.light_elevation = 70 * kDeg;
+  ASSERT_NO_THROW(g.move_to(j));
+  ASSERT_NO_THROW(g.home());
+  EXPECT_NEAR(g.position().light_elevation, 45 * kDeg, g.axis(AxisRole::light_elevation).config().tolerance);
+}
+
+// The simulated drive itself refuses a move into its pressed switch (whoever commands it).
+TEST(SimServer, RefusesMotionIntoAPressedLimitSwitch) {
+  Rig rig;
+  Gantry& g = *rig.gantry;
+  g.home();
+  rig.server->hit_limit("camera_arm", true);
+  g.clear();
+  ModbusAxis& cam = g.axis(AxisRole::camera_elevation);
+  // Past the gantry's guard, straight to the registers: target up, then a start edge.
+  const RegisterProfile& p = cam.config().profile;
+  std::uint16_t regs[2];
+  p.encode(cam.counts(10 * kDeg), regs);
+  g.link().write(cam.config().unit, p.target_position, 2, regs);
+  for (std::uint16_t w : {p.enable, static_cast<std::uint16_t>(p.enable | p.start)})
+    g.link().write(cam.config().unit, p.control, 1, &w);
+  EXPECT_THROW(cam.read(), AxisFault);
+  EXPECT_TRUE(Contains(cam.fault_message(), "drive fault 3 (limit switch)"));
+  EXPECT_NEAR(rig.server->joints().camera_elevation, 0.0, 1e-9);
 }
 
 TEST(Gantry, ReconnectsAfterADroppedConnection) {

@@ -30,10 +30,12 @@ class Gantry {
   // Connects and takes over each drive's state (see ModbusAxis::sync). Throws LinkError or
   // AxisFault (a drive already in fault).
   void connect();
-  // Homes every axis (together) and waits until all are homed. Throws AxisFault.
+  // Homes every axis (together) and waits until all are homed. Throws AxisFault; with nothing
+  // sent where an axis would home towards a pressed limit switch.
   void home();
   // Why these joints may not be commanded (empty: they may): the e-stop, then each axis's
-  // state (ModbusAxis::why_not_ready), then the soft limits and separation (safety.h).
+  // state (ModbusAxis::why_not_ready), then motion towards a pressed limit switch
+  // (ModbusAxis::why_towards_switch), then the soft limits and separation (safety.h).
   std::string why_unsafe(const Joints& target) const;
   // Moves all axes to `target` together and returns once all are in position; refuses unsafe
   // targets with nothing sent. On any axis fault the others are stopped and AxisFault thrown.

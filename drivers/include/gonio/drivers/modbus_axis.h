@@ -72,6 +72,10 @@ class ModbusAxis {
   std::string why_refused(double position) const;
   // Why the axis cannot take any move now: in fault, e-stopped, not homed, homing (empty: it can).
   std::string why_not_ready() const;
+  // Why a move (or homing) to `position` is refused while a limit switch is pressed, naming the
+  // switch: after a trip and a clear only motion away from it is allowed, until the drive
+  // reports the switch released (empty: allowed). As of the last read().
+  std::string why_towards_switch(double position) const;
   std::int64_t counts(double radians) const;
   double radians(std::int64_t counts) const;
 
@@ -86,6 +90,9 @@ class ModbusAxis {
   double target_ = 0.0, deadline_ = 0.0;
   double started_ = 0.0;  // steady-clock seconds at the move's start
   bool homed_ = false;
+  // The limit switches and position as the last read() reported them.
+  bool limit_low_ = false, limit_high_ = false;
+  double position_ = 0.0;
 };
 
 // Duration of a trapezoidal move of `distance` with velocity and acceleration limits.

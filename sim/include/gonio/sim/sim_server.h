@@ -47,7 +47,12 @@ class SimServer {
   void hang_for(double seconds);       // receives but answers nothing for a while
   void set_reply_delay(double seconds);  // answers late
   void stall(const std::string& axis, bool stalled);  // the motor stops following: following error
+  // A drive fault (code 2); code 0 makes the drive healthy again: no fault, no switch pressed.
   void drive_fault(const std::string& axis, int code);
+  // Presses a limit switch where the axis stands (fault 3). A fault reset clears the fault but
+  // not the switch: the drive then refuses motion towards it (fault 3 again) and releases it
+  // once the axis has moved away, inside its end stop (5 deg beyond the soft limit). A real
+  // trip is the same, at the end stop.
   void hit_limit(const std::string& axis, bool high);
   // The Modbus lamp fails (its unit answers with a device failure) or works again.
   void lamp_fault(bool failed);
@@ -63,7 +68,7 @@ class SimServer {
   // otherwise always 1.
   double lamp() const;
 
-  // Sim control unit id: holding registers 0 = drop connections (write 1), 1 = hang for N ms,
+  // Sim control unit id (an axis configured on it is refused): holding registers 0 = drop connections (write 1), 1 = hang for N ms,
   // 2 = reply delay in ms. Per axis unit: 32 = stall (0/1), 33 = drive fault code, 34 = limit
   // switch (1 low, 2 high).
   static constexpr int kControlUnit = 100;
