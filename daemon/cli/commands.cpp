@@ -1,10 +1,13 @@
 #include "commands.h"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
+#include <iterator>
 #include <iostream>
 #include <numbers>
 #include <sstream>
@@ -66,11 +69,72 @@ Eigen::Vector3d read_vec(const json& j, const std::string& where) {
   return v;
 }
 
-json read_json_file(const std::string& path) {
-  std::ifstream in(path);
+// The keys and array indices (from 0) that lead to a value of a JSON document.
+using JsonPath = std::vector<std::string>;
+
+// Follows a SAX parse to say where it stopped: the path of the value it was reading.
+class PathTracker : public nlohmann::json_sax<json> {
+ public:
+  JsonPath path() const {
+    JsonPath p;
+    for (const auto& f : frames_) p.push_back(f.array ? std::to_string(f.next) : f.key);
+    return p;
+  }
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t) override { return value(); }
+  bool number_unsigned(number_unsigned_t) override { return value(); }
+  bool number_float(number_float_t, const string_t&) override { return value(); }
+  bool string(string_t&) override { return value(); }
+  bool binary(binary_t&) override { return value(); }
+  bool start_object(std::size_t) override { return open(false); }
+  bool key(string_t& k) override {
+    frames_.back().key = k;
+    return true;
+  }
+  bool end_object() override { return close(); }
+  bool start_array(std::size_t) override { return open(true); }
+  bool end_array() override { return close(); }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::json::exception&) override { return false; }
+
+ private:
+  struct Frame {
+    bool array = false;
+    std::size_t next = 0;  // an array's element being read
+    std::string key;       // an object's member being read
+  };
+  bool open(bool array) {
+    frames_.push_back({array, 0, {}});
+    return true;
+  }
+  bool close() {
+    frames_.pop_back();
+    return value();
+  }
+  bool value() {
+    if (!frames_.empty() && frames_.back().array) ++frames_.back().next;
+    return true;
+  }
+  std::vector<Frame> frames_;
+};
+
+// Reads a JSON file. A number beyond a double's range is refused naming the file and, in the
+// words of `describe`, where in it the number stands.
+json read_json_file(const std::string& path, const std::function<std::string(const JsonPath&)>& describe) {
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw std::invalid_argument("cannot open '" + path + "'");
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
   try {
-    return json::parse(in);
+    return json::parse(text);
+  } catch (const json::out_of_range& e) {
+    // nlohmann's only out_of_range while parsing: "number overflow parsing '1e400'" (406).
+    std::string number = e.what();
+    const auto quote = number.find('\'');
+    number = quote == std::string::npos ? number : number.substr(quote + 1, number.size() - quote - 2);
+    PathTracker tracker;
+    json::sax_parse(text, &tracker);
+    throw std::invalid_argument(path + ": " + describe(tracker.path()) + ": " + number +
+                                " is out of range (a number's magnitude must stay below 1.8e308)");
   } catch (const json::parse_error& e) {
     throw std::invalid_argument("'" + path + "' is not valid JSON: " + e.what());
   }
@@ -78,7 +142,14 @@ json read_json_file(const std::string& path) {
 
 // The "views" array of a views file, one object per view, with `keys` in each.
 json read_views_file(const std::string& path, std::initializer_list<const char*> keys) {
-  json input = read_json_file(path);
+  json input = read_json_file(path, [](const JsonPath& at) {
+    // "view 2 camera" for views[1].camera[0]; elsewhere a JSON pointer.
+    if (at.size() >= 3 && at[0] == "views" && !at[1].empty() && std::isdigit(static_cast<unsigned char>(at[1][0])))
+      return "view " + std::to_string(std::stoull(at[1]) + 1) + " " + at[2];
+    std::string pointer;
+    for (const auto& k : at) pointer += "/" + k;
+    return "at " + (pointer.empty() ? std::string("/") : pointer);
+  });
   if (!input.is_object() || !input.contains("views") || !input["views"].is_array())
     throw std::invalid_argument("'" + path + "' must hold {\"views\": [...]}");
   json& views = input["views"];
@@ -201,23 +272,49 @@ void finish_object(const ObjectCommand& c, daemon::PlanningSession& s, const std
 
 }  // namespace
 
+double parse_number(const std::string& text, const std::string& what) {
+  auto refuse = [&](const std::string& why) {
+    return std::invalid_argument(what + ": '" + text + "' is not a finite number: " + why);
+  };
+  if (text.empty()) throw refuse("it is empty");
+  if (std::isspace(static_cast<unsigned char>(text.front())) || std::isspace(static_cast<unsigned char>(text.back())))
+    throw refuse("it has spaces around it");
+  const char* first = text.data();
+  const char* const last = text.data() + text.size();
+  if (*first == '+') {  // from_chars takes '-' only
+    ++first;
+    if (first == last || *first == '+' || *first == '-') throw refuse("a sign must be followed by digits");
+  }
+  double v = 0.0;
+  const auto [ptr, ec] = std::from_chars(first, last, v);
+  if (ec == std::errc::result_out_of_range) throw refuse("it is out of range of a double");
+  if (ec != std::errc()) throw refuse("it is not a decimal number");
+  if (!std::isfinite(v)) throw refuse("infinity and NaN are not accepted");
+  if (ptr != last) {
+    const std::string rest(ptr, last);
+    if ((rest[0] == 'x' || rest[0] == 'X') && std::string(first, ptr) == "0")
+      throw refuse("hexadecimal is not accepted");
+    throw refuse("'" + rest + "' follows the number " + std::string(text.data(), ptr));
+  }
+  return v;
+}
+
 std::vector<double> parse_numbers(const std::string& text, const std::string& what) {
   std::vector<double> out;
   std::size_t start = 0;
   while (start <= text.size()) {
     const std::size_t end = std::min(text.find(',', start), text.size());
-    std::string item = text.substr(start, end - start);
-    double v = 0.0;
-    const auto* first = item.data();
-    const auto* last = item.data() + item.size();
-    if (!item.empty() && *first == '+') ++first;
-    const auto [ptr, ec] = std::from_chars(first, last, v);
-    if (item.empty() || ec != std::errc() || ptr != last || !std::isfinite(v))
-      throw std::invalid_argument(what + ": '" + item + "' is not a finite number");
-    out.push_back(v);
+    out.push_back(parse_number(text.substr(start, end - start), what));
     start = end + 1;
   }
   return out;
+}
+
+Eigen::Vector3d unit_direction(const Eigen::Vector3d& v, const std::string& what) {
+  const double largest = v.cwiseAbs().maxCoeff();
+  if (!std::isfinite(largest)) throw std::invalid_argument(what + " is not finite");
+  if (!(largest > 0.0)) throw std::invalid_argument(what + " is zero: it has no direction");
+  return (v / largest).normalized();  // |v / largest| lies in [1, sqrt(3)]: no overflow, no underflow
 }
 
 int run_plan(const PlanCommand& c) {
@@ -320,9 +417,12 @@ int run_replay(const ReplayCommand& c) {
   for (std::size_t i = 0; i < input.size(); ++i) {
     const std::string where = c.views_file + ": view " + std::to_string(i + 1);
     views.push_back({read_vec(input[i]["camera"], where + " camera"), read_vec(input[i]["light"], where + " light")});
-    for (const auto* p : {&views.back().camera, &views.back().light})
+    for (const auto* p : {&views.back().camera, &views.back().light}) {
       if (!(p->norm() > 1.0))
         throw std::invalid_argument(where + ": positions must lie outside the bounding sphere (|p| > 1)");
+      if (!std::isfinite(p->norm()))
+        throw std::invalid_argument(where + ": a position lies too far away to compute with (|p| overflows a double)");
+    }
   }
   const auto s = open_object(c, planning_options(c));
   print_header(c, *s, "replay of " + c.views_file);
@@ -346,9 +446,9 @@ int run_pixel(const PixelCommand& c) {
     std::vector<gp::View> views;
     for (std::size_t i = 0; i < input.size(); ++i) {
       const std::string where = c.replay_path + ": view " + std::to_string(i + 1);
-      const Eigen::Vector3d wi = read_vec(input[i]["wi"], where + " wi"), wo = read_vec(input[i]["wo"], where + " wo");
-      if (!(wi.norm() > 0.0 && wo.norm() > 0.0)) throw std::invalid_argument(where + ": zero direction");
-      views.push_back({2.0 * wo.normalized(), 2.0 * wi.normalized()});
+      const Eigen::Vector3d wi = unit_direction(read_vec(input[i]["wi"], where + " wi"), where + " wi");
+      const Eigen::Vector3d wo = unit_direction(read_vec(input[i]["wo"], where + " wo"), where + " wo");
+      views.push_back({2.0 * wo, 2.0 * wi});
     }
     records = gp::replay_views(*evaluator, views);
   } else {

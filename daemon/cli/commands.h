@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 namespace gonio::cli {
 
 // Options shared by `plan` and `replay`.
@@ -79,7 +81,7 @@ struct RigCommand {
   std::string action;
   std::string camera, light;
   std::string axis;
-  double delta_degrees = 0.0;
+  std::string delta;  // the jog's degrees, as given (parsed strictly by parse_number)
   std::string out;  // capture
   bool hdr = false, dark = false;
   double exposure_ms = 0.0;
@@ -91,7 +93,15 @@ int run_render(const RenderCommand& c);
 int run_replay(const ReplayCommand& c);
 int run_pixel(const PixelCommand& c);
 
-// "a,b,c" -> numbers; throws naming `what` and the bad item.
+// One finite decimal number, all of `text` (an optional sign, no spaces, no hexadecimal, nothing
+// after it); throws naming `what`, the text and what is wrong with it.
+double parse_number(const std::string& text, const std::string& what);
+
+// "a,b,c" -> numbers, each as parse_number reads it; throws naming `what` and the bad item.
 std::vector<double> parse_numbers(const std::string& text, const std::string& what);
+
+// `v` scaled to unit length, by its largest magnitude first so that neither 1e200 nor 1e-320
+// overflows or underflows; throws naming `what` where v is zero or not finite.
+Eigen::Vector3d unit_direction(const Eigen::Vector3d& v, const std::string& what);
 
 }  // namespace gonio::cli

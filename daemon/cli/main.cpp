@@ -1,6 +1,8 @@
 // gonio: plan and judge reflectance scans offline.
 #include <exception>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -95,8 +97,22 @@ int main(int argc, char** argv) {
   move->callback([&] { rig.action = "move"; });
   auto* jog = rig_cmd->add_subcommand("jog", "move one axis by DELTA degrees");
   jog->add_option("axis", rig.axis, "axis name")->required();
-  jog->add_option("delta", rig.delta_degrees, "degrees")->required();
-  jog->callback([&] { rig.action = "jog"; });
+  auto* delta = jog->add_option("delta", rig.delta, "degrees, a decimal number");
+  // CLI11 takes "-inf" or "-.5" for options, not for DELTA: such a word reaches the jog as an
+  // extra and becomes DELTA, so that gonio says what is wrong with it (or moves by -0.5).
+  jog->allow_extras();
+  jog->callback([&rig, jog, delta] {
+    rig.action = "jog";
+    std::vector<std::string> extras = jog->remaining();
+    std::erase(extras, "--");  // "jog turntable -- -inf" as much as "jog turntable -inf"
+    if (delta->count() == 0 && !extras.empty()) {
+      rig.delta = extras.front();
+      extras.erase(extras.begin());
+    } else if (delta->count() == 0) {
+      throw CLI::RequiredError("DELTA (the jog's degrees)");
+    }
+    if (!extras.empty()) throw CLI::ExtrasError(jog->get_name(), extras);
+  });
   auto* capture = rig_cmd->add_subcommand("capture", "a frame (or --hdr radiance) with the configured camera and light");
   capture->add_option("--out", rig.out, "F.png (raw frame) or, with --hdr, F.exr; metadata in F.json")->required();
   capture->add_flag("--hdr", rig.hdr, "a bracket of 5 exposures merged to radiance, dark frames subtracted");

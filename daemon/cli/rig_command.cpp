@@ -17,12 +17,11 @@ namespace {
 namespace gd = gonio::drivers;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
+// A direction x,y,z from the command line, scaled to unit length (1e308,0,0 is the x axis).
 Eigen::Vector3d direction_arg(const std::string& text, const char* what) {
   const auto v = parse_numbers(text, what);
   if (v.size() != 3) throw std::invalid_argument(std::string(what) + " takes x,y,z");
-  const Eigen::Vector3d d(v[0], v[1], v[2]);
-  if (!(d.norm() > 0)) throw std::invalid_argument(std::string(what) + " must not be zero");
-  return d;
+  return unit_direction(Eigen::Vector3d(v[0], v[1], v[2]), std::string(what) + " " + text);
 }
 
 // Prints every axis and the pose; returns the number of axes in fault or e-stopped.
@@ -55,6 +54,15 @@ int print_status(gd::Gantry& g) {
 }  // namespace
 
 int run_rig(const RigCommand& c) {
+  // The numbers given are refused, if they must be, before anything reaches the rig.
+  Eigen::Vector3d camera_direction, light_direction;
+  double jog_degrees = 0.0;
+  if (c.action == "move") {
+    camera_direction = direction_arg(c.camera, "--camera");
+    light_direction = direction_arg(c.light, "--light");
+  } else if (c.action == "jog") {
+    jog_degrees = parse_number(c.delta, "jog " + c.axis + " DELTA (degrees)");
+  }
   gd::RigConfig config = gd::RigConfig::load(c.config);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
@@ -68,15 +76,14 @@ int run_rig(const RigCommand& c) {
       g.home();
     } else if (c.action == "move") {
       const auto& k = g.kinematics();
-      g.move_to_view(k.camera_along(direction_arg(c.camera, "--camera")), k.light_along(direction_arg(c.light, "--light")));
+      g.move_to_view(k.camera_along(camera_direction), k.light_along(light_direction));
     } else if (c.action == "jog") {
       gd::ModbusAxis* axis = nullptr;
       for (auto* a : g.axes())
         if (a->name() == c.axis) axis = a;
       if (!axis) throw std::invalid_argument("the rig has no axis '" + c.axis + "'");
-      if (!std::isfinite(c.delta_degrees)) throw std::invalid_argument("the jog must be a finite number of degrees");
       gd::Joints j = g.position();
-      j[axis->config().role] += c.delta_degrees * kDeg;
+      j[axis->config().role] += jog_degrees * kDeg;
       g.move_to(j);
     } else if (c.action == "capture") {
       return run_capture(rig, {c.out, c.hdr, c.dark, c.exposure_ms / 1000.0});

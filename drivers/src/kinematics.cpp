@@ -131,12 +131,12 @@ std::variant<Joints, std::string> GantryKinematics::inverse(const Eigen::Vector3
 }
 
 Eigen::Vector3d GantryKinematics::camera_along(const Eigen::Vector3d& d) const {
-  const Eigen::Vector3d u = d.normalized();
+  const Eigen::Vector3d u = d.stableNormalized();  // no overflow to zero for |d| beyond 1e154
   return reach_along(u, camera_.pivot_height, std::hypot(camera_.radius, camera_.side_offset)) * u;
 }
 
 Eigen::Vector3d GantryKinematics::light_along(const Eigen::Vector3d& d) const {
-  const Eigen::Vector3d u = d.normalized();
+  const Eigen::Vector3d u = d.stableNormalized();  // no overflow to zero for |d| beyond 1e154
   return reach_along(u, light_.pivot_height, std::hypot(light_.radius, light_.side_offset)) * u;
 }
 

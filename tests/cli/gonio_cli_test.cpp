@@ -193,4 +193,51 @@ TEST(GonioCli, RefusesBadInputClearly) {
   expect_refused("render --mesh sphere --camera 0,-0.5,0 --light 1,1,2 --out x.png", "outside the bounding sphere");
 }
 
+// Numbers beyond a double: the file and the key, never the parser's bare message.
+TEST(GonioCli, RefusesOutOfRangeNumbersNamingFileAndKey) {
+  const std::string huge = write_temp("huge.json", R"({"views": [{"camera": [3, 0, 0], "light": [0, 3, 0]},
+                                                        {"camera": [1e400, 0, 0], "light": [0, 3, 0]}]})").string();
+  expect_refused("replay --mesh sphere --atlas 16 --views-file " + huge, huge + ": view 2 camera: 1e400 is out of range");
+  const std::string elsewhere = write_temp("elsewhere.json", R"({"note": {"scale": [1, -1e999]}, "views": []})").string();
+  expect_refused("replay --mesh sphere --atlas 16 --views-file " + elsewhere, elsewhere + ": at /note/scale/1: -1e999 is out of range");
+  const std::string light = write_temp("light.json", R"({"views": [{"wi": [0, 0, 1], "wo": [0, 0, -1e309]}]})").string();
+  expect_refused("pixel --replay " + light, light + ": view 1 wo: -1e309 is out of range");
+  const std::string far = write_temp("far.json", R"({"views": [{"camera": [1e200, 0, 0], "light": [0, 3, 0]}]})").string();
+  expect_refused("replay --mesh sphere --atlas 16 --views-file " + far, far + ": view 1: a position lies too far away");
+}
+
+// Directions of any magnitude are scaled safely: [1e200, 0, 1e200] is [1, 0, 1], never (0, 0, 0).
+TEST(GonioCli, PixelNormalisesHugeAndTinyDirections) {
+  const auto run_pixel = [](const std::string& wi) {
+    const std::string views = write_temp("dirs.json", R"({"views": [{"wi": )" + wi + R"(, "wo": [0, 0, 1]}]})").string();
+    const auto out = write_temp("dirs-out.json", "");
+    const Result r = gonio("pixel --replay " + views + " --json " + out.string());
+    EXPECT_EQ(r.code, 0) << wi << ": " << r.err;
+    return r.code == 0 ? read_json(out)["views"][0] : json();
+  };
+  const json plain = run_pixel("[1, 0, 1]");
+  ASSERT_EQ(plain["rank"].get<int>(), 1);
+  for (const char* wi : {"[1e200, 0, 1e200]", "[1e-320, 0, 1e-320]", "[1.7e308, 0, 1.7e308]"}) {
+    const json v = run_pixel(wi);
+    ASSERT_FALSE(v.is_null()) << wi;
+    EXPECT_EQ(v["rank"], plain["rank"]) << wi;
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(v["wi"][i].get<double>(), plain["wi"][i].get<double>(), 1e-15) << wi;
+    EXPECT_NEAR(v["norm2"].get<double>(), plain["norm2"].get<double>(), 1e-12 * plain["norm2"].get<double>()) << wi;
+  }
+  const std::string zero = write_temp("zero.json", R"({"views": [{"wi": [0, 0, 0], "wo": [0, 0, 1]}]})").string();
+  expect_refused("pixel --replay " + zero, zero + ": view 1 wi is zero: it has no direction");
+}
+
+// Numbers on the command line: decimal, finite, nothing around them; the refusal says which.
+TEST(GonioCli, ParsesCommandLineNumbersStrictly) {
+  const std::string cmd = "render --mesh sphere --light 1,1,2 --out x.png --camera ";
+  expect_refused(cmd + "0x10,0,3", "--camera: '0x10' is not a finite number: hexadecimal is not accepted");
+  expect_refused(cmd + "1e400,0,3", "--camera: '1e400' is not a finite number: it is out of range of a double");
+  expect_refused(cmd + "-inf,0,3", "--camera: '-inf' is not a finite number: infinity and NaN are not accepted");
+  expect_refused(cmd + ",0,3", "--camera: '' is not a finite number: it is empty");
+  expect_refused(cmd + "+-3,0,3", "--camera: '+-3' is not a finite number: a sign must be followed by digits");
+  expect_refused(cmd + "'3 ,0,3'", "--camera: '3 ' is not a finite number: it has spaces around it");
+  expect_refused(cmd + "3m,0,3", "--camera: '3m' is not a finite number: 'm' follows the number 3");
+}
+
 }  // namespace

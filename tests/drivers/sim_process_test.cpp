@@ -142,6 +142,51 @@ TEST(GonioRig, ControlsTheSimulatedGantry) {
   EXPECT_EQ(lines, 8);
 }
 
+// `gonio rig` reads its numbers strictly and says what is wrong with one; a refused number moves
+// nothing. A direction is scaled safely: 1e308,0,0 is the x axis, not the origin.
+TEST(GonioRig, ParsesNumbersStrictlyAndScalesDirections) {
+  SimProcess sim;
+  ASSERT_GT(sim.port, 0) << "first line: " << sim.first_line;
+  const std::string rig = std::string(GONIO_BINARY) + " rig --config " GONIO_SOURCE_DIR "/config/sim.toml --port " +
+                          std::to_string(sim.port) + " ";
+  ASSERT_EQ(run(rig + "home").code, 0);
+  const Ran plain = run(rig + "move --camera 1,0,0 --light 0,1,0.5");
+  ASSERT_EQ(plain.code, 0) << plain.out;
+  const std::string pose = plain.out.substr(plain.out.find("camera at"));
+  for (const char* camera : {"1e308,0,0", "1e-320,0,0", "+1.7e308,0,0"}) {
+    const Ran r = run(rig + "move --camera " + camera + " --light 0,1e300,5e299");
+    EXPECT_EQ(r.code, 0) << camera << ": " << r.out;
+    EXPECT_EQ(r.out.find("from its arm's pivot"), std::string::npos) << camera << ": " << r.out;
+    EXPECT_NE(r.out.find(pose), std::string::npos) << camera << ": " << r.out;
+  }
+  const std::string before = run(rig + "status").out;
+  auto refused = [&](const std::string& args, const std::string& says) {
+    const Ran r = run(rig + args);
+    EXPECT_NE(r.code, 0) << args << ": " << r.out;
+    EXPECT_NE(r.out.find(says), std::string::npos) << args << ": " << r.out;
+  };
+  const std::string delta = "gonio: error: jog turntable DELTA (degrees): ";
+  refused("jog turntable ''", delta + "'' is not a finite number: it is empty");
+  refused("jog turntable 0x10", delta + "'0x10' is not a finite number: hexadecimal is not accepted");
+  refused("jog turntable -inf", delta + "'-inf' is not a finite number: infinity and NaN are not accepted");
+  refused("jog turntable -- -inf", delta + "'-inf' is not a finite number: infinity and NaN are not accepted");
+  refused("jog turntable nan", delta + "'nan' is not a finite number: infinity and NaN are not accepted");
+  refused("jog turntable 1e400", delta + "'1e400' is not a finite number: it is out of range of a double");
+  refused("jog turntable 5deg", delta + "'5deg' is not a finite number: 'deg' follows the number 5");
+  refused("jog turntable", "DELTA (the jog's degrees) is required");
+  refused("jog turntable 1 2", "not expected: 2");
+  refused("move --camera 0,0,0 --light 0,1,0.5", "--camera 0,0,0 is zero: it has no direction");
+  refused("move --camera 1,0,0 --light 0,-0,0", "--light 0,-0,0 is zero: it has no direction");
+  refused("move --camera 0x10,0,0 --light 0,1,0.5", "--camera: '0x10' is not a finite number: hexadecimal is not accepted");
+  refused("move --camera 1e400,0,0 --light 0,1,0.5", "--camera: '1e400' is not a finite number: it is out of range");
+  refused("move --camera 1,0,0 --light 0,1,inf", "--light: 'inf' is not a finite number: infinity and NaN");
+  EXPECT_EQ(run(rig + "status").out, before) << "a refused number moved the rig";
+  // CLI11 alone would take "-.5" for an option; it is half a degree back.
+  const Ran back = run(rig + "jog turntable -.5");
+  EXPECT_EQ(back.code, 0) << back.out;
+  EXPECT_NE(back.out.find("-0.500 deg"), std::string::npos) << back.out;
+}
+
 // Frames of the simulated rig: the virtual camera renders the configured scene at the gantry's
 // pose, lit by the virtual light at the light arm.
 TEST(GonioRig, CapturesFramesAndHdrAtThePose) {
