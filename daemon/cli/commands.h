@@ -7,6 +7,8 @@
 
 #include <Eigen/Core>
 
+#include "gonio/daemon/input.h"
+
 namespace gonio::cli {
 
 // Options shared by `plan` and `replay`.
@@ -93,15 +95,9 @@ int run_render(const RenderCommand& c);
 int run_replay(const ReplayCommand& c);
 int run_pixel(const PixelCommand& c);
 
-// One finite decimal number, all of `text` (an optional sign, no spaces, no hexadecimal, nothing
-// after it); throws naming `what`, the text and what is wrong with it.
-double parse_number(const std::string& text, const std::string& what);
-
-// "a,b,c" -> numbers, each as parse_number reads it; throws naming `what` and the bad item.
-std::vector<double> parse_numbers(const std::string& text, const std::string& what);
-
-// `v` scaled to unit length, by its largest magnitude first so that neither 1e200 nor 1e-320
-// overflows or underflows; throws naming `what` where v is zero or not finite.
-Eigen::Vector3d unit_direction(const Eigen::Vector3d& v, const std::string& what);
+// The strict number readers (parse_number, parse_numbers, unit_direction) are gonio::daemon's.
+using daemon::parse_number;
+using daemon::parse_numbers;
+using daemon::unit_direction;
 
 }  // namespace gonio::cli
