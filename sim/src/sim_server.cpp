@@ -330,7 +330,7 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
   for (const auto& c : rig.axes) {
     // The drivers know nothing of the simulator, so its reserved unit is refused here.
     if (c.unit == kControlUnit)
-      throw std::runtime_error("gonio-sim: axis '" + c.name + "' is on unit " + std::to_string(kControlUnit) +
+      throw std::runtime_error("simulated axis '" + c.name + "' is on unit " + std::to_string(kControlUnit) +
                                ", the simulator's control unit: give it another unit id");
     Axis a;
     a.cfg = c;
@@ -344,7 +344,7 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     for (auto [address, n] : used) {
       if (address < 0) continue;
       if (address < kInjection + 3 && kInjection < address + n)
-        throw std::runtime_error("gonio-sim: axis '" + c.name + "': profile '" + p.name +
+        throw std::runtime_error("simulated axis '" + c.name + "': profile '" + p.name +
                                  "' uses registers 32-34, which the simulator keeps for fault injection");
       registers = std::max(registers, address + n);
     }
@@ -354,7 +354,7 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     for (double end : {a.hard_min, a.hard_max}) {
       const double n = std::abs(end * c.counts_per_radian) + 1;
       if (n > (p.width == 16 ? 32767.0 : 2147483647.0))
-        throw std::runtime_error("gonio-sim: axis '" + c.name + "': its end stops (5 deg beyond the soft limits) lie beyond the " +
+        throw std::runtime_error("simulated axis '" + c.name + "': its end stops (5 deg beyond the soft limits) lie beyond the " +
                                  std::to_string(p.width) + "-bit position register of profile '" + p.name + "'");
     }
     a.map = modbus_mapping_new(0, 0, registers, 0);
@@ -366,12 +366,12 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
   m.control_map = modbus_mapping_new(0, 0, 8, 0);
   if (rig.light.driver == "modbus") {
     if (rig.light.unit == kControlUnit)
-      throw std::runtime_error("gonio-sim: the lamp's unit " + std::to_string(kControlUnit) + " is the simulator's control unit");
+      throw std::runtime_error("the simulated lamp's unit " + std::to_string(kControlUnit) + " is the simulator's control unit");
     m.lamp_map = modbus_mapping_new(0, 0, std::max(rig.light.switch_register, rig.light.intensity_register) + 1, 0);
     m.lamp_map->tab_registers[rig.light.intensity_register] = static_cast<std::uint16_t>(rig.light.intensity_full_scale);
   }
   m.ctx = modbus_new_tcp("127.0.0.1", options.port);
-  if (!m.ctx) throw std::runtime_error("gonio-sim: cannot set up Modbus TCP");
+  if (!m.ctx) throw std::runtime_error("the simulator cannot set up Modbus TCP");
   m.listen_fd = modbus_tcp_listen(m.ctx, 16);
   if (m.listen_fd < 0)
     throw std::runtime_error("gonio-sim: cannot listen on 127.0.0.1:" + std::to_string(options.port) + ": " +

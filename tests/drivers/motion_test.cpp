@@ -245,7 +245,7 @@ TEST(SimServer, RefusesAnAxisOnItsControlUnit) {
     sim::SimServer server(rig, sim::SimOptions{});
     FAIL() << "served";
   } catch (const std::runtime_error& e) {
-    EXPECT_STREQ(e.what(), "gonio-sim: axis 'a1' is on unit 100, the simulator's control unit: give it another unit id");
+    EXPECT_STREQ(e.what(), "simulated axis 'a1' is on unit 100, the simulator's control unit: give it another unit id");
   }
 }
 
