@@ -465,10 +465,7 @@ struct ScanEngine::Impl {
       const gd::RigConfig& rc = rig->config();
       gd::Joints at = home_joints(rc);
       auto add_move = [&](const gd::Joints& to) {
-        double t = 0.0;
-        for (const auto& a : rc.axes)
-          t = std::max(t, gd::trapezoid_time(to[a.role] - at[a.role], a.max_velocity, a.max_acceleration));
-        v.motion_seconds += t;
+        v.motion_seconds += rig->gantry().move_time(at, to);  // pure: the configuration's trapezoids
         at = to;
       };
       if (spec.planner.strategy == "views") {
