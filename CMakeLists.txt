@@ -12,6 +12,16 @@ endif()
 
 option(GONIO_WERROR "Treat compiler warnings as errors" OFF)
 option(GONIO_BUILD_TESTS "Build the tests and benchmarks" ON)
+# Fuzz targets (tests/fuzz/): clang's libFuzzer with AddressSanitizer and UBSan over the code
+# they reach. A build of its own (README, "Fuzzing"); not for the test suite.
+option(GONIO_FUZZ "Build the fuzz targets (clang)" OFF)
+if(GONIO_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "GONIO_FUZZ needs clang (libFuzzer): CC=clang CXX=clang++ cmake -DGONIO_FUZZ=ON ...")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)

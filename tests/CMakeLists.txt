@@ -6,12 +6,14 @@ gonio_add_test(NAME planner_tests
     planner/atlas_test.cpp
     planner/brdf_test.cpp
     planner/evaluator_test.cpp
+    planner/mesh_corpus_test.cpp
     planner/mesh_test.cpp
     planner/planner_test.cpp
     planner/uncertainty_test.cpp
     planner/visibility_test.cpp
   LIBS gonio::planner
   LABELS planner)
+target_compile_definitions(planner_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus")
 
 # Benchmarks: built with the tests, run by hand (see README), in build/tests/bench/.
 find_package(benchmark REQUIRED)
@@ -142,3 +144,9 @@ gonio_add_test(NAME goniod_tests
 target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                  GONIOD_BINARY="$<TARGET_FILE:goniod>")
 add_dependencies(goniod_tests goniod)
+
+if(GONIO_FUZZ)
+  add_executable(mesh_fuzz fuzz/mesh_fuzz.cpp)
+  target_link_libraries(mesh_fuzz PRIVATE gonio::planner)
+  target_link_options(mesh_fuzz PRIVATE -fsanitize=fuzzer)
+endif()
