@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cstdlib>
-#include <fstream>
 #include <sstream>
 
 #include "gonio/drivers/config_table.h"
@@ -10,12 +9,7 @@
 namespace gonio::daemon {
 
 DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& file, const std::filesystem::path& base) {
-  toml::table root;
-  try {
-    root = toml::parse(text, file);
-  } catch (const toml::parse_error& e) {
-    throw drivers::ConfigError(drivers::config::describe(e, file));
-  }
+  const toml::table root = drivers::config::parse(text, file);
   drivers::config::Table t(root, "", file);
   DaemonConfig c;
   auto path = [&](const std::string& key) {
@@ -37,11 +31,7 @@ DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& fil
 }
 
 DaemonConfig DaemonConfig::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw drivers::ConfigError("cannot read the daemon configuration '" + path.string() + "'");
-  std::stringstream text;
-  text << in.rdbuf();
-  return parse(text.str(), path.string(), path.parent_path());
+  return parse(drivers::config::read_file(path, "daemon configuration"), path.string(), path.parent_path());
 }
 
 std::filesystem::path default_state_dir() {

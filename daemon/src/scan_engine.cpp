@@ -107,6 +107,8 @@ struct ScanEngine::Impl {
 
   // Held by a running scan for its whole run and by each manual call: one owner of the rig.
   std::mutex rig_mutex;
+  // Serialises the lifecycle calls (start, pause, ...): each reads a state and writes the next.
+  std::mutex control_mutex;
 
   Impl(std::unique_ptr<Rig> r, EngineOptions o)
       : rig(std::move(r)), options(std::move(o)), journal(std::make_unique<Journal>(options.state_dir)),
@@ -164,6 +166,16 @@ struct ScanEngine::Impl {
       log->info("scan {}: {} ({})", id, to_string(s), message);
     }
     if (options.on_state) options.on_state(info(row(id)));
+    changed.notify_all();
+  }
+
+  // Queued in the journal before the supervisor can take it, so "running" never comes first.
+  void enqueue(const std::string& id) {
+    set_state(id, ScanState::queued);
+    {
+      std::lock_guard lock(mutex);
+      queue.push_back(id);
+    }
     changed.notify_all();
   }
 
@@ -455,6 +467,22 @@ struct ScanEngine::Impl {
     return {ScanState::paused, "paused"};
   }
 
+  // created | validated -> validated where the scan is valid; its problems in its message otherwise.
+  Validation validate_scan(const std::string& id) {
+    const ScanState s = parse_scan_state(row(id).state);
+    if (s != ScanState::created && s != ScanState::validated)
+      throw ScanError("scan " + id + " is " + to_string(s) + ": only a created scan is validated");
+    Validation v = validate(id);
+    if (v.ok()) {
+      set_state(id, ScanState::validated);
+    } else {
+      std::string all;
+      for (const auto& p : v.problems) all += (all.empty() ? "" : "; ") + p;
+      journal->set_state(id, "created", all);
+    }
+    return v;
+  }
+
   Validation validate(const std::string& id) {
     const ScanSpec spec = ScanSpec::parse(row(id).spec, id);
     Validation v;
@@ -518,38 +546,24 @@ std::string ScanEngine::create(const std::string& spec_text, const std::string& 
 }
 
 Validation ScanEngine::validate(const std::string& id) {
-  const ScanState s = parse_scan_state(impl_->row(id).state);
-  if (s != ScanState::created && s != ScanState::validated)
-    throw ScanError("scan " + id + " is " + to_string(s) + ": only a created scan is validated");
-  Validation v = impl_->validate(id);
-  if (v.ok()) {
-    impl_->set_state(id, ScanState::validated);
-  } else {
-    std::string all;
-    for (const auto& p : v.problems) all += (all.empty() ? "" : "; ") + p;
-    impl_->journal->set_state(id, "created", all);
-  }
-  return v;
+  std::lock_guard control(impl_->control_mutex);
+  return impl_->validate_scan(id);
 }
 
 void ScanEngine::start(const std::string& id) {
+  std::lock_guard control(impl_->control_mutex);
   ScanState s = parse_scan_state(impl_->row(id).state);
   if (s == ScanState::created) {
-    const Validation v = validate(id);
+    const Validation v = impl_->validate_scan(id);
     if (!v.ok()) throw ScanError("scan " + id + " is not valid: " + impl_->row(id).message);
     s = ScanState::validated;
   }
   if (s != ScanState::validated) throw ScanError("scan " + id + " is " + to_string(s) + ": only a validated scan starts");
-  // Queued in the journal before the supervisor can take it, so "running" never comes first.
-  impl_->set_state(id, ScanState::queued);
-  {
-    std::lock_guard lock(impl_->mutex);
-    impl_->queue.push_back(id);
-  }
-  impl_->changed.notify_all();
+  impl_->enqueue(id);
 }
 
 void ScanEngine::pause(const std::string& id) {
+  std::lock_guard control(impl_->control_mutex);
   std::unique_lock lock(impl_->mutex);
   if (impl_->active == id) {
     impl_->request = Impl::Request::pause;
@@ -563,17 +577,14 @@ void ScanEngine::pause(const std::string& id) {
 }
 
 void ScanEngine::resume(const std::string& id) {
+  std::lock_guard control(impl_->control_mutex);
   const ScanState s = parse_scan_state(impl_->row(id).state);
   if (s != ScanState::paused) throw ScanError("scan " + id + " is " + to_string(s) + ": only a paused scan resumes");
-  impl_->set_state(id, ScanState::queued);  // before the supervisor can take it, as in start()
-  {
-    std::lock_guard lock(impl_->mutex);
-    impl_->queue.push_back(id);
-  }
-  impl_->changed.notify_all();
+  impl_->enqueue(id);
 }
 
 void ScanEngine::abort(const std::string& id) {
+  std::lock_guard control(impl_->control_mutex);
   std::unique_lock lock(impl_->mutex);
   if (impl_->active == id) {
     impl_->request = Impl::Request::abort;
@@ -589,6 +600,7 @@ void ScanEngine::abort(const std::string& id) {
 }
 
 void ScanEngine::remove(const std::string& id) {
+  std::lock_guard control(impl_->control_mutex);
   const ScanState s = parse_scan_state(impl_->row(id).state);
   if (s == ScanState::queued || s == ScanState::running)
     throw ScanError("scan " + id + " is " + to_string(s) + ": pause or abort it first");

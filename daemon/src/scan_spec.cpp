@@ -32,12 +32,7 @@ Eigen::Vector3d direction(Table& t, const std::string& key) {
 }  // namespace
 
 ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const std::filesystem::path& base) {
-  toml::table root;
-  try {
-    root = toml::parse(text, file);
-  } catch (const toml::parse_error& e) {
-    throw ConfigError(drivers::config::describe(e, file));
-  }
+  toml::table root = drivers::config::parse(text, file);  // the mesh path may be resolved in it
   ScanSpec s;
   s.text = text;
   bool resolved = false;  // a relative mesh path made absolute
@@ -127,11 +122,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
 }
 
 ScanSpec ScanSpec::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError("cannot read the scan file '" + path.string() + "'");
-  std::stringstream text;
-  text << in.rdbuf();
-  return parse(text.str(), path.string(), path.parent_path());
+  return parse(drivers::config::read_file(path, "scan file"), path.string(), path.parent_path());
 }
 
 }  // namespace gonio::daemon

@@ -122,20 +122,11 @@ const AxisConfig& RigConfig::axis(AxisRole role) const {
 }
 
 RigConfig RigConfig::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError(path.string() + ": cannot open the configuration");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return parse(ss.str(), path.string());
+  return parse(config::read_file(path, "rig configuration"), path.string());
 }
 
 RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
-  toml::table root;
-  try {
-    root = toml::parse(text, file);
-  } catch (const toml::parse_error& e) {
-    throw ConfigError(describe(e, file));
-  }
+  const toml::table root = config::parse(text, file);
   Table top(root, "", file);
   RigConfig c;
   c.name = top.text("name", "rig");

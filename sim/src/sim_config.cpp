@@ -1,7 +1,6 @@
 #include "gonio/sim/sim_config.h"
 
 #include <filesystem>
-#include <fstream>
 #include <system_error>
 #include <numbers>
 #include <sstream>
@@ -17,12 +16,7 @@ using drivers::config::Table;
 }  // namespace
 
 SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
-  toml::table root;
-  try {
-    root = toml::parse(text, file);
-  } catch (const toml::parse_error& e) {
-    throw drivers::ConfigError(drivers::config::describe(e, file));
-  }
+  const toml::table root = drivers::config::parse(text, file);
   SimConfig c;
   const toml::node* n = root.get("sim");
   if (!n) return c;
@@ -67,11 +61,7 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
 }
 
 SimConfig SimConfig::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw drivers::ConfigError("cannot read the rig configuration '" + path.string() + "'");
-  std::stringstream text;
-  text << in.rdbuf();
-  return parse(text.str(), path.string());
+  return parse(drivers::config::read_file(path, "rig configuration"), path.string());
 }
 
 }  // namespace gonio::sim

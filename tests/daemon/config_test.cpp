@@ -95,6 +95,16 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
   } catch (const drivers::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "g.toml:2: evaluator: must be cpu, gpu or auto, not 'tpu'")) << e.what();
   }
+  for (auto load : {+[] { DaemonConfig::load("/no/such/goniod.toml"); }, +[] { ScanSpec::load("/no/such/goniod.toml"); },
+                    +[] { drivers::RigConfig::load("/no/such/goniod.toml"); }}) {
+    try {
+      load();
+      FAIL() << "read a file that does not exist";
+    } catch (const drivers::ConfigError& e) {
+      EXPECT_TRUE(Contains(e.what(), "cannot read the ")) << e.what();
+      EXPECT_TRUE(Contains(e.what(), " '/no/such/goniod.toml'")) << e.what();
+    }
+  }
   try {
     DaemonConfig::parse("port = 8080\n", "g.toml");
     FAIL();

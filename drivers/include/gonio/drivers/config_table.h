@@ -5,6 +5,8 @@
 
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <set>
 #include <sstream>
 #include <string>
@@ -21,6 +23,24 @@ inline std::string describe(const toml::parse_error& e, const std::string& file)
   std::ostringstream s;
   s << file << ":" << e.source().begin.line << ": " << e.description();
   return s.str();
+}
+
+// The document of `text`, or ConfigError "file:line: what is wrong".
+inline toml::table parse(const std::string& text, const std::string& file) {
+  try {
+    return toml::parse(text, file);
+  } catch (const toml::parse_error& e) {
+    throw ConfigError(describe(e, file));
+  }
+}
+
+// The whole of a configuration file; ConfigError "cannot read the `what` 'path'".
+inline std::string read_file(const std::filesystem::path& path, const std::string& what) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError("cannot read the " + what + " '" + path.string() + "'");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
 }
 
 // Reads keys of one table, remembers which were read, and reports the rest as unknown.
