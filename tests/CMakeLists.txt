@@ -15,6 +15,11 @@ gonio_add_test(NAME planner_tests
   LABELS planner)
 target_compile_definitions(planner_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus")
 
+gonio_add_test(NAME fit_tests
+  SOURCES fit/fit_test.cpp
+  LIBS gonio::planner
+  LABELS planner)
+
 # Benchmarks: built with the tests, run by hand (see README), in build/tests/bench/.
 find_package(benchmark REQUIRED)
 function(gonio_add_benchmark name source)
@@ -116,7 +121,7 @@ gonio_add_test(NAME v4l2_tests
 
 gonio_add_test(NAME materials_tests
   SOURCES sim/materials_test.cpp
-  LIBS gonio::sim
+  LIBS gonio::sim gonio::gpu
   LABELS imaging)
 
 gonio_add_test(NAME daemon_tests

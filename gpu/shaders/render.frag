@@ -9,6 +9,7 @@ layout(location = 0) out float radiance;
 layout(location = 1) out uvec2 masks;  // object, shadow
 
 uniform sampler2D parameters;  // atlas-sized, RGBA = rho_d, c_xy, c_z, N
+uniform isampler2D texel_triangle;  // atlas-sized: the triangle each texel lies on, -1 for none
 uniform sampler2D light_depth;  // linear depth from the light, framing the unit sphere
 uniform vec3 camera_centre;
 uniform vec3 light_position;
@@ -19,6 +20,31 @@ uniform float bias_slope;
 vec3 any_perpendicular(vec3 n) {
   vec3 a = abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);
   return normalize(cross(n, a));
+}
+
+// The parameters of this fragment's triangle nearest its atlas position. A fragment at its
+// triangle's rim lands on an atlas pixel of a neighbouring triangle (maybe of another chart and
+// material) or of none: never take another triangle's parameters while the triangle has its own.
+// A triangle without a texel within reach (a sampled atlas) takes the filled map's.
+vec4 parameters_here() {
+  ivec2 size = textureSize(parameters, 0);
+  vec2 p = uv * vec2(size);
+  ivec2 c = clamp(ivec2(floor(p)), ivec2(0), size - 1);
+  if (texelFetch(texel_triangle, c, 0).r == gl_PrimitiveID) return texelFetch(parameters, c, 0);
+  float best = 1e30;
+  ivec2 at = c;
+  for (int dy = -2; dy <= 2; ++dy)
+    for (int dx = -2; dx <= 2; ++dx) {
+      ivec2 q = c + ivec2(dx, dy);
+      if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
+      if (texelFetch(texel_triangle, q, 0).r != gl_PrimitiveID) continue;
+      vec2 d = vec2(q) + 0.5 - p;
+      if (dot(d, d) < best) {
+        best = dot(d, d);
+        at = q;
+      }
+    }
+  return texelFetch(parameters, at, 0);
 }
 
 bool shadowed(vec3 p, float cos_i) {
@@ -49,8 +75,7 @@ void main() {
   bool dark = cos_i <= 0.0 || shadowed(object_position, cos_i);
   radiance = 0.0;
   if (!dark) {
-    ivec2 size = textureSize(parameters, 0);
-    vec4 beta = texelFetch(parameters, clamp(ivec2(uv * vec2(size)), ivec2(0), size - 1), 0);
+    vec4 beta = parameters_here();
     vec3 t = any_perpendicular(n), b = cross(n, t);
     vec3 li = vec3(dot(wi, t), dot(wi, b), cos_i), lo = vec3(dot(wo, t), dot(wo, b), dot(wo, n));
     float base = beta.y * (li.x * lo.x + li.y * lo.y) + beta.z * li.z * lo.z;

@@ -18,38 +18,6 @@ constexpr int kShadowResolution = 2048;
 constexpr float kBiasConstant = 1.0f, kBiasSlope = 1.5f;
 }  // namespace
 
-PinholeCamera PinholeCamera::looking_at(const Eigen::Vector3d& eye, double fov, int width, int height) {
-  PinholeCamera c;
-  c.width = width;
-  c.height = height;
-  c.fx = c.fy = 0.5 * width / std::tan(0.5 * fov);
-  c.cx = 0.5 * width;
-  c.cy = 0.5 * height;
-  const planner::LookAt view(eye);  // OpenCV axes: x right, y down, z forward
-  c.camera_from_object.row(0) = view.right.transpose();
-  c.camera_from_object.row(1) = (-view.up).transpose();
-  c.camera_from_object.row(2) = view.forward.transpose();
-  c.translation = -c.camera_from_object * eye;
-  return c;
-}
-
-Eigen::Vector3d PinholeCamera::centre() const { return -camera_from_object.transpose() * translation; }
-
-Eigen::Vector3d PinholeCamera::ray(double u, double v) const {
-  return (camera_from_object.transpose() * Eigen::Vector3d((u - cx) / fx, (v - cy) / fy, 1.0)).normalized();
-}
-
-std::string PinholeCamera::validate() const {
-  if (width < 1 || height < 1 || width > 16384 || height > 16384) return "image size must lie in [1, 16384]";
-  if (!(fx > 0 && fy > 0) || !std::isfinite(fx) || !std::isfinite(fy)) return "focal lengths must be positive";
-  if (!std::isfinite(cx) || !std::isfinite(cy)) return "the principal point must be finite";
-  if (!camera_from_object.allFinite() || !translation.allFinite()) return "the camera pose must be finite";
-  if ((camera_from_object * camera_from_object.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6)
-    return "camera_from_object must be a rotation";
-  if (!(translation.z() > 1.0)) return "the object's bounding sphere must lie entirely in front of the camera";
-  return {};
-}
-
 struct Renderer::Impl {
   std::unique_ptr<GlContext> context;
   Program depth, shade;
@@ -58,7 +26,7 @@ struct Renderer::Impl {
   GLsizei vertex_count = 0;
   int atlas_resolution = 0;
   std::vector<int> texel_at;  // the atlas's pixels holding surface, for filling the gaps
-  Texture parameters, shadow_color, image_color, image_masks;
+  Texture parameters, texel_triangle, shadow_color, image_color, image_masks;
   Renderbuffer shadow_depth, image_depth;
   Framebuffer shadow_fb, image_fb;
   int image_w = 0, image_h = 0;
@@ -121,12 +89,22 @@ Renderer::Renderer(const planner::Mesh& mesh, const planner::SurfaceAtlas& atlas
 
   m.atlas_resolution = atlas.resolution;
   m.texel_at = atlas.texel_at;
-  GLuint tex[2], rb, fb;
-  glCreateTextures(GL_TEXTURE_2D, 2, tex);
+  GLuint tex[3], rb, fb;
+  glCreateTextures(GL_TEXTURE_2D, 3, tex);
   m.parameters = Texture(tex[0]);
   m.shadow_color = Texture(tex[1]);
+  m.texel_triangle = Texture(tex[2]);
   glTextureStorage2D(tex[0], 1, GL_RGBA32F, atlas.resolution, atlas.resolution);
   glTextureStorage2D(tex[1], 1, GL_R32F, kShadowResolution, kShadowResolution);
+  glTextureStorage2D(tex[2], 1, GL_R32I, atlas.resolution, atlas.resolution);
+  // An integer texture is complete only with nearest filtering.
+  glTextureParameteri(tex[2], GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(tex[2], GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  std::vector<GLint> triangle_of(atlas.texel_at.size(), -1);
+  for (std::size_t i = 0; i < triangle_of.size(); ++i)
+    if (atlas.texel_at[i] >= 0) triangle_of[i] = atlas.texels[atlas.texel_at[i]].triangle;
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+  glTextureSubImage2D(tex[2], 0, 0, 0, atlas.resolution, atlas.resolution, GL_RED_INTEGER, GL_INT, triangle_of.data());
   glCreateRenderbuffers(1, &rb);
   m.shadow_depth = Renderbuffer(rb);
   glNamedRenderbufferStorage(rb, GL_DEPTH_COMPONENT32F, kShadowResolution, kShadowResolution);
@@ -181,6 +159,7 @@ void Renderer::set_uniform_parameters(const double beta[4]) {
 
 RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& light) {
   if (auto why = camera.validate(); !why.empty()) throw std::invalid_argument(why);
+  if (camera.distorted()) throw std::invalid_argument("the renderer draws ideal lenses only (distortion all 0)");
   const double d = light.position.norm();
   if (!(d > 1.0 + 1e-9) || !std::isfinite(d))
     throw std::invalid_argument("the light must lie outside the object's bounding sphere");
@@ -224,8 +203,10 @@ RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& li
   glProgramUniform1f(sp, uniform(m.shade, "bias_slope"), kBiasSlope);
   glProgramUniform1i(sp, uniform(m.shade, "parameters"), 0);
   glProgramUniform1i(sp, uniform(m.shade, "light_depth"), 1);
+  glProgramUniform1i(sp, uniform(m.shade, "texel_triangle"), 2);
   glBindTextureUnit(0, m.parameters.get());
   glBindTextureUnit(1, m.shadow_color.get());
+  glBindTextureUnit(2, m.texel_triangle.get());
   glBindFramebuffer(GL_FRAMEBUFFER, m.image_fb.get());
   glViewport(0, 0, camera.width, camera.height);
   const float zero[4] = {0, 0, 0, 0};

@@ -1,5 +1,6 @@
 #include "gonio/sim/materials.h"
 
+#include <random>
 #include <stdexcept>
 
 namespace gonio::sim {
@@ -13,32 +14,66 @@ const std::vector<Material>& bundled_materials() {
   return m;
 }
 
+bool is_scene_material(const std::string& name) {
+  if (name == "mixed" || name == "patches") return true;
+  for (const auto& m : bundled_materials())
+    if (m.name == name) return true;
+  return false;
+}
+
 namespace {
 const Material& named(const std::string& name) {
   for (const auto& m : bundled_materials())
     if (m.name == name) return m;
-  throw std::invalid_argument("no material '" + name + "' (clay, paint, metal, mixed, or four numbers)");
+  throw std::invalid_argument("no material '" + name + "' (clay, paint, metal, mixed, patches, or four numbers)");
+}
+
+// Uniform in [lo, hi) from the generator's raw bits (the same on every platform, unlike
+// std::uniform_real_distribution).
+double uniform(std::mt19937_64& rng, double lo, double hi) {
+  return lo + (hi - lo) * static_cast<double>(rng() >> 11) * 0x1.0p-53;
 }
 }  // namespace
 
-std::vector<float> parameter_map(const planner::SurfaceAtlas& atlas, const std::string& material,
-                                 const std::vector<double>& numbers) {
+SceneMaterial::SceneMaterial(std::string n, std::vector<double> numbers_, std::uint64_t s)
+    : name(std::move(n)), numbers(std::move(numbers_)), seed(s) {
+  if (name.empty()) {
+    if (numbers.size() != 4) throw std::invalid_argument("a material takes rho_d, c_xy, c_z, N");
+  } else if (name == "patches") {
+    // Distinct materials: diffuse from dark to bright, lobes from broad to sharp, each patch's
+    // centre a random direction.
+    std::mt19937_64 rng(seed);
+    for (int k = 0; k < kPatches; ++k) {
+      Eigen::Vector3d c;
+      do c = {uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1)};
+      while (c.squaredNorm() > 1.0 || c.squaredNorm() < 1e-4);
+      centres_.push_back(c.normalized());
+      const double lobe = uniform(rng, 0.4, 1.05);
+      patches_.push_back({uniform(rng, 0.05, 0.6), -lobe, lobe, uniform(rng, 3.0, 80.0)});
+    }
+  } else if (name != "mixed") {
+    named(name);  // throws for an unknown one
+  }
+}
+
+std::array<double, 4> SceneMaterial::at(const Eigen::Vector3d& p) const {
+  if (name.empty()) return {numbers[0], numbers[1], numbers[2], numbers[3]};
+  if (name == "mixed") return named(p.z() >= 0 ? "paint" : "clay").beta;
+  if (name == "patches") {
+    std::size_t best = 0;
+    for (std::size_t k = 1; k < centres_.size(); ++k)
+      if (centres_[k].dot(p) > centres_[best].dot(p)) best = k;
+    return patches_[best];
+  }
+  return named(name).beta;
+}
+
+std::vector<float> parameter_map(const planner::SurfaceAtlas& atlas, const SceneMaterial& material) {
   const int R = atlas.resolution;
   std::vector<float> map(static_cast<std::size_t>(R) * R * 4, 0.0f);
-  auto put = [&](const planner::Texel& t, const std::array<double, 4>& b) {
+  for (const auto& t : atlas.texels) {
+    const auto b = material.at(t.position);
     for (int c = 0; c < 4; ++c) map[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] = static_cast<float>(b[c]);
-  };
-  if (material.empty()) {
-    if (numbers.size() != 4) throw std::invalid_argument("a material takes rho_d, c_xy, c_z, N");
-    const std::array<double, 4> b = {numbers[0], numbers[1], numbers[2], numbers[3]};
-    for (const auto& t : atlas.texels) put(t, b);
-  } else if (material == "mixed") {
-    const Material& paint = named("paint");
-    const Material& clay = named("clay");
-    for (const auto& t : atlas.texels) put(t, t.position.z() >= 0 ? paint.beta : clay.beta);
-  } else {
-    const Material& m = named(material);
-    for (const auto& t : atlas.texels) put(t, m.beta);
   }
   return map;
 }

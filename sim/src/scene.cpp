@@ -19,7 +19,7 @@ Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   planner::normalise_to_unit_sphere(mesh);
   const auto atlas = planner::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);
-  impl_->renderer->set_parameters(parameter_map(atlas, scene.material, scene.numbers));
+  impl_->renderer->set_parameters(parameter_map(atlas, SceneMaterial(scene.material, scene.numbers, scene.material_seed)));
 }
 
 Scene::~Scene() = default;

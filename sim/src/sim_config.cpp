@@ -46,10 +46,10 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
       if (c.scene.numbers.size() != 4) s.fail(m, "material", "takes rho_d, c_xy, c_z, N");
     } else {
       c.scene.material = s.text("material", c.scene.material);
-      bool known = c.scene.material == "mixed";
-      for (const auto& b : bundled_materials()) known = known || b.name == c.scene.material;
-      if (!known) s.fail(m, "material", "'" + c.scene.material + "' is not clay, paint, metal, mixed or [rho_d, c_xy, c_z, N]");
+      if (!is_scene_material(c.scene.material))
+        s.fail(m, "material", "'" + c.scene.material + "' is not clay, paint, metal, mixed, patches or [rho_d, c_xy, c_z, N]");
     }
+    c.scene.material_seed = static_cast<std::uint64_t>(s.integer("material_seed", 1, 0, 1'000'000'000));
     c.scene.radius = s.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
     c.scene.up = s.text("up", "z");
     if (c.scene.up != "z" && c.scene.up != "y") s.fail(s.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");

@@ -123,6 +123,44 @@ TEST(Renderer, ReadsSpatiallyVaryingParametersThroughTheAtlas) {
   }
 }
 
+// Two materials on one object: every pixel is what a render of the whole object in one of the
+// two would show there. A lookup that strays across a chart's border into the other material
+// (or onto a pixel no texel fills) makes pixels that neither render has.
+TEST(Renderer, TwoMaterialsMakeNoPixelThatNeitherMaterialMakes) {
+  SKIP_WITHOUT_GPU();
+  gp::Mesh torus = gp::make_torus();
+  gp::normalise_to_unit_sphere(torus);
+  const auto atlas = gp::build_atlas(torus, {.resolution = 256});
+  const double paint[4] = {0.20, -1.0, 1.0, 60.0}, clay[4] = {0.55, -0.25, 0.25, 2.0};
+  const int R = atlas.resolution;
+  std::vector<float> mixed(static_cast<std::size_t>(R) * R * 4, 0.0f);
+  for (const auto& t : atlas.texels)
+    for (int c = 0; c < 4; ++c)
+      mixed[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] = static_cast<float>(t.position.z() >= 0 ? paint[c] : clay[c]);
+  Renderer renderer(torus, atlas);
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> views = {
+      {{0.4, -3.0, 1.2}, {-1.0, -2.5, 1.5}}, {{2.0, 2.0, 1.0}, {2.5, 0.5, -1.5}}, {{0.1, 0.2, 3.0}, {1.5, -1.0, 2.5}}};
+  int object = 0, stray = 0;
+  for (const auto& [eye, lamp] : views) {
+    const auto camera = PinholeCamera::looking_at(eye, 40 * kDeg, 200, 200);
+    const PointLight light{lamp, 5.0};
+    renderer.set_parameters(mixed);
+    const RenderedImage both = renderer.render(camera, light);
+    renderer.set_uniform_parameters(paint);
+    const RenderedImage p = renderer.render(camera, light);
+    renderer.set_uniform_parameters(clay);
+    const RenderedImage c = renderer.render(camera, light);
+    for (std::size_t k = 0; k < both.radiance.size(); ++k) {
+      if (!both.object[k]) continue;
+      ++object;
+      const double v = both.radiance[k], tol = 1e-5 + 1e-4 * v;
+      stray += std::abs(v - p.radiance[k]) > tol && std::abs(v - c.radiance[k]) > tol;
+    }
+  }
+  EXPECT_GT(object, 20000);
+  EXPECT_EQ(stray, 0) << stray << " of " << object << " object pixels";
+}
+
 bool segment_hits_square(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double h, double z) {
   if ((a.z() - z) * (b.z() - z) >= 0) return false;
   const double t = (z - a.z()) / (b.z() - a.z());

@@ -1,6 +1,16 @@
 #include "gonio/sim/materials.h"
 
+#include <cmath>
+#include <memory>
+#include <numbers>
+
+#include <algorithm>
+
 #include <gtest/gtest.h>
+
+#include "gonio/drivers/kinematics.h"
+#include "gonio/gpu/context.h"
+#include "gonio/sim/scene.h"
 
 namespace gonio::sim {
 namespace {
@@ -12,7 +22,7 @@ float at(const std::vector<float>& map, const planner::SurfaceAtlas& a, const pl
 TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
   const planner::Mesh sphere = planner::make_sphere(3);
   const auto atlas = planner::build_atlas(sphere, {.resolution = 64});
-  const auto map = parameter_map(atlas, "mixed");
+  const auto map = parameter_map(atlas, SceneMaterial("mixed"));
   const auto& clay = bundled_materials()[0];
   const auto& paint = bundled_materials()[1];
   ASSERT_EQ(clay.name, "clay");
@@ -26,21 +36,91 @@ TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
   EXPECT_NEAR(double(painted) / atlas.texels.size(), 0.5, 0.05);
 }
 
+TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
+  const planner::Mesh sphere = planner::make_sphere(3);
+  const auto atlas = planner::build_atlas(sphere, {.resolution = 64});
+  const SceneMaterial a("patches", {}, 7), b("patches", {}, 7), c("patches", {}, 8);
+  std::vector<std::array<double, 4>> seen;
+  std::vector<int> count;
+  for (const auto& t : atlas.texels) {
+    const auto p = a.at(t.position);
+    EXPECT_EQ(p, b.at(t.position));  // the same seed, the same material
+    auto it = std::find(seen.begin(), seen.end(), p);
+    if (it == seen.end()) {
+      seen.push_back(p);
+      count.push_back(0);
+      it = seen.end() - 1;
+    }
+    ++count[it - seen.begin()];
+  }
+  ASSERT_GE(seen.size(), 2u);
+  ASSERT_LE(seen.size(), static_cast<std::size_t>(SceneMaterial::kPatches));
+  for (const auto& p : seen) {
+    EXPECT_GE(p[0], 0.05);
+    EXPECT_LT(p[0], 0.6);
+    EXPECT_GE(p[3], 3.0);
+    EXPECT_LT(p[3], 80.0);
+    EXPECT_DOUBLE_EQ(p[1], -p[2]);
+  }
+  int differ = 0;
+  for (const auto& t : atlas.texels) differ += a.at(t.position) != c.at(t.position);
+  EXPECT_GT(differ, static_cast<int>(atlas.texels.size() / 2));  // another seed, other patches
+}
+
 TEST(Materials, NamesNumbersAndErrors) {
   const planner::Mesh sphere = planner::make_sphere(2);
   const auto atlas = planner::build_atlas(sphere, {.resolution = 32});
-  const auto metal = parameter_map(atlas, "metal");
+  const auto metal = parameter_map(atlas, SceneMaterial("metal"));
   EXPECT_FLOAT_EQ(at(metal, atlas, atlas.texels[0], 3), 120.0f);
-  const auto numbers = parameter_map(atlas, "", {0.1, -0.5, 0.5, 7});
+  const auto numbers = parameter_map(atlas, SceneMaterial("", {0.1, -0.5, 0.5, 7}));
   EXPECT_FLOAT_EQ(at(numbers, atlas, atlas.texels[5], 0), 0.1f);
   EXPECT_FLOAT_EQ(at(numbers, atlas, atlas.texels[5], 3), 7.0f);
   try {
-    parameter_map(atlas, "velvet");
+    SceneMaterial("velvet");
     FAIL() << "no error";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("no material 'velvet'"), std::string::npos);
   }
-  EXPECT_THROW(parameter_map(atlas, "", {1, 2}), std::invalid_argument);
+  EXPECT_THROW(SceneMaterial("", {1, 2}), std::invalid_argument);
+}
+
+// The simulated scene in a mixed material: every object pixel is one that the scene in paint or
+// in clay alone shows there (a lookup across a chart border would make pixels neither has).
+TEST(Scene, MixedMaterialMakesNoPixelThatNeitherMaterialMakes) {
+  try {
+    gpu::GlContext::create();
+  } catch (const gpu::GpuError& e) {
+    GTEST_SKIP() << "no GL context: " << e.what();
+  }
+  SimConfig sim;
+  sim.camera_fov = 20 * std::numbers::pi / 180;
+  sim.lamp_intensity = 5;
+  sim.scene.mesh = "torus";
+  sim.scene.radius = 0.12;
+  auto scene_in = [&](const std::string& material) {
+    SimConfig s = sim;
+    s.scene.material = material;
+    return std::make_unique<Scene>(s);
+  };
+  auto mixed = scene_in("mixed"), paint = scene_in("paint"), clay = scene_in("clay");
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses = {
+      {{0.6, 0.0, 0.0}, {0.0, 0.4596, 0.4596}}, {{0.0, -0.6, 0.0}, {0.3, -0.5, 0.3}}, {{0.3, -0.4, 0.3}, {-0.4, -0.3, 0.35}}, {{0.1, 0.1, 0.59}, {0.5, 0.0, 0.3}}};
+  std::size_t lit = 0, stray = 0;
+  for (const auto& [camera, light] : poses) {
+    drivers::RigPose pose;
+    pose.camera_in_object = camera;
+    pose.light_in_object = light;
+    const auto m = mixed->radiance(pose, 1.0, 320, 240), p = paint->radiance(pose, 1.0, 320, 240),
+               c = clay->radiance(pose, 1.0, 320, 240);
+    for (std::size_t k = 0; k < m.size(); ++k) {
+      if (m[k] <= 0 && p[k] <= 0 && c[k] <= 0) continue;
+      ++lit;
+      const double tol = 1e-6 + 1e-4 * m[k];
+      stray += std::abs(m[k] - p[k]) > tol && std::abs(m[k] - c[k]) > tol;
+    }
+  }
+  EXPECT_GT(lit, 10000u);
+  EXPECT_EQ(stray, 0u) << stray << " of " << lit << " lit pixels";
 }
 
 }  // namespace

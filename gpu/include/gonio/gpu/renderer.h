@@ -11,26 +11,14 @@
 #include <Eigen/Core>
 
 #include "gonio/planner/atlas.h"
+#include "gonio/planner/camera.h"
 #include "gonio/planner/mesh.h"
 
 namespace gonio::gpu {
 
-// Pinhole intrinsics and pose. Camera frame as in OpenCV: x right, y down, z forward;
-// x_in_camera = camera_from_object * x_in_object + translation.
-struct PinholeCamera {
-  double fx = 0, fy = 0, cx = 0, cy = 0;
-  int width = 0, height = 0;
-  Eigen::Matrix3d camera_from_object = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
-
-  // A camera at `eye` looking at the object-frame origin, z up, square pixels, horizontal
-  // field of view `fov` (radians).
-  static PinholeCamera looking_at(const Eigen::Vector3d& eye, double fov, int width, int height);
-  Eigen::Vector3d centre() const;  // in the object frame
-  // The unit ray through pixel (u, v) (pixel centres at +0.5), in the object frame.
-  Eigen::Vector3d ray(double u, double v) const;
-  std::string validate() const;
-};
+// The camera model (planner/camera.h): the resampler reads real frames with the same one.
+// Distortion is not rendered: the virtual camera's lens is ideal.
+using planner::PinholeCamera;
 
 struct PointLight {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // object frame, outside the bounding sphere

@@ -4,6 +4,7 @@
 // following error and the time scale. Strict like the rest of the file: an unknown key or a
 // value out of range is refused naming the file, line and key.
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -15,8 +16,9 @@ namespace gonio::sim {
 // centred over the turntable, the file's up axis and its turn about the turntable's axis.
 struct SceneConfig {
   std::string mesh = "sphere";
-  std::string material = "mixed";  // empty: `numbers`
+  std::string material = "mixed";  // empty: `numbers` (materials.h names the rest)
   std::vector<double> numbers;
+  std::uint64_t material_seed = 1;  // "patches": which patches
   double radius = 0.1;   // metres
   std::string up = "z";  // "z" or "y"
   double turn = 0.0;     // radians

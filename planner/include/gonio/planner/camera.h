@@ -1,0 +1,37 @@
+#pragma once
+// The camera model shared by the renderer (the virtual camera's truth) and the resampler (real
+// frames into the atlas): pinhole intrinsics, Brown-Conrady distortion as OpenCV calibrates it,
+// and a pose. Camera frame as in OpenCV: x right, y down, z forward;
+// x_in_camera = camera_from_object * x_in_object + translation. Pixel (u, v) covers
+// [u, u+1) x [v, v+1): pixel centres sit at +0.5.
+
+#include <array>
+#include <string>
+
+#include <Eigen/Core>
+
+namespace gonio::planner {
+
+struct PinholeCamera {
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  // k1, k2, p1, p2, k3 (OpenCV's order); all 0 for an ideal lens.
+  std::array<double, 5> distortion{};
+  int width = 0, height = 0;
+  Eigen::Matrix3d camera_from_object = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+
+  // A camera at `eye` looking at the object-frame origin, z up, square pixels, horizontal
+  // field of view `fov` (radians), no distortion.
+  static PinholeCamera looking_at(const Eigen::Vector3d& eye, double fov, int width, int height);
+  // The same intrinsics placed at `eye`, looking at the origin.
+  PinholeCamera placed_at(const Eigen::Vector3d& eye) const;
+  Eigen::Vector3d centre() const;  // in the object frame
+  // The unit ray through the undistorted pixel (u, v), in the object frame.
+  Eigen::Vector3d ray(double u, double v) const;
+  // Where an object-frame point lands in the (distorted) image; false behind the camera.
+  bool project(const Eigen::Vector3d& x_in_object, Eigen::Vector2d& pixel) const;
+  bool distorted() const;
+  std::string validate() const;
+};
+
+}  // namespace gonio::planner

@@ -1,0 +1,78 @@
+#pragma once
+// The spatially varying BRDF fitted to a scan's samples, in the manner of Lensch et al. (ACM ToG
+// 2003, "Image-based reconstruction of spatial appearance and geometric detail"): texels are
+// clustered by diffuse colour (k-means), each cluster gets one Lafortune lobe by non-linear least
+// squares (Ceres); the cluster that fits worst is split along its parameter covariance while a
+// split pays; texels go to the cluster that fits them best; finally each texel keeps its own
+// diffuse colour and a non-negative weight of its cluster's lobe:
+//   f_i,c(wi, wo) = rho_i,c + t_i max(0, c_xy (wi.x wo.x + wi.y wo.y) + c_z wi.z wo.z)^N.
+// RGB: a diffuse value per channel, the lobe shared.
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "gonio/planner/resample.h"
+
+namespace gonio::planner {
+
+struct FitOptions {
+  int max_clusters = 6;
+  int initial_clusters = 2;  // k of the k-means on diffuse colour
+  int rounds = 2;            // reassignments after the splits
+  int min_samples = 6;       // a texel with fewer is not fitted
+  int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
+  // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
+  double relative_noise = 0.02, absolute_noise = 1e-3;
+  double split_gain = 0.02;  // a split stays when it lowers its cluster's cost by this share
+  double max_exponent = 500;
+  double huber = 3.0;        // residuals beyond this many sigma count linearly (outliers)
+  std::uint64_t seed = 1;
+  std::string validate() const;
+};
+
+struct Lobe {
+  double c_xy = -0.8, c_z = 0.8, n = 10.0;
+};
+
+struct ClusterFit {
+  std::vector<double> diffuse;  // the cluster's, per channel
+  Lobe lobe;
+  std::size_t texels = 0;
+  double cost = 0.0;  // of its texels, each with its own diffuse and weight
+};
+
+struct SvbrdfFit {
+  int channels = 1;
+  std::vector<ClusterFit> clusters;
+  std::vector<int> cluster;     // per texel; -1: too few samples to fit
+  std::vector<float> diffuse;   // per texel x channels
+  std::vector<float> scale;     // per texel, its cluster lobe's weight t >= 0
+  std::vector<int> samples;     // per texel
+  double rms = 0.0;             // of the normalised residuals (model - value) / sigma
+  int splits = 0;
+
+  std::size_t texels() const { return cluster.size(); }
+  std::size_t fitted() const;
+  bool is_fitted(std::size_t texel) const { return cluster[texel] >= 0; }
+  // One-lobe Lafortune parameters of a fitted texel (rho_d the channels' mean; the weight folded
+  // into the lobe: c t^(1/N)).
+  std::array<double, 4> beta(std::size_t texel) const;
+  // The diffuse colour of a fitted texel's channel c.
+  double rho(std::size_t texel, int c) const { return diffuse[texel * channels + c]; }
+  // Per texel beta for the planner (texels x 4, row-major): fitted texels their own, the rest
+  // `fallback`.
+  std::vector<double> planner_beta(std::span<const double> fallback) const;
+};
+
+// samples index texels [0, texels). warm: a fit of fewer samples of the same atlas to start from
+// (its clusters), as after each view. Throws std::invalid_argument for bad options or samples.
+SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int channels, const FitOptions& options,
+                     const SvbrdfFit* warm = nullptr);
+
+// Lafortune value with the guard the fit uses: 0 where the lobe's base is <= 0.
+double lafortune_lobe(const Lobe& lobe, const float wi[3], const float wo[3]);
+
+}  // namespace gonio::planner

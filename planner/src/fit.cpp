@@ -1,0 +1,525 @@
+#include "gonio/planner/fit.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+
+
+namespace gonio::planner {
+
+std::string FitOptions::validate() const {
+  if (max_clusters < 1 || max_clusters > 64) return "max_clusters must lie in [1, 64]";
+  if (initial_clusters < 1 || initial_clusters > max_clusters) return "initial_clusters must lie in [1, max_clusters]";
+  if (rounds < 0 || rounds > 20) return "rounds must lie in [0, 20]";
+  if (min_samples < 1) return "min_samples must be >= 1";
+  if (max_cluster_samples < 100) return "max_cluster_samples must be >= 100";
+  if (!(relative_noise >= 0) || !(absolute_noise > 0) || !std::isfinite(relative_noise) || !std::isfinite(absolute_noise))
+    return "the noise model needs relative_noise >= 0 and absolute_noise > 0";
+  if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
+  if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
+  if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
+  return {};
+}
+
+double lafortune_lobe(const Lobe& l, const float wi[3], const float wo[3]) {
+  const double base = l.c_xy * (double(wi[0]) * wo[0] + double(wi[1]) * wo[1]) + l.c_z * double(wi[2]) * wo[2];
+  return base > 1e-12 ? std::exp(l.n * std::log(base)) : 0.0;
+}
+
+std::size_t SvbrdfFit::fitted() const {
+  return static_cast<std::size_t>(std::count_if(cluster.begin(), cluster.end(), [](int k) { return k >= 0; }));
+}
+
+std::array<double, 4> SvbrdfFit::beta(std::size_t i) const {
+  const Lobe& l = clusters[static_cast<std::size_t>(cluster[i])].lobe;
+  double rho = 0;
+  for (int c = 0; c < channels; ++c) rho += diffuse[i * channels + c];
+  const double k = scale[i] > 0 ? std::pow(double(scale[i]), 1.0 / l.n) : 0.0;
+  return {rho / channels, l.c_xy * k, l.c_z * k, l.n};
+}
+
+std::vector<double> SvbrdfFit::planner_beta(std::span<const double> fallback) const {
+  if (fallback.size() != 4) throw std::invalid_argument("the fallback takes 4 Lafortune parameters");
+  std::vector<double> out(texels() * 4);
+  for (std::size_t i = 0; i < texels(); ++i) {
+    const auto b = is_fitted(i) ? beta(i) : std::array<double, 4>{fallback[0], fallback[1], fallback[2], fallback[3]};
+    std::copy(b.begin(), b.end(), &out[4 * i]);
+  }
+  return out;
+}
+
+namespace {
+
+// The lobe, differentiable; its value and derivatives are 0 where the base is (nearly) 0, so
+// d/dN = base^N ln(base) never meets 0 * -inf.
+template <typename T>
+T lobe_of(const T* lobe, const double* wi, const double* wo) {
+  const T base = lobe[0] * (wi[0] * wo[0] + wi[1] * wo[1]) + lobe[1] * (wi[2] * wo[2]);
+  if (base > T(1e-12)) return exp(lobe[2] * log(base));
+  return T(0.0);
+}
+
+struct SampleTerm {
+  double wi[3], wo[3];
+  double value, inv_sigma;  // sqrt(weight) / sigma
+  double offset = 0, scale = 1;  // the texel's own diffuse and lobe weight (lobe-only fits)
+};
+
+// value ~ rho + lobe: the cluster's diffuse (one channel) and lobe together.
+struct DiffuseLobeResidual {
+  SampleTerm s;
+  template <typename T>
+  bool operator()(const T* rho, const T* lobe, T* r) const {
+    r[0] = (rho[0] + lobe_of(lobe, s.wi, s.wo) - s.value) * s.inv_sigma;
+    return true;
+  }
+};
+// value ~ offset + scale * lobe: the lobe alone, each texel's diffuse and weight held.
+struct LobeResidual {
+  SampleTerm s;
+  template <typename T>
+  bool operator()(const T* lobe, T* r) const {
+    r[0] = (s.offset + s.scale * lobe_of(lobe, s.wi, s.wo) - s.value) * s.inv_sigma;
+    return true;
+  }
+};
+
+class Fitter {
+ public:
+  Fitter(std::span<const Sample> samples, std::size_t texels, int channels, const FitOptions& o)
+      : samples_(samples), channels_(channels), o_(o), begin_(texels + 1, 0) {
+    for (const Sample& s : samples) ++begin_[s.texel + 1];
+    std::partial_sum(begin_.begin(), begin_.end(), begin_.begin());
+    order_.resize(samples.size());
+    std::vector<std::size_t> at(begin_.begin(), begin_.end() - 1);
+    for (std::size_t k = 0; k < samples.size(); ++k) order_[at[samples[k].texel]++] = k;
+  }
+
+  std::size_t count(std::size_t i) const { return begin_[i + 1] - begin_[i]; }
+  double sigma(double v) const { return o_.relative_noise * std::abs(v) + o_.absolute_noise; }
+  template <typename Fn>
+  void for_samples(std::size_t i, Fn&& fn) const {
+    for (std::size_t k = begin_[i]; k < begin_[i + 1]; ++k) fn(samples_[order_[k]]);
+  }
+
+  // Median value per channel: the diffuse colour, as highlights touch few samples.
+  std::vector<double> median_colour(std::size_t i) const {
+    std::vector<double> out(channels_);
+    std::vector<float> v;
+    for (int c = 0; c < channels_; ++c) {
+      v.clear();
+      for_samples(i, [&](const Sample& s) { v.push_back(s.value[c]); });
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      out[c] = v[v.size() / 2];
+    }
+    return out;
+  }
+
+  // The texel's own diffuse colour and lobe weight for a given lobe: non-negative least squares,
+  // exact by trying every set of free unknowns (at most 4).
+  double texel_fit(std::size_t i, const Lobe& lobe, std::vector<double>& rho, double& t) const {
+    const int C = channels_, n = C + 1;
+    Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d b = Eigen::Vector4d::Zero();
+    double vv = 0;
+    for_samples(i, [&](const Sample& s) {
+      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      for (int c = 0; c < C; ++c) {
+        const double sg = sigma(s.value[c]), a = s.weight / (sg * sg), v = s.value[c];
+        A(c, c) += a;
+        A(c, C) += a * l;
+        A(C, C) += a * l * l;
+        b[c] += a * v;
+        b[C] += a * l * v;
+        vv += a * v * v;
+      }
+    });
+    for (int c = 0; c < C; ++c) A(C, c) = A(c, C);
+    double best = std::numeric_limits<double>::infinity();
+    Eigen::Vector4d x_best = Eigen::Vector4d::Zero();
+    for (int mask = 0; mask < (1 << n); ++mask) {
+      std::vector<int> free;
+      for (int j = 0; j < n; ++j)
+        if (mask >> j & 1) free.push_back(j);
+      Eigen::Vector4d x = Eigen::Vector4d::Zero();
+      if (!free.empty()) {
+        const int m = static_cast<int>(free.size());
+        Eigen::MatrixXd Af(m, m);
+        Eigen::VectorXd bf(m);
+        for (int r = 0; r < m; ++r) {
+          bf[r] = b[free[r]];
+          for (int c = 0; c < m; ++c) Af(r, c) = A(free[r], free[c]);
+        }
+        if (std::abs(Af.determinant()) < 1e-300) continue;
+        const Eigen::VectorXd xf = Af.ldlt().solve(bf);
+        if ((xf.array() < 0).any() || !xf.allFinite()) continue;
+        for (int r = 0; r < m; ++r) x[free[r]] = xf[r];
+      }
+      double cost = vv;
+      for (int r = 0; r < n; ++r) {
+        cost -= 2 * b[r] * x[r];
+        for (int c = 0; c < n; ++c) cost += x[r] * A(r, c) * x[c];
+      }
+      if (cost < best) {
+        best = cost;
+        x_best = x;
+      }
+    }
+    rho.assign(x_best.data(), x_best.data() + C);
+    t = x_best[C];
+    return std::max(0.0, best);
+  }
+
+  // Samples of a cluster's texels, at most max_cluster_samples, evenly strided (deterministic).
+  std::vector<std::size_t> cluster_samples(const std::vector<std::size_t>& texels) const {
+    std::size_t total = 0;
+    for (auto i : texels) total += count(i);
+    const std::size_t stride = std::max<std::size_t>(1, (total + o_.max_cluster_samples - 1) / o_.max_cluster_samples);
+    std::vector<std::size_t> out;
+    std::size_t k = 0;
+    for (auto i : texels)
+      for (std::size_t j = begin_[i]; j < begin_[i + 1]; ++j, ++k)
+        if (k % stride == 0) out.push_back(order_[j]);
+    return out;
+  }
+
+  SampleTerm term(const Sample& s, int c) const {
+    SampleTerm t;
+    for (int k = 0; k < 3; ++k) {
+      t.wi[k] = s.wi[k];
+      t.wo[k] = s.wo[k];
+    }
+    t.value = s.value[c];
+    t.inv_sigma = std::sqrt(double(s.weight)) / sigma(s.value[c]);
+    return t;
+  }
+
+  void bound_lobe(ceres::Problem& p, double* lobe) const {
+    p.SetParameterLowerBound(lobe, 0, -10.0);
+    p.SetParameterUpperBound(lobe, 0, 10.0);
+    p.SetParameterLowerBound(lobe, 1, -10.0);
+    p.SetParameterUpperBound(lobe, 1, 10.0);
+    p.SetParameterLowerBound(lobe, 2, 1.0);
+    p.SetParameterUpperBound(lobe, 2, o_.max_exponent);
+  }
+
+  static ceres::Solver::Options solver_options() {
+    ceres::Solver::Options s;
+    s.linear_solver_type = ceres::DENSE_QR;
+    s.max_num_iterations = 60;
+    s.num_threads = 1;  // the same answer on every machine and run
+    s.logging_type = ceres::SILENT;
+    return s;
+  }
+
+  // The cluster's diffuse and lobe together; returns the robust cost. With `covariance`, also
+  // the lobe's 3 x 3 covariance (false where Ceres cannot estimate it).
+  double fit_diffuse_lobe(const std::vector<std::size_t>& texels, ClusterFit& c, Eigen::Matrix3d* covariance = nullptr) const {
+    const auto picked = cluster_samples(texels);
+    ceres::Problem::Options po;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem p(po);
+    ceres::HuberLoss loss(o_.huber);
+    double lobe[3] = {c.lobe.c_xy, c.lobe.c_z, c.lobe.n};
+    c.diffuse.resize(channels_);
+    for (std::size_t k : picked)
+      for (int ch = 0; ch < channels_; ++ch)
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobeResidual, 1, 1, 3>(new DiffuseLobeResidual{term(samples_[k], ch)}),
+                           &loss, &c.diffuse[ch], lobe);
+    if (picked.empty()) return 0;
+    for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
+    bound_lobe(p, lobe);
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options(), &p, &summary);
+    c.lobe = {lobe[0], lobe[1], lobe[2]};
+    if (covariance) {
+      ceres::Covariance::Options co;
+      co.num_threads = 1;
+      ceres::Covariance cov(co);
+      std::vector<std::pair<const double*, const double*>> blocks = {{lobe, lobe}};
+      if (!cov.Compute(blocks, &p) || !cov.GetCovarianceBlock(lobe, lobe, covariance->data())) *covariance = Eigen::Matrix3d::Zero();
+    }
+    return summary.final_cost;
+  }
+
+  // The lobe alone against each texel's own diffuse and weight.
+  void fit_lobe(const std::vector<std::size_t>& texels, const std::vector<std::vector<double>>& rho, const std::vector<double>& t,
+                Lobe& l) const {
+    ceres::Problem::Options po;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem p(po);
+    ceres::HuberLoss loss(o_.huber);
+    double lobe[3] = {l.c_xy, l.c_z, l.n};
+    const auto picked = cluster_samples(texels);
+    std::size_t added = 0;
+    for (std::size_t k : picked) {
+      const Sample& s = samples_[k];
+      const auto pos = static_cast<std::size_t>(std::lower_bound(texels.begin(), texels.end(), s.texel) - texels.begin());
+      if (!(t[pos] > 0)) continue;
+      for (int ch = 0; ch < channels_; ++ch) {
+        SampleTerm term_ = term(s, ch);
+        term_.offset = rho[pos][ch];
+        term_.scale = t[pos];
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeResidual, 1, 3>(new LobeResidual{term_}), &loss, lobe);
+        ++added;
+      }
+    }
+    if (added < 3) return;
+    bound_lobe(p, lobe);
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options(), &p, &summary);
+    l = {lobe[0], lobe[1], lobe[2]};
+  }
+
+  // A cluster fitted to its texels (sorted): diffuse and lobe, then each texel's own diffuse
+  // and weight, the lobe again against those, the weights normalised to a median of 1.
+  double fit_cluster(const std::vector<std::size_t>& texels, ClusterFit& c, bool cold) const {
+    if (cold) {
+      // Several starting exponents: a sharp highlight is out of reach of a broad start.
+      ClusterFit best;
+      double best_cost = std::numeric_limits<double>::infinity();
+      for (double n : {3.0, 15.0, 60.0, 200.0}) {
+        ClusterFit trial = c;
+        trial.lobe = {-1.0, 1.0, n};
+        const double cost = fit_diffuse_lobe(texels, trial);
+        if (cost < best_cost) {
+          best_cost = cost;
+          best = trial;
+        }
+      }
+      c = best;
+    } else {
+      fit_diffuse_lobe(texels, c);
+    }
+    std::vector<std::vector<double>> rho(texels.size());
+    std::vector<double> t(texels.size());
+    for (std::size_t j = 0; j < texels.size(); ++j) texel_fit(texels[j], c.lobe, rho[j], t[j]);
+    fit_lobe(texels, rho, t, c.lobe);
+    std::vector<double> positive;
+    for (std::size_t j = 0; j < texels.size(); ++j) {
+      texel_fit(texels[j], c.lobe, rho[j], t[j]);
+      if (t[j] > 0) positive.push_back(t[j]);
+    }
+    if (!positive.empty()) {
+      std::nth_element(positive.begin(), positive.begin() + positive.size() / 2, positive.end());
+      const double m = positive[positive.size() / 2];
+      const double k = std::pow(m, 1.0 / c.lobe.n);
+      c.lobe.c_xy *= k;
+      c.lobe.c_z *= k;
+    }
+    c.cost = 0;
+    for (std::size_t j = 0; j < texels.size(); ++j) c.cost += texel_fit(texels[j], c.lobe, rho[j], t[j]);
+    c.texels = texels.size();
+    return c.cost;
+  }
+
+ private:
+  std::span<const Sample> samples_;
+  int channels_;
+  FitOptions o_;
+  std::vector<std::size_t> begin_, order_;
+};
+
+// k-means on points of equal dimension, seeded k-means++ start, deterministic.
+std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::uint64_t seed) {
+  const std::size_t n = x.size();
+  std::vector<int> label(n, 0);
+  if (n == 0 || k <= 1) return label;
+  auto d2 = [](const std::vector<double>& a, const std::vector<double>& b) {
+    double s = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
+    return s;
+  };
+  std::mt19937_64 rng(seed);
+  auto unit = [&] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  std::vector<std::vector<double>> centre{x[static_cast<std::size_t>(unit() * n) % n]};
+  std::vector<double> dist(n);
+  while (static_cast<int>(centre.size()) < k) {
+    double total = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      dist[i] = std::numeric_limits<double>::infinity();
+      for (const auto& c : centre) dist[i] = std::min(dist[i], d2(x[i], c));
+      total += dist[i];
+    }
+    if (!(total > 0)) break;  // fewer distinct points than k
+    double r = unit() * total;
+    std::size_t pick = 0;
+    for (; pick + 1 < n && r >= dist[pick]; ++pick) r -= dist[pick];
+    centre.push_back(x[pick]);
+  }
+  for (int iter = 0; iter < 50; ++iter) {
+    bool changed = false;
+    for (std::size_t i = 0; i < n; ++i) {
+      int best = 0;
+      for (std::size_t c = 1; c < centre.size(); ++c)
+        if (d2(x[i], centre[c]) < d2(x[i], centre[best])) best = static_cast<int>(c);
+      changed = changed || best != label[i];
+      label[i] = best;
+    }
+    if (!changed && iter > 0) break;
+    for (std::size_t c = 0; c < centre.size(); ++c) {
+      std::vector<double> sum(x[0].size(), 0.0);
+      int m = 0;
+      for (std::size_t i = 0; i < n; ++i)
+        if (label[i] == static_cast<int>(c)) {
+          for (std::size_t d = 0; d < sum.size(); ++d) sum[d] += x[i][d];
+          ++m;
+        }
+      if (m > 0)
+        for (auto& v : sum) v /= m;
+      if (m > 0) centre[c] = sum;
+    }
+  }
+  return label;
+}
+
+}  // namespace
+
+SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int channels, const FitOptions& options,
+                     const SvbrdfFit* warm) {
+  if (auto why = options.validate(); !why.empty()) throw std::invalid_argument("fit options: " + why);
+  if (channels != 1 && channels != 3) throw std::invalid_argument("the fit takes 1 or 3 channels");
+  for (const Sample& s : samples) {
+    if (s.texel >= texels) throw std::invalid_argument("a sample of texel " + std::to_string(s.texel) + " lies beyond the atlas's " + std::to_string(texels));
+    bool finite = std::isfinite(s.weight) && s.weight >= 0;
+    for (int c = 0; c < 3; ++c) finite = finite && std::isfinite(s.value[c]) && std::isfinite(s.wi[c]) && std::isfinite(s.wo[c]);
+    if (!finite) throw std::invalid_argument("a sample of texel " + std::to_string(s.texel) + " is not finite");
+  }
+  if (warm && (warm->texels() != texels || warm->channels != channels)) warm = nullptr;
+  const Fitter fitter(samples, texels, channels, options);
+
+  std::vector<std::size_t> fitted;
+  for (std::size_t i = 0; i < texels; ++i)
+    if (fitter.count(i) >= static_cast<std::size_t>(options.min_samples)) fitted.push_back(i);
+
+  SvbrdfFit out;
+  out.channels = channels;
+  out.cluster.assign(texels, -1);
+  out.diffuse.assign(texels * channels, 0.0f);
+  out.scale.assign(texels, 0.0f);
+  out.samples.resize(texels);
+  for (std::size_t i = 0; i < texels; ++i) out.samples[i] = static_cast<int>(fitter.count(i));
+  if (fitted.empty()) return out;
+
+  // Start: the warm fit's clusters, or k-means on the diffuse colour.
+  std::vector<ClusterFit> clusters;
+  std::vector<int> label(fitted.size(), 0);
+  const bool cold = !warm || warm->clusters.empty();
+  if (!cold) {
+    clusters = warm->clusters;
+  } else {
+    std::vector<std::vector<double>> colour(fitted.size());
+    for (std::size_t j = 0; j < fitted.size(); ++j) colour[j] = fitter.median_colour(fitted[j]);
+    const int k = std::min<int>(options.initial_clusters, static_cast<int>(fitted.size()));
+    label = kmeans(colour, k, options.seed);
+    clusters.resize(static_cast<std::size_t>(*std::max_element(label.begin(), label.end()) + 1));
+  }
+  auto members = [&](int k) {
+    std::vector<std::size_t> m;
+    for (std::size_t j = 0; j < fitted.size(); ++j)
+      if (label[j] == k) m.push_back(fitted[j]);
+    return m;
+  };
+  // Each texel to the cluster that fits it best.
+  auto reassign = [&] {
+    std::vector<double> rho;
+    double t;
+    for (std::size_t j = 0; j < fitted.size(); ++j) {
+      double best = std::numeric_limits<double>::infinity();
+      for (std::size_t k = 0; k < clusters.size(); ++k) {
+        const double cost = fitter.texel_fit(fitted[j], clusters[k].lobe, rho, t);
+        if (cost < best) {
+          best = cost;
+          label[j] = static_cast<int>(k);
+        }
+      }
+    }
+  };
+  // Drops clusters left without texels, renumbering the labels.
+  auto compact = [&] {
+    std::vector<int> renumber(clusters.size(), -1);
+    std::vector<ClusterFit> kept;
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      if (std::count(label.begin(), label.end(), static_cast<int>(k)) > 0) {
+        renumber[k] = static_cast<int>(kept.size());
+        kept.push_back(clusters[k]);
+      }
+    for (int& l : label) l = renumber[static_cast<std::size_t>(l)];
+    clusters = std::move(kept);
+  };
+  if (!cold) reassign();
+  compact();
+  for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], cold);
+
+  // Split the worst cluster along its lobe's covariance while a split pays.
+  std::vector<bool> final_(clusters.size(), false);
+  while (static_cast<int>(clusters.size()) < options.max_clusters) {
+    int worst = -1;
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      if (!final_[k] && clusters[k].texels >= 2 && (worst < 0 || clusters[k].cost > clusters[static_cast<std::size_t>(worst)].cost))
+        worst = static_cast<int>(k);
+    if (worst < 0) break;
+    const auto texels_of = members(worst);
+    ClusterFit parent = clusters[static_cast<std::size_t>(worst)];
+    Eigen::Matrix3d cov;
+    fitter.fit_diffuse_lobe(texels_of, parent, &cov);
+    parent = clusters[static_cast<std::size_t>(worst)];
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    Eigen::Vector3d step = eig.eigenvectors().col(2) * std::sqrt(std::max(0.0, eig.eigenvalues()[2]));
+    if (!step.allFinite() || step.norm() < 1e-9) step = Eigen::Vector3d(0.1 * parent.lobe.c_xy, 0.1 * parent.lobe.c_z, 0.3 * parent.lobe.n);
+    ClusterFit a = parent, b = parent;
+    a.lobe = {parent.lobe.c_xy + step[0], parent.lobe.c_z + step[1], std::clamp(parent.lobe.n + step[2], 1.0, options.max_exponent)};
+    b.lobe = {parent.lobe.c_xy - step[0], parent.lobe.c_z - step[1], std::clamp(parent.lobe.n - step[2], 1.0, options.max_exponent)};
+    std::vector<std::size_t> in_a, in_b;
+    std::vector<double> rho;
+    double t;
+    for (auto i : texels_of) (fitter.texel_fit(i, a.lobe, rho, t) <= fitter.texel_fit(i, b.lobe, rho, t) ? in_a : in_b).push_back(i);
+    if (in_a.empty() || in_b.empty()) {
+      final_[static_cast<std::size_t>(worst)] = true;
+      continue;
+    }
+    const double cost = fitter.fit_cluster(in_a, a, false) + fitter.fit_cluster(in_b, b, false);
+    if (!(cost < (1.0 - options.split_gain) * parent.cost)) {
+      final_[static_cast<std::size_t>(worst)] = true;
+      continue;
+    }
+    clusters[static_cast<std::size_t>(worst)] = a;
+    clusters.push_back(b);
+    final_.push_back(false);
+    final_[static_cast<std::size_t>(worst)] = false;
+    for (std::size_t j = 0; j < fitted.size(); ++j)
+      if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j])) label[j] = static_cast<int>(clusters.size() - 1);
+    ++out.splits;
+  }
+  for (int round = 0; round < options.rounds; ++round) {
+    reassign();
+    compact();
+    for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], false);
+  }
+
+  // Each texel: its own diffuse colour and lobe weight on its cluster's lobe.
+  double cost = 0;
+  std::size_t terms = 0;
+  std::vector<double> rho;
+  for (std::size_t j = 0; j < fitted.size(); ++j) {
+    const std::size_t i = fitted[j];
+    double t = 0;
+    cost += fitter.texel_fit(i, clusters[static_cast<std::size_t>(label[j])].lobe, rho, t);
+    terms += fitter.count(i) * channels;
+    out.cluster[i] = label[j];
+    for (int c = 0; c < channels; ++c) out.diffuse[i * channels + c] = static_cast<float>(rho[c]);
+    out.scale[i] = static_cast<float>(t);
+  }
+  for (std::size_t k = 0; k < clusters.size(); ++k) clusters[k].texels = static_cast<std::size_t>(std::count(label.begin(), label.end(), static_cast<int>(k)));
+  out.clusters = std::move(clusters);
+  out.rms = std::sqrt(cost / std::max<std::size_t>(1, terms));
+  return out;
+}
+
+}  // namespace gonio::planner

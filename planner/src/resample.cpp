@@ -1,0 +1,108 @@
+#include "gonio/planner/resample.h"
+
+#include <bit>
+#include <cmath>
+#include <stdexcept>
+
+namespace gonio::planner {
+
+std::string RadianceImage::validate() const {
+  if (width < 1 || height < 1) return "the radiance image is empty";
+  if (channels != 1 && channels != 3) return "a radiance image has 1 or 3 channels, not " + std::to_string(channels);
+  const std::size_t n = static_cast<std::size_t>(width) * height;
+  if (values.size() != n * channels) return "the radiance image holds " + std::to_string(values.size()) + " values, not " + std::to_string(n * channels);
+  if (valid.size() != n) return "the radiance image's validity mask does not match its size";
+  return {};
+}
+
+std::string ResampleOptions::validate() const {
+  if (!(max_angle > 0 && max_angle < std::numbers::pi / 2)) return "max_angle must lie in (0, 90) degrees";
+  if (edge_margin < 0 || edge_margin > 16) return "edge_margin must lie in [0, 16] pixels";
+  if (!(noise_floor >= 0) || !std::isfinite(noise_floor)) return "noise_floor must be a finite number >= 0";
+  return {};
+}
+
+std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility, const ViewGeometry& view,
+                                  const RadianceImage& image, const ResampleOptions& options, ResampleStats* stats) {
+  if (auto why = image.validate(); !why.empty()) throw std::invalid_argument(why);
+  if (auto why = options.validate(); !why.empty()) throw std::invalid_argument(why);
+  if (auto why = view.camera.validate(); !why.empty()) throw std::invalid_argument("the view's camera: " + why);
+  if (view.camera.width != image.width || view.camera.height != image.height)
+    throw std::invalid_argument("the camera model is " + std::to_string(view.camera.width) + "x" + std::to_string(view.camera.height) +
+                                ", the frame " + std::to_string(image.width) + "x" + std::to_string(image.height));
+  if (!(view.intensity > 0) || !std::isfinite(view.intensity)) throw std::invalid_argument("the light's intensity must be > 0 W/sr");
+  if (!(view.metres_per_unit > 0) || !std::isfinite(view.metres_per_unit)) throw std::invalid_argument("the object's radius must be > 0 m");
+  if (!(view.light.norm() > 1.0) || !view.light.allFinite()) throw std::invalid_argument("the light must lie outside the object's bounding sphere");
+
+  const double cos_max = std::cos(options.max_angle);
+  const Eigen::Vector3d eye = view.camera.centre();
+  TexelBits seen, lit;
+  visibility.reachable_from(eye, cos_max, seen);
+  visibility.reachable_from(view.light, cos_max, lit);
+
+  ResampleStats s;
+  std::vector<Sample> out;
+  const int W = image.width, H = image.height, C = image.channels, m = options.edge_margin;
+  auto valid_at = [&](int x, int y) { return image.valid[static_cast<std::size_t>(y) * W + x] != 0; };
+  for (std::size_t w = 0; w < seen.size(); ++w) {
+    std::uint64_t bits = seen[w] & lit[w];
+    while (bits) {
+      const std::size_t i = w * 64 + static_cast<std::size_t>(std::countr_zero(bits));
+      bits &= bits - 1;
+      const Texel& t = texels[i];
+      const Eigen::Vector3d wo = (eye - t.position).normalized();
+      const Eigen::Vector3d to_light = view.light - t.position;
+      const Eigen::Vector3d wi = to_light.normalized();
+      const double co = wo.dot(t.normal), ci = wi.dot(t.normal);
+      if (!(co > cos_max && ci > cos_max)) continue;
+      ++s.seen_and_lit;
+      Eigen::Vector2d px;
+      // Bilinear between the four pixel centres around the point.
+      if (!view.camera.project(t.position, px)) {
+        ++s.outside;
+        continue;
+      }
+      const double fx = px.x() - 0.5, fy = px.y() - 0.5;
+      const int x0 = static_cast<int>(std::floor(fx)), y0 = static_cast<int>(std::floor(fy));
+      if (x0 - m < 0 || y0 - m < 0 || x0 + 1 + m >= W || y0 + 1 + m >= H) {
+        ++s.outside;
+        continue;
+      }
+      bool ok = true;
+      for (int y = y0 - m; y <= y0 + 1 + m && ok; ++y)
+        for (int x = x0 - m; x <= x0 + 1 + m && ok; ++x) ok = valid_at(x, y);
+      if (!ok) {
+        ++s.invalid;
+        continue;
+      }
+      const double ax = fx - x0, ay = fy - y0;
+      const double r2 = to_light.squaredNorm() * view.metres_per_unit * view.metres_per_unit;
+      const double irradiance = view.intensity * ci / r2;  // W m^-2 at the point
+      Sample smp;
+      smp.texel = static_cast<std::uint32_t>(i);
+      bool dark = false;
+      for (int c = 0; c < C; ++c) {
+        auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
+        const double L = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) + ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
+        dark = dark || !(L > options.noise_floor);
+        smp.value[c] = static_cast<float>(L / irradiance);
+      }
+      if (dark) {
+        ++s.dark;
+        continue;
+      }
+      const Eigen::Vector3d li(wi.dot(t.tangent), wi.dot(t.bitangent), ci), lo(wo.dot(t.tangent), wo.dot(t.bitangent), co);
+      for (int k = 0; k < 3; ++k) {
+        smp.wi[k] = static_cast<float>(li[k]);
+        smp.wo[k] = static_cast<float>(lo[k]);
+      }
+      smp.weight = static_cast<float>(ci * co);
+      out.push_back(smp);
+    }
+  }
+  s.samples = out.size();
+  if (stats) *stats = s;
+  return out;
+}
+
+}  // namespace gonio::planner

@@ -1,0 +1,208 @@
+// The fit against known materials: samples drawn from per-texel Lafortune parameters (with
+// noise) give the parameters back; degenerate data gives no NaN; the sample file keeps what
+// was appended and drops a torn tail.
+
+#include "gonio/planner/fit.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include "gonio/planner/brdf.h"
+#include "gonio/planner/sample_file.h"
+
+namespace gonio::planner {
+namespace {
+
+// A direction in the upper hemisphere within 75 degrees of the normal, from two uniforms.
+void direction(double u, double v, float out[3]) {
+  const double z = std::cos(75.0 * std::numbers::pi / 180) + u * (1 - std::cos(75.0 * std::numbers::pi / 180));
+  const double r = std::sqrt(1 - z * z), phi = 2 * std::numbers::pi * v;
+  out[0] = static_cast<float>(r * std::cos(phi));
+  out[1] = static_cast<float>(r * std::sin(phi));
+  out[2] = static_cast<float>(z);
+}
+
+struct Truth {
+  std::vector<std::array<double, 3>> rho;  // per texel, per channel
+  std::vector<Lobe> lobe;                   // per texel
+};
+
+// `per_texel` samples for each texel: random light, and a camera near the mirror direction
+// one time in three (so the highlight is sampled, as a planned scan would), values with 1 %
+// relative noise.
+std::vector<Sample> draw(const Truth& truth, int per_texel, int channels, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  auto unit = [&] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  std::normal_distribution<double> noise(0.0, 0.01);
+  std::vector<Sample> out;
+  for (std::size_t i = 0; i < truth.rho.size(); ++i)
+    for (int k = 0; k < per_texel; ++k) {
+      Sample s;
+      s.texel = static_cast<std::uint32_t>(i);
+      direction(unit(), unit(), s.wi);
+      if (k % 3 == 0) {
+        // Near the mirror direction of wi.
+        s.wo[0] = -s.wi[0] + static_cast<float>(0.08 * (unit() - 0.5));
+        s.wo[1] = -s.wi[1] + static_cast<float>(0.08 * (unit() - 0.5));
+        const double n2 = double(s.wo[0]) * s.wo[0] + double(s.wo[1]) * s.wo[1];
+        if (n2 > 0.9) continue;
+        s.wo[2] = static_cast<float>(std::sqrt(1 - n2));
+      } else {
+        direction(unit(), unit(), s.wo);
+      }
+      const double lobe = lafortune_lobe(truth.lobe[i], s.wi, s.wo);
+      for (int c = 0; c < channels; ++c) s.value[c] = static_cast<float>((truth.rho[i][c] + lobe) * (1 + noise(rng)));
+      s.weight = s.wi[2] * s.wo[2];
+      out.push_back(s);
+    }
+  return out;
+}
+
+// Two materials side by side, different colours and lobes, each texel's diffuse a little its own.
+Truth two_materials(std::size_t texels) {
+  Truth t;
+  for (std::size_t i = 0; i < texels; ++i) {
+    const bool paint = i < texels / 2;
+    const double shade = 1.0 + 0.1 * std::sin(0.37 * double(i));
+    t.rho.push_back(paint ? std::array<double, 3>{0.30 * shade, 0.12 * shade, 0.08 * shade}
+                          : std::array<double, 3>{0.20 * shade, 0.45 * shade, 0.25 * shade});
+    t.lobe.push_back(paint ? Lobe{-1.0, 1.0, 60.0} : Lobe{-0.4, 0.4, 4.0});
+  }
+  return t;
+}
+
+// Mean relative error of the fitted BRDF against the truth over fresh directions.
+double relative_brdf_error(const SvbrdfFit& fit, const Truth& truth, int channels) {
+  const auto probe = draw(truth, 30, channels, 99);
+  double err = 0, sum = 0;
+  for (const Sample& s : probe) {
+    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[s.texel])].lobe;
+    const double lobe = fit.scale[s.texel] * lafortune_lobe(l, s.wi, s.wo);
+    const double want = lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo);
+    for (int c = 0; c < channels; ++c) {
+      err += std::abs(fit.rho(s.texel, c) + lobe - (truth.rho[s.texel][c] + want));
+      sum += truth.rho[s.texel][c] + want;
+    }
+  }
+  return err / sum;
+}
+
+TEST(Fit, RecoversTwoRgbMaterialsPerTexel) {
+  const Truth truth = two_materials(200);
+  const auto samples = draw(truth, 60, 3, 1);
+  const SvbrdfFit fit = fit_svbrdf(samples, 200, 3, {});
+  ASSERT_EQ(fit.fitted(), 200u);
+  ASSERT_GE(fit.clusters.size(), 2u);
+  double worst_rho = 0;
+  for (std::size_t i = 0; i < 200; ++i)
+    for (int c = 0; c < 3; ++c) worst_rho = std::max(worst_rho, std::abs(fit.rho(i, c) / truth.rho[i][c] - 1));
+  EXPECT_LT(worst_rho, 0.02) << "rho_d within 2 % on every texel and channel";
+  // Texels of one material share a cluster, and the two materials do not.
+  EXPECT_NE(fit.cluster[0], fit.cluster[199]);
+  int same_as_first = 0;
+  for (std::size_t i = 0; i < 100; ++i) same_as_first += fit.cluster[i] == fit.cluster[0];
+  EXPECT_GE(same_as_first, 95);
+  // The lobes: the glossy one's exponent and the BRDF everywhere.
+  const auto b = fit.beta(0);
+  EXPECT_NEAR(b[3], 60.0, 6.0);
+  EXPECT_NEAR(-b[1] / b[2], 1.0, 0.05);
+  EXPECT_LT(relative_brdf_error(fit, truth, 3), 0.02);
+  EXPECT_LT(fit.rms, 1.5);  // normalised residuals: about the 1 % noise over the 2 % sigma
+}
+
+TEST(Fit, WarmStartFromFewerSamplesReachesTheSameFit) {
+  const Truth truth = two_materials(120);
+  const auto samples = draw(truth, 60, 1, 2);
+  const std::vector<Sample> first(samples.begin(), samples.begin() + static_cast<long>(samples.size() / 2));
+  const SvbrdfFit cold = fit_svbrdf(samples, 120, 1, {});
+  const SvbrdfFit half = fit_svbrdf(first, 120, 1, {});
+  const SvbrdfFit warm = fit_svbrdf(samples, 120, 1, {}, &half);
+  EXPECT_LT(relative_brdf_error(warm, truth, 1), 0.02);
+  EXPECT_NEAR(relative_brdf_error(warm, truth, 1), relative_brdf_error(cold, truth, 1), 0.01);
+  // Deterministic: the same samples, the same fit.
+  const SvbrdfFit again = fit_svbrdf(samples, 120, 1, {});
+  EXPECT_EQ(again.diffuse, cold.diffuse);
+  EXPECT_EQ(again.scale, cold.scale);
+}
+
+TEST(Fit, DegenerateDataGivesNoNaN) {
+  // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one
+  // texel with too few samples, one cluster of identical samples.
+  std::vector<Sample> samples;
+  for (int k = 0; k < 40; ++k) {
+    Sample s;
+    s.texel = k % 4 == 3 ? 2u : static_cast<std::uint32_t>(k % 2);
+    s.wi[0] = 0.6f, s.wi[2] = 0.8f;
+    s.wo[0] = 0.6f, s.wo[2] = 0.8f;  // the same side as wi: c_xy < 0 makes base small or negative
+    s.value[0] = 0.25f;
+    s.weight = 0.64f;
+    samples.push_back(s);
+  }
+  samples.resize(samples.size() - 5);  // texel 2: ten minus a few
+  FitOptions o;
+  o.min_samples = 8;
+  const SvbrdfFit fit = fit_svbrdf(samples, 4, 1, o);
+  EXPECT_FALSE(fit.is_fitted(3));
+  for (std::size_t i = 0; i < 4; ++i) {
+    if (!fit.is_fitted(i)) continue;
+    for (double v : fit.beta(i)) EXPECT_TRUE(std::isfinite(v)) << i;
+    EXPECT_NEAR(fit.rho(i, 0), 0.25, 1e-3);
+  }
+  const auto beta = fit.planner_beta(std::vector<double>(kPaperBeta, kPaperBeta + 4));
+  EXPECT_EQ(beta[3 * 4 + 3], kPaperBeta[3]);  // the unfitted texel keeps the fallback
+  for (double v : beta) EXPECT_TRUE(std::isfinite(v));
+  // Bad input is refused by name.
+  samples[0].value[0] = std::nanf("");
+  try {
+    fit_svbrdf(samples, 4, 1, o);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("not finite"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(fit_svbrdf(samples, 1, 1, o), std::invalid_argument);  // texel beyond the atlas
+}
+
+TEST(SampleFile, AppendsReadsAndDropsATornTail) {
+  const auto dir = std::filesystem::temp_directory_path() / ("gonio-samples-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto file = dir / "samples.bin";
+  const Truth truth = two_materials(10);
+  const auto a = draw(truth, 5, 1, 3), b = draw(truth, 7, 1, 4);
+  append_samples(file, 10, 1, 0, a);
+  append_samples(file, 10, 1, 1, b);
+  SampleSet set = read_samples(file);
+  ASSERT_EQ(set.views, (std::vector<int>{0, 1}));
+  EXPECT_EQ(set.of_view(1).size(), b.size());
+  EXPECT_EQ(set.of_view(1)[3].value[0], b[3].value[0]);
+  EXPECT_TRUE(set.note.empty());
+  // A crash in the middle of the third record.
+  append_samples(file, 10, 1, 2, a);
+  std::filesystem::resize_file(file, std::filesystem::file_size(file) - 30);
+  set = read_samples(file);
+  EXPECT_EQ(set.views.size(), 2u);
+  EXPECT_NE(set.note.find("view 2"), std::string::npos) << set.note;
+  append_samples(file, 10, 1, 2, b);  // lands after view 1, the torn bytes cut away
+  set = read_samples(file);
+  ASSERT_EQ(set.views, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(set.of_view(2).size(), b.size());
+  // Another atlas, garbage, a sample beyond the atlas: refused naming the file.
+  EXPECT_THROW(append_samples(file, 11, 1, 3, b), SampleFileError);
+  std::ofstream(dir / "junk.bin") << "not samples at all, not even close";
+  try {
+    read_samples(dir / "junk.bin");
+    FAIL();
+  } catch (const SampleFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("junk.bin: is not a gonio sample file"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace gonio::planner
