@@ -139,6 +139,13 @@ gonio_add_test(NAME scan_engine_tests
   LABELS daemon)
 target_compile_definitions(scan_engine_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+# The fit of a simulated scan against the scene's ground truth.
+gonio_add_test(NAME fit_scan_tests
+  SOURCES fit/fit_scan_test.cpp
+  LIBS gonio::daemon gonio::sim gonio::gpu
+  LABELS daemon)
+target_compile_definitions(fit_scan_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 # goniod as a process, killed and restarted (its journal read with SQLite directly). The soak:
 # tests/soak/crash-soak.sh.
 find_package(SQLite3 REQUIRED)

@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/rig_reachability.h"
 #include "gonio/gpu/gpu_evaluator.h"
 #include "gonio/gpu/renderer.h"
@@ -337,6 +338,23 @@ int run_pixel(const PixelCommand& c) {
                             {"gain", records[k].gain}});
   }
   if (!c.json_path.empty()) write_json_file(c.json_path, out);
+  return 0;
+}
+
+int run_fit(const FitCommand& c) {
+  const std::filesystem::path dir(c.scan_dir);
+  gonio::daemon::ReconstructionOptions o;
+  o.atlas = c.atlas;
+  o.fit.max_clusters = c.max_clusters;
+  o.fit.initial_clusters = std::min(o.fit.initial_clusters, c.max_clusters);
+  gonio::daemon::Reconstruction r(gonio::daemon::ScanSpec::load(dir / "scan.toml"), dir, o);
+  const int added = r.add_views();
+  const auto& fit = r.refit();
+  std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",
+              r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
+  for (const auto& k : fit.clusters)
+    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.1f\n", k.texels, k.diffuse[0], k.lobe.c_xy, k.lobe.c_z, k.lobe.n);
+  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json}\n", r.fit_dir().c_str());
   return 0;
 }
 

@@ -62,6 +62,14 @@ struct PixelCommand {
   std::string json_path;
 };
 
+// Refits a journalled scan (a state dir's scans/<id>/) at any atlas resolution.
+struct FitCommand {
+  std::string scan_dir;
+  int atlas = 512;
+  int max_clusters = 6;
+};
+int run_fit(const FitCommand& c);
+
 struct RenderCommand {
   std::string mesh;
   std::string camera, light;  // x,y,z in bounding-sphere radii

@@ -84,6 +84,12 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--uv", render.uv, "atlas layout: auto, mesh or generated")->capture_default_str();
   render_cmd->add_option("--out", render.out, "F.png (16-bit linear, plus F.object.png, F.shadow.png) or F.exr")->required();
 
+  gonio::cli::FitCommand fit;
+  auto* fit_cmd = app.add_subcommand("fit", "fit the SVBRDF of a journalled scan (STATE_DIR/scans/ID)");
+  fit_cmd->add_option("scan_dir", fit.scan_dir, "the scan's folder")->required();
+  fit_cmd->add_option("--atlas", fit.atlas, "reconstruction atlas, texels per side")->capture_default_str();
+  fit_cmd->add_option("--max-clusters", fit.max_clusters, "materials the fit may tell apart")->capture_default_str();
+
   gonio::cli::RigCommand rig;
   auto* rig_cmd = app.add_subcommand("rig", "bring-up and manual control of the gantry");
   rig_cmd->add_option("--config", rig.config, "rig configuration (TOML)")->capture_default_str();
@@ -142,6 +148,7 @@ int main(int argc, char** argv) {
     if (*pixel_cmd) return gonio::cli::run_pixel(pixel);
     if (*render_cmd) return gonio::cli::run_render(render);
     if (*rig_cmd) return gonio::cli::run_rig(rig);
+    if (*fit_cmd) return gonio::cli::run_fit(fit);
   } catch (const std::exception& e) {
     std::cerr << "gonio: error: " << e.what() << "\n";
     return 1;

@@ -11,6 +11,7 @@
 
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/log.h"
+#include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/sim/in_process.h"
 
@@ -42,6 +43,8 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path, "daemon configuration (TOML; see config/goniod.toml)");
   app.add_flag("--sim", sim, "the simulated gantry, lamp and camera in process (gonio-sim's, on loopback)");
   app.add_option("--rig", rig_path, "rig configuration, overriding the daemon configuration's");
+  int fit_atlas = 512;
+  app.add_option("--fit-atlas", fit_atlas, "reconstruction atlas of the fit after each view (0: no fit)")->capture_default_str();
   app.add_option("--state-dir", state_dir, "state directory (journal, frames); default: the user's state dir");
   app.add_option("--run", run_path, "run this scan (TOML) to its end, print each view, and exit");
   app.add_flag("--once", once, "exit once no scan is queued or running");
@@ -93,6 +96,11 @@ int main(int argc, char** argv) {
     gdm::EngineOptions options;
     options.state_dir = dir;
     options.evaluator = config.evaluator;
+    if (fit_atlas > 0) {
+      gdm::ReconstructionOptions fit;
+      fit.atlas = fit_atlas;
+      options.processor = gdm::make_fit_processor(dir, fit);
+    }
     std::string watched;  // the --run scan
     options.on_view = [&](const gdm::ViewReport& r) {
       if (r.scan == watched) print_view(r);

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "gonio/daemon/image_files.h"
+#include "gonio/daemon/input.h"
 #include "gonio/drivers/colour.h"
 #include "gonio/drivers/devices.h"
 
@@ -35,6 +36,59 @@ gd::Camera& Rig::camera() {
 gd::Light& Rig::light() {
   open_devices();
   return *light_;
+}
+
+std::optional<gd::CameraCalibration> Rig::calibration() {
+  if (auto own = camera().calibration()) return own;
+  if (config().camera.calibration.empty()) return std::nullopt;
+  return load_calibration(config().camera.calibration);
+}
+
+double Rig::light_intensity() { return config().light.intensity_w_sr * light().intensity(); }
+
+nlohmann::json calibration_to_json(const gd::CameraCalibration& c) {
+  return {{"width", c.width}, {"height", c.height}, {"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy},
+          {"distortion", c.distortion}, {"counts_per_radiance", c.counts_per_radiance}};
+}
+
+gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
+  if (!j.is_object()) throw std::invalid_argument("a calibration is a JSON object");
+  gd::CameraCalibration c;
+  auto number = [&](const char* key, double lo) {
+    const auto it = j.find(key);
+    if (it == j.end() || !it->is_number()) throw std::invalid_argument(std::string(key) + ": missing or not a number");
+    const double v = it->get<double>();
+    if (!std::isfinite(v) || v < lo) throw std::invalid_argument(std::string(key) + ": must be a finite number >= " + std::to_string(lo));
+    return v;
+  };
+  c.width = static_cast<int>(number("width", 1));
+  c.height = static_cast<int>(number("height", 1));
+  c.fx = number("fx", 1e-6);
+  c.fy = number("fy", 1e-6);
+  c.cx = number("cx", -1e9);
+  c.cy = number("cy", -1e9);
+  c.counts_per_radiance = number("counts_per_radiance", 0);
+  if (const auto it = j.find("distortion"); it != j.end()) {
+    if (!it->is_array() || it->size() != 5) throw std::invalid_argument("distortion: takes five numbers, k1 k2 p1 p2 k3");
+    for (int k = 0; k < 5; ++k) {
+      if (!(*it)[k].is_number() || !std::isfinite((*it)[k].get<double>())) throw std::invalid_argument("distortion: takes five finite numbers");
+      c.distortion[k] = (*it)[k].get<double>();
+    }
+  }
+  return c;
+}
+
+gd::CameraCalibration load_calibration(const std::string& path) {
+  const nlohmann::json j = read_json_file(path, [](const JsonPath& at) {
+    std::string key;
+    for (const auto& k : at) key += (key.empty() ? "" : ".") + k;
+    return "key " + key;
+  });
+  try {
+    return calibration_from_json(j);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("camera calibration " + path + ": " + e.what());
+  }
 }
 
 std::string Rig::camera_name() const {

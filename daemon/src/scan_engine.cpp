@@ -70,6 +70,8 @@ struct Captured {
   gd::RigPose pose;
   gd::Joints reached;
   HdrCapture capture;
+  std::optional<gd::CameraCalibration> calibration;  // what the fit needs of the camera and light
+  double light_w_sr = 0.0;
 };
 
 // How a run of a scan ended: its next state and why.
@@ -361,6 +363,8 @@ struct ScanEngine::Impl {
           c.pose = g.kinematics().forward(c.reached);
           c.capture = capture_hdr(*rig, hdr);
           c.capture_seconds = seconds_since(t);
+          c.calibration = rig->calibration();
+          c.light_w_sr = rig->light_intensity();
           if (!to_process.push(std::move(c))) break;
         }
       } catch (const gd::AxisFault& e) {
@@ -406,7 +410,9 @@ struct ScanEngine::Impl {
             {"width", c->capture.image.width},
             {"height", c->capture.image.height},
             {"valid_fraction", c->capture.valid_fraction},
-            {"camera_device", rig->camera_name()}};
+            {"camera_device", rig->camera_name()},
+            {"light_w_sr", c->light_w_sr}};
+        if (c->calibration) record["calibration"] = calibration_to_json(*c->calibration);
         try {
           journal->commit_view(id, p.index, record, [&](const std::filesystem::path& dir) {
             write_radiance_exr((dir / "radiance.exr").string(), c->capture.image);

@@ -271,6 +271,10 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
       const std::filesystem::path p(r);
       c.camera.response = (p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p).string();
     }
+    if (const std::string r = t.text("calibration", ""); !r.empty()) {
+      const std::filesystem::path p(r);
+      c.camera.calibration = (p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p).string();
+    }
     t.no_unknown_keys();
   }
   if (const auto* n = top.find("light")) {
@@ -292,6 +296,7 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     c.light.switch_register = t.integer("switch_register", 0, 0, 65535);
     c.light.intensity_register = t.integer("intensity_register", 1, 0, 65535);
     c.light.intensity_full_scale = t.integer("intensity_full_scale", 1000, 1, 65535);
+    c.light.intensity_w_sr = t.number("intensity_w_sr", 0, 0, 1e6);
     if (c.light.driver == "modbus") {
       if (!c.light.unit) t.fail(nullptr, "unit", "missing: the Modbus unit id of the lamp's relay or dimmer");
       for (const auto& a : c.axes)

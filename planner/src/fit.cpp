@@ -24,6 +24,7 @@ std::string FitOptions::validate() const {
   if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
+  if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
   return {};
 }
 
@@ -141,6 +142,11 @@ class Fitter {
       }
     });
     for (int c = 0; c < C; ++c) A(C, c) = A(c, C);
+    // The prior t ~ 1, weighted as lobe_prior mean samples: (t - 1)^2 lambda.
+    const double lambda = o_.lobe_prior * A.trace() / std::max<std::size_t>(1, count(i)) / C;
+    A(C, C) += lambda;
+    b[C] += lambda;
+    vv += lambda;
     double best = std::numeric_limits<double>::infinity();
     Eigen::Vector4d x_best = Eigen::Vector4d::Zero();
     for (int mask = 0; mask < (1 << n); ++mask) {

@@ -1,5 +1,7 @@
 #include "gonio/sim/devices.h"
 
+#include <cmath>
+
 #include "gonio/drivers/gantry.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/sim_server.h"
@@ -33,7 +35,7 @@ namespace {
 class RigCamera final : public drivers::Camera {
  public:
   RigCamera(const drivers::DeviceContext& d, const SimConfig& sim, const SimServer* server)
-      : gantry_(d.gantry), light_(d.light), server_(server), renderer_(d.rig, sim), sensor_(sensor_model(d.rig), [this](int w, int h) {
+      : gantry_(d.gantry), light_(d.light), server_(server), camera_fov_(sim.camera_fov), renderer_(d.rig, sim), sensor_(sensor_model(d.rig), [this](int w, int h) {
           const double lamp = light_ ? (light_->state() == drivers::LightState::on ? light_->intensity() : 0.0) : 1.0;
           return renderer_.radiance(gantry_.position(), lamp, w, h);
         }) {}
@@ -41,9 +43,15 @@ class RigCamera final : public drivers::Camera {
   RigCamera& operator=(const RigCamera&) = delete;
 
   std::string id() const override { return "virtual"; }
-  void set_exposure(double seconds) override { sensor_.set_exposure(seconds); }
+  void set_exposure(double seconds) override {
+    sensor_.set_exposure(seconds);
+    exposure_ = seconds;
+  }
   void set_gain(double db) override { sensor_.set_gain(db); }
-  void set_format(drivers::PixelFormat f) override { sensor_.set_format(f); }
+  void set_format(drivers::PixelFormat f) override {
+    sensor_.set_format(f);
+    format_ = f;
+  }
   void set_region(const drivers::Region& r) override { sensor_.set_region(r); }
   drivers::Frame capture(double timeout) override {
     if (server_ && server_->camera_failed())
@@ -51,6 +59,20 @@ class RigCamera final : public drivers::Camera {
     return sensor_.capture(timeout);
   }
   void reconnect() override {}
+  // Exact: the renderer's pinhole for the configured field of view, and the sensor's gain.
+  std::optional<drivers::CameraCalibration> calibration() const override {
+    drivers::CameraCalibration c;
+    const SensorModel& s = sensor_.sensor();
+    c.width = s.width;
+    c.height = s.height;
+    c.fx = c.fy = 0.5 * s.width / std::tan(0.5 * camera_fov_);
+    c.cx = 0.5 * s.width;
+    c.cy = 0.5 * s.height;
+    // Merged HDR values are counts per second above black: expected_counts is linear in radiance.
+    c.counts_per_radiance = (sensor_.expected_counts(1.0) - sensor_.expected_counts(0.0)) / exposure_;
+    if (drivers::bits_per_value(format_) == 8) c.counts_per_radiance *= 255.0 / (std::pow(2.0, s.bits) - 1);
+    return c;
+  }
 
  private:
   static SensorModel sensor_model(const drivers::RigConfig& rig) {
@@ -62,8 +84,11 @@ class RigCamera final : public drivers::Camera {
   drivers::Gantry& gantry_;
   drivers::Light* light_;
   const SimServer* server_;
+  double camera_fov_;
   PoseRenderer renderer_;
   VirtualCamera sensor_;
+  double exposure_ = 0.01;
+  drivers::PixelFormat format_ = drivers::PixelFormat::mono16;
 };
 
 // A lamp on the light arm, in process: it does what it is told.

@@ -18,13 +18,17 @@ using drivers::config::Table;
 SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
   const toml::table root = drivers::config::parse(text, file);
   SimConfig c;
+  // The simulated lamp is as bright as the rig's [light] says it is, unless [sim] says otherwise.
+  if (const toml::node* light = root.get("light"); light && light->is_table())
+    if (auto i = light->as_table()->get("intensity_w_sr"); i && i->is_number() && i->value<double>().value_or(0) > 0)
+      c.lamp_intensity = *i->value<double>();
   const toml::node* n = root.get("sim");
   if (!n) return c;
   if (!n->is_table()) Table(root, "", file).fail(n, "sim", "must be a table");
   Table t(*n->as_table(), "sim", file);
   c.time_scale = t.number("time_scale", 1.0, 1e-3, 1e4);
   c.camera_fov = t.number("camera_fov_deg", 30, 0.1, 170) * kDeg;
-  c.lamp_intensity = t.number("lamp_intensity_w_sr", 10, 0, 1e6);
+  c.lamp_intensity = t.number("lamp_intensity_w_sr", c.lamp_intensity, 0, 1e6);
   c.following_error = t.number("following_error_deg", 2, 1e-3, 360) * kDeg;
   if (const toml::node* sn = t.find("scene")) {
     if (!sn->is_table()) t.fail(sn, "scene", "must be a table");

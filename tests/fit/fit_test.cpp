@@ -152,7 +152,9 @@ TEST(Fit, DegenerateDataGivesNoNaN) {
   for (std::size_t i = 0; i < 4; ++i) {
     if (!fit.is_fitted(i)) continue;
     for (double v : fit.beta(i)) EXPECT_TRUE(std::isfinite(v)) << i;
-    EXPECT_NEAR(fit.rho(i, 0), 0.25, 1e-3);
+    // Identical samples cannot tell diffuse from lobe; their sum is what they show.
+    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[i])].lobe;
+    EXPECT_NEAR(fit.rho(i, 0) + fit.scale[i] * lafortune_lobe(l, samples[0].wi, samples[0].wo), 0.25, 1e-3);
   }
   const auto beta = fit.planner_beta(std::vector<double>(kPaperBeta, kPaperBeta + 4));
   EXPECT_EQ(beta[3 * 4 + 3], kPaperBeta[3]);  // the unfitted texel keeps the fallback

@@ -16,4 +16,13 @@ void write_png(const std::string& path, int width, int height, int channels, int
 void write_exr(const std::string& path, int width, int height,
                const std::vector<std::pair<std::string, const float*>>& channels);
 
+// An EXR's float channels by name, each width x height, row 0 at the top. Throws
+// std::runtime_error naming the file when it cannot be read.
+struct ExrImage {
+  int width = 0, height = 0;
+  std::vector<std::pair<std::string, std::vector<float>>> channels;
+  const std::vector<float>* find(const std::string& name) const;
+};
+ExrImage read_exr(const std::string& path);
+
 }  // namespace gonio::daemon

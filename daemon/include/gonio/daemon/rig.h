@@ -4,6 +4,7 @@
 // bracket merged to radiance.
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,13 @@ class Rig {
   drivers::Light& light();
   // "driver id", for metadata.
   std::string camera_name() const;
+
+  // The camera's calibration: the camera's own (a simulated one), else the file [camera]
+  // calibration names; none where neither. Throws std::invalid_argument for a bad file.
+  std::optional<drivers::CameraCalibration> calibration();
+  // The light's radiant intensity now, W/sr: [light] intensity_w_sr times its dimmer setting;
+  // 0 where not calibrated.
+  double light_intensity();
 
   void switch_light(bool on);
   drivers::Frame capture(double exposure, double timeout);
@@ -78,6 +86,14 @@ void save_response(Rig& rig, const std::string& path, double exposure);
 // EXR (Y, or R G B, and "valid": 1 where every value of the pixel is valid).
 void write_frame_png(const std::string& path, const drivers::Frame& frame);
 void write_radiance_exr(const std::string& path, const drivers::HdrImage& image);
+
+// A calibration file (JSON: width, height, fx, fy, cx, cy, distortion [k1 k2 p1 p2 k3],
+// counts_per_radiance), as `gonio rig calibrate` writes it. Throws std::invalid_argument naming
+// the file and the key.
+drivers::CameraCalibration load_calibration(const std::string& path);
+nlohmann::json calibration_to_json(const drivers::CameraCalibration& c);
+// Throws std::invalid_argument naming the key where `j` is not a calibration.
+drivers::CameraCalibration calibration_from_json(const nlohmann::json& j);
 
 // Joints in the journal and in view metadata: [turntable, camera elevation, light azimuth,
 // light elevation] in degrees.

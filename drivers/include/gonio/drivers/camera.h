@@ -4,6 +4,7 @@
 // Disconnects and timeouts are CameraError: the caller may reconnect() and go on.
 
 #include <cstdint>
+#include <array>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -52,6 +53,16 @@ struct Frame {
   int max_value = 0;
 };
 
+// What turns a camera's frames into measurements: its intrinsics and lens distortion (as
+// OpenCV calibrates them, pixel centres at +0.5) for the frame size, and its radiometric scale —
+// merged HDR counts per second per W m^-2 sr^-1 (per channel the same; 0: not calibrated).
+struct CameraCalibration {
+  int width = 0, height = 0;
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  std::array<double, 5> distortion{};  // k1, k2, p1, p2, k3
+  double counts_per_radiance = 0;
+};
+
 class Camera {
  public:
   virtual ~Camera() = default;
@@ -64,6 +75,9 @@ class Camera {
   virtual Frame capture(double timeout) = 0;
   // Closes and opens the camera again with the same settings.
   virtual void reconnect() = 0;
+  // A camera that knows its own calibration (a simulated one) says so; a real one is calibrated
+  // on the rig, into the file [camera] calibration names.
+  virtual std::optional<CameraCalibration> calibration() const { return std::nullopt; }
 };
 
 // A GigE Vision or USB3 Vision camera through Aravis (GenICam features), opened by its Aravis id

@@ -58,6 +58,9 @@ struct CameraConfig {
   // An 8-bit camera that is not linear: its response curve (written by `gonio rig response`),
   // a path relative to the rig file's folder unless absolute. Empty: the camera is linear.
   std::string response;
+  // Its calibration (JSON: width, height, fx, fy, cx, cy, distortion, counts_per_radiance), the
+  // same way relative; empty: none (a simulated camera knows its own).
+  std::string calibration;
 };
 
 // The light: "virtual" (gonio-sim's point light at the light arm), "fixed" (always on) or
@@ -69,6 +72,9 @@ struct LightConfig {
   std::vector<std::uint8_t> on_command, off_command, intensity_prefix;
   // "modbus": the unit and registers of its relay or dimmer (see ModbusLightConfig).
   int unit = 0, switch_register = 0, intensity_register = 1, intensity_full_scale = 1000;
+  // Radiant intensity at full output towards the object, W/sr (0: not calibrated): what turns
+  // radiance into BRDF values.
+  double intensity_w_sr = 0;
 };
 
 struct RigConfig {

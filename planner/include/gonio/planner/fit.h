@@ -22,13 +22,17 @@ struct FitOptions {
   int max_clusters = 6;
   int initial_clusters = 2;  // k of the k-means on diffuse colour
   int rounds = 2;            // reassignments after the splits
-  int min_samples = 6;       // a texel with fewer is not fitted
+  int min_samples = 3;       // a texel with fewer is not fitted (it has 1 + channels unknowns)
   int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
   // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
   double relative_noise = 0.02, absolute_noise = 1e-3;
-  double split_gain = 0.02;  // a split stays when it lowers its cluster's cost by this share
+  double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share
   double max_exponent = 500;
   double huber = 3.0;        // residuals beyond this many sigma count linearly (outliers)
+  // A texel's lobe weight t is drawn towards its cluster's (1) as strongly as this many of its
+  // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
+  // unconstrained one.
+  double lobe_prior = 1.0;
   std::uint64_t seed = 1;
   std::string validate() const;
 };

@@ -1,0 +1,330 @@
+#include "gonio/daemon/reconstruction.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <mutex>
+
+#include <nlohmann/json.hpp>
+
+#include "gonio/daemon/image_files.h"
+#include "gonio/daemon/input.h"
+#include "gonio/daemon/log.h"
+#include "gonio/daemon/rig.h"
+#include "gonio/planner/sample_file.h"
+
+namespace gonio::daemon {
+
+namespace fs = std::filesystem;
+namespace gp = gonio::planner;
+
+std::string ReconstructionOptions::validate() const {
+  if (atlas < 16 || atlas > 4096) return "atlas must lie in [16, 4096]";
+  if (auto why = fit.validate(); !why.empty()) return why;
+  return resample.validate();
+}
+
+namespace {
+
+fs::path view_folder(const fs::path& scan_dir, int index) {
+  char name[16];
+  std::snprintf(name, sizeof name, "%04d", index);
+  return scan_dir / "views" / name;
+}
+
+// Written beside, then renamed over: a reader never sees half a file.
+template <typename Write>
+void replace_file(const fs::path& path, Write&& write) {
+  const fs::path tmp = path.string() + ".tmp";
+  write(tmp);
+  fs::rename(tmp, path);
+}
+
+}  // namespace
+
+struct Reconstruction::Impl {
+  ScanSpec spec;
+  fs::path scan_dir, dir;
+  ReconstructionOptions options;
+  gp::PreparedObject object;
+  double radius_m = 0.0;
+  int channels = 0;  // of the first view sampled; 0 before
+  gp::SampleSet samples;
+  std::optional<gp::SvbrdfFit> fit;
+  std::shared_ptr<spdlog::logger> log = logger("fit");
+
+  fs::path samples_file() const { return dir / "samples.bin"; }
+
+  [[noreturn]] void fail(int index, const std::string& what) const {
+    throw ReconstructionError("view " + std::to_string(index) + " of " + scan_dir.string() + ": " + what);
+  }
+
+  void write_results() const {
+    const gp::SvbrdfFit& f = *fit;
+    const int R = object.atlas.resolution, C = f.channels;
+    const std::size_t n = static_cast<std::size_t>(R) * R;
+    std::vector<std::vector<float>> planes(C + 4, std::vector<float>(n, 0.0f));
+    std::vector<std::uint8_t> png(n * 3, 0);
+    for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+      if (!f.is_fitted(i)) continue;
+      const gp::Texel& t = object.atlas.texels[i];
+      const std::size_t p = static_cast<std::size_t>(t.y) * R + t.x;
+      const auto b = f.beta(i);
+      for (int c = 0; c < C; ++c) planes[c][p] = static_cast<float>(f.rho(i, c));
+      planes[C][p] = static_cast<float>(b[1]);
+      planes[C + 1][p] = static_cast<float>(b[2]);
+      planes[C + 2][p] = static_cast<float>(b[3]);
+      planes[C + 3][p] = 1.0f;
+      for (int c = 0; c < 3; ++c) {
+        const double rho = f.rho(i, C == 3 ? c : 0);
+        png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
+      }
+    }
+    std::vector<std::string> names = C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
+    for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
+    std::vector<std::pair<std::string, const float*>> channels;
+    for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
+    replace_file(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
+    replace_file(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
+    write_mesh();
+
+    nlohmann::json clusters = nlohmann::json::array();
+    for (const auto& c : f.clusters)
+      clusters.push_back({{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+    nlohmann::json per_view = nlohmann::json::array();
+    for (std::size_t k = 0; k < samples.views.size(); ++k) per_view.push_back({{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}});
+    const nlohmann::json report = {{"atlas", R},
+                                   {"texels", object.atlas.texels.size()},
+                                   {"fitted_texels", f.fitted()},
+                                   {"channels", C},
+                                   {"samples", samples.samples.size()},
+                                   {"views", per_view},
+                                   {"clusters", clusters},
+                                   {"splits", f.splits},
+                                   {"rms_normalised_residual", f.rms}};
+    replace_file(dir / "report.json", [&](const fs::path& p) { write_json_file(p.string(), report); });
+  }
+
+  // The mesh in the scan's length unit with the atlas's UVs, for Blender and the like.
+  void write_mesh() const {
+    const gp::Mesh& m = object.mesh;
+    const double scale = object.radius;  // back to the mesh file's units
+    replace_file(dir / "object.mtl", [&](const fs::path& p) {
+      std::ofstream out(p);
+      out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 0 0\nmap_Kd diffuse.png\n";
+      if (!out) throw ReconstructionError("cannot write " + p.string());
+    });
+    replace_file(dir / "object.obj", [&](const fs::path& p) {
+      std::ofstream out(p);
+      out << "# gonio: the scanned object with its reconstruction atlas\nmtllib object.mtl\nusemtl gonio_fit\n";
+      for (const auto& v : m.positions) out << "v " << v.x() * scale << ' ' << v.y() * scale << ' ' << v.z() * scale << '\n';
+      for (const auto& uv : object.atlas.corner_uv) out << "vt " << uv.x() << ' ' << 1.0f - uv.y() << '\n';
+      for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+        out << 'f';
+        for (int c = 0; c < 3; ++c) out << ' ' << m.triangles[t][c] + 1 << '/' << 3 * t + c + 1;
+        out << '\n';
+      }
+      if (!out) throw ReconstructionError("cannot write " + p.string());
+    });
+  }
+};
+
+Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, ReconstructionOptions options) : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  if (auto why = options.validate(); !why.empty()) throw ReconstructionError("fit options: " + why);
+  m.spec = spec;
+  m.scan_dir = std::move(scan_dir);
+  m.dir = m.scan_dir / "fit" / std::to_string(options.atlas);  // each resolution its own samples
+  m.options = options;
+  try {
+    LoadedObject loaded = load_object(spec.object);
+    m.radius_m = loaded.radius;
+    const std::vector<double> beta = spec.planner.beta;
+    m.object = gp::prepare_object(std::move(loaded.mesh), {.resolution = options.atlas, .uv = gp::parse_uv_source(spec.planner.uv)},
+                                  std::make_shared<gp::LafortuneModel>(), beta);
+  } catch (const std::exception& e) {
+    throw ReconstructionError("the scan's object: " + std::string(e.what()));
+  }
+  if (!(m.radius_m > 0)) throw ReconstructionError("the scan's object has no size: give radius_mm in [object]");
+  std::error_code ec;
+  fs::create_directories(m.dir, ec);
+  if (ec) throw ReconstructionError("cannot make " + m.dir.string() + ": " + ec.message());
+  if (fs::exists(m.samples_file())) {
+    try {
+      m.samples = gp::read_samples(m.samples_file());
+      if (m.samples.texels != m.object.atlas.texels.size()) {
+        m.log->info("{}: samples made for another atlas; resampling", m.samples_file().string());
+        fs::remove(m.samples_file());
+        m.samples = {};
+      } else {
+        m.channels = m.samples.channels;
+        if (!m.samples.note.empty()) m.log->warn("{}: {}", m.samples_file().string(), m.samples.note);
+      }
+    } catch (const gp::SampleFileError& e) {
+      // Nothing is lost: the frames are on disk. Start the samples again from them.
+      m.log->warn("{}; resampling every view", e.what());
+      fs::remove(m.samples_file());
+      m.samples = {};
+    }
+  }
+  if (m.samples.view_begin.empty()) m.samples.view_begin.push_back(0);
+}
+
+Reconstruction::~Reconstruction() = default;
+
+std::vector<int> Reconstruction::sampled_views() const { return impl_->samples.views; }
+const gp::SvbrdfFit& Reconstruction::fit() const {
+  if (!impl_->fit) throw ReconstructionError("nothing has been fitted yet");
+  return *impl_->fit;
+}
+const gp::PreparedObject& Reconstruction::object() const { return impl_->object; }
+const fs::path& Reconstruction::fit_dir() const { return impl_->dir; }
+
+gp::ResampleStats Reconstruction::add_view(int index) {
+  Impl& m = *impl_;
+  gp::ResampleStats stats;
+  for (int v : m.samples.views)
+    if (v == index) return stats;
+  const fs::path folder = view_folder(m.scan_dir, index);
+  nlohmann::json meta;
+  try {
+    meta = read_json_file((folder / "view.json").string(), [](const JsonPath&) { return std::string("a key"); });
+  } catch (const std::exception& e) {
+    m.fail(index, e.what());
+  }
+  if (!meta.contains("calibration"))
+    m.fail(index, "no camera calibration (give [camera] calibration in the rig file; gonio rig calibrate makes it)");
+  drivers::CameraCalibration cal;
+  gp::ViewGeometry g;
+  try {
+    cal = calibration_from_json(meta.at("calibration"));
+    g.intensity = meta.at("light_w_sr").get<double>();
+    g.light = read_vec(meta.at("light_in_object_m"), "light_in_object_m") / m.radius_m;
+    const Eigen::Vector3d eye = read_vec(meta.at("camera_in_object_m"), "camera_in_object_m") / m.radius_m;
+    gp::PinholeCamera cam;
+    cam.width = cal.width;
+    cam.height = cal.height;
+    cam.fx = cal.fx;
+    cam.fy = cal.fy;
+    cam.cx = cal.cx;
+    cam.cy = cal.cy;
+    cam.distortion = cal.distortion;
+    g.camera = cam.placed_at(eye);
+  } catch (const std::exception& e) {
+    m.fail(index, "view.json: " + std::string(e.what()));
+  }
+  if (!(g.intensity > 0)) m.fail(index, "the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
+  if (!(cal.counts_per_radiance > 0)) m.fail(index, "the camera's radiometric scale is not calibrated (counts_per_radiance)");
+  g.metres_per_unit = m.radius_m;
+
+  ExrImage exr;
+  try {
+    exr = read_exr((folder / "radiance.exr").string());
+  } catch (const std::exception& e) {
+    m.fail(index, e.what());
+  }
+  gp::RadianceImage img;
+  img.width = exr.width;
+  img.height = exr.height;
+  const std::vector<float>* valid = exr.find("valid");
+  std::vector<const std::vector<float>*> planes;
+  if (auto* y = exr.find("Y")) planes = {y};
+  else if (exr.find("R") && exr.find("G") && exr.find("B")) planes = {exr.find("R"), exr.find("G"), exr.find("B")};
+  if (planes.empty() || !valid) m.fail(index, "radiance.exr has neither Y nor R, G, B with valid");
+  img.channels = static_cast<int>(planes.size());
+  if (m.channels && m.channels != img.channels) m.fail(index, "its frame has " + std::to_string(img.channels) + " channels, the scan's " + std::to_string(m.channels));
+  const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
+  img.values.resize(n * img.channels);
+  img.valid.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    img.valid[i] = (*valid)[i] == 1.0f;
+    for (int c = 0; c < img.channels; ++c) {
+      const float v = (*planes[c])[i];
+      if (!std::isfinite(v)) img.valid[i] = 0;
+      img.values[i * img.channels + c] = static_cast<float>(v / cal.counts_per_radiance);
+    }
+  }
+  std::vector<gp::Sample> s;
+  try {
+    s = gp::resample_view(m.object.atlas.texels, *m.object.surface.visibility, g, img, m.options.resample, &stats);
+  } catch (const std::invalid_argument& e) {
+    m.fail(index, e.what());
+  }
+  try {
+    gp::append_samples(m.samples_file(), m.object.atlas.texels.size(), img.channels, index, s);
+  } catch (const gp::SampleFileError& e) {
+    m.fail(index, e.what());
+  }
+  m.channels = img.channels;
+  m.samples.channels = img.channels;
+  m.samples.texels = m.object.atlas.texels.size();
+  m.samples.views.push_back(index);
+  m.samples.samples.insert(m.samples.samples.end(), s.begin(), s.end());
+  m.samples.view_begin.push_back(m.samples.samples.size());
+  if (s.empty()) m.log->warn("view {}: no valid sample ({} texels seen and lit, {} on invalid pixels, {} dark)", index, stats.seen_and_lit, stats.invalid, stats.dark);
+  return stats;
+}
+
+int Reconstruction::add_views() {
+  int added = 0;
+  std::error_code ec;
+  std::vector<int> indices;
+  for (const auto& e : fs::directory_iterator(impl_->scan_dir / "views", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() == 4 && std::all_of(name.begin(), name.end(), ::isdigit)) indices.push_back(std::stoi(name));
+  }
+  std::sort(indices.begin(), indices.end());
+  for (int i : indices) {
+    const auto before = impl_->samples.views.size();
+    add_view(i);
+    added += impl_->samples.views.size() > before;
+  }
+  return added;
+}
+
+const gp::SvbrdfFit& Reconstruction::refit() {
+  Impl& m = *impl_;
+  if (m.samples.samples.empty()) throw ReconstructionError("no samples to fit in " + m.scan_dir.string());
+  const auto t = std::chrono::steady_clock::now();
+  gp::SvbrdfFit next = gp::fit_svbrdf(m.samples.samples, m.object.atlas.texels.size(), m.channels, m.options.fit, m.fit ? &*m.fit : nullptr);
+  m.fit = std::move(next);
+  m.write_results();
+  m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(), m.object.atlas.texels.size(),
+              m.fit->clusters.size(), m.samples.samples.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
+  return *m.fit;
+}
+
+namespace {
+
+class FitProcessor final : public ViewProcessor {
+ public:
+  FitProcessor(fs::path state_dir, ReconstructionOptions options) : state_dir_(std::move(state_dir)), options_(std::move(options)) {}
+  void process(const std::string& scan, int index, const HdrCapture&, const fs::path&) override {
+    std::lock_guard lock(mutex_);
+    auto& r = scans_[scan];
+    if (!r) {
+      const fs::path dir = state_dir_ / "scans" / scan;
+      r = std::make_unique<Reconstruction>(ScanSpec::load(dir / "scan.toml"), dir, options_);
+      r->add_views();  // views committed before a restart
+    }
+    r->add_view(index);
+    r->refit();
+  }
+
+ private:
+  fs::path state_dir_;
+  ReconstructionOptions options_;
+  std::mutex mutex_;
+  std::map<std::string, std::unique_ptr<Reconstruction>> scans_;
+};
+
+}  // namespace
+
+std::shared_ptr<ViewProcessor> make_fit_processor(const fs::path& state_dir, ReconstructionOptions options) {
+  if (auto why = options.validate(); !why.empty()) throw std::invalid_argument("fit options: " + why);
+  return std::make_shared<FitProcessor>(state_dir, std::move(options));
+}
+
+}  // namespace gonio::daemon

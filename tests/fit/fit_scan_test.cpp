@@ -1,0 +1,189 @@
+// The closed loop in simulation, where the truth is known: a planned scan of the simulated rig
+// (real Modbus on loopback, the virtual camera and lamp), each view resampled and the SVBRDF
+// refitted as goniod does, then the fit compared with the scene's ground-truth material — its
+// diffuse colour per texel, and held-out views (positions the scan never took) re-rendered from
+// the fitted maps against the virtual camera's noiseless truth.
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <numbers>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "gonio/daemon/reconstruction.h"
+#include "gonio/daemon/scan_engine.h"
+#include "gonio/gpu/context.h"
+#include "gonio/gpu/renderer.h"
+#include "gonio/sim/in_process.h"
+#include "gonio/sim/materials.h"
+#include "gonio/sim/scene.h"
+
+namespace gonio::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+namespace gd = gonio::drivers;
+namespace gp = gonio::planner;
+
+struct Figures {
+  std::size_t fitted = 0, texels = 0;
+  double rho_median = 0, rho_p90 = 0;  // relative errors of rho_d over fitted texels
+  double rerender = 0;                  // held-out RMSE / mean radiance, on fitted texels' pixels
+  double held_out_fitted = 0;           // the share of held-out lit pixels on fitted texels
+};
+
+// Held-out views: camera and light directions the planner did not choose (checked below).
+const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& held_out() {
+  static const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> v = {
+      {{0.45, -0.35, 0.20}, {-0.15, -0.45, 0.40}}, {{-0.30, 0.40, 0.30}, {0.35, 0.40, 0.25}}, {{0.10, 0.50, -0.15}, {0.50, 0.10, 0.30}}};
+  return v;
+}
+
+Figures scan_and_fit(const std::string& material, int views) {
+  const fs::path state = fs::temp_directory_path() / ("fit_scan_test-" + material + "-" + std::to_string(::getpid()));
+  fs::remove_all(state);
+  gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  simc.scene.material = material;
+  Figures f;
+  ReconstructionOptions ro;
+  ro.atlas = 96;
+  std::string id;
+  {
+    sim::InProcessSim sim(rig, simc, 40.0);
+    EngineOptions o;
+    o.state_dir = state;
+    o.processor = make_fit_processor(state, ro);
+    ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
+    std::ostringstream spec;
+    spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000
+         << "\n[planner]\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\n[budget]\nviews = " << views << "\n";
+    id = engine.create(spec.str());
+    engine.start(id);
+    engine.wait_idle();
+    const ScanInfo info = engine.info(id);
+    EXPECT_EQ(info.state, ScanState::completed) << info.message;
+    EXPECT_EQ(info.views_done, views);
+  }
+  const fs::path scan_dir = state / "scans" / id;
+  Reconstruction r(ScanSpec::load(scan_dir / "scan.toml"), scan_dir, ro);
+  EXPECT_EQ(r.add_views(), 0) << "every view was sampled as it was committed";
+  EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
+  const gp::SvbrdfFit& fit = r.refit();
+  const gp::PreparedObject& obj = r.object();
+  for (const char* file : {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "samples.bin"})
+    EXPECT_TRUE(fs::exists(r.fit_dir() / file)) << file;
+
+  const sim::SceneMaterial truth(material);
+  std::vector<double> rho_err;
+  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
+    if (!fit.is_fitted(i)) continue;
+    const double want = truth.at(obj.atlas.texels[i].position)[0];
+    rho_err.push_back(std::abs(fit.rho(i, 0) / want - 1));
+  }
+  f.fitted = rho_err.size();
+  f.texels = obj.atlas.texels.size();
+  std::sort(rho_err.begin(), rho_err.end());
+  if (!rho_err.empty()) {
+    f.rho_median = rho_err[rho_err.size() / 2];
+    f.rho_p90 = rho_err[rho_err.size() * 9 / 10];
+  }
+
+  // Held-out views: the truth first (the scene's GL context), then the fitted maps.
+  const int W = rig.camera.width, H = rig.camera.height;
+  std::vector<std::vector<float>> truth_images;
+  {
+    sim::Scene scene(simc);
+    for (const auto& [c, l] : held_out()) {
+      gd::RigPose pose;
+      pose.camera_in_object = c;
+      pose.light_in_object = l;
+      truth_images.push_back(scene.radiance(pose, 1.0, W, H));
+    }
+  }
+  const int R = obj.atlas.resolution;
+  std::vector<float> maps(static_cast<std::size_t>(R) * R * 4, 0.0f);
+  const auto beta = fit.planner_beta(std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
+  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
+    for (int k = 0; k < 4; ++k)
+      maps[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(beta[4 * i + k]);
+  // Which pixels show fitted texels: the same scene, white where fitted, black elsewhere.
+  std::vector<float> fitted_mask(maps.size(), 0.0f);
+  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
+    fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + 3] = 1.0f,
+    fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4] = fit.is_fitted(i) ? 1.0f : 0.0f;
+  gpu::Renderer renderer(obj.mesh, obj.atlas);
+  double se = 0, sum = 0;
+  std::size_t n = 0, bad = 0, seen = 0;
+  const double Rm = simc.scene.radius;
+  for (std::size_t v = 0; v < held_out().size(); ++v) {
+    const auto cam = gpu::PinholeCamera::looking_at(held_out()[v].first / Rm, simc.camera_fov, W, H);
+    const gpu::PointLight lamp{held_out()[v].second / Rm, simc.lamp_intensity / (Rm * Rm)};
+    renderer.set_parameters(fitted_mask);
+    const auto mask = renderer.render(cam, lamp);
+    renderer.set_parameters(maps);
+    const auto img = renderer.render(cam, lamp);
+    for (std::size_t k = 0; k < img.radiance.size(); ++k) {
+      if (!img.object[k] || img.shadow[k] || !(truth_images[v][k] > 0)) continue;
+      ++seen;
+      if (!(mask.radiance[k] > 0)) continue;
+      if (!std::isfinite(img.radiance[k])) {
+        ++bad;
+        continue;
+      }
+      se += std::pow(img.radiance[k] - truth_images[v][k], 2);
+      sum += truth_images[v][k];
+      ++n;
+    }
+  }
+  EXPECT_GT(n, 5000u);
+  f.held_out_fitted = double(n) / std::max<std::size_t>(seen, 1);
+  EXPECT_EQ(bad, 0u) << "pixels the fitted maps render as not finite";
+  f.rerender = std::sqrt(se / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
+  std::printf("%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels\n",
+              material.c_str(), views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted);
+  std::error_code ec;
+  fs::remove_all(state, ec);
+  return f;
+}
+
+bool have_gl() {
+  try {
+    gpu::GlContext::create();
+    return true;
+  } catch (const gpu::GpuError&) {
+    return false;
+  }
+}
+
+// A material and the held-out re-render error its 12-view scan is held to: as measured (README,
+// "The fit"), with a margin. The sharp metal lobe and the multi-material objects are not yet at
+// the 2 % the fit aims for; these bounds catch regressions until they are.
+struct Case {
+  const char* material;
+  double rerender_bound;
+};
+class FitScan : public ::testing::TestWithParam<Case> {};
+
+TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  const Figures f = scan_and_fit(GetParam().material, 12);
+  EXPECT_GT(f.fitted, f.texels * 4 / 10);  // 12 views see and light about half the torus's texels 3+ times
+  EXPECT_LT(f.rho_median, 0.02);
+  EXPECT_LT(f.rho_p90, 0.03);
+  EXPECT_GT(f.held_out_fitted, 0.6);
+  EXPECT_LT(f.rerender, GetParam().rerender_bound);
+}
+
+INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
+                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 1.5}, Case{"mixed", 0.10},
+                                           Case{"patches", 0.10}),
+                         [](const auto& info) { return std::string(info.param.material); });
+
+}  // namespace
+}  // namespace gonio::daemon
