@@ -136,7 +136,7 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
   if (auto why = options.validate(); !why.empty()) throw ReconstructionError("fit options: " + why);
   m.spec = spec;
   m.scan_dir = std::move(scan_dir);
-  m.dir = m.scan_dir / "fit" / std::to_string(options.atlas);  // each resolution its own samples
+  m.dir = m.scan_dir / "fit" / (options.folder.empty() ? std::to_string(options.atlas) : options.folder);
   m.options = options;
   try {
     LoadedObject loaded = load_object(spec.object);
@@ -294,6 +294,17 @@ const gp::SvbrdfFit& Reconstruction::refit() {
   m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(), m.object.atlas.texels.size(),
               m.fit->clusters.size(), m.samples.samples.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
   return *m.fit;
+}
+
+gp::SvbrdfFit Reconstruction::fit_through(int view) const {
+  const Impl& m = *impl_;
+  std::vector<gp::Sample> upto;
+  for (std::size_t k = 0; k < m.samples.views.size(); ++k)
+    if (m.samples.views[k] <= view) {
+      const auto s = m.samples.of_view(k);
+      upto.insert(upto.end(), s.begin(), s.end());
+    }
+  return gp::fit_svbrdf(upto, m.object.atlas.texels.size(), std::max(1, m.channels), m.options.fit);
 }
 
 namespace {

@@ -12,6 +12,7 @@
 
 #include "gonio/daemon/bounded_queue.h"
 #include "gonio/daemon/log.h"
+#include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/rig_reachability.h"
 
 namespace gonio::daemon {
@@ -72,6 +73,85 @@ struct Captured {
   HdrCapture capture;
   std::optional<gd::CameraCalibration> calibration;  // what the fit needs of the camera and light
   double light_w_sr = 0.0;
+};
+
+// The planner's feedback: the SVBRDF fitted to the committed views, on the planning atlas, as
+// the parameters the next view is planned for. Off where the scan turns it off, and off (said
+// once) where views cannot be fitted — no calibration, an atlas that does not match.
+class Feedback {
+ public:
+  Feedback(const ScanSpec& spec, const std::filesystem::path& scan_dir, const PlanningSession& session,
+           std::shared_ptr<spdlog::logger> log)
+      : prior_(spec.planner.beta), log_(std::move(log)) {
+    if (!spec.feedback) return;
+    ReconstructionOptions o;
+    o.atlas = spec.planner.atlas;
+    o.folder = "planning-" + std::to_string(o.atlas);
+    try {
+      fit_ = std::make_unique<Reconstruction>(spec, scan_dir, o);
+      const auto& mine = fit_->object().atlas.texels;
+      const auto& planning = session.object().surface.texels;
+      if (mine.size() != planning.size() || (!mine.empty() && mine.back().position != planning.back().position))
+        off("the reconstruction's atlas does not match the planner's");
+    } catch (const std::exception& e) {
+      off(e.what());
+    }
+  }
+  bool active() const { return fit_ != nullptr; }
+
+  // Fits views 0..through (sampling those not yet sampled) and rebuilds the planner's state at
+  // the fit from every view planned so far.
+  void rebase(gp::Evaluator& ev, int through, std::span<const gp::View> planned) {
+    try {
+      for (int j = 0; j <= through; ++j) fit_->add_view(j);
+      const gp::SvbrdfFit fit = fit_->fit_through(through);
+      ev.rebase(fit.planner_beta(prior_), planned);
+      log_->info("planning for the fit of views 1-{}: {} of {} points fitted, {} clusters", through + 1, fit.fitted(), fit.texels(),
+                 fit.clusters.size());
+    } catch (const ReconstructionError& e) {
+      off(e.what());
+    }
+  }
+
+ private:
+  void off(const std::string& why) {
+    log_->warn("planning without feedback from the fit: {}", why);
+    fit_.reset();
+  }
+  std::vector<double> prior_;
+  std::shared_ptr<spdlog::logger> log_;
+  std::unique_ptr<Reconstruction> fit_;
+};
+
+// How many views of the running scan are committed: the planner's feedback waits on it.
+class CommitCount {
+ public:
+  void set(int n) {
+    {
+      std::lock_guard lock(m_);
+      n_ = n;
+    }
+    cv_.notify_all();
+  }
+  void close() {
+    {
+      std::lock_guard lock(m_);
+      closed_ = true;
+    }
+    cv_.notify_all();
+  }
+  // Blocks until at least n views are committed; false where the run ended first.
+  bool wait_for(int n) {
+    std::unique_lock lock(m_);
+    cv_.wait(lock, [&] { return n_ >= n || closed_; });
+    return n_ >= n;
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_;
+  int n_ = 0;
+  bool closed_ = false;
 };
 
 // How a run of a scan ended: its next state and why.
@@ -273,6 +353,8 @@ struct ScanEngine::Impl {
     BoundedQueue<Captured> to_process(1);  // the gantry runs at most one view ahead of the disk
     std::mutex outcome_mutex;
     std::optional<Outcome> outcome;  // the first fault or failure wins
+    CommitCount commits;
+    commits.set(first);
     auto stop_with = [&](Outcome o) {
       {
         std::lock_guard lock(outcome_mutex);
@@ -280,6 +362,7 @@ struct ScanEngine::Impl {
       }
       to_acquire.close();
       to_process.close();
+      commits.close();
     };
     // Each written by one thread and read after the joins.
     std::string planner_note;  // why the planner ended before the budget (a stop gain, a target)
@@ -299,14 +382,23 @@ struct ScanEngine::Impl {
         auto strategy = session.make_strategy(listed);
         gp::Evaluator& ev = session.evaluator();
         gd::Joints near = home_joints(rig->config());
+        std::vector<gp::View> so_far;  // every view planned, in order
         for (const auto& v : done) {  // the state after the committed views, as planned
-          ev.commit({vec_of(v.record.at("camera")), vec_of(v.record.at("light"))});
+          so_far.push_back({vec_of(v.record.at("camera")), vec_of(v.record.at("light"))});
+          ev.commit(so_far.back());
           near = joints_from_json(v.record.at("joints_deg"));
         }
+        Feedback feedback(spec, journal->scan_dir(id), session, log);
         strategy->seek(first);
         for (int k = first; k < total; ++k) {
           if (!to_acquire.wait_empty()) return;  // plan only once the gantry has taken the last one
           const auto t0 = std::chrono::steady_clock::now();
+          // View k is planned for the fit of views 0..k-2 (k-1 is being photographed): the same
+          // parameters however the scan was interrupted.
+          if (feedback.active() && k >= 2) {
+            if (!commits.wait_for(k - 1)) return;
+            feedback.rebase(ev, k - 2, so_far);
+          }
           const auto p = strategy->next(ev);
           if (!p) {
             planner_note = "stopped after " + std::to_string(k) + " views: no view gains more than " +
@@ -314,6 +406,7 @@ struct ScanEngine::Impl {
             break;
           }
           ev.commit(p->view);
+          so_far.push_back(p->view);
           Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field())};
           const auto joints = reach->joints(p->view, near);
           if (!joints) throw std::logic_error("planned view " + std::to_string(k) + " is unreachable: " + reach->why_unreachable(p->view));
@@ -429,6 +522,7 @@ struct ScanEngine::Impl {
           return;
         }
         ++committed;
+        commits.set(committed);
         segment_view_seconds = seconds_since(started);
         if (options.processor) {
           try {
@@ -454,6 +548,7 @@ struct ScanEngine::Impl {
         log->info("scan {}: view {} of {} committed", id, p.index + 1, total);
         if (options.on_view) options.on_view(r);
       }
+      commits.close();  // no more commits: a planner waiting for one stops
     });
 
     planner_thread.join();

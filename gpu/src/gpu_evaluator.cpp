@@ -96,6 +96,16 @@ class GpuEvaluator final : public gp::Evaluator {
     }
   }
 
+  void rebase(std::span<const double> beta, std::span<const gp::View> committed) override {
+    gp::check_parameters(*s_.model, s_.texels.size(), beta);
+    s_.beta.assign(beta.begin(), beta.end());
+    glNamedBufferSubData(beta_buffer_.get(), 0, static_cast<GLsizeiptr>(s_.beta.size() * sizeof(double)), s_.beta.data());
+    check_gl("uploading new parameters");
+    field_ = gp::UncertaintyField(s_.texels.size(), s_.model->parameter_count(), o_.uncertainty);
+    for (const gp::View& v : committed) commit(v);
+    upload_state();
+  }
+
   void commit(const gp::View& view) override {
     const int cam = slot_for(view.camera, {});
     const int light = slot_for(view.light, {key_of(view.camera)});

@@ -60,6 +60,20 @@ struct Reach {
   TexelBits lit, seen;
 };
 
+}  // namespace
+
+void check_parameters(const BrdfModel& model, std::size_t points, std::span<const double> beta) {
+  const std::size_t L = static_cast<std::size_t>(model.parameter_count());
+  if (beta.size() != points * L)
+    throw std::invalid_argument("the surface needs " + std::to_string(points) + " parameter vectors of " + std::to_string(L) + ", got " +
+                                std::to_string(beta.size()) + " values");
+  for (std::size_t i = 0; i < points; ++i)
+    if (auto why = model.check(beta.subspan(i * L, L)); !why.empty())
+      throw std::invalid_argument("point " + std::to_string(i) + ": " + why);
+}
+
+namespace {
+
 class CpuEvaluator final : public Evaluator {
  public:
   CpuEvaluator(PlanningSurface surface, const EvaluatorOptions& options)
@@ -122,6 +136,14 @@ class CpuEvaluator final : public Evaluator {
         gains[k] = finish(total, acc);
       }
     }
+  }
+
+  void rebase(std::span<const double> beta, std::span<const View> committed) override {
+    check_parameters(*s_.model, s_.texels.size(), beta);
+    s_.beta.assign(beta.begin(), beta.end());
+    field_ = UncertaintyField(s_.texels.size(), L_, o_.uncertainty);
+    std::fill(total_H_.begin(), total_H_.end(), 0.0);
+    for (const View& v : committed) commit(v);
   }
 
   void commit(const View& view) override {

@@ -25,6 +25,8 @@ std::string FitOptions::validate() const {
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
   if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
+  if (!(colour_prior >= 0) || !std::isfinite(colour_prior)) return "colour_prior must be a finite number >= 0";
+  if (!(colour_tolerance > 0) || !std::isfinite(colour_tolerance)) return "colour_tolerance must be > 0";
   return {};
 }
 
@@ -413,6 +415,10 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   for (std::size_t i = 0; i < texels; ++i) out.samples[i] = static_cast<int>(fitter.count(i));
   if (fitted.empty()) return out;
 
+  // Each texel's diffuse colour: the clustering starts from it, and it places a texel that was
+  // never seen near its highlight (any lobe fits that one).
+  std::vector<std::vector<double>> colour(fitted.size());
+  for (std::size_t j = 0; j < fitted.size(); ++j) colour[j] = fitter.median_colour(fitted[j]);
   // Start: the warm fit's clusters, or k-means on the diffuse colour.
   std::vector<ClusterFit> clusters;
   std::vector<int> label(fitted.size(), 0);
@@ -420,8 +426,6 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   if (!cold) {
     clusters = warm->clusters;
   } else {
-    std::vector<std::vector<double>> colour(fitted.size());
-    for (std::size_t j = 0; j < fitted.size(); ++j) colour[j] = fitter.median_colour(fitted[j]);
     const int k = std::min<int>(options.initial_clusters, static_cast<int>(fitted.size()));
     label = kmeans(colour, k, options.seed);
     clusters.resize(static_cast<std::size_t>(*std::max_element(label.begin(), label.end()) + 1));
@@ -433,13 +437,21 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     return m;
   };
   // Each texel to the cluster that fits it best.
+  auto colour_cost = [&](std::size_t j, const ClusterFit& k) {
+    double d = 0;
+    for (int c = 0; c < channels; ++c) {
+      const double sigma = options.colour_tolerance * k.diffuse[c] + 10 * options.absolute_noise;
+      d += std::pow((colour[j][c] - k.diffuse[c]) / sigma, 2);
+    }
+    return options.colour_prior * d;
+  };
   auto reassign = [&] {
     std::vector<double> rho;
     double t;
     for (std::size_t j = 0; j < fitted.size(); ++j) {
       double best = std::numeric_limits<double>::infinity();
       for (std::size_t k = 0; k < clusters.size(); ++k) {
-        const double cost = fitter.texel_fit(fitted[j], clusters[k].lobe, rho, t);
+        const double cost = fitter.texel_fit(fitted[j], clusters[k].lobe, rho, t) + colour_cost(j, clusters[k]);
         if (cost < best) {
           best = cost;
           label[j] = static_cast<int>(k);

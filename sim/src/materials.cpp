@@ -1,5 +1,6 @@
 #include "gonio/sim/materials.h"
 
+#include <cmath>
 #include <random>
 #include <stdexcept>
 
@@ -48,8 +49,11 @@ SceneMaterial::SceneMaterial(std::string n, std::vector<double> numbers_, std::u
       do c = {uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1)};
       while (c.squaredNorm() > 1.0 || c.squaredNorm() < 1e-4);
       centres_.push_back(c.normalized());
-      const double lobe = uniform(rng, 0.4, 1.05);
-      patches_.push_back({uniform(rng, 0.05, 0.6), -lobe, lobe, uniform(rng, 3.0, 80.0)});
+      // The lobe by its peak (c^N at the mirror direction, 0.1 to 2) and sharpness: every patch's
+      // highlight shows.
+      const double rho = uniform(rng, 0.05, 0.6), n = uniform(rng, 3.0, 80.0), peak = uniform(rng, 0.1, 2.0);
+      const double lobe = std::pow(peak, 1.0 / n);
+      patches_.push_back({rho, -lobe, lobe, n});
     }
   } else if (name != "mixed") {
     named(name);  // throws for an unknown one

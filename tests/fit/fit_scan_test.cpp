@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <numbers>
 #include <sstream>
 
@@ -22,6 +23,7 @@
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/materials.h"
 #include "gonio/sim/scene.h"
+#include "gonio/sim/virtual_camera.h"
 
 namespace gonio::daemon {
 namespace {
@@ -44,7 +46,16 @@ const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& held_out() {
   return v;
 }
 
-Figures scan_and_fit(const std::string& material, int views) {
+struct Scan {
+  std::string material;
+  int views = 12;
+  std::string strategy = "planner";
+  bool feedback = true;
+};
+
+Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = nullptr) {
+  const std::string& material = s.material;
+  const int views = s.views;
   const fs::path state = fs::temp_directory_path() / ("fit_scan_test-" + material + "-" + std::to_string(::getpid()));
   fs::remove_all(state);
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
@@ -62,13 +73,16 @@ Figures scan_and_fit(const std::string& material, int views) {
     ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
     std::ostringstream spec;
     spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000
-         << "\n[planner]\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\n[budget]\nviews = " << views << "\n";
+         << "\n[planner]\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
+         << "\"\nfeedback = " << (s.feedback ? "true" : "false") << "\n[budget]\nviews = " << views << "\n";
     id = engine.create(spec.str());
     engine.start(id);
     engine.wait_idle();
     const ScanInfo info = engine.info(id);
     EXPECT_EQ(info.state, ScanState::completed) << info.message;
     EXPECT_EQ(info.views_done, views);
+    if (cameras)
+      for (const auto& v : engine.views(id)) cameras->push_back(Eigen::Vector3d(v.record.at("camera")[0], v.record.at("camera")[1], v.record.at("camera")[2]));
   }
   const fs::path scan_dir = state / "scans" / id;
   Reconstruction r(ScanSpec::load(scan_dir / "scan.toml"), scan_dir, ro);
@@ -112,6 +126,28 @@ Figures scan_and_fit(const std::string& material, int views) {
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
     for (int k = 0; k < 4; ++k)
       maps[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(beta[4 * i + k]);
+  if (getenv("DIAG")) {
+    std::printf("rms %.3f splits %d\n", fit.rms, fit.splits);
+    for (const auto& c : fit.clusters) std::printf("cluster %.4f %.4f %.4f %.2f: %zu\n", c.diffuse[0], c.lobe.c_xy, c.lobe.c_z, c.lobe.n, c.texels);
+    std::map<std::array<double, 4>, int> patches;
+    for (const auto& t : obj.atlas.texels) ++patches[truth.at(t.position)];
+    for (const auto& [b, n] : patches) std::printf("truth %.4f %.4f %.4f %.2f: %d\n", b[0], b[1], b[2], b[3], n);
+    std::vector<double> cz, cxy, nn, sc;
+    for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
+      if (fit.is_fitted(i)) {
+        const auto b = fit.beta(i);
+        cxy.push_back(b[1]), cz.push_back(b[2]), nn.push_back(b[3]), sc.push_back(fit.scale[i]);
+      }
+    for (auto* v : {&cxy, &cz, &nn, &sc}) {
+      std::sort(v->begin(), v->end());
+      std::printf("p5 %.4f p25 %.4f p50 %.4f p75 %.4f p95 %.4f\n", (*v)[v->size() / 20], (*v)[v->size() / 4], (*v)[v->size() / 2],
+                  (*v)[v->size() * 3 / 4], (*v)[v->size() * 19 / 20]);
+    }
+  }
+  std::vector<float> oracle(maps.size(), 0.0f);
+  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
+    for (int k = 0; k < 4; ++k)
+      oracle[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(truth.at(obj.atlas.texels[i].position)[k]);
   // Which pixels show fitted texels: the same scene, white where fitted, black elsewhere.
   std::vector<float> fitted_mask(maps.size(), 0.0f);
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
@@ -121,15 +157,19 @@ Figures scan_and_fit(const std::string& material, int views) {
   double se = 0, sum = 0;
   std::size_t n = 0, bad = 0, seen = 0;
   const double Rm = simc.scene.radius;
+  // The scan's bracket (5 exposures, x4 apart, around the rig's) saturates at this radiance.
+  const sim::SensorModel sensor;
+  const double saturation = sensor.full_well / (sensor.electrons_per_radiance_second * rig.camera.exposure / 16.0);
   for (std::size_t v = 0; v < held_out().size(); ++v) {
     const auto cam = gpu::PinholeCamera::looking_at(held_out()[v].first / Rm, simc.camera_fov, W, H);
     const gpu::PointLight lamp{held_out()[v].second / Rm, simc.lamp_intensity / (Rm * Rm)};
     renderer.set_parameters(fitted_mask);
     const auto mask = renderer.render(cam, lamp);
-    renderer.set_parameters(maps);
+    renderer.set_parameters(getenv("ORACLE") ? oracle : maps);
     const auto img = renderer.render(cam, lamp);
     for (std::size_t k = 0; k < img.radiance.size(); ++k) {
-      if (!img.object[k] || img.shadow[k] || !(truth_images[v][k] > 0)) continue;
+      // Valid pixels: lit, and below what saturates the bracket's shortest exposure.
+      if (!img.object[k] || img.shadow[k] || !(truth_images[v][k] > 0) || truth_images[v][k] >= saturation) continue;
       ++seen;
       if (!(mask.radiance[k] > 0)) continue;
       if (!std::isfinite(img.radiance[k])) {
@@ -145,8 +185,8 @@ Figures scan_and_fit(const std::string& material, int views) {
   f.held_out_fitted = double(n) / std::max<std::size_t>(seen, 1);
   EXPECT_EQ(bad, 0u) << "pixels the fitted maps render as not finite";
   f.rerender = std::sqrt(se / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
-  std::printf("%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels\n",
-              material.c_str(), views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted);
+  std::printf("%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels\n",
+              material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted);
   std::error_code ec;
   fs::remove_all(state, ec);
   return f;
@@ -172,7 +212,7 @@ class FitScan : public ::testing::TestWithParam<Case> {};
 
 TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
-  const Figures f = scan_and_fit(GetParam().material, 12);
+  const Figures f = scan_and_fit({GetParam().material});
   EXPECT_GT(f.fitted, f.texels * 4 / 10);  // 12 views see and light about half the torus's texels 3+ times
   EXPECT_LT(f.rho_median, 0.02);
   EXPECT_LT(f.rho_p90, 0.03);
@@ -184,6 +224,39 @@ INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
                          ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 1.5}, Case{"mixed", 0.10},
                                            Case{"patches", 0.10}),
                          [](const auto& info) { return std::string(info.param.material); });
+
+// The closed loop: paint scanned from the default beta (a broad lobe), once with each view planned
+// for the fit so far and once for the default throughout. The plans differ once enough points
+// are fitted (3 samples each); both fits are reported, the fed-back one held to no worse.
+TEST(FitScanLoop, FeedbackPlansForTheMeasuredMaterial) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  std::vector<Eigen::Vector3d> fed, fixed;
+  const Figures a = scan_and_fit({"paint", 12, "planner", true}, &fed);
+  const Figures b = scan_and_fit({"paint", 12, "planner", false}, &fixed);
+  ASSERT_EQ(fed.size(), 12u);
+  ASSERT_EQ(fixed.size(), 12u);
+  EXPECT_EQ(fed[0], fixed[0]);
+  EXPECT_EQ(fed[1], fixed[1]);
+  int differ = 0, first = -1;
+  for (std::size_t k = 2; k < fed.size(); ++k)
+    if ((fed[k] - fixed[k]).norm() > 1e-6) {
+      ++differ;
+      if (first < 0) first = static_cast<int>(k);
+    }
+  std::printf("the plans differ at %d of 12 views, from view %d on\n", differ, first + 1);
+  EXPECT_GE(differ, 1);
+  EXPECT_LE(a.rerender, b.rerender * 1.25);
+}
+
+// Planned against fixed patterns of the same size: the held-out error after k views. Slow (a
+// dozen scans): run with GONIO_FIT_BASELINES=1 (README, "The fit").
+TEST(FitScanLoop, PlannedAgainstBaselines) {
+  if (!getenv("GONIO_FIT_BASELINES")) GTEST_SKIP() << "set GONIO_FIT_BASELINES=1";
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  const std::string material = getenv("GONIO_FIT_MATERIAL") ? getenv("GONIO_FIT_MATERIAL") : "paint";
+  for (int k : {8, 12, 20})
+    for (const char* strategy : {"planner", "uniform", "random", "front"}) scan_and_fit({material, k, strategy, true});
+}
 
 }  // namespace
 }  // namespace gonio::daemon

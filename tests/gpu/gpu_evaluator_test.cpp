@@ -88,6 +88,28 @@ TEST(GpuEvaluator, MatchesTheCpuOnTheSphere) {
   }
 }
 
+TEST(GpuEvaluator, RebasedMatchesTheCpuRebased) {
+  SKIP_WITHOUT_GPU();
+  const auto o = object("sphere", 64);
+  auto cpu = gp::make_cpu_evaluator(o.surface, {});
+  auto gpu = make_gpu_evaluator(o.surface, {});
+  commit_uniform(*cpu, *gpu, 3);
+  std::vector<gp::View> committed;
+  const auto d = gp::fibonacci_sphere(3);
+  for (int k = 0; k < 3; ++k) committed.push_back({3.0 * d[k], 3.0 * d[(k + 1) % 3]});
+  std::vector<double> beta(o.surface.texels.size() * 4);
+  for (std::size_t i = 0; i < o.surface.texels.size(); ++i) {
+    const double z = o.surface.texels[i].position.z();
+    const double b[4] = {0.25 + 0.1 * z, -0.9, 0.9, 30 + 15 * z};
+    std::copy(b, b + 4, &beta[4 * i]);
+  }
+  cpu->rebase(beta, committed);
+  gpu->rebase(beta, committed);
+  const Comparison c = compare(*cpu, *gpu, candidates(24, 3));
+  EXPECT_GT(c.candidates, 100);
+  EXPECT_EQ(c.within, c.candidates) << "worst " << c.worst;
+}
+
 TEST(GpuEvaluator, MatchesTheCpuOnTheDuck) {
   SKIP_WITHOUT_GPU();
   const auto o = object(gonio::planner::test::kDuck, 128);

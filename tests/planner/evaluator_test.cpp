@@ -131,6 +131,51 @@ TEST(CpuEvaluator, HomogeneousStateTakesEveryCommittedView) {
   EXPECT_LT(ev->evaluate(other), before);
 }
 
+// A refit's new parameters: the state rebuilt from the committed views at them is the state a
+// fresh evaluator at those parameters reaches committing the same views, bit for bit.
+TEST(CpuEvaluator, RebaseEqualsAFreshEvaluatorAtTheNewParameters) {
+  const PreparedObject o = duck(48);
+  auto ev = make_cpu_evaluator(o.surface, {});
+  const auto views = candidates(5);
+  std::vector<View> committed(views.begin(), views.begin() + 6);
+  for (const View& v : committed) ev->commit(v);
+  // Per-point parameters, varying over the surface.
+  std::vector<double> beta(o.surface.texels.size() * 4);
+  for (std::size_t i = 0; i < o.surface.texels.size(); ++i) {
+    const double z = o.surface.texels[i].position.z();
+    const double b[4] = {0.2 + 0.1 * z, -1.0, 0.9 + 0.05 * z, 20 + 10 * z};
+    std::copy(b, b + 4, &beta[4 * i]);
+  }
+  ev->rebase(beta, committed);
+  PlanningSurface fresh_surface = o.surface;
+  fresh_surface.beta = beta;
+  auto fresh = make_cpu_evaluator(fresh_surface, {});
+  for (const View& v : committed) fresh->commit(v);
+  int differ = 0;
+  for (std::size_t i = 0; i < ev->field().size(); ++i) differ += ev->field().uncertainty(i) != fresh->field().uncertainty(i);
+  EXPECT_EQ(differ, 0);
+  const std::vector<View> next(views.begin() + 6, views.begin() + 16);
+  std::vector<double> a(next.size()), b(next.size());
+  ev->evaluate(next, a);
+  fresh->evaluate(next, b);
+  EXPECT_EQ(a, b);
+  // Not the state at the old parameters.
+  auto old = make_cpu_evaluator(o.surface, {});
+  for (const View& v : committed) old->commit(v);
+  std::vector<double> c(next.size());
+  old->evaluate(next, c);
+  EXPECT_NE(a, c);
+  // Refused: the wrong count, a parameter the model refuses.
+  EXPECT_THROW(ev->rebase(std::vector<double>(8, 1.0), committed), std::invalid_argument);
+  beta[4 * 3 + 3] = 0.5;
+  try {
+    ev->rebase(beta, committed);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("point 3: the lobe exponent N must be >= 1"), std::string::npos) << e.what();
+  }
+}
+
 TEST(CpuEvaluator, RejectsBadOptions) {
   const PreparedObject o = duck(32);
   EvaluatorOptions bad;

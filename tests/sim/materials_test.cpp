@@ -61,6 +61,8 @@ TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
     EXPECT_GE(p[3], 3.0);
     EXPECT_LT(p[3], 80.0);
     EXPECT_DOUBLE_EQ(p[1], -p[2]);
+    EXPECT_GE(std::pow(p[2], p[3]), 0.1 - 1e-9);  // the highlight's peak shows
+    EXPECT_LE(std::pow(p[2], p[3]), 2.0 + 1e-9);
   }
   int differ = 0;
   for (const auto& t : atlas.texels) differ += a.at(t.position) != c.at(t.position);

@@ -29,6 +29,7 @@ class ReconstructionError : public std::runtime_error {
 
 struct ReconstructionOptions {
   int atlas = 512;  // reconstruction atlas, texels per side
+  std::string folder;  // under <scan>/fit/; empty: the atlas's resolution
   planner::FitOptions fit;
   planner::ResampleOptions resample;
   std::string validate() const;
@@ -52,6 +53,9 @@ class Reconstruction {
 
   // Fits all samples, warm from the previous fit, and writes the results.
   const planner::SvbrdfFit& refit();
+  // A fit from nothing of the samples of views 0..view only, kept nowhere: the same samples
+  // give the same fit, however the scan was interrupted (the planner's feedback).
+  planner::SvbrdfFit fit_through(int view) const;
   const planner::SvbrdfFit& fit() const;
   const planner::PreparedObject& object() const;
   const std::filesystem::path& fit_dir() const;

@@ -34,6 +34,9 @@ struct ScanSpec {
   std::string name;
   ObjectSpec object;
   PlanningOptions planner;               // planner.views is budget.views
+  // Each next view planned for the material measured so far: before view k, the SVBRDF fitted
+  // to views 0..k-2 (on the planning atlas) replaces planner.beta. Needs calibrated views.
+  bool feedback = true;
   std::vector<planner::View> views;      // strategy "views": directions from the centre
   ScanBudget budget;
   CaptureSpec capture;

@@ -74,10 +74,17 @@ class Evaluator {
   // Adds the view's samples to every point it sees and lights (as planned: H does not depend
   // on pixel values).
   virtual void commit(const View& view) = 0;
+  // New parameters for every point (texels x L, row-major), and the state rebuilt from the
+  // committed views at them: what a fresh evaluator at `beta` reaches committing `committed`
+  // (the planner after a refit). Throws std::invalid_argument for parameters the model refuses.
+  virtual void rebase(std::span<const double> beta, std::span<const View> committed) = 0;
   virtual const UncertaintyField& field() const = 0;
   // Candidates evaluated so far.
   virtual std::size_t evaluations() const = 0;
 };
+
+// Throws std::invalid_argument unless beta holds `points` parameter vectors the model accepts.
+void check_parameters(const BrdfModel& model, std::size_t points, std::span<const double> beta);
 
 std::unique_ptr<Evaluator> make_cpu_evaluator(PlanningSurface surface, const EvaluatorOptions& options);
 

@@ -33,6 +33,9 @@ struct FitOptions {
   // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
   // unconstrained one.
   double lobe_prior = 1.0;
+  // Texels go to the cluster that fits them best, counting the distance of their diffuse colour
+  // from the cluster's in units of colour_tolerance (relative), weighted as colour_prior samples.
+  double colour_prior = 1.0, colour_tolerance = 0.1;
   std::uint64_t seed = 1;
   std::string validate() const;
 };

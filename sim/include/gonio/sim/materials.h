@@ -26,8 +26,9 @@ const std::vector<Material>& bundled_materials();
 bool is_scene_material(const std::string& name);
 
 // A scene's material: a bundled name for the whole object, "mixed" (paint above the object's
-// equator, clay below), "patches" (kPatches distinct materials drawn from `seed`, each on the
-// part of the surface nearest its random centre direction), or four numbers (`numbers`, with
+// equator, clay below), "patches" (kPatches distinct materials drawn from `seed`: rho_d in
+// [0.05, 0.6), N in [3, 80), the highlight's peak c^N in [0.1, 2); each on the part of the
+// surface nearest its random centre direction), or four numbers (`numbers`, with
 // an empty name).
 struct SceneMaterial {
   static constexpr int kPatches = 4;
