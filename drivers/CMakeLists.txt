@@ -3,6 +3,7 @@ find_package(spdlog REQUIRED)
 gonio_add_module(NAME drivers
   SOURCES
     src/aravis_camera.cpp
+    src/calibration.cpp
     src/colour.cpp
     src/devices.cpp
     src/gantry.cpp
@@ -20,4 +21,4 @@ gonio_add_module(NAME drivers
     src/safety.cpp
     src/v4l2_camera.cpp
   PUBLIC Eigen3::Eigen spdlog::spdlog
-  PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo)
+  PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo opencv_calib3d opencv_imgproc opencv_imgcodecs)

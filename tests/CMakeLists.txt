@@ -37,6 +37,8 @@ target_compile_definitions(motion_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
 gonio_add_benchmark(capture_bench bench/capture_bench.cpp gonio::sim)
 gonio_add_benchmark(scan_bench bench/scan_bench.cpp gonio::daemon gonio::sim)
 target_compile_definitions(scan_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gonio_add_benchmark(fit_bench bench/fit_bench.cpp gonio::daemon gonio::sim)
+target_compile_definitions(fit_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 find_package(nlohmann_json 3.10 REQUIRED)
 gonio_add_test(NAME cli_tests
@@ -78,6 +80,11 @@ gonio_add_test(NAME camera_tests
   LIBS gonio::drivers gonio::sim
   LABELS imaging
   LOCK gige)
+
+gonio_add_test(NAME calibration_tests
+  SOURCES drivers/calibration_test.cpp
+  LIBS gonio::drivers
+  LABELS imaging)
 
 gonio_add_test(NAME hdr_tests
   SOURCES drivers/hdr_test.cpp drivers/colour_test.cpp

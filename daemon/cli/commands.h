@@ -95,6 +95,11 @@ struct RigCommand {
   std::string out;  // capture
   bool hdr = false, dark = false;
   double exposure_ms = 0.0;
+  // calibrate: chessboard photographs (taken with `rig capture` at poses that tilt the board)
+  std::vector<std::string> images;
+  std::string board = "9x6";  // inner corners, columns x rows
+  double square_mm = 25.0;
+  bool fix_aspect = false;
 };
 
 int run_plan(const PlanCommand& c);

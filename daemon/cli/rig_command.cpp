@@ -6,6 +6,8 @@
 
 #include "capture_command.h"
 #include "commands.h"
+
+#include "gonio/drivers/calibration.h"
 #include "gonio/drivers/camera.h"
 #include "gonio/drivers/gantry.h"
 #include "gonio/drivers/light.h"
@@ -53,7 +55,29 @@ int print_status(gd::Gantry& g) {
 
 }  // namespace
 
+// The camera's intrinsics from chessboard photographs, written for [camera] calibration. Needs
+// no connection to the rig.
+int run_calibrate(const RigCommand& c) {
+  gd::ChessboardOptions o;
+  const auto x = c.board.find('x');
+  if (x == std::string::npos) throw std::invalid_argument("--board takes COLUMNSxROWS inner corners, e.g. 9x6, not '" + c.board + "'");
+  o.columns = static_cast<int>(parse_number(c.board.substr(0, x), "--board columns"));
+  o.rows = static_cast<int>(parse_number(c.board.substr(x + 1), "--board rows"));
+  o.square = c.square_mm / 1000.0;
+  o.fix_aspect_ratio = c.fix_aspect;
+  const gd::IntrinsicsResult r = gd::calibrate_intrinsics(c.images, o);
+  for (const auto& why : r.rejected) std::printf("skipped %s\n", why.c_str());
+  std::printf("%d images: fx %.2f fy %.2f cx %.2f cy %.2f (pixel centres at +0.5), k1 %.4f k2 %.4f p1 %.5f p2 %.5f k3 %.4f\n", r.used,
+              r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.distortion[0], r.camera.distortion[1], r.camera.distortion[2],
+              r.camera.distortion[3], r.camera.distortion[4]);
+  std::printf("reprojection error: RMS %.4f px\n", r.rms);
+  daemon::write_json_file(c.out, daemon::calibration_to_json(r.camera));
+  std::printf("wrote %s (counts_per_radiance 0: set it from a reference target)\n", c.out.c_str());
+  return 0;
+}
+
 int run_rig(const RigCommand& c) {
+  if (c.action == "calibrate") return run_calibrate(c);
   // The numbers given are refused, if they must be, before anything reaches the rig.
   Eigen::Vector3d camera_direction, light_direction;
   double jog_degrees = 0.0;

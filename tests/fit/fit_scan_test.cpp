@@ -37,6 +37,7 @@ struct Figures {
   double rho_median = 0, rho_p90 = 0;  // relative errors of rho_d over fitted texels
   double rerender = 0;                  // held-out RMSE / mean radiance, on fitted texels' pixels
   double held_out_fitted = 0;           // the share of held-out lit pixels on fitted texels
+  double rerender_all = 0;              // on every valid pixel, unfitted texels at the prior beta
 };
 
 // Held-out views: camera and light directions the planner did not choose (checked below).
@@ -156,6 +157,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   gpu::Renderer renderer(obj.mesh, obj.atlas);
   double se = 0, sum = 0;
   std::size_t n = 0, bad = 0, seen = 0;
+  double se_all = 0, sum_all = 0;  // every valid pixel, unfitted texels at the scan's prior
   const double Rm = simc.scene.radius;
   // The scan's bracket (5 exposures, x4 apart, around the rig's) saturates at this radiance.
   const sim::SensorModel sensor;
@@ -171,6 +173,10 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
       // Valid pixels: lit, and below what saturates the bracket's shortest exposure.
       if (!img.object[k] || img.shadow[k] || !(truth_images[v][k] > 0) || truth_images[v][k] >= saturation) continue;
       ++seen;
+      if (std::isfinite(img.radiance[k])) {
+        se_all += std::pow(img.radiance[k] - truth_images[v][k], 2);
+        sum_all += truth_images[v][k];
+      }
       if (!(mask.radiance[k] > 0)) continue;
       if (!std::isfinite(img.radiance[k])) {
         ++bad;
@@ -183,10 +189,11 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   }
   EXPECT_GT(n, 5000u);
   f.held_out_fitted = double(n) / std::max<std::size_t>(seen, 1);
+  f.rerender_all = std::sqrt(se_all / std::max<std::size_t>(seen, 1)) / (sum_all / std::max<std::size_t>(seen, 1));
   EXPECT_EQ(bad, 0u) << "pixels the fitted maps render as not finite";
   f.rerender = std::sqrt(se / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
-  std::printf("%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels\n",
-              material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted);
+  std::printf("%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels (%.4f on all)\n",
+              material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted, f.rerender_all);
   std::error_code ec;
   fs::remove_all(state, ec);
   return f;

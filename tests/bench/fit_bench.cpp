@@ -1,0 +1,78 @@
+// Resampling and fitting cost per view at the reconstruction atlas's resolution:
+//   build/tests/bench/fit_bench [--benchmark_filter=BM_Fit/1024]
+// Scans the simulator's torus (12 planned views, gonio-sim in process at 40x time scale) once,
+// then for each atlas resolution resamples every view from its files and refits after each,
+// warm, as goniod does. Counters: resample_s and fit_s (mean per view), samples, fitted texels.
+
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <filesystem>
+#include <unistd.h>
+
+#include "gonio/daemon/reconstruction.h"
+#include "gonio/daemon/scan_engine.h"
+#include "gonio/sim/in_process.h"
+
+namespace gdm = gonio::daemon;
+namespace fs = std::filesystem;
+
+namespace {
+
+const char* kSpec = R"([object]
+mesh = "torus"
+radius_mm = 120
+[planner]
+feedback = false
+[budget]
+views = 12
+)";
+
+// The scan's folder, made once.
+const fs::path& scanned() {
+  static const fs::path dir = [] {
+    const fs::path state = fs::temp_directory_path() / ("gonio-fit-bench-" + std::to_string(::getpid()));
+    fs::remove_all(state);
+    gonio::sim::InProcessSim sim(GONIO_SOURCE_DIR "/config/sim.toml", 40.0);
+    gdm::EngineOptions o;
+    o.state_dir = state;
+    gdm::ScanEngine engine(std::make_unique<gdm::Rig>(sim.rig()), std::move(o));
+    const std::string id = engine.create(kSpec);
+    engine.start(id);
+    engine.wait_idle();
+    return state / "scans" / id;
+  }();
+  return dir;
+}
+
+double since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+void BM_Fit(benchmark::State& state) {
+  const fs::path& dir = scanned();
+  gdm::ReconstructionOptions o;
+  o.atlas = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    fs::remove_all(dir / "fit");
+    gdm::Reconstruction r(gdm::ScanSpec::load(dir / "scan.toml"), dir, o);
+    double resample = 0, fit = 0;
+    for (int v = 0; v < 12; ++v) {
+      auto t = std::chrono::steady_clock::now();
+      r.add_view(v);
+      resample += since(t);
+      t = std::chrono::steady_clock::now();
+      r.refit();
+      fit += since(t);
+    }
+    state.counters["resample_s"] = resample / 12;
+    state.counters["fit_s"] = fit / 12;
+    state.counters["texels"] = static_cast<double>(r.fit().texels());
+    state.counters["fitted"] = static_cast<double>(r.fit().fitted());
+  }
+}
+BENCHMARK(BM_Fit)->Arg(512)->Arg(1024)->Iterations(1)->Unit(benchmark::kSecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
