@@ -6,6 +6,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
@@ -312,16 +313,25 @@ namespace {
 class FitProcessor final : public ViewProcessor {
  public:
   FitProcessor(fs::path state_dir, ReconstructionOptions options) : state_dir_(std::move(state_dir)), options_(std::move(options)) {}
+  // A view that cannot be fitted (no calibration, a broken file) stops this scan's fit, said
+  // once; the scan goes on capturing, and `gonio fit` can fit it later.
   void process(const std::string& scan, int index, const HdrCapture&, const fs::path&) override {
     std::lock_guard lock(mutex_);
-    auto& r = scans_[scan];
-    if (!r) {
-      const fs::path dir = state_dir_ / "scans" / scan;
-      r = std::make_unique<Reconstruction>(ScanSpec::load(dir / "scan.toml"), dir, options_);
-      r->add_views();  // views committed before a restart
+    if (given_up_.contains(scan)) return;
+    try {
+      auto& r = scans_[scan];
+      if (!r) {
+        const fs::path dir = state_dir_ / "scans" / scan;
+        r = std::make_unique<Reconstruction>(ScanSpec::load(dir / "scan.toml"), dir, options_);
+        r->add_views();  // views committed before a restart
+      }
+      r->add_view(index);
+      r->refit();
+    } catch (const std::exception& e) {
+      log_->error("scan {}: no fit from view {} on: {}", scan, index, e.what());
+      given_up_.insert(scan);
+      scans_.erase(scan);
     }
-    r->add_view(index);
-    r->refit();
   }
 
  private:
@@ -329,6 +339,8 @@ class FitProcessor final : public ViewProcessor {
   ReconstructionOptions options_;
   std::mutex mutex_;
   std::map<std::string, std::unique_ptr<Reconstruction>> scans_;
+  std::set<std::string> given_up_;
+  std::shared_ptr<spdlog::logger> log_ = logger("fit");
 };
 
 }  // namespace

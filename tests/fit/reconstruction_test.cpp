@@ -1,0 +1,161 @@
+// A scan's reconstruction against broken input: every problem named (the view, the file), nothing
+// captured lost, no NaN written; and a torn sample file taken up again.
+
+#include "gonio/daemon/reconstruction.h"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "gonio/daemon/image_files.h"
+#include "gonio/gpu/context.h"
+#include "gonio/sim/in_process.h"
+
+namespace gonio::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+// A 4-view scan of the simulated torus, fitted by nothing yet; copied afresh for each test.
+const fs::path& scanned() {
+  static const fs::path dir = [] {
+    const fs::path state = fs::temp_directory_path() / ("reconstruction_test-" + std::to_string(::getpid()));
+    fs::remove_all(state);
+    sim::InProcessSim sim(GONIO_SOURCE_DIR "/config/sim.toml", 40.0);
+    EngineOptions o;
+    o.state_dir = state;
+    ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
+    const std::string id = engine.create("[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 32\nfeedback = false\n"
+                                         "sphere_points = 12\nrefine_evaluations = 0\n[budget]\nviews = 4\n");
+    engine.start(id);
+    engine.wait_idle();
+    return state / "scans" / id;
+  }();
+  return dir;
+}
+
+struct Copy {
+  fs::path dir;
+  Copy() {
+    static int serial = 0;
+    dir = fs::temp_directory_path() / ("reconstruction_test-copy-" + std::to_string(::getpid()) + "-" + std::to_string(serial++));
+    fs::remove_all(dir);
+    fs::copy(scanned(), dir, fs::copy_options::recursive);
+  }
+  ~Copy() {
+    std::error_code ec;
+    fs::remove_all(dir, ec);
+  }
+  fs::path view(int k) const {
+    char name[8];
+    std::snprintf(name, sizeof name, "%04d", k);
+    return dir / "views" / name;
+  }
+  Reconstruction open() const {
+    ReconstructionOptions o;
+    o.atlas = 64;
+    return Reconstruction(ScanSpec::load(dir / "scan.toml"), dir, o);
+  }
+};
+
+#define REQUIRE_GL()                                  \
+  try {                                               \
+    gpu::GlContext::create();                         \
+  } catch (const gpu::GpuError& e) {                  \
+    GTEST_SKIP() << "no GL context: " << e.what();    \
+  }
+
+std::string error_of(Reconstruction& r, int view) {
+  try {
+    r.add_view(view);
+  } catch (const ReconstructionError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Reconstruction, NamesTheViewAndTheFileOfEachProblem) {
+  REQUIRE_GL();
+  Copy c;
+  fs::remove(c.view(0) / "radiance.exr");
+  std::ofstream(c.view(1) / "radiance.exr") << "not an EXR";
+  nlohmann::json meta = nlohmann::json::parse(std::ifstream(c.view(2) / "view.json"));
+  meta.erase("calibration");
+  std::ofstream(c.view(2) / "view.json") << meta.dump();
+  meta = nlohmann::json::parse(std::ifstream(c.view(3) / "view.json"));
+  meta["light_w_sr"] = 0;
+  std::ofstream(c.view(3) / "view.json") << meta.dump();
+  Reconstruction r = c.open();
+  const std::string e0 = error_of(r, 0), e1 = error_of(r, 1), e2 = error_of(r, 2), e3 = error_of(r, 3);
+  EXPECT_TRUE(Contains(e0, "view 0 of ") && Contains(e0, "0000/radiance.exr")) << e0;
+  EXPECT_TRUE(Contains(e1, "view 1 of ") && Contains(e1, "0001/radiance.exr")) << e1;
+  EXPECT_TRUE(Contains(e2, "view 2 of ") && Contains(e2, "no camera calibration")) << e2;
+  EXPECT_TRUE(Contains(e3, "view 3 of ") && Contains(e3, "intensity_w_sr")) << e3;
+  EXPECT_TRUE(r.sampled_views().empty());
+  EXPECT_THROW(r.refit(), ReconstructionError);  // nothing to fit
+  EXPECT_TRUE(fs::exists(c.view(1) / "lit_0.png"));  // the frames stay
+}
+
+TEST(Reconstruction, AViewWithNoValidSampleIsKeptAndTheFitHasNoNaN) {
+  REQUIRE_GL();
+  Copy c;
+  // View 0's frame all invalid (every pixel saturated, say).
+  ExrImage img = read_exr((c.view(0) / "radiance.exr").string());
+  std::vector<std::pair<std::string, const float*>> planes;
+  for (auto& [name, v] : img.channels) {
+    if (name == "valid") std::fill(v.begin(), v.end(), 0.0f);
+    planes.emplace_back(name, v.data());
+  }
+  write_exr((c.view(0) / "radiance.exr").string(), img.width, img.height, planes);
+  Reconstruction r = c.open();
+  EXPECT_EQ(r.add_view(0).samples, 0u);
+  EXPECT_EQ(r.add_views(), 3);
+  EXPECT_EQ(r.sampled_views(), (std::vector<int>{0, 1, 2, 3}));
+  const auto& fit = r.refit();
+  EXPECT_GT(fit.fitted(), 100u);
+  for (std::size_t i = 0; i < fit.texels(); ++i) {
+    if (!fit.is_fitted(i)) continue;
+    for (double b : fit.beta(i)) ASSERT_TRUE(std::isfinite(b)) << i;
+  }
+  const ExrImage maps = read_exr((r.fit_dir() / "svbrdf.exr").string());
+  for (const auto& [name, v] : maps.channels)
+    for (float x : v) ASSERT_TRUE(std::isfinite(x)) << name;
+}
+
+TEST(Reconstruction, TakesUpATornSampleFileAndABrokenOne) {
+  REQUIRE_GL();
+  Copy c;
+  std::size_t samples_at_4 = 0;
+  {
+    Reconstruction r = c.open();
+    r.add_views();
+    const auto& n = r.refit().samples;
+    samples_at_4 = static_cast<std::size_t>(std::accumulate(n.begin(), n.end(), 0));
+  }
+  const fs::path file = c.dir / "fit" / "64" / "samples.bin";
+  fs::resize_file(file, fs::file_size(file) - 100);  // a crash in the last append
+  {
+    Reconstruction r = c.open();
+    EXPECT_EQ(r.sampled_views().size(), 3u);
+    EXPECT_EQ(r.add_views(), 1);  // view 3 resampled from its frames
+    EXPECT_EQ(r.sampled_views().size(), 4u);
+  }
+  std::ofstream(file) << "garbage";
+  Reconstruction r = c.open();  // started again from the frames
+  EXPECT_TRUE(r.sampled_views().empty());
+  EXPECT_EQ(r.add_views(), 4);
+  const auto& n = r.refit().samples;
+  EXPECT_EQ(static_cast<std::size_t>(std::accumulate(n.begin(), n.end(), 0)), samples_at_4);
+  EXPECT_GT(samples_at_4, 1000u);
+}
+
+}  // namespace
+}  // namespace gonio::daemon
