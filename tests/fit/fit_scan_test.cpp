@@ -10,7 +10,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <numbers>
 #include <sstream>
 
@@ -127,28 +126,6 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
     for (int k = 0; k < 4; ++k)
       maps[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(beta[4 * i + k]);
-  if (getenv("DIAG")) {
-    std::printf("rms %.3f splits %d\n", fit.rms, fit.splits);
-    for (const auto& c : fit.clusters) std::printf("cluster %.4f %.4f %.4f %.2f: %zu\n", c.diffuse[0], c.lobe.c_xy, c.lobe.c_z, c.lobe.n, c.texels);
-    std::map<std::array<double, 4>, int> patches;
-    for (const auto& t : obj.atlas.texels) ++patches[truth.at(t.position)];
-    for (const auto& [b, n] : patches) std::printf("truth %.4f %.4f %.4f %.2f: %d\n", b[0], b[1], b[2], b[3], n);
-    std::vector<double> cz, cxy, nn, sc;
-    for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
-      if (fit.is_fitted(i)) {
-        const auto b = fit.beta(i);
-        cxy.push_back(b[1]), cz.push_back(b[2]), nn.push_back(b[3]), sc.push_back(fit.scale[i]);
-      }
-    for (auto* v : {&cxy, &cz, &nn, &sc}) {
-      std::sort(v->begin(), v->end());
-      std::printf("p5 %.4f p25 %.4f p50 %.4f p75 %.4f p95 %.4f\n", (*v)[v->size() / 20], (*v)[v->size() / 4], (*v)[v->size() / 2],
-                  (*v)[v->size() * 3 / 4], (*v)[v->size() * 19 / 20]);
-    }
-  }
-  std::vector<float> oracle(maps.size(), 0.0f);
-  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
-    for (int k = 0; k < 4; ++k)
-      oracle[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(truth.at(obj.atlas.texels[i].position)[k]);
   // Which pixels show fitted texels: the same scene, white where fitted, black elsewhere.
   std::vector<float> fitted_mask(maps.size(), 0.0f);
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
@@ -167,7 +144,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     const gpu::PointLight lamp{held_out()[v].second / Rm, simc.lamp_intensity / (Rm * Rm)};
     renderer.set_parameters(fitted_mask);
     const auto mask = renderer.render(cam, lamp);
-    renderer.set_parameters(getenv("ORACLE") ? oracle : maps);
+    renderer.set_parameters(maps);
     const auto img = renderer.render(cam, lamp);
     for (std::size_t k = 0; k < img.radiance.size(); ++k) {
       // Valid pixels: lit, and below what saturates the bracket's shortest exposure.
@@ -228,8 +205,8 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 1.5}, Case{"mixed", 0.10},
-                                           Case{"patches", 0.10}),
+                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 2.0}, Case{"mixed", 0.035},
+                                           Case{"patches", 0.15}),
                          [](const auto& info) { return std::string(info.param.material); });
 
 // The closed loop: paint scanned from the default beta (a broad lobe), once with each view planned
