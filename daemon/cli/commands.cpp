@@ -354,7 +354,7 @@ int run_fit(const FitCommand& c) {
               r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
   for (const auto& k : fit.clusters)
     std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.1f\n", k.texels, k.diffuse[0], k.lobe.c_xy, k.lobe.c_z, k.lobe.n);
-  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json}\n", r.fit_dir().c_str());
+  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, uncertainty.png, rank.png, report.json}\n", r.fit_dir().c_str());
   return 0;
 }
 

@@ -1,5 +1,6 @@
 #include "gonio/daemon/reconstruction.h"
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -14,6 +15,7 @@
 #include "gonio/daemon/input.h"
 #include "gonio/daemon/log.h"
 #include "gonio/daemon/rig.h"
+#include "gonio/daemon/uncertainty_png.h"
 #include "gonio/planner/sample_file.h"
 
 namespace gonio::daemon {
@@ -33,6 +35,31 @@ fs::path view_folder(const fs::path& scan_dir, int index) {
   char name[16];
   std::snprintf(name, sizeof name, "%04d", index);
   return scan_dir / "views" / name;
+}
+
+// Gutters: atlas pixels without a texel take a neighbouring texel's values, two pixels deep, so
+// a renderer's lookup near a triangle's edge (Blender's, the renderer's) does not fall off it.
+template <typename T>
+void dilate(std::vector<T>& image, int R, int channels, const std::vector<int>& texel_at) {
+  std::vector<char> filled(texel_at.size());
+  for (std::size_t i = 0; i < filled.size(); ++i) filled[i] = texel_at[i] >= 0;
+  for (int pass = 0; pass < 2; ++pass) {
+    std::vector<char> next = filled;
+    for (int y = 0; y < R; ++y)
+      for (int x = 0; x < R; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * R + x;
+        for (int d = 0; d < 8 && !next[i] && !filled[i]; ++d) {
+          static constexpr int dx[8] = {1, -1, 0, 0, 1, -1, 1, -1}, dy[8] = {0, 0, 1, -1, 1, 1, -1, -1};
+          const int nx = x + dx[d], ny = y + dy[d];
+          if (nx < 0 || ny < 0 || nx >= R || ny >= R) continue;
+          const std::size_t j = static_cast<std::size_t>(ny) * R + nx;
+          if (!filled[j]) continue;
+          for (int c = 0; c < channels; ++c) image[i * channels + c] = image[j * channels + c];
+          next[i] = 1;
+        }
+      }
+    filled = std::move(next);
+  }
 }
 
 // Written beside, then renamed over: a reader never sees half a file.
@@ -83,6 +110,8 @@ struct Reconstruction::Impl {
         png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
       }
     }
+    for (int k = 0; k < C + 3; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
+    dilate(png, R, 3, object.atlas.texel_at);
     std::vector<std::string> names = C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
     for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
     std::vector<std::pair<std::string, const float*>> channels;
@@ -90,6 +119,30 @@ struct Reconstruction::Impl {
     replace_file(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
     replace_file(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
     write_mesh();
+
+    // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as
+    // the planner counts it, but from the samples actually taken.
+    const gp::LafortuneModel model;
+    const std::vector<double> beta = f.planner_beta(spec.planner.beta);
+    gp::UncertaintyField field(object.atlas.texels.size(), 4, {});
+    double g[4];
+    for (const gp::Sample& smp : samples.samples) {
+      const Eigen::Vector3d wi(smp.wi[0], smp.wi[1], smp.wi[2]), wo(smp.wo[0], smp.wo[1], smp.wo[2]);
+      model.gradient(&beta[4 * smp.texel], wi, wo, g);
+      field.add_sample(smp.texel, g, smp.weight);
+    }
+    replace_file(dir / "uncertainty.png", [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
+    std::vector<std::uint8_t> rank(n, 255);
+    std::array<std::size_t, 5> at_rank{};
+    for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+      const gp::Texel& t = object.atlas.texels[i];
+      const int k = field.rank(i);
+      rank[static_cast<std::size_t>(t.y) * R + t.x] = static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
+      ++at_rank[static_cast<std::size_t>(k)];
+    }
+    replace_file(dir / "rank.png", [&](const fs::path& p) { write_png(p.string(), R, R, 1, 8, rank.data()); });
+    std::vector<double> rank_fraction;
+    for (auto c : at_rank) rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
 
     nlohmann::json clusters = nlohmann::json::array();
     for (const auto& c : f.clusters)
@@ -104,6 +157,7 @@ struct Reconstruction::Impl {
                                    {"views", per_view},
                                    {"clusters", clusters},
                                    {"splits", f.splits},
+                                   {"rank_fraction", rank_fraction},
                                    {"rms_normalised_residual", f.rms}};
     replace_file(dir / "report.json", [&](const fs::path& p) { write_json_file(p.string(), report); });
   }
