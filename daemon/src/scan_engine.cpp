@@ -103,11 +103,15 @@ class Feedback {
   // the fit from every view planned so far.
   void rebase(gp::Evaluator& ev, int through, std::span<const gp::View> planned) {
     try {
+      const auto t0 = std::chrono::steady_clock::now();
       for (int j = 0; j <= through; ++j) fit_->add_view(j);
+      const auto t1 = std::chrono::steady_clock::now();
       const gp::SvbrdfFit fit = fit_->fit_through(through);
+      const auto t2 = std::chrono::steady_clock::now();
       ev.rebase(fit.planner_beta(prior_), planned);
-      log_->info("planning for the fit of views 1-{}: {} of {} points fitted, {} clusters", through + 1, fit.fitted(), fit.texels(),
-                 fit.clusters.size());
+      log_->info("planning for the fit of views 1-{}: {} of {} points fitted, {} clusters (resample {:.2f} s, fit {:.2f} s, rebase {:.2f} s)",
+                 through + 1, fit.fitted(), fit.texels(), fit.clusters.size(), seconds_between(t0, t1), seconds_between(t1, t2),
+                 seconds_since(t2));
     } catch (const ReconstructionError& e) {
       off(e.what());
     }
