@@ -5,7 +5,7 @@ gonio_add_module(NAME sim
   SOURCES src/devices.cpp src/in_process.cpp src/materials.cpp src/scene.cpp src/sim_config.cpp src/sim_server.cpp src/simulated_camera.cpp src/virtual_camera.cpp
           src/virtual_gige_camera.cpp
   PUBLIC gonio::drivers gonio::planner
-  PRIVATE gonio::gpu PkgConfig::MODBUS PkgConfig::ARAVIS tomlplusplus::tomlplusplus)
+  PRIVATE gonio::gpu PkgConfig::ARAVIS tomlplusplus::tomlplusplus)
 
 add_executable(gonio-sim src/gonio_sim_main.cpp)
 target_link_libraries(gonio-sim PRIVATE gonio::sim CLI11::CLI11)

@@ -62,6 +62,14 @@ target_compile_definitions(sim_process_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT
                                                       GONIO_BINARY="$<TARGET_FILE:gonio>")
 add_dependencies(sim_process_tests gonio-sim gonio)
 
+# gonio-sim's Modbus server against raw sockets and libmodbus clients: floods, slow clients,
+# every function code that writes.
+gonio_add_test(NAME sim_server_tests
+  SOURCES sim/sim_server_test.cpp
+  LIBS gonio::sim PkgConfig::MODBUS
+  LABELS motion)
+target_compile_definitions(sim_server_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 gonio_add_test(NAME rtu_tests
   SOURCES drivers/rtu_test.cpp
   LIBS gonio::drivers PkgConfig::MODBUS

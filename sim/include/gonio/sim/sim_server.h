@@ -4,10 +4,15 @@
 // trapezoidal motion, homing, limit switches and drive faults; faults can be injected at run
 // time, in process or over Modbus (sim/README.md). A [light] with driver = "modbus" is simulated
 // on its unit too: the switch and intensity registers of the configuration.
+//
+// One thread serves every connection through poll(2), each with its own receive buffer framed
+// by the MBAP header, so a client that sends slowly, or half a request, delays no other; a
+// flood of clients beyond max_connections is closed on arrival.
 
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "gonio/drivers/kinematics.h"
@@ -20,6 +25,13 @@ struct SimOptions {
   double time_scale = 1.0;  // simulated seconds per wall-clock second
   std::string target_log;   // if set, every target received is appended here, one per line
   double following_error = 0.0349;  // radians of lag at which a drive reports a stall (SimConfig's)
+  // Connections beyond this many are accepted and closed at once (logged), so that a flood of
+  // clients costs the ones being served nothing.
+  int max_connections = 256;
+  // A connection silent for idle_timeout seconds is closed, as drives do (the drivers
+  // reconnect); one that leaves a request incomplete for request_timeout seconds too.
+  double idle_timeout = 60.0;
+  double request_timeout = 1.0;
 };
 
 // One target register write as received: which unit, the value in counts.
@@ -60,7 +72,29 @@ class SimServer {
   void camera_fault(bool failed);
   bool camera_failed() const;
 
+  // Exactly the targets the drives accepted: every write that changed a target register,
+  // whatever function code carried it; a refused request (an exception answer) is not one.
   std::vector<ReceivedTarget> received_targets() const;
+
+  // Connections open now, and those refused (beyond max_connections) or closed for a timeout
+  // since construction. Readable from any thread.
+  struct ConnectionCounts {
+    int open = 0;
+    long refused = 0, timed_out = 0;
+  };
+  ConnectionCounts connection_counts() const;
+
+  // One connection's byte stream answered as a socket's would be, without one (the fuzz target,
+  // tests): the answers in order, at once (an injected reply delay is not waited for); whether
+  // the server would close the connection, and why; how many bytes of an incomplete request it
+  // would keep waiting for.
+  struct Exchange {
+    std::string answers;
+    bool closed = false;
+    std::string why;
+    std::size_t incomplete = 0;
+  };
+  Exchange exchange(std::string_view bytes);
 
   // The gantry's joints now (the motion advanced to this moment), for the simulated camera.
   drivers::Joints joints();
