@@ -64,6 +64,7 @@ struct Connection {
   int fd = -1;
   std::string in;
   std::deque<std::pair<Clock::time_point, std::string>> pending;
+  std::size_t pending_bytes = 0;
   std::string out;
   Clock::time_point heard, request_began;  // last bytes received; first byte of the request in `in`
 };
@@ -412,6 +413,7 @@ struct SimServer::Impl {
       if (auto reply = answer(adu, n, delay)) {
         auto due = now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(delay));
         if (!c.pending.empty()) due = std::max(due, c.pending.back().first);  // answers keep their order
+        c.pending_bytes += reply->size();
         c.pending.emplace_back(due, std::move(*reply));
       }
       at += n;
@@ -434,6 +436,7 @@ struct SimServer::Impl {
   // Hands the answers that are due to the socket, as much as it takes.
   void flush(Connection& c, Clock::time_point now) {
     while (!c.pending.empty() && c.pending.front().first <= now) {
+      c.pending_bytes -= c.pending.front().second.size();
       c.out += c.pending.front().second;
       c.pending.pop_front();
     }
@@ -469,6 +472,8 @@ struct SimServer::Impl {
       c.heard = now;
       std::string why;
       if (!consume(c, now, why)) return close_client(c, "it sent " + why, spdlog::level::warn);
+      if (c.pending_bytes > kMaxUnsent)  // delayed answers piling up behind a client that keeps asking
+        return close_client(c, std::to_string(c.pending_bytes) + " bytes of delayed answers waiting", spdlog::level::warn);
       // A request still incomplete began now unless its first bytes were there before.
       if (!c.in.empty() && (before == 0 || c.in.size() <= static_cast<std::size_t>(n))) c.request_began = now;
       flush(c, now);

@@ -260,6 +260,26 @@ TEST(SimServer, ClosesAConnectionSilentForItsIdleTimeout) {
   ::close(fd);
 }
 
+// An injected reply delay makes each answer late, in order, without holding up the server: two
+// requests sent together are both answered one delay later, not two.
+TEST(SimServer, AReplyDelayMakesAnswersLateInOrder) {
+  Server s;
+  s->set_reply_delay(0.15);
+  const int fd = connect_raw(s->port());
+  ASSERT_GE(fd, 0);
+  const auto t0 = Clock::now();
+  ASSERT_TRUE(send_all(fd, read_request(1, 9, 1, 1) + read_request(2, 9, 1, 2)));
+  std::string answers;
+  while (answers.size() < 22 && since(t0) < 1.0) answers += await(fd, 1.0);
+  const double late = since(t0);
+  ASSERT_EQ(answers.size(), 22u);
+  EXPECT_EQ(answers.substr(0, 2), be({1}));
+  EXPECT_EQ(answers.substr(11, 2), be({2}));
+  EXPECT_GE(late, 0.15);
+  EXPECT_LT(late, 0.28);
+  ::close(fd);
+}
+
 // Registers of gonio's profile (drivers/README.md) and the sim's camera arm (unit 2).
 constexpr int kTarget = 0, kVelocity = 4, kAcceleration = 6, kControl = 8, kStatus = 9;
 constexpr std::uint16_t kEnable = 1, kStart = 2, kHome = 4, kQuickStop = 16;
