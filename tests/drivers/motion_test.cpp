@@ -186,6 +186,29 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
                        "axis[0].max_acceleration_deg_s2: is below one acceleration step of profile 'p' (98.0"));
 }
 
+// Invalid UTF-8 is reported at the line and column of its first byte, wherever it stands (toml++
+// alone puts one that begins a line on the line before).
+TEST(RigConfig, ReportsInvalidUtf8AtItsLine) {
+  const std::string geometry = minimal_geometry(), axes = minimal_axes();
+  auto at = [](const std::string& text) {
+    try {
+      RigConfig::parse(text, "rig.toml");
+      return std::string("(no error)");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_EQ(at(geometry + "\xff = 1\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xFF at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + "# caf\xe9\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xE9 at column 6 does not begin a valid character");
+  EXPECT_EQ(at("name = \"\xed\xa0\x80\"\n" + geometry + axes),  // a surrogate, U+D800
+            "rig.toml:1: invalid UTF-8: byte 0xED at column 9 does not begin a valid character");
+  EXPECT_EQ(at("name = 1\r\n\xc0\xaf\n"), "rig.toml:2: invalid UTF-8: byte 0xC0 at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + axes + "\n\n\xe2\x82"), "rig.toml:" + std::to_string(3 + 4 * 9 + 3) +
+                                                  ": invalid UTF-8: byte 0xE2 at column 1 begins a character the file ends inside");
+  // Well-formed UTF-8 of every length is text like any other.
+  EXPECT_EQ(at("name = \"caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x98\x80\"\n" + geometry + axes), "(no error)");
+}
+
 // Register layouts that cannot work are refused at load, naming the key: overlapping
 // quantities (each as wide as its width in words) and a 32-bit value past register 65535.
 TEST(RigConfig, RefusesOverlappingRegistersAndTheEndOfTheAddressSpace) {

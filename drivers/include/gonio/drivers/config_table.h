@@ -25,8 +25,47 @@ inline std::string describe(const toml::parse_error& e, const std::string& file)
   return s.str();
 }
 
+// ConfigError "file:line: invalid UTF-8 ..." for the first byte of `text` that does not begin a
+// well-formed UTF-8 character (RFC 3629: no overlong forms, no surrogates, nothing beyond
+// U+10FFFF). toml++ finds these too, but reports one that begins a line on the line before.
+inline void check_utf8(const std::string& text, const std::string& file) {
+  int line = 1;
+  std::size_t line_start = 0;
+  for (std::size_t i = 0; i < text.size();) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c < 0x80) {
+      if (c == '\n') {
+        ++line;
+        line_start = i + 1;
+      }
+      ++i;
+      continue;
+    }
+    // The sequence's length, and the range its second byte must lie in.
+    std::size_t n = 0;
+    unsigned lo = 0x80, hi = 0xBF;
+    if (c >= 0xC2 && c <= 0xDF) n = 2;
+    else if (c >= 0xE0 && c <= 0xEF) n = 3, lo = c == 0xE0 ? 0xA0 : 0x80, hi = c == 0xED ? 0x9F : 0xBF;
+    else if (c >= 0xF0 && c <= 0xF4) n = 4, lo = c == 0xF0 ? 0x90 : 0x80, hi = c == 0xF4 ? 0x8F : 0xBF;
+    bool ok = n > 0 && i + n <= text.size();
+    for (std::size_t k = 1; ok && k < n; ++k) {
+      const auto b = static_cast<unsigned char>(text[i + k]);
+      ok = k == 1 ? b >= lo && b <= hi : b >= 0x80 && b <= 0xBF;
+    }
+    if (!ok) {
+      std::ostringstream s;
+      s << file << ":" << line << ": invalid UTF-8: byte 0x" << std::hex << std::uppercase << static_cast<unsigned>(c)
+        << std::dec << " at column " << i - line_start + 1
+        << (n > 0 && i + n > text.size() ? " begins a character the file ends inside" : " does not begin a valid character");
+      throw ConfigError(s.str());
+    }
+    i += n;
+  }
+}
+
 // The document of `text`, or ConfigError "file:line: what is wrong".
 inline toml::table parse(const std::string& text, const std::string& file) {
+  check_utf8(text, file);
   try {
     return toml::parse(text, file);
   } catch (const toml::parse_error& e) {
