@@ -32,7 +32,7 @@ int print_status(gd::Gantry& g) {
     gd::AxisReading r;
     std::string note;
     try {
-      r = a->read();
+      r = a->read(gd::ModbusAxis::Retry::after_timeout);  // a query: an answer lost once is asked for again
     } catch (const std::exception& e) {
       note = e.what();
     }

@@ -701,7 +701,7 @@ std::string ScanEngine::rig_status() {
   if (!g.link().connected()) g.connect();
   std::ostringstream s;
   for (auto* a : g.axes()) {
-    const auto r = a->read();
+    const auto r = a->read(gd::ModbusAxis::Retry::after_timeout);  // a query: asked again after a timeout
     s << a->name() << " " << gd::to_string(a->state()) << " " << r.position / kDeg << " deg";
     if (!a->fault_message().empty()) s << " (" << a->fault_message() << ")";
     s << "\n";

@@ -56,22 +56,28 @@ void ModbusAxis::fault(const std::string& why) {
   throw AxisFault("axis '" + c_.name + "': " + why);
 }
 
-AxisReading ModbusAxis::read() {
+AxisReading ModbusAxis::read(Retry retry) {
   const RegisterProfile& p = c_.profile;
+  auto get = [&](int address, int count, std::uint16_t* out) {
+    if (retry == Retry::after_timeout)
+      link_->query(c_.unit, address, count, out);
+    else
+      link_->read(c_.unit, address, count, out);
+  };
   // One request for position, status and fault code where they lie close together.
   const int first = std::min({p.actual_position, p.status, p.fault_code});
   const int last = std::max({p.actual_position + p.words(), p.status + 1, p.fault_code + 1});
   std::uint16_t block[64] = {}, pos[2] = {}, status = 0, code = 0;
   try {
     if (last - first <= 64) {
-      link_->read(c_.unit, first, last - first, block);
+      get(first, last - first, block);
       std::copy(block + (p.actual_position - first), block + (p.actual_position - first) + p.words(), pos);
       status = block[p.status - first];
       code = block[p.fault_code - first];
     } else {
-      link_->read(c_.unit, p.actual_position, p.words(), pos);
-      link_->read(c_.unit, p.status, 1, &status);
-      link_->read(c_.unit, p.fault_code, 1, &code);
+      get(p.actual_position, p.words(), pos);
+      get(p.status, 1, &status);
+      get(p.fault_code, 1, &code);
     }
   } catch (const LinkError& e) {
     if (state_ == AxisState::moving || state_ == AxisState::homing) fault(std::string("link lost during motion: ") + e.what());
@@ -98,7 +104,7 @@ AxisReading ModbusAxis::read() {
 }
 
 void ModbusAxis::sync() {
-  const AxisReading r = read();
+  const AxisReading r = read(Retry::after_timeout);
   homed_ = r.homed;
   if (state_ == AxisState::configured && homed_) state_ = AxisState::ready;
 }

@@ -70,9 +70,11 @@ void ModbusLink::connect() {
 }
 
 void ModbusLink::fail_locked(const std::string& what) {
-  const std::string why = modbus_strerror(errno);
+  const int err = errno;
+  const std::string message = what + " on " + peer_ + " failed: " + modbus_strerror(err);
   close_locked();
-  throw LinkError(what + " on " + peer_ + " failed: " + why);
+  if (err == ETIMEDOUT) throw LinkTimeout(message);
+  throw LinkError(message);
 }
 
 namespace {
@@ -102,6 +104,14 @@ void ModbusLink::read(int unit, int address, int count, std::uint16_t* out) {
                    modbus_set_slave(ctx_, unit);
                    return modbus_read_registers(ctx_, address, count, out) == count;
                  });
+}
+
+void ModbusLink::query(int unit, int address, int count, std::uint16_t* out) {
+  try {
+    read(unit, address, count, out);
+  } catch (const LinkTimeout&) {
+    read(unit, address, count, out);  // the connection that timed out is closed: a fresh one
+  }
 }
 
 void ModbusLink::write_locked(std::unique_lock<std::mutex>& lock, int retries, int unit, int address, int count,

@@ -792,6 +792,34 @@ TEST(Gantry, DetectsAHungServerByTimeout) {
   EXPECT_LT(waited, 0.9);  // the 200 ms timeout, not the hang
 }
 
+// A query (connecting, `gonio rig status`) is asked once more after a timeout, on a fresh
+// connection; a read that watches a move is not. A peer silent for 150 ms fails the read and
+// costs the query one timeout (200 ms); one that stays silent fails the query after two.
+TEST(Gantry, AQueryIsAskedAgainAfterATimeoutAReadIsNot) {
+  Rig rig;
+  ModbusAxis& table = rig.gantry->axis(AxisRole::turntable);
+  rig.server->hang_for(0.15);
+  EXPECT_THROW(table.read(), LinkTimeout);
+  rig.server->hang_for(0.15);
+  const int reconnections = rig.gantry->link().reconnections();
+  auto t0 = std::chrono::steady_clock::now();
+  EXPECT_NO_THROW(table.read(ModbusAxis::Retry::after_timeout));
+  EXPECT_GE(seconds_since(t0), 0.2);
+  EXPECT_LT(seconds_since(t0), 0.35);
+  EXPECT_EQ(rig.gantry->link().reconnections(), reconnections + 2);  // the attempt that timed out, then the retry
+  rig.server->hang_for(2.0);
+  t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(table.read(ModbusAxis::Retry::after_timeout), LinkTimeout);
+  EXPECT_GE(seconds_since(t0), 0.4);
+  EXPECT_LT(seconds_since(t0), 0.6);
+  rig.server->hang_for(0.0);
+  // An exception answer is an answer: not asked again.
+  std::uint16_t r = 0;
+  t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(rig.gantry->link().query(9, 0, 1, &r), LinkError);
+  EXPECT_LT(seconds_since(t0), 0.1);
+}
+
 TEST(Gantry, MoveTimeIsTheSlowestAxisTrapezoid) {
   const Gantry g(sim_rig());
   Joints a, b;

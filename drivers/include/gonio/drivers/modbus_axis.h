@@ -40,10 +40,12 @@ class ModbusAxis {
   const std::string& fault_message() const { return fault_; }
   double target() const { return target_; }
 
-  // Reads position and status; a drive fault moves the axis into fault.
-  AxisReading read();
+  // Reads position and status; a drive fault moves the axis into fault. Retry::after_timeout
+  // asks once more after a timeout (ModbusLink::query): for readings outside motion.
+  enum class Retry { never, after_timeout };
+  AxisReading read(Retry retry = Retry::never);
   // Takes over the drive as it is: a drive that reports itself homed (it keeps its reference)
-  // makes the axis ready.
+  // makes the axis ready. Its reading is a query (Retry::after_timeout).
   void sync();
   void enable();
   // Starts homing; poll() reports when it is done.

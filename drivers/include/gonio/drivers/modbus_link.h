@@ -19,6 +19,11 @@ class LinkError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+// A request that had no answer in time.
+class LinkTimeout : public LinkError {
+ public:
+  using LinkError::LinkError;
+};
 
 class ModbusLink {
  public:
@@ -45,6 +50,12 @@ class ModbusLink {
   // carries on as if nothing had happened. Not connected,
   // a request first connects as connect() does, back-off included.
   void read(int unit, int address, int count, std::uint16_t* out);
+  // The same read, asked once more after a timeout (LinkTimeout), on a fresh connection and with
+  // the link released in between, so that an e-stop need not wait for both. For queries outside
+  // motion (connecting, `gonio rig status`), where an answer lost once costs nothing. A read that
+  // watches a move keeps read()'s single timeout, so that a hung peer is a fault at once; and a
+  // write is never made again after a timeout: the drive may have acted on it.
+  void query(int unit, int address, int count, std::uint16_t* out);
   void write(int unit, int address, int count, const std::uint16_t* values);
   // The same write for the e-stop, which must not wait seconds behind a reconnect: not
   // connected, it makes one connection attempt, with no back-off; throws LinkError if that or
