@@ -31,6 +31,7 @@ using Clock = std::chrono::steady_clock;
 constexpr int kInjection = 32;  // per-axis fault-injection registers 32-34 (sim_server.h)
 constexpr double kHardLimitMargin = 5.0 * std::numbers::pi / 180.0;  // end stops beyond the soft limits
 constexpr double kStep = 1e-3;                                     // simulated seconds per integration step
+constexpr double kMaxSteps = 10000;                                // per advance(): see there
 
 // Modbus TCP as gonio-sim speaks it (Modbus Application Protocol 1.1b3, Messaging on TCP/IP 1.0b).
 constexpr std::size_t kHeader = 7;  // MBAP: transaction id, protocol id, length, unit id
@@ -254,11 +255,16 @@ struct SimServer::Impl {
     return nullptr;
   }
 
+  // Integrates up to now in 1 ms steps, at most kMaxSteps of them: further behind (a time scale
+  // this machine cannot integrate at 1 ms) the steps grow, so that no request waits without
+  // bound. Moves stay exact (trapezoids in closed form); end stops and following errors are
+  // then checked less often.
   void advance() {
     const double now = o.time_scale * seconds(Clock::now() - start);
-    while (sim_time + kStep <= now) {
-      for (auto& a : axes) a.step(kStep);
-      sim_time += kStep;
+    const double dt = std::max(kStep, (now - sim_time) / kMaxSteps);
+    while (sim_time + dt <= now) {
+      for (auto& a : axes) a.step(dt);
+      sim_time += dt;
     }
   }
 

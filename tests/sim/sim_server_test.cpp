@@ -280,6 +280,22 @@ TEST(SimServer, AReplyDelayMakesAnswersLateInOrder) {
   ::close(fd);
 }
 
+// At a time scale the machine cannot integrate in 1 ms steps (here a million simulated seconds
+// per second) each request is still answered at once; it once integrated without end, ever
+// further behind (found by sim_modbus_fuzz).
+TEST(SimServer, AnswersPromptlyAtATimeScaleItCannotIntegrate) {
+  SimOptions o;
+  o.time_scale = 1e6;
+  Server s(o);
+  double slowest = 0;
+  for (int i = 0; i < 50; ++i) {
+    const auto t0 = Clock::now();
+    EXPECT_EQ(s->exchange(read_request(1, 9, 1)).answers.size(), 11u);
+    slowest = std::max(slowest, since(t0));
+  }
+  EXPECT_LT(slowest, 0.05);
+}
+
 // Registers of gonio's profile (drivers/README.md) and the sim's camera arm (unit 2).
 constexpr int kTarget = 0, kVelocity = 4, kAcceleration = 6, kControl = 8, kStatus = 9;
 constexpr std::uint16_t kEnable = 1, kStart = 2, kHome = 4, kQuickStop = 16;
