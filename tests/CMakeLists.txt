@@ -153,8 +153,25 @@ target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
                                                  GONIOD_BINARY="$<TARGET_FILE:goniod>")
 add_dependencies(goniod_tests goniod)
 
+# The fuzz targets' corpora (tests/fuzz/corpus/<target>), replayed: every input accepted or
+# refused as its reader promises (the mesh corpus: planner_tests).
+gonio_add_test(NAME corpus_tests
+  SOURCES fuzz/corpus_test.cpp
+  LIBS gonio::daemon gonio::sim
+  LABELS fuzz)
+target_compile_definitions(corpus_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus"
+                                                 GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 if(GONIO_FUZZ)
-  add_executable(mesh_fuzz fuzz/mesh_fuzz.cpp)
-  target_link_libraries(mesh_fuzz PRIVATE gonio::planner)
-  target_link_options(mesh_fuzz PRIVATE -fsanitize=fuzzer)
+  function(gonio_add_fuzz name)
+    add_executable(${name} fuzz/${name}.cpp)
+    target_link_libraries(${name} PRIVATE ${ARGN})
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    target_compile_definitions(${name} PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endfunction()
+  gonio_add_fuzz(mesh_fuzz gonio::planner)
+  gonio_add_fuzz(rig_config_fuzz gonio::sim)
+  gonio_add_fuzz(daemon_config_fuzz gonio::daemon)
+  gonio_add_fuzz(views_fuzz gonio::daemon)
+  gonio_add_fuzz(sim_modbus_fuzz gonio::sim)
 endif()

@@ -118,10 +118,19 @@ class PathTracker : public nlohmann::json_sax<json> {
 
 }  // namespace
 
-json read_json_file(const std::string& path, const std::function<std::string(const JsonPath&)>& describe) {
+namespace {
+std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::invalid_argument("cannot open '" + path + "'");
-  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+}  // namespace
+
+json read_json_file(const std::string& path, const std::function<std::string(const JsonPath&)>& describe) {
+  return parse_json(read_text(path), path, describe);
+}
+
+json parse_json(const std::string& text, const std::string& path, const std::function<std::string(const JsonPath&)>& describe) {
   try {
     return json::parse(text);
   } catch (const json::out_of_range& e) {
@@ -139,7 +148,11 @@ json read_json_file(const std::string& path, const std::function<std::string(con
 }
 
 json read_views_file(const std::string& path, std::initializer_list<const char*> keys) {
-  json input = read_json_file(path, [](const JsonPath& at) {
+  return parse_views(read_text(path), path, keys);
+}
+
+json parse_views(const std::string& text, const std::string& path, std::initializer_list<const char*> keys) {
+  json input = parse_json(text, path, [](const JsonPath& at) {
     // "view 2 camera" for views[1].camera[0]; elsewhere a JSON pointer.
     if (at.size() >= 3 && at[0] == "views" && !at[1].empty() && std::isdigit(static_cast<unsigned char>(at[1][0])))
       return "view " + std::to_string(std::stoull(at[1]) + 1) + " " + at[2];

@@ -30,11 +30,16 @@ Eigen::Vector3d read_vec(const nlohmann::json& j, const std::string& where);
 using JsonPath = std::vector<std::string>;
 
 // Reads a JSON file. A number beyond a double's range is refused naming the file and, in the
-// words of `describe`, where in it the number stands.
+// words of `describe`, where in it the number stands. parse_json: the same for the text of a
+// file named `source` (std::invalid_argument naming it).
 nlohmann::json read_json_file(const std::string& path, const std::function<std::string(const JsonPath&)>& describe);
+nlohmann::json parse_json(const std::string& text, const std::string& source,
+                          const std::function<std::string(const JsonPath&)>& describe);
 
-// The "views" array of a views file ({"views": [...]}), one object per view with `keys` in each.
+// The "views" array of a views file ({"views": [...]}), one object per view with `keys` in each;
+// parse_views: of the text of a file named `source`.
 nlohmann::json read_views_file(const std::string& path, std::initializer_list<const char*> keys);
+nlohmann::json parse_views(const std::string& text, const std::string& source, std::initializer_list<const char*> keys);
 
 void write_json_file(const std::string& path, const nlohmann::json& j);
 
