@@ -23,6 +23,17 @@ if(GONIO_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# AddressSanitizer and UndefinedBehaviorSanitizer over every target, tests included (README,
+# "Sanitizers"): a build of its own, with the compiler the build uses (gcc or clang).
+option(GONIO_SANITIZE "Build everything with AddressSanitizer and UBSan (address,undefined)" OFF)
+if(GONIO_SANITIZE)
+  if(GONIO_FUZZ)
+    message(FATAL_ERROR "GONIO_FUZZ already builds with the sanitizers: leave GONIO_SANITIZE off")
+  endif()
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})

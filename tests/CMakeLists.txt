@@ -116,6 +116,10 @@ add_test(NAME UsbLight.UnderUmockdev
                  -i /dev/bus/usb/001/002=${CMAKE_CURRENT_SOURCE_DIR}/drivers/usb_lamp.ioctl
                  -- $<TARGET_FILE:usb_umockdev_tests>)
 set_tests_properties(UsbLight.UnderUmockdev PROPERTIES LABELS imaging TIMEOUT 60)
+if(GONIO_SANITIZE)
+  # umockdev-run preloads its library ahead of ASan's runtime, which ASan would refuse.
+  set_tests_properties(UsbLight.UnderUmockdev PROPERTIES ENVIRONMENT ASAN_OPTIONS=verify_asan_link_order=0)
+endif()
 
 gonio_add_test(NAME v4l2_tests
   SOURCES drivers/v4l2_test.cpp

@@ -550,7 +550,7 @@ struct SimServer::Impl {
       const int ms = static_cast<int>(std::chrono::ceil<std::chrono::milliseconds>(wait).count());
       if (::poll(fds.data(), fds.size(), ms) < 0) {
         if (errno == EINTR || errno == ENOMEM) continue;
-        throw std::runtime_error(std::string("gonio-sim cannot wait for its connections: ") + std::strerror(errno));
+        throw std::runtime_error(std::string("cannot wait for connections: ") + std::strerror(errno));
       }
       now = Clock::now();
       const std::size_t polled = fds.size() - 1;  // clients accepted below were not polled
