@@ -781,6 +781,29 @@ TEST(Gantry, ReconnectsAfterADroppedConnection) {
   // A peer that hangs is not asked twice: that stays a fault, quickly (DetectsAHungServerByTimeout).
 }
 
+// gonio-sim closes a connection silent for its idle timeout, as drives do; the next request finds
+// it closed and is made again on a new connection, without failing.
+TEST(Gantry, CarriesOnWhenTheSimulatorClosesAnIdleConnection) {
+  RigConfig config = sim_rig();
+  sim::SimOptions o{0, 50.0, ""};
+  o.idle_timeout = 0.2;
+  sim::SimServer server(config, o);
+  server.start();
+  config.connection.port = server.port();
+  Gantry g(config);
+  g.connect();
+  ASSERT_EQ(server.connection_counts().open, 1);
+  // The server's own count says when it has closed the connection (within a second at most).
+  const auto t0 = std::chrono::steady_clock::now();
+  while (server.connection_counts().open > 0 && seconds_since(t0) < 2.0) std::this_thread::yield();
+  ASSERT_EQ(server.connection_counts().open, 0);
+  EXPECT_GE(seconds_since(t0), 0.15);
+  EXPECT_EQ(server.connection_counts().timed_out, 1);
+  EXPECT_NO_THROW(g.position());
+  EXPECT_EQ(g.link().reconnections(), 1);
+  EXPECT_EQ(server.connection_counts().open, 1);
+}
+
 TEST(Gantry, DetectsAHungServerByTimeout) {
   Rig rig;
   Gantry& g = *rig.gantry;
