@@ -44,11 +44,13 @@ int main(int argc, char** argv) {
   app.add_option("--target-log", o.target_log, "append every target received to this file");
   app.add_option("--max-connections", o.max_connections, "clients served at once; more are closed on arrival")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  app.add_option("--idle-timeout", o.idle_timeout, "seconds a silent connection stays open")->capture_default_str()->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 65536));
+  app.add_option("--idle-timeout", o.idle_timeout, "seconds a silent connection stays open")
+      ->capture_default_str()
+      ->check(CLI::Range(0.001, 1e6));
   app.add_option("--request-timeout", o.request_timeout, "seconds a client may take to complete a request it began")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(0.001, 1e6));
   std::string gige;
   app.add_option("--gige", gige,
                  "also serve the camera at the gantry's pose over GigE Vision on loopback, as Aravis-Fake-SERIAL")

@@ -96,6 +96,20 @@ TEST(GonioSim, SpeaksStandardModbus) {
   EXPECT_NE(status.find("[9]: \t11"), std::string::npos) << status;  // bits 0, 1, 3
 }
 
+// Its limits as a peer are options; a value that cannot work is refused, naming the option.
+TEST(GonioSim, RefusesServingLimitsThatCannotWork) {
+  const std::string sim = std::string(GONIO_SIM_BINARY) + " --config " GONIO_SOURCE_DIR "/config/sim.toml --port 0 ";
+  Ran r = run(sim + "--max-connections 0");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--max-connections: Value 0 not in range 1 to 65536"), std::string::npos) << r.out;
+  r = run(sim + "--request-timeout 0");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--request-timeout: Value 0 not in range"), std::string::npos) << r.out;
+  r = run(sim + "--idle-timeout x");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--idle-timeout"), std::string::npos) << r.out;
+}
+
 // `gonio rig` through the real drivers against the simulator: exit codes and messages.
 TEST(GonioRig, ControlsTheSimulatedGantry) {
   const std::string log = ::testing::TempDir() + "gonio-sim-targets.log";
