@@ -69,6 +69,14 @@ target_compile_definitions(sim_process_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT
                                                       GONIO_BINARY="$<TARGET_FILE:gonio>")
 add_dependencies(sim_process_tests gonio-sim gonio)
 
+# gonio-sim's Modbus server against raw sockets and libmodbus clients: floods, slow clients,
+# every function code that writes.
+gonio_add_test(NAME sim_server_tests
+  SOURCES sim/sim_server_test.cpp
+  LIBS gonio::sim PkgConfig::MODBUS
+  LABELS motion)
+target_compile_definitions(sim_server_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 gonio_add_test(NAME rtu_tests
   SOURCES drivers/rtu_test.cpp
   LIBS gonio::drivers PkgConfig::MODBUS
@@ -120,6 +128,10 @@ add_test(NAME UsbLight.UnderUmockdev
                  -i /dev/bus/usb/001/002=${CMAKE_CURRENT_SOURCE_DIR}/drivers/usb_lamp.ioctl
                  -- $<TARGET_FILE:usb_umockdev_tests>)
 set_tests_properties(UsbLight.UnderUmockdev PROPERTIES LABELS imaging TIMEOUT 60)
+if(GONIO_SANITIZE)
+  # umockdev-run preloads its library ahead of ASan's runtime, which ASan would refuse.
+  set_tests_properties(UsbLight.UnderUmockdev PROPERTIES ENVIRONMENT ASAN_OPTIONS=verify_asan_link_order=0)
+endif()
 
 gonio_add_test(NAME v4l2_tests
   SOURCES drivers/v4l2_test.cpp
@@ -164,8 +176,25 @@ target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
                                                  GONIOD_BINARY="$<TARGET_FILE:goniod>")
 add_dependencies(goniod_tests goniod)
 
+# The fuzz targets' corpora (tests/fuzz/corpus/<target>), replayed: every input accepted or
+# refused as its reader promises (the mesh corpus: planner_tests).
+gonio_add_test(NAME corpus_tests
+  SOURCES fuzz/corpus_test.cpp
+  LIBS gonio::daemon gonio::sim
+  LABELS fuzz)
+target_compile_definitions(corpus_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus"
+                                                 GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 if(GONIO_FUZZ)
-  add_executable(mesh_fuzz fuzz/mesh_fuzz.cpp)
-  target_link_libraries(mesh_fuzz PRIVATE gonio::planner)
-  target_link_options(mesh_fuzz PRIVATE -fsanitize=fuzzer)
+  function(gonio_add_fuzz name)
+    add_executable(${name} fuzz/${name}.cpp)
+    target_link_libraries(${name} PRIVATE ${ARGN})
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    target_compile_definitions(${name} PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endfunction()
+  gonio_add_fuzz(mesh_fuzz gonio::planner)
+  gonio_add_fuzz(rig_config_fuzz gonio::sim)
+  gonio_add_fuzz(daemon_config_fuzz gonio::daemon)
+  gonio_add_fuzz(views_fuzz gonio::daemon)
+  gonio_add_fuzz(sim_modbus_fuzz gonio::sim)
 endif()

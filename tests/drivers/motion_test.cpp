@@ -186,6 +186,29 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
                        "axis[0].max_acceleration_deg_s2: is below one acceleration step of profile 'p' (98.0"));
 }
 
+// Invalid UTF-8 is reported at the line and column of its first byte, wherever it stands (toml++
+// alone puts one that begins a line on the line before).
+TEST(RigConfig, ReportsInvalidUtf8AtItsLine) {
+  const std::string geometry = minimal_geometry(), axes = minimal_axes();
+  auto at = [](const std::string& text) {
+    try {
+      RigConfig::parse(text, "rig.toml");
+      return std::string("(no error)");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_EQ(at(geometry + "\xff = 1\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xFF at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + "# caf\xe9\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xE9 at column 6 does not begin a valid character");
+  EXPECT_EQ(at("name = \"\xed\xa0\x80\"\n" + geometry + axes),  // a surrogate, U+D800
+            "rig.toml:1: invalid UTF-8: byte 0xED at column 9 does not begin a valid character");
+  EXPECT_EQ(at("name = 1\r\n\xc0\xaf\n"), "rig.toml:2: invalid UTF-8: byte 0xC0 at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + axes + "\n\n\xe2\x82"), "rig.toml:" + std::to_string(3 + 4 * 9 + 3) +
+                                                  ": invalid UTF-8: byte 0xE2 at column 1 begins a character the file ends inside");
+  // Well-formed UTF-8 of every length is text like any other.
+  EXPECT_EQ(at("name = \"caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x98\x80\"\n" + geometry + axes), "(no error)");
+}
+
 // Register layouts that cannot work are refused at load, naming the key: overlapping
 // quantities (each as wide as its width in words) and a 32-bit value past register 65535.
 TEST(RigConfig, RefusesOverlappingRegistersAndTheEndOfTheAddressSpace) {
@@ -758,6 +781,29 @@ TEST(Gantry, ReconnectsAfterADroppedConnection) {
   // A peer that hangs is not asked twice: that stays a fault, quickly (DetectsAHungServerByTimeout).
 }
 
+// gonio-sim closes a connection silent for its idle timeout, as drives do; the next request finds
+// it closed and is made again on a new connection, without failing.
+TEST(Gantry, CarriesOnWhenTheSimulatorClosesAnIdleConnection) {
+  RigConfig config = sim_rig();
+  sim::SimOptions o{0, 50.0, ""};
+  o.idle_timeout = 0.2;
+  sim::SimServer server(config, o);
+  server.start();
+  config.connection.port = server.port();
+  Gantry g(config);
+  g.connect();
+  ASSERT_EQ(server.connection_counts().open, 1);
+  // The server's own count says when it has closed the connection (within a second at most).
+  const auto t0 = std::chrono::steady_clock::now();
+  while (server.connection_counts().open > 0 && seconds_since(t0) < 2.0) std::this_thread::yield();
+  ASSERT_EQ(server.connection_counts().open, 0);
+  EXPECT_GE(seconds_since(t0), 0.15);
+  EXPECT_EQ(server.connection_counts().timed_out, 1);
+  EXPECT_NO_THROW(g.position());
+  EXPECT_EQ(g.link().reconnections(), 1);
+  EXPECT_EQ(server.connection_counts().open, 1);
+}
+
 TEST(Gantry, DetectsAHungServerByTimeout) {
   Rig rig;
   Gantry& g = *rig.gantry;
@@ -767,6 +813,34 @@ TEST(Gantry, DetectsAHungServerByTimeout) {
   EXPECT_THROW(g.position(), LinkError);
   const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_LT(waited, 0.9);  // the 200 ms timeout, not the hang
+}
+
+// A query (connecting, `gonio rig status`) is asked once more after a timeout, on a fresh
+// connection; a read that watches a move is not. A peer silent for 150 ms fails the read and
+// costs the query one timeout (200 ms); one that stays silent fails the query after two.
+TEST(Gantry, AQueryIsAskedAgainAfterATimeoutAReadIsNot) {
+  Rig rig;
+  ModbusAxis& table = rig.gantry->axis(AxisRole::turntable);
+  rig.server->hang_for(0.15);
+  EXPECT_THROW(table.read(), LinkTimeout);
+  rig.server->hang_for(0.15);
+  const int reconnections = rig.gantry->link().reconnections();
+  auto t0 = std::chrono::steady_clock::now();
+  EXPECT_NO_THROW(table.read(ModbusAxis::Retry::after_timeout));
+  EXPECT_GE(seconds_since(t0), 0.2);
+  EXPECT_LT(seconds_since(t0), 0.35);
+  EXPECT_EQ(rig.gantry->link().reconnections(), reconnections + 2);  // the attempt that timed out, then the retry
+  rig.server->hang_for(2.0);
+  t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(table.read(ModbusAxis::Retry::after_timeout), LinkTimeout);
+  EXPECT_GE(seconds_since(t0), 0.4);
+  EXPECT_LT(seconds_since(t0), 0.6);
+  rig.server->hang_for(0.0);
+  // An exception answer is an answer: not asked again.
+  std::uint16_t r = 0;
+  t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(rig.gantry->link().query(9, 0, 1, &r), LinkError);
+  EXPECT_LT(seconds_since(t0), 0.1);
 }
 
 TEST(Gantry, MoveTimeIsTheSlowestAxisTrapezoid) {
