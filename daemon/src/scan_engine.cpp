@@ -25,9 +25,10 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr const char* kStates[] = {"created", "validated", "queued", "running", "paused", "completed", "aborted", "failed"};
 
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+double seconds_between(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
 }
+double seconds_since(std::chrono::steady_clock::time_point t) { return seconds_between(t, std::chrono::steady_clock::now()); }
 
 gd::Joints home_joints(const gd::RigConfig& rig) {
   gd::Joints j;
