@@ -58,6 +58,9 @@ using Clock = std::chrono::steady_clock;
 constexpr int kViews = 8;        // the spec's [budget] views
 constexpr int kMaxStarts = 200;  // goniod starts per test, kills included
 const std::string kTimeScale = "20";
+// Without the planner's feedback: a view killed mid-capture is photographed again, with other
+// sensor noise, and a fit of other pixels may plan other views. The journal's claim tested here
+// is about plans, not noise (the engine's test resumes with the same frames, feedback on).
 const std::string kSpec = R"(name = "crash test"
 [object]
 mesh = "torus"
@@ -67,6 +70,7 @@ seed = 7
 atlas = 48
 sphere_points = 24
 refine_evaluations = 20
+feedback = false
 [budget]
 views = 8
 )";  // kViews
