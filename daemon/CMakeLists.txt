@@ -11,6 +11,8 @@ gonio_add_module(NAME daemon
   PUBLIC gonio::planner gonio::drivers nlohmann_json::nlohmann_json
   PRIVATE gonio::gpu PNG::PNG OpenEXR::OpenEXR SQLite::SQLite3 tomlplusplus::tomlplusplus)
 
+add_subdirectory(api)
+
 # gonio: the offline command-line tool (planning, replay, the one-pixel object).
 add_executable(gonio
   cli/main.cpp
@@ -24,7 +26,8 @@ install(TARGETS gonio RUNTIME DESTINATION bin)
 
 # goniod: the scan daemon (the engine is gonio::daemon; --sim links the simulator's devices).
 add_executable(goniod goniod/main.cpp)
-target_link_libraries(goniod PRIVATE gonio::daemon gonio::sim CLI11::CLI11)
+target_link_libraries(goniod PRIVATE gonio::daemon gonio::api gonio::sim CLI11::CLI11)
 target_compile_definitions(goniod PRIVATE GONIO_DEFAULT_SIM_RIG="${PROJECT_SOURCE_DIR}/config/sim.toml")
 gonio_target_warnings(goniod)
 install(TARGETS goniod RUNTIME DESTINATION bin)
+

@@ -145,6 +145,26 @@ target_compile_definitions(goniod_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
                                                  GONIOD_BINARY="$<TARGET_FILE:goniod>")
 add_dependencies(goniod_tests goniod)
 
+# goniod's API over real HTTP (loopback TCP, a Unix socket) against the engine on the simulated
+# rig; the hostile-request loop (GONIO_API_HOSTILE_REQUESTS, README) and the OpenAPI document.
+gonio_add_test(NAME api_tests
+  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp
+  LIBS gonio::api gonio::sim gonio::gpu
+  LABELS api)
+target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
+# which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.
+find_program(GONIO_VALIDATE_API validate-api)
+if(GONIO_VALIDATE_API)
+  add_test(NAME ApiOpenApi.ValidatesAgainstTheSchema
+           COMMAND ${GONIO_VALIDATE_API} ${PROJECT_SOURCE_DIR}/daemon/api/openapi.json)
+else()
+  add_test(NAME ApiOpenApi.ValidatesAgainstTheSchema
+           COMMAND ${CMAKE_COMMAND} -E echo "no validate-api: run .ci/install-deps (npm @seriousme/openapi-schema-validator)")
+  set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES WILL_FAIL ON)
+endif()
+set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES LABELS api)
+
 if(GONIO_FUZZ)
   add_executable(mesh_fuzz fuzz/mesh_fuzz.cpp)
   target_link_libraries(mesh_fuzz PRIVATE gonio::planner)

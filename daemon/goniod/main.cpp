@@ -1,5 +1,6 @@
 // goniod: the scan daemon. Runs the scans in its state directory's journal (resuming any that
-// were running when it stopped); with --run, one scan to its end, printing each view.
+// were running when it stopped) and serves its API (daemon/api/); with --run, one scan to its
+// end, printing each view, and the API on its Unix socket alone.
 #include <csignal>
 #include <cstdio>
 #include <iostream>
@@ -9,6 +10,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "gonio/api/event_bus.h"
+#include "gonio/api/server.h"
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/log.h"
 #include "gonio/daemon/scan_engine.h"
@@ -39,6 +42,7 @@ int main(int argc, char** argv) {
   std::string config_path, rig_path, state_dir, run_path, log_level;
   bool sim = false, once = false;
   double time_scale = 0.0;
+  int api_port = -1;
   app.add_option("--config", config_path, "daemon configuration (TOML; see config/goniod.toml)");
   app.add_flag("--sim", sim, "the simulated gantry, lamp and camera in process (gonio-sim's, on loopback)");
   app.add_option("--rig", rig_path, "rig configuration, overriding the daemon configuration's");
@@ -47,6 +51,8 @@ int main(int argc, char** argv) {
   app.add_flag("--once", once, "exit once no scan is queued or running");
   app.add_option("--time-scale", time_scale, "--sim: simulated seconds per second (default: the rig file's)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical or off");
+  app.add_option("--api-port", api_port, "serve the API over TCP on this port, overriding [api] port (0: any free port; with --run too)")
+      ->check(CLI::Range(0, 65535));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -97,8 +103,26 @@ int main(int argc, char** argv) {
     options.on_view = [&](const gdm::ViewReport& r) {
       if (r.scan == watched) print_view(r);
     };
+    gonio::api::EventBus bus(static_cast<std::size_t>(config.api.event_window));  // outlives the engine that feeds it
+    gonio::api::publish_engine_events(bus, options);
     gdm::ScanEngine engine(std::make_unique<gdm::Rig>(rig), options);
     log->info("state directory {}", dir.string());
+
+    gonio::api::ServerOptions api;
+    api.config = config.api;
+    if (api_port >= 0) api.config.port = api_port;
+    api.tcp = !spec || api_port >= 0;  // --run serves the socket alone unless asked: runs side by side
+    api.socket = !config.api.socket.empty() ? config.api.socket : gonio::api::default_socket(dir);
+    const std::filesystem::path token_file =
+        !config.api.token_file.empty() ? config.api.token_file : gonio::api::default_token_file(dir);
+    if (api.tcp) api.token = gonio::api::load_or_create_token(token_file);
+    gonio::api::ApiServer server(engine, bus, api);
+    if (api.tcp)
+      std::printf("goniod: API on http://%s:%d (token in %s) and %s\n", api.config.bind.c_str(), server.port(),
+                  token_file.c_str(), api.socket.c_str());
+    else
+      std::printf("goniod: API on %s\n", api.socket.c_str());
+    std::fflush(stdout);
 
     if (spec) {
       // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.
@@ -136,6 +160,7 @@ int main(int argc, char** argv) {
     sigwait(&signals, &sig);
     if (sig != SIGUSR1) log->info("signal {}: stopping", sig);
     engine.stop();  // a scan still running is left queued, resumed at the next start
+    server.stop();  // after the engine: event streams see its last states
     int code = 0;
     if (!watched.empty()) {
       const gdm::ScanInfo i = engine.info(watched);

@@ -2,10 +2,29 @@
 // goniod's own configuration (config/goniod.toml documents every key and its default): which rig
 // file, where the state lives, the evaluator scans use unless they name one, the log level.
 
+#include <cstddef>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace gonio::daemon {
+
+// The [api] table: where goniod's HTTP API listens and what it accepts (daemon/api/).
+struct ApiConfig {
+  int port = 7341;                  // TCP port on `bind`; 0: any free port
+  std::string bind = "127.0.0.1";   // another address than loopback needs token_file
+  std::filesystem::path socket;     // empty: $RUNTIME_DIRECTORY/goniod.sock, else <state_dir>/goniod.sock
+  std::filesystem::path token_file; // empty: <state_dir>/api-token, made at first start
+  std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
+  std::size_t max_body_bytes = 1 << 20;
+  int threads = 32;                 // requests served at once (an event stream holds one)
+  int max_event_clients = 24;       // event streams at once, fewer than threads
+  double timeout_s = 5.0;           // reading a request, writing a reply
+  int event_window = 4096;          // events kept for clients that reconnect with Last-Event-ID
+};
+
+// Whether `address` is a loopback address (127.0.0.0/8, ::1, localhost).
+bool is_loopback(const std::string& address);
 
 struct DaemonConfig {
   std::filesystem::path rig;        // the rig file; relative paths from the daemon file's folder
@@ -13,6 +32,7 @@ struct DaemonConfig {
   std::string evaluator = "auto";
   std::string log_level = "info";
   double sim_time_scale = 0.0;      // --sim only: simulated seconds per second (0: the rig file's)
+  ApiConfig api;
 
   // Strict: throws drivers::ConfigError naming the file, line and key.
   static DaemonConfig load(const std::filesystem::path& path);

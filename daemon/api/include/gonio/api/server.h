@@ -1,0 +1,74 @@
+#pragma once
+// goniod's HTTP API, v1 (openapi.json beside the sources is the contract): the engine's calls as
+// routes over TCP and over a Unix socket, and its events as Server-Sent Events. No logic of its
+// own: every route checks its input, calls one ScanEngine call and maps what it throws to a
+// status (ScanError 409, ConfigError 400, AxisFault 422, an unreachable rig 503, an unknown
+// scan 404). Every error is {"error": {"code": "...", "message": "..."}}.
+//
+// Auth: over TCP every POST and DELETE needs "Authorization: Bearer <token>"; GETs do not. The
+// Unix socket is guarded by its file mode (0660) and group instead. No CORS headers are sent.
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gonio/api/event_bus.h"
+#include "gonio/daemon/daemon_config.h"
+#include "gonio/daemon/scan_engine.h"
+
+namespace gonio::api {
+
+// goniod cannot serve the API as configured (a port taken, a socket path in use); what() says
+// which and why.
+class ApiError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct ServerOptions {
+  daemon::ApiConfig config;
+  bool tcp = true;               // serve config.bind:config.port
+  std::filesystem::path socket;  // serve this Unix socket; empty: none
+  std::string token;             // what TCP's mutating calls must bear
+};
+
+class ApiServer {
+ public:
+  // Binds every listener before returning (so port() is ready), then serves on threads of its
+  // own. Throws ApiError.
+  ApiServer(daemon::ScanEngine& engine, EventBus& bus, ServerOptions options);
+  ~ApiServer();  // stop()s
+  ApiServer(const ApiServer&) = delete;
+  ApiServer& operator=(const ApiServer&) = delete;
+
+  int port() const;  // the TCP port bound; 0 without TCP
+  const std::filesystem::path& socket() const;
+  // Closes the bus (ending every event stream), stops listening and joins. Idempotent.
+  void stop();
+
+  struct Route {
+    std::string method;  // GET | POST | DELETE
+    std::string path;    // as in the OpenAPI document: /v1/scans/{id}
+    bool mutating;       // needs the token over TCP
+  };
+  static const std::vector<Route>& routes();
+  static const std::string& openapi();  // the OpenAPI 3.1 document served at /v1/openapi.json
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The token in `file` (one line, at least 32 characters), or a new random one written there
+// with mode 0600 where the file does not exist. Refuses a file that others may read, or that
+// holds no usable token. Throws ApiError.
+std::string load_or_create_token(const std::filesystem::path& file);
+
+// Where goniod serves its socket unless configured: $RUNTIME_DIRECTORY/goniod.sock (systemd's
+// RuntimeDirectory=), else <state_dir>/goniod.sock.
+std::filesystem::path default_socket(const std::filesystem::path& state_dir);
+// <state_dir>/api-token.
+std::filesystem::path default_token_file(const std::filesystem::path& state_dir);
+
+}  // namespace gonio::api

@@ -1,0 +1,120 @@
+#include "gonio/api/client.h"
+
+#include <sys/socket.h>
+
+#include <atomic>
+#include <cmath>
+
+#include <httplib.h>
+
+namespace gonio::api {
+
+nlohmann::json Reply::json() const {
+  return nlohmann::json::parse(body, nullptr, false);  // discarded (null) where not JSON
+}
+
+std::string Reply::error() const {
+  const nlohmann::json j = json();
+  if (j.is_object() && j.contains("error") && j["error"].is_object())
+    return j["error"].value("code", "") + ": " + j["error"].value("message", "");
+  return "HTTP " + std::to_string(status);
+}
+
+bool SseParser::feed(std::string_view chunk, const std::function<bool(const SseEvent&)>& on_event) {
+  for (char ch : chunk) {
+    if (ch != '\n') {
+      line_ += ch;
+      continue;
+    }
+    if (!line_.empty() && line_.back() == '\r') line_.pop_back();
+    if (line_.empty()) {
+      if (has_data_ || !event_.id.empty()) {
+        if (!on_event(event_)) return false;
+      }
+      event_ = SseEvent{};
+      has_data_ = false;
+    } else if (line_[0] != ':') {
+      const std::size_t colon = line_.find(':');
+      const std::string field = line_.substr(0, colon);
+      std::string value = colon == std::string::npos ? "" : line_.substr(colon + 1);
+      if (!value.empty() && value[0] == ' ') value.erase(0, 1);
+      if (field == "id") event_.id = value;
+      else if (field == "event") event_.type = value;
+      else if (field == "data") {
+        event_.data += (has_data_ ? "\n" : "") + value;
+        has_data_ = true;
+      }
+    }
+    line_.clear();
+  }
+  return true;
+}
+
+struct Client::Impl {
+  Endpoint e;
+  httplib::Client http;
+  std::atomic<bool> cancelled{false};
+  explicit Impl(Endpoint ep)
+      : e(std::move(ep)), http(e.socket.empty() ? httplib::Client(e.host, e.port) : httplib::Client(e.socket.string(), 80)) {
+    if (!e.socket.empty()) http.set_address_family(AF_UNIX);
+    const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(e.timeout_s));
+    http.set_read_timeout(t);
+    http.set_write_timeout(t);
+    http.set_connection_timeout(std::chrono::seconds(5));
+    http.set_keep_alive(true);
+  }
+  httplib::Headers headers() const {
+    httplib::Headers h;
+    if (!e.token.empty()) h.emplace("Authorization", "Bearer " + e.token);
+    return h;
+  }
+  std::string where() const { return e.socket.empty() ? e.host + ":" + std::to_string(e.port) : e.socket.string(); }
+  Reply reply(const httplib::Result& r) const {
+    if (!r) throw TransportError("no answer from goniod at " + where() + ": " + httplib::to_string(r.error()));
+    return {r->status, r->body, r->get_header_value("Content-Type")};
+  }
+};
+
+Client::Client(Endpoint endpoint) : impl_(std::make_unique<Impl>(std::move(endpoint))) {}
+Client::~Client() = default;
+
+Reply Client::get(const std::string& path) { return impl_->reply(impl_->http.Get(path.c_str(), impl_->headers())); }
+
+Reply Client::post(const std::string& path, const std::string& body, const std::string& content_type) {
+  return impl_->reply(impl_->http.Post(path.c_str(), impl_->headers(), body, content_type.c_str()));
+}
+
+Reply Client::del(const std::string& path) { return impl_->reply(impl_->http.Delete(path.c_str(), impl_->headers())); }
+
+void Client::cancel() {
+  impl_->cancelled = true;
+  impl_->http.stop();
+}
+
+int Client::follow(const std::string& last_event_id, const std::function<bool(const SseEvent&)>& on_event) {
+  httplib::Headers h = impl_->headers();
+  if (!last_event_id.empty()) h.emplace("Last-Event-ID", last_event_id);
+  SseParser parser;
+  bool stopped = false;
+  std::string refused;  // the body of a reply that is not a stream
+  int status = 0;
+  auto r = impl_->http.Get(
+      "/v1/events", h,
+      [&](const httplib::Response& res) {
+        status = res.status;
+        return true;
+      },
+      [&](const char* data, std::size_t n) {
+        if (status != 200) {
+          refused.append(data, n);
+          return true;
+        }
+        if (!parser.feed({data, n}, on_event)) stopped = true;
+        return !stopped && !impl_->cancelled;
+      });
+  if (stopped || impl_->cancelled) return 200;
+  if (!r) throw TransportError("the event stream from goniod at " + impl_->where() + " ended: " + httplib::to_string(r.error()));
+  return r->status;
+}
+
+}  // namespace gonio::api

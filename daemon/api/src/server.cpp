@@ -1,0 +1,769 @@
+#include "gonio/api/server.h"
+
+#include <fcntl.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <numbers>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <httplib.h>
+
+#include "gonio/daemon/input.h"
+#include "gonio/daemon/log.h"
+#include "gonio/drivers/camera.h"
+#include "gonio/drivers/light.h"
+#include "gonio/drivers/modbus_axis.h"
+#include "gonio/drivers/modbus_link.h"
+#include "gonio/planner/mesh.h"
+
+namespace gonio::api {
+
+extern const char* const kOpenApiDocument;  // openapi.json, embedded by CMake
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace gd = gonio::drivers;
+namespace gdm = gonio::daemon;
+using nlohmann::json;
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr int kMaxJsonDepth = 16;
+constexpr auto kKeepAlive = std::chrono::seconds(10);  // a comment on a quiet event stream
+
+// A refusal with its status and code, thrown by the routes' input checks.
+struct HttpError : std::runtime_error {
+  int status;
+  std::string code;
+  HttpError(int s, std::string c, const std::string& message) : std::runtime_error(message), status(s), code(std::move(c)) {}
+};
+
+void send_error(httplib::Response& res, int status, const std::string& code, const std::string& message,
+                json extra = json::object()) {
+  extra["error"] = {{"code", code}, {"message", message}};
+  res.status = status;
+  // A message may quote what the client sent: bytes that are not UTF-8 are replaced, not thrown on.
+  res.set_content(extra.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
+}
+
+void send_json(httplib::Response& res, const json& body, int status = 200) {
+  res.status = status;
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
+}
+
+// A request body as JSON: an object (an empty body is {}), nested at most kMaxJsonDepth deep.
+json parse_body(const std::string& body) {
+  if (body.find_first_not_of(" \t\r\n") == std::string::npos) return json::object();
+  json j;
+  try {
+    j = json::parse(body, [](int depth, json::parse_event_t, json&) {
+      if (depth > kMaxJsonDepth) throw HttpError(400, "bad_json", "the body is nested deeper than " + std::to_string(kMaxJsonDepth));
+      return true;
+    });
+  } catch (const json::exception& e) {  // a syntax error, or a number beyond a double (out_of_range)
+    throw HttpError(400, "bad_json", std::string("the body is not JSON goniod can read: ") + e.what());
+  }
+  if (!j.is_object()) throw HttpError(400, "bad_json", "the body must be a JSON object");
+  return j;
+}
+
+// Reads the keys of a JSON object body strictly: types and ranges checked, the rest refused.
+class Fields {
+ public:
+  explicit Fields(const json& j) : j_(j) {}
+  const json* find(const std::string& key) {
+    used_.insert(key);
+    auto it = j_.find(key);
+    return it == j_.end() ? nullptr : &*it;
+  }
+  double number(const std::string& key, double fallback, double lo, double hi, bool required = false) {
+    const json* v = find(key);
+    if (!v) {
+      if (required) throw HttpError(400, "bad_request", key + ": missing");
+      return fallback;
+    }
+    if (!v->is_number()) throw HttpError(400, "bad_request", key + ": must be a number, not " + v->dump());
+    const double x = v->get<double>();
+    if (!std::isfinite(x) || x < lo || x > hi) {
+      std::ostringstream s;
+      s << key << ": " << v->dump() << " is out of range [" << lo << ", " << hi << "]";
+      throw HttpError(400, "bad_request", s.str());
+    }
+    return x;
+  }
+  int integer(const std::string& key, int fallback, int lo, int hi) {
+    const json* v = find(key);
+    if (!v) return fallback;
+    if (!v->is_number_integer()) throw HttpError(400, "bad_request", key + ": must be an integer, not " + v->dump());
+    const auto x = v->get<std::int64_t>();
+    if (x < lo || x > hi)
+      throw HttpError(400, "bad_request", key + ": " + std::to_string(x) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return static_cast<int>(x);
+  }
+  std::string text(const std::string& key, bool required) {
+    const json* v = find(key);
+    if (!v) {
+      if (required) throw HttpError(400, "bad_request", key + ": missing");
+      return {};
+    }
+    if (!v->is_string()) throw HttpError(400, "bad_request", key + ": must be a string, not " + v->dump());
+    return v->get<std::string>();
+  }
+  bool flag(const std::string& key, bool fallback) {
+    const json* v = find(key);
+    if (!v) return fallback;
+    if (!v->is_boolean()) throw HttpError(400, "bad_request", key + ": must be true or false, not " + v->dump());
+    return v->get<bool>();
+  }
+  Eigen::Vector3d direction(const std::string& key) {
+    const json* v = find(key);
+    if (!v) throw HttpError(400, "bad_request", key + ": missing");
+    try {
+      return gdm::unit_direction(gdm::read_vec(*v, key), key);
+    } catch (const std::invalid_argument& e) {
+      throw HttpError(400, "bad_request", e.what());
+    }
+  }
+  void no_unknown_keys() const {
+    for (const auto& [k, v] : j_.items())
+      if (!used_.count(k)) throw HttpError(400, "bad_request", k + ": unknown key");
+  }
+
+ private:
+  const json& j_;
+  std::set<std::string> used_;
+};
+
+// A decimal integer path segment in [0, hi]; anything else is no such resource.
+int path_index(const std::string& s, int hi, const std::string& what) {
+  int v = -1;
+  const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (s.empty() || ec != std::errc() || p != s.data() + s.size() || v < 0 || v > hi)
+    throw HttpError(404, "no_view", what + " '" + s + "' is not a view index");
+  return v;
+}
+
+bool constant_time_equal(const std::string& a, const std::string& b) {
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i % std::max<std::size_t>(b.size(), 1)]);
+  return diff == 0 && !b.empty();
+}
+
+// `p` lies inside the folder `dir` (both made canonical: no "..", no symbolic link out).
+bool inside(const fs::path& p, const fs::path& dir) {
+  std::error_code ec;
+  const fs::path cp = fs::weakly_canonical(p, ec);
+  if (ec) return false;
+  const fs::path cd = fs::weakly_canonical(dir, ec);
+  if (ec) return false;
+  auto d = cd.begin(), q = cp.begin();
+  for (; d != cd.end(); ++d, ++q)
+    if (q == cp.end() || *q != *d) return false;
+  return q != cp.end();
+}
+
+std::string read_whole(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) throw HttpError(404, "no_file", "the view has no file '" + p.filename().string() + "'");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string sse(const Event& e) {
+  return "id: " + std::to_string(e.id) + "\nevent: " + e.type + "\ndata: " + e.data.dump() + "\n\n";
+}
+
+}  // namespace
+
+struct ApiServer::Impl {
+  gdm::ScanEngine& engine;
+  EventBus& bus;
+  ServerOptions options;
+  std::shared_ptr<spdlog::logger> log = gdm::logger("api");
+  const std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+  std::atomic<int> streams{0};
+
+  struct Listener {
+    httplib::Server http;
+    std::thread thread;
+    bool tcp = false;
+  };
+  std::vector<std::unique_ptr<Listener>> listeners;
+  int port = 0;
+  bool stopped = false;
+
+  struct Call {
+    const httplib::Request& req;
+    httplib::Response& res;
+    std::vector<std::string> params;  // the path's {…} segments, in order
+  };
+  using Handler = void (Impl::*)(Call&);
+  struct Def {
+    const char* method;
+    const char* path;
+    bool mutating;
+    Handler handler;
+  };
+  static const std::vector<Def>& table();
+
+  Impl(gdm::ScanEngine& e, EventBus& b, ServerOptions o) : engine(e), bus(b), options(std::move(o)) {}
+
+  // --- dispatch ----------------------------------------------------------------------------
+
+  void configure(httplib::Server& http, bool tcp) {
+    const auto& c = options.config;
+    http.new_task_queue = [n = c.threads] { return new httplib::ThreadPool(static_cast<std::size_t>(n)); };
+    http.set_payload_max_length(c.max_body_bytes);
+    const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(c.timeout_s));
+    http.set_read_timeout(t);
+    http.set_write_timeout(t);
+    http.set_keep_alive_timeout(static_cast<time_t>(std::ceil(c.timeout_s)));
+    http.set_keep_alive_max_count(100);
+    const httplib::Server::Handler dispatch = [this, tcp](const httplib::Request& req, httplib::Response& res) {
+      serve(req, res, tcp);
+    };
+    http.Get(".*", dispatch).Post(".*", dispatch).Put(".*", dispatch).Patch(".*", dispatch);
+    http.Delete(".*", dispatch).Options(".*", dispatch);
+    // What httplib refuses itself (a huge body 413, a bad request line 400) gets the JSON form.
+    http.set_error_handler([](const httplib::Request&, httplib::Response& res) {
+      if (!res.body.empty()) return;
+      const bool large = res.status == 413, long_uri = res.status == 414;
+      send_error(res, res.status, large ? "body_too_large" : long_uri ? "uri_too_long" : "bad_http",
+                 large      ? "the request body is over the size limit ([api] max_body_bytes)"
+                 : long_uri ? "the request's path is too long"
+                            : "the request is not one HTTP/1.1 request goniod can read (status " + std::to_string(res.status) + ")");
+    });
+    http.set_exception_handler([this](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+      try {
+        std::rethrow_exception(ep);
+      } catch (const std::exception& e) {
+        log->error("unhandled: {}", e.what());
+        send_error(res, 500, "internal", e.what());
+      } catch (...) {
+        send_error(res, 500, "internal", "an unknown exception");
+      }
+    });
+  }
+
+  static bool match(const std::string& pattern, const std::string& path, std::vector<std::string>& params) {
+    params.clear();
+    std::size_t i = 0, j = 0;
+    while (i < pattern.size() && j <= path.size()) {
+      if (pattern[i] == '{') {
+        const std::size_t close = pattern.find('}', i);
+        const std::size_t end = std::min(path.find('/', j), path.size());
+        // a parameter ends at '/' or at the literal that follows it in the pattern (".png")
+        std::string literal = pattern.substr(close + 1, pattern.find_first_of("/{", close + 1) - close - 1);
+        std::size_t stop = end;
+        if (!literal.empty()) {
+          if (end - j <= literal.size() || path.compare(end - literal.size(), literal.size(), literal) != 0) return false;
+          stop = end - literal.size();
+        }
+        if (stop == j) return false;
+        params.push_back(path.substr(j, stop - j));
+        i = close + 1;
+        j = stop;
+      } else {
+        if (j >= path.size() || pattern[i] != path[j]) return false;
+        ++i;
+        ++j;
+      }
+    }
+    return i == pattern.size() && j == path.size();
+  }
+
+  void serve(const httplib::Request& req, httplib::Response& res, bool tcp) {
+    const Def* found = nullptr;
+    std::vector<std::string> params;
+    std::string allowed;
+    for (const auto& d : table()) {
+      if (!match(d.path, req.path, params)) continue;
+      if (req.method == d.method || (req.method == "HEAD" && std::string(d.method) == "GET")) {
+        found = &d;
+        break;
+      }
+      allowed += (allowed.empty() ? "" : ", ") + std::string(d.method);
+    }
+    try {
+      if (!found) {
+        if (!allowed.empty()) {
+          res.set_header("Allow", allowed);
+          throw HttpError(405, "method_not_allowed", req.method + " is not allowed on " + req.path + " (allowed: " + allowed + ")");
+        }
+        throw HttpError(404, "no_route", "no route " + req.method + " " + req.path);
+      }
+      if (tcp && found->mutating) authorise(req, res);
+      Call call{req, res, params};
+      (this->*found->handler)(call);
+    } catch (const HttpError& e) {
+      send_error(res, e.status, e.code, e.what());
+    } catch (const gdm::ScanError& e) {
+      send_error(res, 409, "conflict", e.what());
+    } catch (const gd::ConfigError& e) {
+      send_error(res, 400, "bad_spec", e.what());
+    } catch (const gd::AxisFault& e) {
+      bus.publish("fault", {{"source", "rig"}, {"message", e.what()}});
+      send_error(res, 422, "axis_fault", e.what());
+    } catch (const gd::LinkError& e) {
+      send_error(res, 503, "rig_unreachable", e.what());
+    } catch (const gd::CameraError& e) {
+      send_error(res, 503, "camera_fault", e.what());
+    } catch (const gd::LightError& e) {
+      send_error(res, 503, "light_fault", e.what());
+    } catch (const planner::MeshError& e) {
+      send_error(res, 400, "bad_mesh", e.what());
+    } catch (const std::invalid_argument& e) {
+      send_error(res, 400, "bad_request", e.what());
+    } catch (const gdm::JournalError& e) {
+      log->error("{} {}: {}", req.method, req.path, e.what());
+      send_error(res, 500, "storage", e.what());
+    } catch (const std::exception& e) {
+      log->error("{} {}: {}", req.method, req.path, e.what());
+      send_error(res, 500, "internal", e.what());
+    }
+    log->debug("{} {} {} {}", tcp ? "tcp" : "unix", req.method, req.path, res.status);
+  }
+
+  void authorise(const httplib::Request& req, httplib::Response& res) const {
+    const std::string h = req.get_header_value("Authorization");
+    if (h.empty()) {
+      res.set_header("WWW-Authenticate", "Bearer");
+      throw HttpError(401, "unauthorized", "this call needs the header 'Authorization: Bearer <token>' (the token is in the api token file)");
+    }
+    const std::string prefix = "Bearer ";
+    if (h.rfind(prefix, 0) != 0 || !constant_time_equal(h.substr(prefix.size()), options.token)) {
+      res.set_header("WWW-Authenticate", "Bearer error=\"invalid_token\"");
+      throw HttpError(401, "unauthorized", "the bearer token is wrong");
+    }
+  }
+
+  static void no_body(const Call& c) {
+    if (!parse_body(c.req.body).empty()) throw HttpError(400, "bad_request", "this call takes no body");
+  }
+
+  // The scan of the path, or 404.
+  gdm::ScanInfo scan(const std::string& id) {
+    try {
+      return engine.info(id);
+    } catch (const gdm::ScanError& e) {
+      throw HttpError(404, "no_scan", e.what());
+    }
+  }
+
+  // --- routes ------------------------------------------------------------------------------
+
+  void status(Call& c) {
+    json rig = {{"available", true}};
+    try {
+      json axes = json::array();
+      std::istringstream lines(engine.rig_status());
+      for (std::string l; std::getline(lines, l);)
+        if (!l.empty()) axes.push_back(l);
+      rig["axes"] = axes;
+    } catch (const gdm::ScanError& e) {  // a scan holds the rig
+      rig = {{"available", false}, {"message", e.what()}};
+    } catch (const std::exception& e) {  // the rig does not answer
+      rig = {{"available", false}, {"message", e.what()}};
+    }
+    json active = nullptr, queued = json::array();
+    for (const auto& s : engine.scans()) {
+      if (s.state == gdm::ScanState::running) active = to_json(s);
+      if (s.state == gdm::ScanState::queued) queued.push_back(s.id);
+    }
+    send_json(c.res, {{"daemon",
+                       {{"name", "goniod"},
+                        {"api", "v1"},
+                        {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()},
+                        {"last_event_id", bus.last_id()}}},
+                      {"rig", rig},
+                      {"active", active},
+                      {"queued", queued}});
+  }
+
+  template <class F>
+  void rig_call(Call& c, const std::string& action, F&& f) {
+    json result = f();
+    bus.publish("rig", {{"action", action}});
+    result["action"] = action;
+    send_json(c.res, result);
+  }
+
+  void home(Call& c) {
+    no_body(c);
+    rig_call(c, "home", [&] {
+      engine.home();
+      return json::object();
+    });
+  }
+  void jog(Call& c) {
+    const json body = parse_body(c.req.body);
+    Fields f(body);
+    const std::string axis = f.text("axis", true);
+    const double degrees = f.number("degrees", 0, -360, 360, true);
+    f.no_unknown_keys();
+    rig_call(c, "jog", [&] {
+      engine.jog(axis, degrees * kDeg);
+      return json{{"axis", axis}, {"degrees", degrees}};
+    });
+  }
+  void move(Call& c) {
+    const json body = parse_body(c.req.body);
+    Fields f(body);
+    const Eigen::Vector3d camera = f.direction("camera"), light = f.direction("light");
+    f.no_unknown_keys();
+    rig_call(c, "move", [&] {
+      engine.move({camera, light});
+      return json{{"camera", {camera.x(), camera.y(), camera.z()}}, {"light", {light.x(), light.y(), light.z()}}};
+    });
+  }
+  void capture(Call& c) {
+    const json body = parse_body(c.req.body);
+    Fields f(body);
+    gdm::HdrSettings h;
+    h.exposure = f.number("exposure_ms", 0, 0, 1e5) / 1000.0;
+    h.frames = f.integer("hdr_frames", h.frames, 1, 15);
+    h.step = f.number("hdr_step", h.step, 1.001, 16);
+    h.dark_frames = f.flag("dark_frames", h.dark_frames);
+    f.no_unknown_keys();
+    rig_call(c, "capture", [&] {
+      const gdm::HdrCapture cap = engine.capture(h);
+      return json{{"width", cap.image.width},
+                  {"height", cap.image.height},
+                  {"exposures_s", cap.exposures},
+                  {"dark_frames", !cap.darks.empty()},
+                  {"valid_fraction", cap.valid_fraction}};
+    });
+  }
+  void estop(Call& c) {
+    engine.estop();  // first, whatever the body holds
+    bus.publish("estop", {{"source", "api"}});
+    send_json(c.res, {{"action", "estop"}});
+  }
+  void clear(Call& c) {
+    no_body(c);
+    rig_call(c, "clear", [&] {
+      engine.clear();
+      return json::object();
+    });
+  }
+
+  void create(Call& c) {
+    const auto& dirs = options.config.mesh_dirs;
+    const fs::path base = dirs.empty() ? fs::path() : dirs.front();
+    const gdm::ScanSpec spec = gdm::ScanSpec::parse(c.req.body, "request", base);
+    const std::string& mesh = spec.object.mesh;
+    if (mesh != "sphere" && mesh != "torus") {
+      if (dirs.empty())
+        throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "': goniod takes no mesh files over the API "
+                                                 "([api] mesh_dirs is empty): give a built-in shape (sphere, torus)");
+      const bool allowed = std::any_of(dirs.begin(), dirs.end(), [&](const fs::path& d) { return inside(mesh, d); });
+      if (!allowed) throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "' is outside the mesh folders of [api] mesh_dirs");
+    }
+    const std::string id = engine.create(c.req.body, "request", base);
+    c.res.set_header("Location", "/v1/scans/" + id);
+    send_json(c.res, to_json(engine.info(id)), 201);
+  }
+  void list(Call& c) {
+    json all = json::array();
+    for (const auto& s : engine.scans()) all.push_back(to_json(s));
+    send_json(c.res, {{"scans", all}});
+  }
+  void show(Call& c) { send_json(c.res, to_json(scan(c.params[0]))); }
+  void validate(Call& c) {
+    no_body(c);
+    scan(c.params[0]);
+    const gdm::Validation v = engine.validate(c.params[0]);
+    json body = {{"ok", v.ok()},
+                 {"problems", v.problems},
+                 {"predicted_s", v.predicted_seconds},
+                 {"motion_s", v.motion_seconds},
+                 {"exposure_s", v.exposure_seconds},
+                 {"scan", to_json(engine.info(c.params[0]))}};
+    if (v.ok()) return send_json(c.res, body);
+    std::string all;
+    for (const auto& p : v.problems) all += (all.empty() ? "" : "; ") + p;
+    send_error(c.res, 422, "invalid_scan", all, body);
+  }
+  template <void (gdm::ScanEngine::*F)(const std::string&)>
+  void transition(Call& c) {
+    no_body(c);
+    scan(c.params[0]);
+    (engine.*F)(c.params[0]);
+    send_json(c.res, to_json(engine.info(c.params[0])));
+  }
+  void remove(Call& c) {
+    no_body(c);
+    scan(c.params[0]);
+    engine.remove(c.params[0]);
+    send_json(c.res, {{"deleted", c.params[0]}});
+  }
+  void views(Call& c) {
+    scan(c.params[0]);
+    json all = json::array();
+    for (const auto& v : engine.views(c.params[0])) all.push_back({{"index", v.index}, {"record", v.record}});
+    send_json(c.res, {{"scan", c.params[0]}, {"views", all}});
+  }
+  // A committed view's folder and its record, or 404.
+  std::pair<fs::path, json> view(const Call& c) {
+    const std::string& id = c.params[0];
+    scan(id);
+    const int n = path_index(c.params[1], 99999, "view");
+    for (const auto& v : engine.views(id))
+      if (v.index == n) return {engine.journal().view_dir(id, n), v.record};
+    throw HttpError(404, "no_view", "scan " + id + " has no committed view " + std::to_string(n));
+  }
+  void frame_png(Call& c) {
+    const auto [dir, record] = view(c);
+    // The middle of the bracket: the exposure the scan asked for.
+    const std::size_t frames = record.contains("exposures_s") ? record.at("exposures_s").size() : 1;
+    c.res.set_content(read_whole(dir / ("lit_" + std::to_string(frames / 2) + ".png")), "image/png");
+  }
+  void frame_exr(Call& c) {
+    const auto [dir, record] = view(c);
+    c.res.set_content(read_whole(dir / "radiance.exr"), "image/x-exr");
+  }
+  void document(Call& c) { c.res.set_content(kOpenApiDocument, "application/json"); }
+
+  json snapshot(bool gap) {
+    json all = json::array();
+    for (const auto& s : engine.scans()) all.push_back(to_json(s));
+    return {{"scans", all}, {"gap", gap}};
+  }
+
+  void events(Call& c) {
+    std::uint64_t cursor = 0;
+    bool fresh = true;
+    std::string last = c.req.get_header_value("Last-Event-ID");
+    if (last.empty() && c.req.has_param("last_event_id")) last = c.req.get_param_value("last_event_id");
+    if (!last.empty()) {
+      const auto [p, ec] = std::from_chars(last.data(), last.data() + last.size(), cursor);
+      if (ec != std::errc() || p != last.data() + last.size())
+        throw HttpError(400, "bad_request", "Last-Event-ID: '" + last + "' is not an event id");
+      fresh = false;
+    }
+    const int max = options.config.max_event_clients;
+    if (streams.fetch_add(1) >= max) {
+      --streams;
+      throw HttpError(503, "too_many_streams", "goniod serves at most " + std::to_string(max) + " event streams at once");
+    }
+    struct Stream {
+      std::uint64_t cursor;
+      bool snapshot;
+    };
+    auto st = std::make_shared<Stream>(Stream{cursor, fresh});
+    c.res.set_header("Cache-Control", "no-store");
+    c.res.set_chunked_content_provider(
+        "text/event-stream",
+        [this, st](std::size_t, httplib::DataSink& sink) {
+          std::string out;
+          if (st->snapshot) {
+            st->snapshot = false;
+            st->cursor = bus.last_id();  // before the snapshot is taken: what follows it is not lost
+            out = sse({st->cursor, "snapshot", snapshot(false)});
+          } else {
+            EventBus::Batch b = bus.wait_after(st->cursor, kKeepAlive);
+            if (b.closed) {
+              sink.done();
+              return true;
+            }
+            if (b.gap) {  // the client missed more than the window holds: the state as it is now
+              st->cursor = bus.last_id();
+              out = sse({st->cursor, "snapshot", snapshot(true)});
+            } else {
+              for (const auto& e : b.events) {
+                out += sse(e);
+                st->cursor = e.id;
+              }
+            }
+            if (out.empty()) out = ": keep-alive\n\n";
+          }
+          return sink.write(out.data(), out.size());  // false: the client has gone
+        },
+        [this](bool) { --streams; });
+  }
+};
+
+const std::vector<ApiServer::Impl::Def>& ApiServer::Impl::table() {
+  using I = Impl;
+  static const std::vector<Def> t = {
+      {"GET", "/v1/status", false, &I::status},
+      {"GET", "/v1/openapi.json", false, &I::document},
+      {"GET", "/v1/events", false, &I::events},
+      {"POST", "/v1/rig/home", true, &I::home},
+      {"POST", "/v1/rig/jog", true, &I::jog},
+      {"POST", "/v1/rig/move", true, &I::move},
+      {"POST", "/v1/rig/capture", true, &I::capture},
+      {"POST", "/v1/rig/estop", true, &I::estop},
+      {"POST", "/v1/rig/clear", true, &I::clear},
+      {"POST", "/v1/scans", true, &I::create},
+      {"GET", "/v1/scans", false, &I::list},
+      {"GET", "/v1/scans/{id}", false, &I::show},
+      {"DELETE", "/v1/scans/{id}", true, &I::remove},
+      {"POST", "/v1/scans/{id}/validate", true, &I::validate},
+      {"POST", "/v1/scans/{id}/start", true, &I::transition<&gdm::ScanEngine::start>},
+      {"POST", "/v1/scans/{id}/pause", true, &I::transition<&gdm::ScanEngine::pause>},
+      {"POST", "/v1/scans/{id}/resume", true, &I::transition<&gdm::ScanEngine::resume>},
+      {"POST", "/v1/scans/{id}/abort", true, &I::transition<&gdm::ScanEngine::abort>},
+      {"GET", "/v1/scans/{id}/views", false, &I::views},
+      {"GET", "/v1/scans/{id}/views/{n}/frame.png", false, &I::frame_png},
+      {"GET", "/v1/scans/{id}/views/{n}/frame.exr", false, &I::frame_exr},
+  };
+  return t;
+}
+
+namespace {
+
+// A Unix socket path free to bind: a stale socket (nothing answers on it) is removed; a live
+// one, or anything that is not a socket, is refused.
+void claim_socket(const fs::path& path) {
+  sockaddr_un addr{};
+  if (path.string().size() >= sizeof addr.sun_path)
+    throw ApiError("the API socket path '" + path.string() + "' is longer than " + std::to_string(sizeof addr.sun_path - 1) +
+                   " characters: set [api] socket to a shorter one");
+  struct stat st {};
+  if (lstat(path.c_str(), &st) != 0) return;
+  if (!S_ISSOCK(st.st_mode)) throw ApiError("the API socket path '" + path.string() + "' exists and is not a socket");
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) throw ApiError(std::string("socket: ") + std::strerror(errno));
+  addr.sun_family = AF_UNIX;
+  std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
+  const bool live = ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0;
+  ::close(fd);
+  if (live) throw ApiError("another goniod serves the API socket '" + path.string() + "'");
+  if (::unlink(path.c_str()) != 0) throw ApiError("cannot remove the stale socket '" + path.string() + "': " + std::strerror(errno));
+}
+
+}  // namespace
+
+ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions options)
+    : impl_(std::make_unique<Impl>(engine, bus, std::move(options))) {
+  Impl& m = *impl_;
+  const auto& c = m.options.config;
+  if (m.options.tcp) {
+    if (m.options.token.empty()) throw ApiError("the API over TCP needs a token");
+    auto l = std::make_unique<Impl::Listener>();
+    l->tcp = true;
+    m.configure(l->http, true);
+    if (c.port == 0) {
+      m.port = l->http.bind_to_any_port(c.bind);
+      if (m.port <= 0) throw ApiError("cannot listen on " + c.bind + " (any port): " + std::strerror(errno));
+    } else {
+      if (!l->http.bind_to_port(c.bind, c.port))
+        throw ApiError("cannot listen on " + c.bind + ":" + std::to_string(c.port) + ": " + std::strerror(errno) +
+                       " (another goniod? set [api] port)");
+      m.port = c.port;
+    }
+    m.listeners.push_back(std::move(l));
+  }
+  if (!m.options.socket.empty()) {
+    claim_socket(m.options.socket);
+    auto l = std::make_unique<Impl::Listener>();
+    m.configure(l->http, false);
+    l->http.set_address_family(AF_UNIX);
+    if (!l->http.bind_to_port(m.options.socket.string(), 80))
+      throw ApiError("cannot listen on the socket '" + m.options.socket.string() + "': " + std::strerror(errno));
+    // Before anything listens on it: no connection is taken under a wider mode.
+    if (::chmod(m.options.socket.c_str(), 0660) != 0)
+      throw ApiError("cannot set the mode of '" + m.options.socket.string() + "': " + std::strerror(errno));
+    m.listeners.push_back(std::move(l));
+  }
+  for (auto& l : m.listeners) {
+    Impl::Listener* raw = l.get();
+    l->thread = std::thread([raw, this] {
+      if (!raw->http.listen_after_bind() && !impl_->stopped) impl_->log->error("the API listener ended unexpectedly");
+    });
+  }
+  if (m.port) m.log->info("API on http://{}:{}", c.bind, m.port);
+  if (!m.options.socket.empty()) m.log->info("API on the socket {}", m.options.socket.string());
+}
+
+ApiServer::~ApiServer() { stop(); }
+
+void ApiServer::stop() {
+  Impl& m = *impl_;
+  if (m.stopped) return;
+  m.stopped = true;
+  m.bus.close();
+  for (auto& l : m.listeners) l->http.stop();
+  for (auto& l : m.listeners)
+    if (l->thread.joinable()) l->thread.join();
+  if (!m.options.socket.empty()) ::unlink(m.options.socket.c_str());
+}
+
+int ApiServer::port() const { return impl_->port; }
+const fs::path& ApiServer::socket() const { return impl_->options.socket; }
+
+const std::vector<ApiServer::Route>& ApiServer::routes() {
+  static const std::vector<Route> r = [] {
+    std::vector<Route> out;
+    for (const auto& d : Impl::table()) out.push_back({d.method, d.path, d.mutating});
+    return out;
+  }();
+  return r;
+}
+
+const std::string& ApiServer::openapi() {
+  static const std::string doc = kOpenApiDocument;
+  return doc;
+}
+
+std::string load_or_create_token(const fs::path& file) {
+  struct stat st {};
+  if (::stat(file.c_str(), &st) == 0) {
+    if (!S_ISREG(st.st_mode)) throw ApiError("the API token file '" + file.string() + "' is not a file");
+    if (st.st_mode & 077)
+      throw ApiError("the API token file '" + file.string() + "' may be read by others: chmod 600 it");
+    std::ifstream in(file);
+    std::string token;
+    std::getline(in, token);
+    if (!in && !in.eof()) throw ApiError("cannot read the API token file '" + file.string() + "'");
+    if (token.size() < 32 || token.find_first_of(" \t\r") != std::string::npos)
+      throw ApiError("the API token file '" + file.string() + "' holds no token (one line of at least 32 characters, no spaces)");
+    return token;
+  }
+  if (errno != ENOENT) throw ApiError("cannot read the API token file '" + file.string() + "': " + std::strerror(errno));
+  unsigned char random[32];
+  {
+    std::ifstream urandom("/dev/urandom", std::ios::binary);
+    if (!urandom.read(reinterpret_cast<char*>(random), sizeof random)) throw ApiError("cannot read /dev/urandom");
+  }
+  std::string token;
+  for (unsigned char b : random) {
+    static const char* hex = "0123456789abcdef";
+    token += hex[b >> 4];
+    token += hex[b & 15];
+  }
+  std::error_code ec;
+  fs::create_directories(file.parent_path(), ec);
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+  if (fd < 0) throw ApiError("cannot make the API token file '" + file.string() + "': " + std::strerror(errno));
+  const std::string line = token + "\n";
+  const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
+  ::close(fd);
+  if (!ok) throw ApiError("cannot write the API token file '" + file.string() + "'");
+  gdm::logger("api")->info("made the API token file {}", file.string());
+  return token;
+}
+
+fs::path default_socket(const fs::path& state_dir) {
+  // systemd lists several runtime directories with ':' between them; goniod's is the first.
+  if (const char* r = std::getenv("RUNTIME_DIRECTORY"); r && *r) return fs::path(std::string(r).substr(0, std::string(r).find(':'))) / "goniod.sock";
+  return state_dir / "goniod.sock";
+}
+
+fs::path default_token_file(const fs::path& state_dir) { return state_dir / "api-token"; }
+
+}  // namespace gonio::api

@@ -1,0 +1,225 @@
+#pragma once
+// goniod's API as goniod serves it, in the test's process: the simulated rig (gonio-sim's Modbus
+// server on loopback), a scan engine on it in a fresh state directory, the event bus, and the
+// API server on an ephemeral loopback port and a Unix socket. Clients talk real HTTP to it.
+//
+// Synchronisation: a test waits on the event stream or on the gate, which holds the engine's
+// processing thread inside on_view of one view until released; no sleep stands in for an event.
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <filesystem>
+#include <mutex>
+#include <sstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "gonio/api/client.h"
+#include "gonio/api/event_bus.h"
+#include "gonio/api/server.h"
+#include "gonio/daemon/scan_engine.h"
+#include "gonio/gpu/context.h"
+#include "gonio/sim/in_process.h"
+
+namespace gonio::api::test {
+
+namespace fs = std::filesystem;
+namespace gdm = gonio::daemon;
+
+constexpr double kTimeScale = 40.0;  // simulated seconds per wall-clock second
+constexpr auto kDeadline = std::chrono::seconds(60);
+inline const std::string kToken = "test-token-0123456789abcdef0123456789abcdef";
+
+inline bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+inline bool have_gl(std::string& why) {
+  try {
+    gpu::GlContext::create();
+    return true;
+  } catch (const gpu::GpuError& e) {
+    why = e.what();
+    return false;
+  }
+}
+#define REQUIRE_GL()                                     \
+  do {                                                   \
+    std::string why_no_gl;                               \
+    if (!::gonio::api::test::have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl;  \
+  } while (0)
+
+// A fresh folder, removed afterwards. Short: a Unix socket's path has at most 107 characters.
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    static std::atomic<int> serial{0};
+    path = fs::temp_directory_path() / ("gonio-api-" + std::to_string(::getpid()) + "-" + std::to_string(serial++));
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+};
+
+// Holds the processing thread once view `index` of any scan is committed, until released.
+class Gate {
+ public:
+  void on_view(const gdm::ViewReport& r) {
+    std::unique_lock lock(m_);
+    if (r.index != index_ || open_) return;
+    held_ = true;
+    cv_.notify_all();
+    cv_.wait(lock, [&] { return open_; });
+    held_ = false;
+  }
+  void arm(int index) {
+    std::lock_guard lock(m_);
+    index_ = index;
+    open_ = false;
+  }
+  bool wait_held() {
+    std::unique_lock lock(m_);
+    return cv_.wait_for(lock, kDeadline, [&] { return held_; });
+  }
+  void release() {
+    std::lock_guard lock(m_);
+    open_ = true;
+    index_ = -1;
+    cv_.notify_all();
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_;
+  int index_ = -1;
+  bool open_ = true, held_ = false;
+};
+
+struct Harness {
+  TempDir dir;
+  Gate gate;
+  gonio::sim::InProcessSim sim;
+  EventBus bus;
+  std::unique_ptr<gdm::ScanEngine> engine;
+  std::unique_ptr<ApiServer> server;
+
+  explicit Harness(gdm::ApiConfig config = small_config(), std::size_t window = 4096)
+      : sim(GONIO_SOURCE_DIR "/config/sim.toml", kTimeScale), bus(window) {
+    gdm::EngineOptions o;
+    o.state_dir = dir.path / "state";
+    o.on_view = [this](const gdm::ViewReport& r) { gate.on_view(r); };
+    publish_engine_events(bus, o);
+    engine = std::make_unique<gdm::ScanEngine>(std::make_unique<gdm::Rig>(sim.rig()), std::move(o));
+    ServerOptions s;
+    s.config = std::move(config);
+    s.config.port = 0;
+    s.token = kToken;
+    s.socket = dir.path / "goniod.sock";
+    server = std::make_unique<ApiServer>(*engine, bus, s);
+  }
+  ~Harness() {
+    gate.release();
+    server.reset();
+    engine.reset();
+  }
+
+  static gdm::ApiConfig small_config() {
+    gdm::ApiConfig c;
+    c.threads = 8;
+    c.max_event_clients = 4;
+    c.max_body_bytes = 64 * 1024;
+    c.timeout_s = 2.0;
+    return c;
+  }
+
+  Endpoint tcp(const std::string& token = kToken) const {
+    Endpoint e;
+    e.port = server->port();
+    e.token = token;
+    return e;
+  }
+  Endpoint unix_socket() const {
+    Endpoint e;
+    e.socket = server->socket();
+    return e;
+  }
+};
+
+// A small planned scan of the simulator's own object.
+inline std::string planned_spec(int views) {
+  std::ostringstream s;
+  s << "name = \"api\"\n[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\nstrategy = \"planner\"\nseed = 1\n"
+       "atlas = 48\nsphere_points = 16\nrefine_evaluations = 12\n[budget]\nviews = "
+    << views << "\n";
+  return s.str();
+}
+
+// Events of a stream, gathered on a thread of their own until `stop` says so.
+struct Follower {
+  std::mutex m;
+  std::condition_variable cv;
+  std::vector<SseEvent> events;
+  std::atomic<bool> quit{false};
+  std::thread thread;
+  std::string failure;
+
+  std::unique_ptr<Client> client;
+
+  Follower(Endpoint e, std::string last_id = {}) : client(std::make_unique<Client>(e)) {
+    thread = std::thread([this, last_id] {
+      try {
+        client->follow(last_id, [&](const SseEvent& ev) {
+          std::lock_guard lock(m);
+          events.push_back(ev);
+          cv.notify_all();
+          return !quit.load();
+        });
+      } catch (const std::exception& ex) {
+        std::lock_guard lock(m);
+        failure = ex.what();
+      }
+      std::lock_guard lock(m);
+      quit = true;
+      cv.notify_all();
+    });
+  }
+  ~Follower() { stop(); }
+  // Waits (bounded) until `done(events)` holds.
+  template <class P>
+  bool wait(P done) {
+    std::unique_lock lock(m);
+    return cv.wait_for(lock, kDeadline, [&] { return done(events); });
+  }
+  // Ends the stream now.
+  void stop() {
+    quit = true;
+    client->cancel();
+    if (thread.joinable()) thread.join();
+  }
+  std::vector<SseEvent> copy() {
+    std::lock_guard lock(m);
+    return events;
+  }
+};
+
+inline nlohmann::json data(const SseEvent& e) { return nlohmann::json::parse(e.data); }
+
+// Whether the events hold a "scan" event of `id` in `state`.
+inline bool has_state(const std::vector<SseEvent>& evs, const std::string& id, const std::string& state) {
+  for (const auto& e : evs)
+    if (e.type == "scan") {
+      const auto d = data(e);
+      if (d["id"] == id && d["state"] == state) return true;
+    }
+  return false;
+}
+
+}  // namespace gonio::api::test
