@@ -31,3 +31,9 @@ target_compile_definitions(goniod PRIVATE GONIO_DEFAULT_SIM_RIG="${PROJECT_SOURC
 gonio_target_warnings(goniod)
 install(TARGETS goniod RUNTIME DESTINATION bin)
 
+
+# gonioctl: goniod's command-line client (gonio::api's Client).
+add_executable(gonioctl gonioctl/main.cpp)
+target_link_libraries(gonioctl PRIVATE gonio::api CLI11::CLI11)
+gonio_target_warnings(gonioctl)
+install(TARGETS gonioctl RUNTIME DESTINATION bin)

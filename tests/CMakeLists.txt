@@ -148,10 +148,13 @@ add_dependencies(goniod_tests goniod)
 # goniod's API over real HTTP (loopback TCP, a Unix socket) against the engine on the simulated
 # rig; the hostile-request loop (GONIO_API_HOSTILE_REQUESTS, README) and the OpenAPI document.
 gonio_add_test(NAME api_tests
-  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp
+  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp
   LIBS gonio::api gonio::sim gonio::gpu
   LABELS api)
-target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             GONIOD_BINARY="$<TARGET_FILE:goniod>"
+                                             GONIOCTL_BINARY="$<TARGET_FILE:gonioctl>")
+add_dependencies(api_tests goniod gonioctl)
 # The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
 # which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.
 find_program(GONIO_VALIDATE_API validate-api)

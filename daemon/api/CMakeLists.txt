@@ -9,6 +9,6 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_S
 configure_file(src/openapi.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp @ONLY)
 
 gonio_add_module(NAME api
-  SOURCES src/event_bus.cpp src/server.cpp src/client.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
+  SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
   PUBLIC gonio::daemon nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::HTTPLIB)

@@ -66,6 +66,8 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGUSR1);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A client that goes away mid-reply is the API's error to handle, not a signal that ends goniod.
+  std::signal(SIGPIPE, SIG_IGN);
 
   try {
     gdm::DaemonConfig config = config_path.empty() ? gdm::DaemonConfig{} : gdm::DaemonConfig::load(config_path);
