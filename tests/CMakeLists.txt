@@ -32,6 +32,8 @@ target_compile_definitions(motion_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
 gonio_add_benchmark(capture_bench bench/capture_bench.cpp gonio::sim)
 gonio_add_benchmark(scan_bench bench/scan_bench.cpp gonio::daemon gonio::sim)
 target_compile_definitions(scan_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gonio_add_benchmark(api_bench bench/api_bench.cpp gonio::api gonio::sim)
+target_compile_definitions(api_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 find_package(nlohmann_json 3.10 REQUIRED)
 gonio_add_test(NAME cli_tests

@@ -62,6 +62,7 @@ struct Client::Impl {
     http.set_write_timeout(t);
     http.set_connection_timeout(std::chrono::seconds(5));
     http.set_keep_alive(true);
+    http.set_tcp_nodelay(true);
   }
   httplib::Headers headers() const {
     httplib::Headers h;

@@ -232,6 +232,7 @@ struct ApiServer::Impl {
     http.set_write_timeout(t);
     http.set_keep_alive_timeout(static_cast<time_t>(std::ceil(c.timeout_s)));
     http.set_keep_alive_max_count(100);
+    http.set_tcp_nodelay(true);  // else Nagle and delayed ACKs hold each small reply ~40 ms
     const httplib::Server::Handler dispatch = [this, tcp](const httplib::Request& req, httplib::Response& res) {
       serve(req, res, tcp);
     };
