@@ -61,6 +61,7 @@ add_subdirectory(drivers)
 add_subdirectory(gpu)
 add_subdirectory(sim)
 add_subdirectory(daemon)
+add_subdirectory(systemd)
 
 if(GONIO_BUILD_TESTS)
   enable_testing()

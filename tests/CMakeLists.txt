@@ -150,7 +150,7 @@ add_dependencies(goniod_tests goniod)
 # goniod's API over real HTTP (loopback TCP, a Unix socket) against the engine on the simulated
 # rig; the hostile-request loop (GONIO_API_HOSTILE_REQUESTS, README) and the OpenAPI document.
 gonio_add_test(NAME api_tests
-  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp
+  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
   LIBS gonio::api gonio::sim gonio::gpu
   LABELS api)
 target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -169,6 +169,12 @@ else()
   set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES WILL_FAIL ON)
 endif()
 set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES LABELS api)
+
+# goniod's unit file, as installed but naming the built goniod.
+find_program(GONIO_SYSTEMD_ANALYZE systemd-analyze REQUIRED)
+add_test(NAME Systemd.UnitVerifies
+         COMMAND ${GONIO_SYSTEMD_ANALYZE} verify ${PROJECT_BINARY_DIR}/systemd/verify/goniod.service)
+set_tests_properties(Systemd.UnitVerifies PROPERTIES LABELS api)
 
 if(GONIO_FUZZ)
   add_executable(mesh_fuzz fuzz/mesh_fuzz.cpp)

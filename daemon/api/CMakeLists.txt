@@ -2,6 +2,7 @@
 # httplib stays out of the public headers: Debian builds it as a library whose ABI depends on
 # the defines its pkg-config file gives, so every user of httplib.h must take them from there.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)  # sd_notify: service.h
 
 # The OpenAPI document, embedded: a change to openapi.json re-runs CMake and rebuilds.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json GONIO_OPENAPI_JSON)
@@ -9,6 +10,6 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_S
 configure_file(src/openapi.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp @ONLY)
 
 gonio_add_module(NAME api
-  SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
+  SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
   PUBLIC gonio::daemon nlohmann_json::nlohmann_json
-  PRIVATE PkgConfig::HTTPLIB)
+  PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD)

@@ -12,6 +12,7 @@
 
 #include "gonio/api/event_bus.h"
 #include "gonio/api/server.h"
+#include "gonio/api/service.h"
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/log.h"
 #include "gonio/daemon/scan_engine.h"
@@ -125,6 +126,13 @@ int main(int argc, char** argv) {
     else
       std::printf("goniod: API on %s\n", api.socket.c_str());
     std::fflush(stdout);
+    // Ready once the engine and the API serve (the rig is connected when first needed). The
+    // watchdog's health check: the journal answers.
+    gonio::api::ServiceNotifier service([&] {
+      engine.scans();
+      return true;
+    });
+    service.ready();
 
     if (spec) {
       // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.
@@ -161,6 +169,7 @@ int main(int argc, char** argv) {
     int sig = 0;
     sigwait(&signals, &sig);
     if (sig != SIGUSR1) log->info("signal {}: stopping", sig);
+    service.stopping();
     engine.stop();  // a scan still running is left queued, resumed at the next start
     server.stop();  // after the engine: event streams see its last states
     int code = 0;
