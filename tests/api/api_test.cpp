@@ -294,6 +294,7 @@ TEST(Api, MutatingCallsOverTcpNeedTheToken) {
   Client none(h.tcp("")), wrong(h.tcp("not-the-token")), right(h.tcp());
   Reply r = none.post("/v1/rig/estop");
   EXPECT_ERROR(r, 401, "unauthorized", "needs the header 'Authorization: Bearer <token>'");
+  EXPECT_EQ(r.headers.count("WWW-Authenticate"), 1u);
   EXPECT_ERROR(wrong.post("/v1/scans", planned_spec(2), "application/toml"), 401, "unauthorized", "the bearer token is wrong");
   EXPECT_ERROR(wrong.del("/v1/scans/scan-0001"), 401, "unauthorized", "the bearer token is wrong");
   EXPECT_TRUE(h.engine->scans().empty()) << "a refused call created a scan";
@@ -305,9 +306,10 @@ TEST(Api, MutatingCallsOverTcpNeedTheToken) {
   // The socket needs none.
   Client local(h.unix_socket());
   EXPECT_EQ(local.post("/v1/scans", planned_spec(2), "application/toml").status, 201);
-  // No CORS: nothing allows another origin.
+  // No CORS: no reply allows another origin (a preflight OPTIONS gets 405).
   r = none.get("/v1/status");
   EXPECT_EQ(r.status, 200);
+  for (const auto& [k, v] : r.headers) EXPECT_NE(k.rfind("Access-Control-", 0), 0u) << k << ": " << v;
 }
 
 TEST(Api, TheTokenFileIsMadeOnceWithMode0600AndRefusedWhenOthersMayReadIt) {

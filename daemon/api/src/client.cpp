@@ -72,7 +72,9 @@ struct Client::Impl {
   std::string where() const { return e.socket.empty() ? e.host + ":" + std::to_string(e.port) : e.socket.string(); }
   Reply reply(const httplib::Result& r) const {
     if (!r) throw TransportError("no answer from goniod at " + where() + ": " + httplib::to_string(r.error()));
-    return {r->status, r->body, r->get_header_value("Content-Type")};
+    Reply out{r->status, r->body, r->get_header_value("Content-Type"), {}};
+    for (const auto& [k, v] : r->headers) out.headers.emplace(k, v);
+    return out;
   }
 };
 

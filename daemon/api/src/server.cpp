@@ -155,10 +155,12 @@ int path_index(const std::string& s, int hi, const std::string& what) {
   return v;
 }
 
+// In time independent of where the strings differ (a token's length is no secret).
 bool constant_time_equal(const std::string& a, const std::string& b) {
-  unsigned char diff = a.size() == b.size() ? 0 : 1;
-  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i % std::max<std::size_t>(b.size(), 1)]);
-  return diff == 0 && !b.empty();
+  if (a.size() != b.size() || b.empty()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
 }
 
 // `p` lies inside the folder `dir` (both made canonical: no "..", no symbolic link out).
@@ -203,7 +205,7 @@ struct ApiServer::Impl {
   };
   std::vector<std::unique_ptr<Listener>> listeners;
   int port = 0;
-  bool stopped = false;
+  std::atomic<bool> stopped{false};
 
   struct Call {
     const httplib::Request& req;
@@ -695,8 +697,7 @@ ApiServer::~ApiServer() { stop(); }
 
 void ApiServer::stop() {
   Impl& m = *impl_;
-  if (m.stopped) return;
-  m.stopped = true;
+  if (m.stopped.exchange(true)) return;
   m.bus.close();
   for (auto& l : m.listeners) l->http.stop();
   for (auto& l : m.listeners)

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -29,6 +30,7 @@ struct Endpoint {
 struct Reply {
   int status = 0;
   std::string body, content_type;
+  std::multimap<std::string, std::string> headers;
   // The body as JSON (null where it is not JSON).
   nlohmann::json json() const;
   // "code: message" of an error body, or the status where the body holds none.
