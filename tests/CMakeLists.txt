@@ -40,6 +40,9 @@ target_compile_definitions(scan_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE
 gonio_add_benchmark(fit_bench bench/fit_bench.cpp gonio::daemon gonio::sim)
 target_compile_definitions(fit_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+gonio_add_benchmark(api_bench bench/api_bench.cpp gonio::api gonio::sim)
+target_compile_definitions(api_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 find_package(nlohmann_json 3.10 REQUIRED)
 gonio_add_test(NAME cli_tests
   SOURCES cli/gonio_cli_test.cpp
@@ -184,6 +187,35 @@ gonio_add_test(NAME corpus_tests
   LABELS fuzz)
 target_compile_definitions(corpus_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus"
                                                  GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# goniod's API over real HTTP (loopback TCP, a Unix socket) against the engine on the simulated
+# rig; the hostile-request loop (GONIO_API_HOSTILE_REQUESTS, README) and the OpenAPI document.
+gonio_add_test(NAME api_tests
+  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
+  LIBS gonio::api gonio::sim gonio::gpu
+  LABELS api)
+target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             GONIOD_BINARY="$<TARGET_FILE:goniod>"
+                                             GONIOCTL_BINARY="$<TARGET_FILE:gonioctl>")
+add_dependencies(api_tests goniod gonioctl)
+# The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
+# which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.
+find_program(GONIO_VALIDATE_API validate-api)
+if(GONIO_VALIDATE_API)
+  add_test(NAME ApiOpenApi.ValidatesAgainstTheSchema
+           COMMAND ${GONIO_VALIDATE_API} ${PROJECT_SOURCE_DIR}/daemon/api/openapi.json)
+else()
+  add_test(NAME ApiOpenApi.ValidatesAgainstTheSchema
+           COMMAND ${CMAKE_COMMAND} -E echo "no validate-api: run .ci/install-deps (npm @seriousme/openapi-schema-validator)")
+  set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES WILL_FAIL ON)
+endif()
+set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES LABELS api)
+
+# goniod's unit file, as installed but naming the built goniod.
+find_program(GONIO_SYSTEMD_ANALYZE systemd-analyze REQUIRED)
+add_test(NAME Systemd.UnitVerifies
+         COMMAND ${GONIO_SYSTEMD_ANALYZE} verify ${PROJECT_BINARY_DIR}/systemd/verify/goniod.service)
+set_tests_properties(Systemd.UnitVerifies PROPERTIES LABELS api)
 
 if(GONIO_FUZZ)
   function(gonio_add_fuzz name)
