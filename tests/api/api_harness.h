@@ -22,6 +22,7 @@
 #include "gonio/api/client.h"
 #include "gonio/api/event_bus.h"
 #include "gonio/api/server.h"
+#include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
@@ -103,6 +104,8 @@ class Gate {
   bool open_ = true, held_ = false;
 };
 
+constexpr int kFitAtlas = 32;
+
 struct Harness {
   TempDir dir;
   Gate gate;
@@ -117,12 +120,16 @@ struct Harness {
     o.state_dir = dir.path / "state";
     o.on_view = [this](const gdm::ViewReport& r) { gate.on_view(r); };
     publish_engine_events(bus, o);
+    gdm::ReconstructionOptions fit;  // goniod's fit after each view, on a small atlas
+    fit.atlas = kFitAtlas;
+    o.processor = gdm::make_fit_processor(o.state_dir, fit);
     engine = std::make_unique<gdm::ScanEngine>(std::make_unique<gdm::Rig>(sim.rig()), std::move(o));
     ServerOptions s;
     s.config = std::move(config);
     s.config.port = 0;
     s.token = kToken;
     s.socket = dir.path / "goniod.sock";
+    s.fit_atlas = kFitAtlas;
     server = std::make_unique<ApiServer>(*engine, bus, s);
   }
   ~Harness() {

@@ -138,6 +138,24 @@ void RunScanLife(Harness& h, const Endpoint& e) {
                "has no committed view " + std::to_string(done));
   EXPECT_ERROR(c.get("/v1/scans/" + id + "/views/x1/frame.png"), 404, "no_view", "'x1' is not a view index");
 
+  // The fit goniod made after each view: its maps and results.
+  r = c.get("/v1/scans/" + id + "/maps/uncertainty.png");
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.content_type, "image/png");
+  EXPECT_EQ(r.body.substr(1, 3), "PNG");
+  r = c.get("/v1/scans/" + id + "/maps/rank.png");
+  ASSERT_EQ(r.status, 200) << r.body;
+  r = c.get("/v1/scans/" + id + "/fit/report.json");
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json report = json::parse(r.body);
+  EXPECT_EQ(report["views"].size(), static_cast<std::size_t>(done));
+  EXPECT_EQ(report["atlas"], kFitAtlas);
+  r = c.get("/v1/scans/" + id + "/fit/object.obj");
+  ASSERT_EQ(r.status, 200);
+  EXPECT_NE(r.body.find("mtllib object.mtl"), std::string::npos);
+  EXPECT_ERROR(c.get("/v1/scans/" + id + "/fit/samples.bin"), 404, "no_file", "no fitted result 'samples.bin'");
+  EXPECT_ERROR(c.get("/v1/scans/" + id + "/fit/.."), 404, "no_file", "no fitted result '..'");
+
   r = c.del("/v1/scans/" + id);
   EXPECT_EQ(r.status, 200) << r.body;
   EXPECT_ERROR(c.get("/v1/scans/" + id), 404, "no_scan", "there is no scan '" + id + "'");

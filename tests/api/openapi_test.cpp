@@ -32,7 +32,7 @@ TEST(ApiOpenApi, EveryRouteIsDocumentedAndEveryDocumentedRouteServed) {
   const auto docs = documented(doc);
   for (const auto& s : served) EXPECT_TRUE(docs.count(s)) << s.first << " " << s.second << " is served, not documented";
   for (const auto& d : docs) EXPECT_TRUE(served.count(d)) << d.first << " " << d.second << " is documented, not served";
-  EXPECT_EQ(served.size(), 21u);
+  EXPECT_EQ(served.size(), 24u);
   // Mutating routes say so: they need the bearer token over TCP.
   for (const auto& r : ApiServer::routes()) {
     std::string m = r.method;
@@ -46,7 +46,7 @@ TEST(ApiOpenApi, EveryRouteIsDocumentedAndEveryDocumentedRouteServed) {
   Client anonymous(h.tcp(""));
   for (const auto& [method, path] : docs) {
     std::string p = path;
-    for (auto [from, to] : {std::pair<std::string, std::string>{"{id}", "scan-0001"}, {"{n}", "0"}})
+    for (auto [from, to] : {std::pair<std::string, std::string>{"{id}", "scan-0001"}, {"{n}", "0"}, {"{file}", "report.json"}})
       if (auto at = p.find(from); at != std::string::npos) p.replace(at, from.size(), to);
     Reply r;
     if (p == "/v1/events") {

@@ -538,6 +538,25 @@ struct ApiServer::Impl {
     const auto [dir, record] = view(c);
     c.res.set_content(read_whole(dir / "radiance.exr"), "image/x-exr");
   }
+  // The reconstruction's results, where goniod fits (--fit-atlas): written after each view.
+  fs::path fit_file(const Call& c, const std::string& name) {
+    const std::string& id = c.params[0];
+    scan(id);
+    if (options.fit_atlas <= 0) throw HttpError(404, "no_fit", "goniod fits no scan (--fit-atlas 0)");
+    const fs::path p = engine.journal().scan_dir(id) / "fit" / std::to_string(options.fit_atlas) / name;
+    if (!fs::exists(p)) throw HttpError(404, "no_fit", "scan " + id + " has no fitted " + name + " yet");
+    return p;
+  }
+  void uncertainty_map(Call& c) { c.res.set_content(read_whole(fit_file(c, "uncertainty.png")), "image/png"); }
+  void rank_map(Call& c) { c.res.set_content(read_whole(fit_file(c, "rank.png")), "image/png"); }
+  void fit_result(Call& c) {
+    static const std::vector<std::pair<std::string, std::string>> files = {
+        {"svbrdf.exr", "image/x-exr"}, {"diffuse.png", "image/png"}, {"object.obj", "model/obj"},
+        {"object.mtl", "model/mtl"}, {"report.json", "application/json"}};
+    for (const auto& [name, type] : files)
+      if (c.params[1] == name) return c.res.set_content(read_whole(fit_file(c, name)), type);
+    throw HttpError(404, "no_file", "no fitted result '" + c.params[1] + "' (svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json)");
+  }
   void document(Call& c) { c.res.set_content(kOpenApiDocument, "application/json"); }
 
   json snapshot(bool gap) {
@@ -623,6 +642,9 @@ const std::vector<ApiServer::Impl::Def>& ApiServer::Impl::table() {
       {"GET", "/v1/scans/{id}/views", false, &I::views},
       {"GET", "/v1/scans/{id}/views/{n}/frame.png", false, &I::frame_png},
       {"GET", "/v1/scans/{id}/views/{n}/frame.exr", false, &I::frame_exr},
+      {"GET", "/v1/scans/{id}/maps/uncertainty.png", false, &I::uncertainty_map},
+      {"GET", "/v1/scans/{id}/maps/rank.png", false, &I::rank_map},
+      {"GET", "/v1/scans/{id}/fit/{file}", false, &I::fit_result},
   };
   return t;
 }

@@ -31,6 +31,7 @@ struct ServerOptions {
   bool tcp = true;               // serve config.bind:config.port
   std::filesystem::path socket;  // serve this Unix socket; empty: none
   std::string token;             // what TCP's mutating calls must bear
+  int fit_atlas = 0;             // the reconstruction's atlas: its results under scans/<id>/fit/<atlas>/; 0: none
 };
 
 class ApiServer {
