@@ -88,6 +88,9 @@ class Feedback {
     ReconstructionOptions o;
     o.atlas = spec.planner.atlas;
     o.folder = "planning-" + std::to_string(o.atlas);
+    // The planner needs the material roughly and soon: fewer clusters and one reassignment.
+    o.fit.max_clusters = 3;
+    o.fit.rounds = 1;
     try {
       fit_ = std::make_unique<Reconstruction>(spec, scan_dir, o);
       const auto& mine = fit_->object().atlas.texels;

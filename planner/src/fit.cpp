@@ -32,7 +32,7 @@ std::string FitOptions::validate() const {
 
 double lafortune_lobe(const Lobe& l, const float wi[3], const float wo[3]) {
   const double base = l.c_xy * (double(wi[0]) * wo[0] + double(wi[1]) * wo[1]) + l.c_z * double(wi[2]) * wo[2];
-  return base > 1e-12 ? std::exp(l.n * std::log(base)) : 0.0;
+  return base > 1e-12 ? std::exp(std::min(300.0, l.n * std::log(base))) : 0.0;
 }
 
 std::size_t SvbrdfFit::fitted() const {
@@ -61,12 +61,22 @@ namespace {
 
 // The lobe, differentiable; its value and derivatives are 0 where the base is (nearly) 0, so
 // d/dN = base^N ln(base) never meets 0 * -inf.
+// Past e^300 the lobe is held there (its derivatives 0): a trial step far beyond any highlight
+// (c = 10, N = 500) stays finite, costs what it should, and is refused.
 template <typename T>
 T lobe_of(const T* lobe, const double* wi, const double* wo) {
   const T base = lobe[0] * (wi[0] * wo[0] + wi[1] * wo[1]) + lobe[1] * (wi[2] * wo[2]);
-  if (base > T(1e-12)) return exp(lobe[2] * log(base));
-  return T(0.0);
+  if (!(base > T(1e-12))) return T(0.0);
+  const T e = lobe[2] * log(base);
+  return e < T(300.0) ? exp(e) : T(std::exp(300.0));
 }
+
+// Ceres reports through glog; its warnings (a rank-deficient covariance, which the split
+// handles; a refused trial step) are not a daemon's news. Errors still print.
+[[maybe_unused]] const bool quiet_ceres = [] {
+  FLAGS_minloglevel = std::max(FLAGS_minloglevel, 2);
+  return true;
+}();
 
 struct SampleTerm {
   double wi[3], wo[3];
