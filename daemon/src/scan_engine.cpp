@@ -131,6 +131,17 @@ class Feedback {
   std::unique_ptr<Reconstruction> fit_;
 };
 
+// The camera's calibration for a view's record; a calibration file that cannot be read is the
+// fit's problem (it says so), not the scan's.
+std::optional<gd::CameraCalibration> calibration_of(Rig& rig) {
+  try {
+    return rig.calibration();
+  } catch (const std::invalid_argument& e) {
+    logger("engine")->warn("no camera calibration in the view's record: {}", e.what());
+    return std::nullopt;
+  }
+}
+
 // How many views of the running scan are committed: the planner's feedback waits on it.
 class CommitCount {
  public:
@@ -464,7 +475,7 @@ struct ScanEngine::Impl {
           c.pose = g.kinematics().forward(c.reached);
           c.capture = capture_hdr(*rig, hdr);
           c.capture_seconds = seconds_since(t);
-          c.calibration = rig->calibration();
+          c.calibration = calibration_of(*rig);
           c.light_w_sr = rig->light_intensity();
           if (!to_process.push(std::move(c))) break;
         }
