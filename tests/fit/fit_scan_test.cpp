@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <numbers>
+#include <ostream>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -192,6 +193,7 @@ struct Case {
   const char* material;
   double rerender_bound;
 };
+void PrintTo(const Case& c, std::ostream* os) { *os << c.material << ", held-out bound " << c.rerender_bound; }
 class FitScan : public ::testing::TestWithParam<Case> {};
 
 TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
