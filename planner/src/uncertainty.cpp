@@ -38,6 +38,15 @@ double smallest_root_offset(const double* a, const double* y2, int m, double rho
   if (m == 1) return w0;
   const double d1 = a[1] - a[0];  // the interlacing bound: the root cannot pass a[1]
   if (!(d1 > 0.0)) return 0.0;
+  if (m == 2) {
+    // The model is exact: w0 / x = 1 + w1 / (d1 - x), i.e. x^2 - (d1 + w1 + w0) x + w0 d1 = 0,
+    // whose discriminant is (d1 - w0)^2 + w1 (w1 + 2 (d1 + w0)) without cancellation.
+    const double w1 = rho * y2[1];
+    const double q = d1 + w1 + w0;
+    const double e = d1 - w0;
+    const double disc = e * e + w1 * (w1 + 2.0 * (d1 + w0));
+    return std::min(2.0 * w0 * d1 / (q + std::sqrt(disc)), d1);
+  }
   double x = 0.0;
   for (int it = 0; it < 12; ++it) {
     double h = 1.0, dh = 0.0;
