@@ -17,21 +17,7 @@ double LafortuneModel::value(const double* beta, const Eigen::Vector3d& wi,
 
 double LafortuneModel::gradient(const double* beta, const Eigen::Vector3d& wi,
                                 const Eigen::Vector3d& wo, double* grad) const {
-  const double sxy = wi.x() * wo.x() + wi.y() * wo.y();
-  const double sz = wi.z() * wo.z();
-  const double base = beta[1] * sxy + beta[2] * sz;
-  grad[0] = 1.0;
-  if (!(base > 0.0)) {
-    grad[1] = grad[2] = grad[3] = 0.0;
-    return beta[0];
-  }
-  const double log_base = std::log(base);
-  const double lobe = std::exp(beta[3] * log_base);      // base^N
-  const double slope = beta[3] * lobe / base;             // N base^(N-1)
-  grad[1] = slope * sxy;
-  grad[2] = slope * sz;
-  grad[3] = lobe * log_base;
-  return beta[0] + lobe;
+  return lobe_gradient(beta, wi.x() * wo.x() + wi.y() * wo.y(), wi.z() * wo.z(), grad);
 }
 
 std::string LafortuneModel::check(std::span<const double> beta) const {

@@ -63,7 +63,9 @@ double smallest_root_offset(const double* a, const double* y2, int m, double rho
     const double q = A * d1 + B + w0;
     const double disc = std::max(0.0, q * q - 4.0 * A * w0 * d1);
     const double next = std::min(2.0 * w0 * d1 / (q + std::sqrt(disc)), d1);
-    const bool done = std::abs(next - x) <= 1e-13 * next;
+    // The iteration converges quadratically: after a step of 1e-8 (relative), the new x is
+    // within ~1e-16 of the root.
+    const bool done = std::abs(next - x) <= 1e-8 * next;
     x = next;
     if (done) break;
   }

@@ -4,6 +4,7 @@
 // Directions are unit vectors in the local frame of a surface point (z = normal), both pointing
 // away from the surface: wi towards the light, wo towards the camera.
 
+#include <cmath>
 #include <memory>
 #include <span>
 #include <string>
@@ -49,6 +50,34 @@ class LafortuneModel final : public BrdfModel {
   double gradient(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
                   double* grad) const override;
   std::string check(std::span<const double> beta) const override;
+
+  // gradient() from the lobe's two dot products, sxy = wi.x wo.x + wi.y wo.y and
+  // sz = wi.z wo.z, inline for the evaluators' inner loops. An integral exponent (as the
+  // defaults and most fits have) raises base by multiplication rather than by exp.
+  static double lobe_gradient(const double* beta, double sxy, double sz, double* grad) {
+    const double base = beta[1] * sxy + beta[2] * sz;
+    grad[0] = 1.0;
+    if (!(base > 0.0)) {
+      grad[1] = grad[2] = grad[3] = 0.0;
+      return beta[0];
+    }
+    const double N = beta[3];
+    const double log_base = std::log(base);
+    double lobe;  // base^N
+    if (N <= 64.0 && N == static_cast<double>(static_cast<int>(N))) {
+      lobe = 1.0;
+      double p = base;
+      for (unsigned n = static_cast<unsigned>(N); n; n >>= 1, p *= p)
+        if (n & 1u) lobe *= p;
+    } else {
+      lobe = std::exp(N * log_base);
+    }
+    const double slope = N * lobe / base;  // N base^(N-1)
+    grad[1] = slope * sxy;
+    grad[2] = slope * sz;
+    grad[3] = lobe * log_base;
+    return beta[0] + lobe;
+  }
 };
 
 // The parameters of the paper's one-pixel example (section 5).

@@ -17,6 +17,7 @@ template <typename Fn>
 void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits& seen, const TexelBits& lit,
                      double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn) {
   const int L = s.model->parameter_count();
+  const bool lafortune = dynamic_cast<const LafortuneModel*>(s.model.get()) != nullptr;
   double g[16];
   for (std::size_t w = word_begin; w < word_end; ++w) {
     std::uint64_t bits = seen[w] & lit[w];
@@ -30,7 +31,10 @@ void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits
       if (!(co > cos_max && ci > cos_max)) continue;
       const Eigen::Vector3d li(wi.dot(t.tangent), wi.dot(t.bitangent), ci);
       const Eigen::Vector3d lo(wo.dot(t.tangent), wo.dot(t.bitangent), co);
-      s.model->gradient(&s.beta[i * L], li, lo, g);
+      if (lafortune)
+        LafortuneModel::lobe_gradient(&s.beta[i * L], li.x() * lo.x() + li.y() * lo.y(), ci * co, g);
+      else
+        s.model->gradient(&s.beta[i * L], li, lo, g);
       fn(i, static_cast<const double*>(g), ci * co);
     }
   }
