@@ -32,7 +32,12 @@ constexpr int kMaxParameters = 16;
 // solves w0 / x = h(x) in (0, d_1). Each step replaces h by A + B / (d_1 - x), matching its value
 // and slope at the current x, and solves that model exactly (a quadratic): exact when only one
 // other eigenvalue matters, two or three steps otherwise.
-double smallest_root_offset(const double* a, const double* y2, int m, double rho) {
+//
+// Three or more poles (w0 > 0, d1 > 0): the iteration below.
+[[gnu::noinline]] double smallest_root_offset_iterated(const double* a, const double* y2, int m,
+                                                       double rho, double w0, double d1);
+
+inline double smallest_root_offset(const double* a, const double* y2, int m, double rho) {
   const double w0 = rho * y2[0];
   if (!(w0 > 0.0)) return 0.0;  // Deflated: a[0] stays an eigenvalue.
   if (m == 1) return w0;
@@ -47,18 +52,25 @@ double smallest_root_offset(const double* a, const double* y2, int m, double rho
     const double disc = e * e + w1 * (w1 + 2.0 * (d1 + w0));
     return std::min(2.0 * w0 * d1 / (q + std::sqrt(disc)), d1);
   }
+  return smallest_root_offset_iterated(a, y2, m, rho, w0, d1);
+}
+
+double smallest_root_offset_iterated(const double* a, const double* y2, int m, double rho,
+                                     double w0, double d1) {
   double x = 0.0;
+  const double w1 = rho * y2[1];
   for (int it = 0; it < 12; ++it) {
-    double h = 1.0, dh = 0.0;
-    for (int i = 1; i < m; ++i) {
-      const double r = 1.0 / ((a[i] - a[0]) - x);
-      const double c = rho * y2[i] * r;
-      h += c;
-      dh += c * r;
-    }
+    // The model's terms directly: the pole at d1 is B's own; every farther pole i adds its
+    // value and slope there, c_i (d_i - d1) / (d_i - x) to A and c_i gap^2 / (d_i - x) to B.
     const double gap = d1 - x;
-    const double B = dh * gap * gap;
-    const double A = h - B / gap;  // >= 1: the other poles lie beyond d_1
+    double A = 1.0, B = w1;
+    for (int i = 2; i < m; ++i) {
+      const double di = a[i] - a[0];
+      const double r = 1.0 / (di - x);
+      const double c = rho * y2[i] * r;
+      A += c * (di - d1) * r;
+      B += c * r * gap * gap;
+    }
     // A x^2 - (A d1 + B + w0) x + w0 d1 = 0, smaller root in the stable form.
     const double q = A * d1 + B + w0;
     const double disc = std::max(0.0, q * q - 4.0 * A * w0 * d1);
