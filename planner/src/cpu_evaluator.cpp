@@ -218,15 +218,25 @@ class CpuEvaluator final : public Evaluator {
     auto key = [](const Eigen::Vector3d& p) { return PositionKey(p); };
     {
       std::lock_guard lock(cache_mutex_);
-      if (cache_.size() + 2 * views.size() > kCacheCapacity) cache_.clear();
-      for (const View& v : views)
-        for (const auto* p : {&v.camera, &v.light}) {
-          const PositionKey k = key(*p);
-          if (!cache_.count(k)) {
-            cache_.emplace(k, nullptr);
-            missing.push_back(k);
+      // Only the positions not yet cached count against the capacity (a batch of many pairs
+      // of few positions keeps what it reuses); past it, the cache restarts with this batch's.
+      auto find_missing = [&] {
+        missing.clear();
+        for (const View& v : views)
+          for (const auto* p : {&v.camera, &v.light}) {
+            const PositionKey k = key(*p);
+            if (!cache_.count(k)) {
+              cache_.emplace(k, nullptr);
+              missing.push_back(k);
+            }
           }
-        }
+      };
+      const std::size_t before = cache_.size();
+      find_missing();
+      if (before + missing.size() > kCacheCapacity) {
+        cache_.clear();
+        find_missing();
+      }
     }
     std::vector<std::unique_ptr<Reach>> computed(missing.size());
     pool_.for_each(missing.size(), [&](std::size_t m) {
