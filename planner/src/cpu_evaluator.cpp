@@ -180,7 +180,8 @@ class CpuEvaluator final : public Evaluator {
   void for_each_sample(const View& view, const Reach& cam, const Reach& light, std::size_t c,
                        Fn&& fn) const {
     const std::size_t w0 = c * kChunkWords, w1 = std::min(words_, w0 + kChunkWords);
-    planner::for_each_sample(s_, view, cam.seen, light.lit, cos_max_, w0, w1, fn);
+    planner::for_each_sample(s_, view, cam.seen, light.lit, cos_max_, w0, w1, fn,
+                             [&](std::size_t i) { field_.prefetch(i); });
   }
 
   // Camera and light far enough apart for the view to gain anything (section 6.2).

@@ -16,9 +16,12 @@ namespace gonio::planner {
 // (by the light) among words [word_begin, word_end), and that faces both within cos_max, in
 // texel order. A word's texels go through each stage (directions, gradients, fn) together, so
 // that the long divide/sqrt/log chains of neighbouring texels overlap.
-template <typename Fn>
+// prefetch(texel) is called for each of a word's texels before any of them is sampled (for the
+// caller to prefetch what fn will read).
+template <typename Fn, typename Prefetch>
 void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits& seen, const TexelBits& lit,
-                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn) {
+                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn,
+                     Prefetch&& prefetch) {
   const int L = s.model->parameter_count();
   const bool lafortune = dynamic_cast<const LafortuneModel*>(s.model.get()) != nullptr;
   const double cx = view.camera.x(), cy = view.camera.y(), cz = view.camera.z();
@@ -32,8 +35,14 @@ void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits
     if (!bits) continue;
     int n = 0;
     while (bits) {
-      index[n++] = w * 64 + static_cast<std::size_t>(std::countr_zero(bits));
+      const std::size_t i = w * 64 + static_cast<std::size_t>(std::countr_zero(bits));
+      index[n++] = i;
       bits &= bits - 1;
+      const char* t = reinterpret_cast<const char*>(&s.texels[i]);
+      __builtin_prefetch(t);
+      __builtin_prefetch(t + sizeof(Texel) - 1);
+      __builtin_prefetch(&s.beta[i * L]);
+      prefetch(i);
     }
     int kept = 0;
     for (int j = 0; j < n; ++j) {
@@ -66,6 +75,12 @@ void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits
     }
     for (int j = 0; j < kept; ++j) fn(index[j], static_cast<const double*>(&g[j * L]), weight[j]);
   }
+}
+
+template <typename Fn>
+void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits& seen, const TexelBits& lit,
+                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn) {
+  for_each_sample(s, view, seen, lit, cos_max, word_begin, word_end, fn, [](std::size_t) {});
 }
 
 }  // namespace gonio::planner

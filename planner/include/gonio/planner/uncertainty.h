@@ -70,6 +70,12 @@ class UncertaintyField {
 
   // Uncertainty U(H) - U(H + w g g^T) of point i, g with parameters() entries, w >= 0.
   double gain(std::size_t i, const double* g, double w) const;
+  // Asks the CPU to bring point i's state into cache (for gain() soon after).
+  void prefetch(std::size_t i) const {
+    const char* p = reinterpret_cast<const char*>(state(i));
+    for (std::size_t b = 0; b < stride_ * sizeof(double); b += 64) __builtin_prefetch(p + b);
+    __builtin_prefetch(p + stride_ * sizeof(double) - 1);
+  }
   // H += w g g^T (a sample with weight 0 is ignored). The update is solved in the eigenbasis,
   // diag(lambda) + w z z^T with z = V^T g, which keeps the small eigenvalues accurate.
   void add_sample(std::size_t i, const double* g, double w);
