@@ -1,5 +1,6 @@
 #include "gonio/daemon/rig.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <numbers>
@@ -113,6 +114,7 @@ std::string HdrSettings::validate() const {
   if (!(exposure > 0) || !std::isfinite(exposure)) return "the exposure must be a positive number of seconds";
   if (frames < 1 || frames > 15) return "an HDR bracket takes 1 to 15 frames";
   if (!(step > 1 && step <= 16)) return "the bracket's step must lie in (1, 16]";
+  if (extend < 0 || frames + extend > 15) return "an HDR bracket, extension included, takes at most 15 frames";
   if (!(timeout > 0)) return "the frame timeout must be positive";
   return {};
 }
@@ -121,9 +123,10 @@ HdrCapture capture_hdr(Rig& rig, const HdrSettings& s) {
   if (auto why = s.validate(); !why.empty()) throw std::invalid_argument(why);
   HdrCapture c;
   for (int k = 0; k < s.frames; ++k) c.exposures.push_back(s.exposure * std::pow(s.step, k - (s.frames - 1) / 2.0));
+  const bool darks = s.dark_frames && rig.light().switchable();
   rig.switch_light(true);
   for (double e : c.exposures) c.bracket.push_back(rig.capture(e, s.timeout));
-  if (s.dark_frames && rig.light().switchable()) {
+  if (darks) {
     rig.switch_light(false);
     for (double e : c.exposures) c.darks.push_back(rig.capture(e, s.timeout));
     rig.switch_light(true);
@@ -131,6 +134,20 @@ HdrCapture capture_hdr(Rig& rig, const HdrSettings& s) {
   gd::HdrOptions options;
   options.response = s.response;
   c.image = gd::merge_bracket(c.bracket, c.darks, options);
+  auto saturated = [&] {
+    return std::any_of(c.image.flags.begin(), c.image.flags.end(), [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
+  };
+  for (int k = 0; k < s.extend && saturated(); ++k) {
+    const double e = *std::min_element(c.exposures.begin(), c.exposures.end()) / s.step;
+    c.exposures.push_back(e);
+    c.bracket.push_back(rig.capture(e, s.timeout));
+    if (darks) {
+      rig.switch_light(false);
+      c.darks.push_back(rig.capture(e, s.timeout));
+      rig.switch_light(true);
+    }
+    c.image = gd::merge_bracket(c.bracket, c.darks, options);
+  }
   std::size_t good = 0;
   for (auto f : c.image.flags) good += (f & gd::kHdrValid) != 0;
   c.valid_fraction = double(good) / double(std::max<std::size_t>(1, c.image.flags.size()));

@@ -336,6 +336,7 @@ struct ScanEngine::Impl {
     h.exposure = spec.capture.exposure > 0 ? spec.capture.exposure : c.exposure;
     h.frames = spec.capture.frames;
     h.step = spec.capture.step;
+    h.extend = spec.capture.extend;
     h.dark_frames = spec.capture.dark_frames;
     if (!c.response.empty()) h.response = load_response(c.response, c.format);
     return h;
@@ -517,6 +518,7 @@ struct ScanEngine::Impl {
             {"move_s", c->move_seconds},
             {"capture_s", c->capture_seconds},
             {"exposures_s", c->capture.exposures},
+            {"hdr_frames", hdr.frames},
             {"dark_frames", !c->capture.darks.empty()},
             {"format", gd::to_string(c->capture.image.format)},
             {"width", c->capture.image.width},

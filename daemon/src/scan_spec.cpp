@@ -95,6 +95,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     s.capture.exposure = t.number("exposure_ms", 0, 0, 1e6) / 1000.0;
     s.capture.frames = t.integer("hdr_frames", s.capture.frames, 1, 15);
     s.capture.step = t.number("hdr_step", s.capture.step, 1.001, 16);
+    s.capture.extend = t.integer("hdr_extend", s.capture.extend, 0, 15 - s.capture.frames);
     s.capture.dark_frames = t.flag("dark_frames", s.capture.dark_frames);
     t.no_unknown_keys();
   }

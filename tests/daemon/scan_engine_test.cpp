@@ -971,6 +971,41 @@ TEST(ScanEngineFaults, CameraTimeout) {
 // Manual control while no scan runs: home, jog (by the gantry's safety, never past a soft limit),
 // a capture at the present pose, the e-stop latch and its clear; all but the e-stop refused while
 // a scan runs.
+// A bracket whose shortest exposure still clips the brightest pixels takes shorter ones, a step
+// apart, until none clips: a specular peak is measured, not lost.
+TEST(ScanEngine, BracketExtendsWhilePixelsSaturate) {
+  REQUIRE_GL();
+  Harness h;
+  ScanEngine& e = *h.engine;
+  e.home();
+  const HdrCapture first = e.capture({});
+  const float brightest = *std::max_element(first.image.radiance.begin(), first.image.radiance.end());
+  ASSERT_GT(brightest, 0.0f);
+  // The middle exposure at which the brightest pixel reads twice the clipping level at the
+  // bracket's shortest (1/16 of it) and half of it one step (x4) shorter.
+  ASSERT_GT(first.bracket.front().max_value, 0);
+  const double clip = 0.95 * first.bracket.front().max_value;
+  HdrSettings s;
+  s.exposure = 32 * clip / brightest;
+  s.extend = 0;
+  const HdrCapture clipped = e.capture(s);
+  const auto saturated = [](const HdrCapture& c) {
+    return std::count_if(c.image.flags.begin(), c.image.flags.end(), [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
+  };
+  EXPECT_GT(saturated(clipped), 0);
+  EXPECT_EQ(clipped.exposures.size(), 5u);
+  s.extend = 3;
+  const HdrCapture extended = e.capture(s);
+  EXPECT_EQ(saturated(extended), 0);
+  ASSERT_EQ(extended.exposures.size(), 6u) << "one shorter exposure suffices";
+  EXPECT_EQ(extended.darks.size(), 6u);
+  EXPECT_NEAR(extended.exposures[5], extended.exposures[0] / 4, 1e-12);
+  const float peak = *std::max_element(extended.image.radiance.begin(), extended.image.radiance.end());
+  EXPECT_NEAR(peak / brightest, 1.0, 0.05) << "the peak, measured at a quarter of the clipping level";
+  s.frames = 13;
+  EXPECT_THROW(e.capture(s), std::invalid_argument) << "13 frames and 3 more exceed the 15 a bracket may take";
+}
+
 TEST(ScanEngine, ManualControlWhileIdle) {
   REQUIRE_GL();
   Harness h;

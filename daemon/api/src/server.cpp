@@ -530,8 +530,8 @@ struct ApiServer::Impl {
   }
   void frame_png(Call& c) {
     const auto [dir, record] = view(c);
-    // The middle of the bracket: the exposure the scan asked for.
-    const std::size_t frames = record.contains("exposures_s") ? record.at("exposures_s").size() : 1;
+    // The middle of the bracket (before any extension): the exposure the scan asked for.
+    const std::size_t frames = record.value("hdr_frames", record.contains("exposures_s") ? record.at("exposures_s").size() : 1);
     c.res.set_content(read_whole(dir / ("lit_" + std::to_string(frames / 2) + ".png")), "image/png");
   }
   void frame_exr(Call& c) {

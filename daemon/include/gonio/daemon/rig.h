@@ -60,19 +60,23 @@ struct HdrSettings {
   int frames = 5;
   double step = 4.0;
   bool dark_frames = true;
+  // Shorter exposures added, each a step below the last, while some pixel is clipped in every
+  // frame (a specular highlight): the bracket's peak is what a sharp lobe's fit needs most.
+  int extend = 0;
   double timeout = 5.0;  // per frame, seconds
   std::vector<float> response;  // the camera's response curve (empty: linear)
   std::string validate() const;
 };
 
 struct HdrCapture {
-  std::vector<double> exposures;
+  std::vector<double> exposures;  // in the order taken: the bracket, then any extension
   std::vector<drivers::Frame> bracket, darks;  // darks empty where the light cannot go dark
   drivers::HdrImage image;
   double valid_fraction = 0.0;
 };
 
-// A bracket with the light on, then the darks, then the light on again; merged.
+// A bracket with the light on, then the darks, then the light on again; merged. Extended
+// (settings.extend) while pixels stay saturated, each added exposure with its dark.
 HdrCapture capture_hdr(Rig& rig, const HdrSettings& settings);
 
 // The response curve written by save_response, for frames of `format`. Throws

@@ -27,6 +27,7 @@ struct CaptureSpec {
   double exposure = 0.0;  // seconds, the middle of the HDR bracket; 0: the rig's camera's
   int frames = 5;
   double step = 4.0;
+  int extend = 3;  // shorter exposures added while pixels saturate (HdrSettings::extend)
   bool dark_frames = true;
 };
 
