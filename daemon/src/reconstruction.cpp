@@ -157,6 +157,7 @@ struct Reconstruction::Impl {
                                    {"views", per_view},
                                    {"clusters", clusters},
                                    {"splits", f.splits},
+                                   {"merges", f.merges},
                                    {"rank_fraction", rank_fraction},
                                    {"rms_normalised_residual", f.rms}};
     replace_file(dir / "report.json", [&](const fs::path& p) { write_json_file(p.string(), report); });

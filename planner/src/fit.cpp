@@ -432,13 +432,27 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // Start: the warm fit's clusters, or k-means on the diffuse colour.
   std::vector<ClusterFit> clusters;
   std::vector<int> label(fitted.size(), 0);
+  // Colours the fit cannot tell apart: within colour_tolerance (relative) on every channel.
+  auto alike = [&](const std::vector<double>& a, const std::vector<double>& b) {
+    for (int c = 0; c < channels; ++c)
+      if (std::abs(a[c] - b[c]) > options.colour_tolerance * std::max(a[c], b[c]) + 10 * options.absolute_noise) return false;
+    return true;
+  };
   const bool cold = !warm || warm->clusters.empty();
-  if (!cold) {
-    clusters = warm->clusters;
-  } else {
-    const int k = std::min<int>(options.initial_clusters, static_cast<int>(fitted.size()));
-    label = kmeans(colour, k, options.seed);
-    clusters.resize(static_cast<std::size_t>(*std::max_element(label.begin(), label.end()) + 1));
+  // Texels whose colour no warm cluster has (a part of the object seen for the first time), or
+  // every texel of a cold fit: k-means on their colours starts new clusters, fitted cold.
+  std::vector<std::size_t> fresh;
+  if (!cold) clusters = warm->clusters;
+  for (std::size_t j = 0; j < fitted.size(); ++j)
+    if (std::none_of(clusters.begin(), clusters.end(), [&](const ClusterFit& k) { return alike(colour[j], k.diffuse); }))
+      fresh.push_back(j);
+  const std::size_t first_fresh = clusters.size();
+  if (!fresh.empty()) {
+    std::vector<std::vector<double>> x;
+    for (auto j : fresh) x.push_back(colour[j]);
+    const auto l = kmeans(x, std::min<int>(options.initial_clusters, static_cast<int>(x.size())), options.seed);
+    for (std::size_t m = 0; m < fresh.size(); ++m) label[fresh[m]] = static_cast<int>(first_fresh) + l[m];
+    clusters.resize(first_fresh + static_cast<std::size_t>(*std::max_element(l.begin(), l.end()) + 1));
   }
   auto members = [&](int k) {
     std::vector<std::size_t> m;
@@ -481,9 +495,26 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     for (int& l : label) l = renumber[static_cast<std::size_t>(l)];
     clusters = std::move(kept);
   };
-  if (!cold) reassign();
-  compact();
-  for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], cold);
+  if (first_fresh > 0) {
+    // The others to the warm cluster that fits them best; then the fresh clusters fitted cold.
+    const std::vector<int> fresh_label = label;
+    const std::vector<ClusterFit> all = clusters;
+    clusters.resize(first_fresh);
+    reassign();
+    clusters = all;
+    for (auto j : fresh) label[j] = fresh_label[j];
+  }
+  std::vector<bool> is_fresh(clusters.size(), false);
+  for (std::size_t k = first_fresh; k < clusters.size(); ++k) is_fresh[k] = true;
+  {
+    // compact() renumbers: carry which clusters are fresh along.
+    std::vector<bool> kept;
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      if (std::count(label.begin(), label.end(), static_cast<int>(k)) > 0) kept.push_back(is_fresh[k]);
+    compact();
+    is_fresh = kept;
+  }
+  for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], is_fresh[k]);
 
   // Split the worst cluster along its lobe's covariance while a split pays.
   std::vector<bool> final_(clusters.size(), false);
@@ -525,10 +556,45 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j])) label[j] = static_cast<int>(clusters.size() - 1);
     ++out.splits;
   }
+  // A cluster goes into another of like colour whose lobe fits its texels about as well (within
+  // split_gain): texels that never saw their highlight fit a lobe of 0 as well as any, and would
+  // render matte from every other direction. The data that did see it decides the lobe.
+  auto merge_alike = [&] {
+    for (;;) {
+      int from = -1, into = -1;
+      double best = 1.0 + options.split_gain;
+      std::vector<double> rho;
+      double t;
+      for (std::size_t a = 0; a < clusters.size(); ++a) {
+        const auto texels_of = members(static_cast<int>(a));
+        for (std::size_t b = 0; b < clusters.size(); ++b) {
+          if (a == b || !alike(clusters[a].diffuse, clusters[b].diffuse)) continue;
+          double cost = 0;
+          for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
+          const double ratio = cost / std::max(clusters[a].cost, 1e-300);
+          if (ratio <= best) {
+            best = ratio;
+            from = static_cast<int>(a);
+            into = static_cast<int>(b);
+          }
+        }
+      }
+      if (from < 0) return;
+      for (int& l : label)
+        if (l == from) l = into;
+      const std::size_t witness = static_cast<std::size_t>(std::find(label.begin(), label.end(), into) - label.begin());
+      compact();
+      const int merged = label[witness];
+      fitter.fit_cluster(members(merged), clusters[static_cast<std::size_t>(merged)], false);
+      ++out.merges;
+    }
+  };
+  merge_alike();
   for (int round = 0; round < options.rounds; ++round) {
     reassign();
     compact();
     for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], false);
+    merge_alike();
   }
 
   // Each texel: its own diffuse colour and lobe weight on its cluster's lobe.

@@ -137,9 +137,12 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   std::size_t n = 0, bad = 0, seen = 0;
   double se_all = 0, sum_all = 0;  // every valid pixel, unfitted texels at the scan's prior
   const double Rm = simc.scene.radius;
-  // The scan's bracket (5 exposures, x4 apart, around the rig's) saturates at this radiance.
+  // The scan's bracket (5 exposures, x4 apart, around the rig's, extended by up to 3 shorter ones
+  // while pixels saturate) saturates at this radiance.
   const sim::SensorModel sensor;
-  const double saturation = sensor.full_well / (sensor.electrons_per_radiance_second * rig.camera.exposure / 16.0);
+  const CaptureSpec capture;
+  const double shortest = rig.camera.exposure / std::pow(capture.step, (capture.frames - 1) / 2.0 + capture.extend);
+  const double saturation = sensor.full_well / (sensor.electrons_per_radiance_second * shortest);
   for (std::size_t v = 0; v < held_out().size(); ++v) {
     const auto cam = gpu::PinholeCamera::looking_at(held_out()[v].first / Rm, simc.camera_fov, W, H);
     const gpu::PointLight lamp{held_out()[v].second / Rm, simc.lamp_intensity / (Rm * Rm)};
@@ -207,7 +210,7 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 2.0}, Case{"mixed", 0.035},
+                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 1.3}, Case{"mixed", 0.035},
                                            Case{"patches", 0.15}),
                          [](const auto& info) { return std::string(info.param.material); });
 

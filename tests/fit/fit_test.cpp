@@ -121,7 +121,10 @@ TEST(Fit, WarmStartFromFewerSamplesReachesTheSameFit) {
   const auto samples = draw(truth, 60, 1, 2);
   const std::vector<Sample> first(samples.begin(), samples.begin() + static_cast<long>(samples.size() / 2));
   const SvbrdfFit cold = fit_svbrdf(samples, 120, 1, {});
+  // The first half of the samples shows the first material alone: the second one's texels start
+  // clusters of their own when they appear.
   const SvbrdfFit half = fit_svbrdf(first, 120, 1, {});
+  ASSERT_EQ(half.fitted(), 60u);
   const SvbrdfFit warm = fit_svbrdf(samples, 120, 1, {}, &half);
   EXPECT_LT(relative_brdf_error(warm, truth, 1), 0.02);
   EXPECT_NEAR(relative_brdf_error(warm, truth, 1), relative_brdf_error(cold, truth, 1), 0.01);
@@ -129,6 +132,31 @@ TEST(Fit, WarmStartFromFewerSamplesReachesTheSameFit) {
   const SvbrdfFit again = fit_svbrdf(samples, 120, 1, {});
   EXPECT_EQ(again.diffuse, cold.diffuse);
   EXPECT_EQ(again.scale, cold.scale);
+}
+
+TEST(Fit, TexelsThatNeverSawTheirHighlightTakeTheLobeOfTheirColour) {
+  // One glossy material; half its texels, a little lighter (within the colour tolerance, so
+  // k-means makes them a cluster of their own), were never seen near their highlight. Their
+  // samples fit a lobe of 0 as well as any; the texels of like colour that were seen decide.
+  Truth truth;
+  for (std::size_t i = 0; i < 120; ++i) {
+    truth.rho.push_back({i < 60 ? 0.30 : 0.32, 0, 0});
+    truth.lobe.push_back({-1.0, 1.0, 60.0});
+  }
+  auto samples = draw(truth, 60, 1, 3);
+  const auto unseen = [&](const Sample& s) {
+    return s.texel >= 60 && lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo) > 0.01 * truth.rho[s.texel][0];
+  };
+  const auto before = samples.size();
+  std::erase_if(samples, unseen);
+  ASSERT_GT(before - samples.size(), 600u);
+  const SvbrdfFit fit = fit_svbrdf(samples, 120, 1, {});
+  ASSERT_EQ(fit.fitted(), 120u);
+  EXPECT_LT(relative_brdf_error(fit, truth, 1), 0.03) << "the probes look at every texel's highlight";
+  for (std::size_t i = 60; i < 120; ++i) {
+    const auto b = fit.beta(i);
+    EXPECT_NEAR(std::pow(b[2], b[3]), 1.0, 0.1) << "texel " << i << ": its highlight's peak";
+  }
 }
 
 TEST(Fit, DegenerateDataGivesNoNaN) {
