@@ -1,4 +1,5 @@
 find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+find_package(glm REQUIRED)  # the GL matrices (Debian's libglm-dev)
 
 # Shaders stay in their own files; the build embeds them as string constants.
 set(GONIO_SHADERS depth.vert depth.frag reach.comp gain.comp reduce.comp render.vert render.frag)
@@ -19,5 +20,5 @@ add_custom_command(
 gonio_add_module(NAME gpu
   SOURCES src/context.cpp src/gpu_evaluator.cpp src/renderer.cpp ${shader_header}
   PUBLIC gonio::planner
-  PRIVATE OpenGL::OpenGL OpenGL::EGL)
+  PRIVATE OpenGL::OpenGL OpenGL::EGL glm::glm)
 target_include_directories(gonio_gpu PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -10,8 +10,11 @@
 #include <sstream>
 #include <vector>
 
+#include <glm/gtc/type_ptr.hpp>
+
 #include "gl.h"
 #include "gonio/planner/visibility.h"
+#include "projection.h"
 
 namespace gonio::gpu {
 
@@ -203,22 +206,22 @@ Program make_program(std::initializer_list<std::pair<GLenum, const char*>> stage
 
 GLint uniform(const Program& p, const char* name) { return glGetUniformLocation(p.get(), name); }
 
+void set_matrix(const Program& program, const char* name, const glm::dmat4& m) {
+  const glm::mat4 f(m);
+  glProgramUniformMatrix4fv(program.get(), uniform(program, name), 1, GL_FALSE, glm::value_ptr(f));
+}
+
 void aim_depth_program(const Program& depth, const Eigen::Vector3d& eye) {
   const double d = eye.norm();
   if (!(d > 1.0 + 1e-9) || !std::isfinite(d))
     throw std::invalid_argument("a camera or light position lies inside the object's bounding sphere");
   const planner::LookAt view(eye);
-  const GLuint p = depth.get();
-  auto v3 = [&](const char* name, const Eigen::Vector3d& x) {
-    glProgramUniform3f(p, uniform(depth, name), float(x.x()), float(x.y()), float(x.z()));
-  };
-  v3("eye", eye);
-  v3("forward", view.forward);
-  v3("right", view.right);
-  v3("up", view.up);
-  glProgramUniform1f(p, uniform(depth, "tan_half"), float(1.0 / std::sqrt(d * d - 1.0)));
-  glProgramUniform1f(p, uniform(depth, "near_z"), float(d - 1.001));
-  glProgramUniform1f(p, uniform(depth, "far_z"), float(d + 1.001));
+  Eigen::Matrix3d rows;
+  rows << view.right.transpose(), view.up.transpose(), view.forward.transpose();
+  // The image frames the unit sphere: a half-angle whose tangent is 1 / sqrt(d^2 - 1), over NDC's [-1, 1].
+  const double focal = std::sqrt(d * d - 1.0);
+  set_matrix(depth, "clip_from_object",
+             clip_from_view(focal, focal, 1.0, 1.0, 2, 2, d - 1.001, d + 1.001) * view_from_object(rows, -rows * eye));
 }
 
 }  // namespace gonio::gpu

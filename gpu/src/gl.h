@@ -8,6 +8,7 @@
 #include <string>
 
 #include <Eigen/Core>
+#include <glm/mat4x4.hpp>
 #include <utility>
 
 #include "gonio/gpu/context.h"
@@ -68,5 +69,7 @@ GLint uniform(const Program& p, const char* name);
 // Points the depth shaders (depth.vert) at `eye`, framing the unit bounding sphere as the
 // planner's depth maps do. Throws std::invalid_argument for an eye inside the sphere.
 void aim_depth_program(const Program& depth, const Eigen::Vector3d& eye);
+// A 4 x 4 uniform, as float.
+void set_matrix(const Program& program, const char* name, const glm::dmat4& m);
 
 }  // namespace gonio::gpu

@@ -9,6 +9,7 @@
 #include "gl.h"
 #include "gonio/planner/visibility.h"
 #include "gonio_shaders.h"
+#include "projection.h"
 
 namespace gonio::gpu {
 
@@ -189,13 +190,10 @@ RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& li
   // The image.
   m.size_image(camera.width, camera.height);
   const GLuint sp = m.shade.get();
-  Eigen::Matrix3f R = camera.camera_from_object.cast<float>();
-  glProgramUniformMatrix3fv(sp, uniform(m.shade, "camera_rotation"), 1, GL_FALSE, R.data());  // Eigen is column-major
-  v3(sp, uniform(m.shade, "camera_translation"), camera.translation);
-  glProgramUniform4f(sp, uniform(m.shade, "intrinsics"), float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy));
-  glProgramUniform2f(sp, uniform(m.shade, "image_size"), float(camera.width), float(camera.height));
-  glProgramUniform1f(sp, uniform(m.shade, "near_z"), float(std::max(1e-3, camera.translation.z() - 1.01)));
-  glProgramUniform1f(sp, uniform(m.shade, "far_z"), float(camera.translation.z() + 1.01));
+  set_matrix(m.shade, "clip_from_object",
+             clip_from_view(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height,
+                            std::max(1e-3, camera.translation.z() - 1.01), camera.translation.z() + 1.01) *
+                 view_from_object(camera.camera_from_object, camera.translation));
   v3(sp, uniform(m.shade, "camera_centre"), camera.centre());
   v3(sp, uniform(m.shade, "light_position"), light.position);
   glProgramUniform1f(sp, uniform(m.shade, "light_intensity"), float(light.intensity));
