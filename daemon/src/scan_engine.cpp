@@ -88,6 +88,7 @@ class Feedback {
     ReconstructionOptions o;
     o.atlas = spec.planner.atlas;
     o.folder = "planning-" + std::to_string(o.atlas);
+    o.charts = false;  // the planner's own atlas, texel for texel
     // The planner needs the material roughly and soon: fewer clusters and one reassignment.
     o.fit.max_clusters = 3;
     o.fit.rounds = 1;

@@ -1,5 +1,7 @@
 #include "gonio/planner/atlas.h"
 
+#include "charts.h"
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -351,7 +353,11 @@ SurfaceAtlas build_atlas(const Mesh& mesh, const AtlasOptions& options) {
 
   std::vector<Eigen::Vector2d> uv;
   std::string layout = "generated";
-  if (generated_layout(mesh, R, uv)) {
+  if (options.charts) {
+    const ChartLayout c = chart_layout(mesh, R);
+    fill(mesh, c.uv, atlas);
+    layout = "charts (" + std::to_string(c.charts) + ", CGAL's LSCM)";
+  } else if (generated_layout(mesh, R, uv)) {
     fill(mesh, uv, atlas);
   } else {
     sampled_layout(mesh, atlas);

@@ -1,6 +1,8 @@
 #include "gonio/planner/atlas.h"
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <set>
 #include <sstream>
 
@@ -124,6 +126,63 @@ TEST(Atlas, SamplesMeshesWithMoreTrianglesThanCells) {
   for (const auto& t : a.texels)
     ++octant[(t.position.x() > 0) + 2 * (t.position.y() > 0) + 4 * (t.position.z() > 0)];
   for (int o : octant) EXPECT_NEAR(o / 4096.0, 0.125, 0.01);
+}
+
+// A chart atlas, for meshes whose UVs are missing or unusable: texels neighbouring on the atlas
+// are neighbours on the surface (no overlap, no fold, gutters between charts), and texels stand
+// for about equal areas.
+void expect_charts(const Mesh& mesh, int resolution, double max_spread) {
+  SCOPED_TRACE(resolution);
+  const SurfaceAtlas a = build_atlas(mesh, {.resolution = resolution, .uv = UvSource::generated, .charts = true});
+  EXPECT_TRUE(Contains(a.source, "charts (")) << a.source;
+  expect_consistent(a);
+  // Chart boxes on shelves: 39-46 % of the atlas is surface on the torus, the duck and the bunny.
+  EXPECT_GT(a.texels.size(), static_cast<std::size_t>(resolution) * resolution * 35 / 100) << "charts packed loosely";
+  for (const auto& uv : a.corner_uv) {
+    EXPECT_GE(uv.minCoeff(), 0.0f);
+    EXPECT_LE(uv.maxCoeff(), 1.0f);
+  }
+  // A texel's side on the surface; a neighbour on the atlas lies within a few of them.
+  const double side = std::sqrt(mesh.area() / double(a.texels.size()));
+  int far = 0, pairs = 0;
+  for (const auto& t : a.texels)
+    for (const auto& [dx, dy] : {std::pair{1, 0}, std::pair{0, 1}}) {
+      if (t.x + dx >= resolution || t.y + dy >= resolution) continue;
+      const int n = a.texel_at[static_cast<std::size_t>(t.y + dy) * resolution + t.x + dx];
+      if (n < 0) continue;
+      ++pairs;
+      far += (a.texels[static_cast<std::size_t>(n)].position - t.position).norm() > 4 * side;
+    }
+  EXPECT_GT(pairs, static_cast<int>(a.texels.size()));
+  EXPECT_EQ(far, 0) << "of " << pairs << " neighbouring texels lie apart on the surface";
+  // Texels in proportion to area: the surface each stands for, where its triangle got several.
+  std::vector<int> per_triangle(mesh.triangles.size(), 0);
+  for (const auto& t : a.texels) ++per_triangle[static_cast<std::size_t>(t.triangle)];
+  std::vector<double> density;
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+    if (per_triangle[t] >= 8) {
+      const auto& tri = mesh.triangles[t];
+      const double area = 0.5 * (mesh.positions[tri[1]] - mesh.positions[tri[0]]).cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]).norm();
+      density.push_back(area / per_triangle[t]);
+    }
+  ASSERT_GT(density.size(), 50u);
+  std::sort(density.begin(), density.end());
+  EXPECT_LT(density[density.size() * 9 / 10] / density[density.size() / 10], max_spread);
+}
+
+TEST(Atlas, ChartsForMeshesWithoutUsableUvs) {
+  expect_charts(make_torus(), 256, 2.0);
+  Mesh duck = load_mesh(test::kDuck);  // its own UVs set aside
+  normalise_to_unit_sphere(duck);
+  expect_charts(duck, 512, 2.5);
+}
+
+TEST(Atlas, ChartsForAScannedMesh) {
+  const char* bunny = "/usr/share/doc/opencv-doc/examples/viz/data/bunny.ply";  // Debian's opencv-doc
+  if (!std::filesystem::exists(bunny)) GTEST_SKIP() << bunny << " is missing: run .ci/install-deps";
+  Mesh mesh = load_mesh(bunny);
+  normalise_to_unit_sphere(mesh);
+  expect_charts(mesh, 1024, 3.0);
 }
 
 TEST(Atlas, ClearErrors) {

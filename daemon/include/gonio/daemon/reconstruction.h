@@ -31,6 +31,9 @@ class ReconstructionError : public std::runtime_error {
 struct ReconstructionOptions {
   int atlas = 512;  // reconstruction atlas, texels per side
   std::string folder;  // under <scan>/fit/; empty: the atlas's resolution
+  // A chart atlas where the mesh has no usable UVs (maps that open cleanly in Blender); false:
+  // the planner's own layout, texel for texel.
+  bool charts = true;
   planner::FitOptions fit;
   planner::ResampleOptions resample;
   std::string validate() const;

@@ -40,6 +40,9 @@ struct AtlasOptions {
   double max_unsampled_area = 0.02;
   // ... and the area one texel stands for varying at most this much (90th / 10th percentile).
   double max_texel_area_spread = 16.0;
+  // Without usable mesh UVs: a chart atlas (charts of like normal flattened by CGAL's LSCM,
+  // packed with gutters), for maps a person exports; else the planner's layout below.
+  bool charts = false;
   std::string validate() const;
 };
 
@@ -55,7 +58,7 @@ struct SurfaceAtlas {
   double area() const;
 };
 
-// Generated atlases give each pair of triangles a square cell sized by their area; meshes with
+// Generated atlases (without `charts`) give each pair of triangles a square cell sized by their area; meshes with
 // more triangles than that leaves room for are sampled area-uniformly instead, one point per
 // texel. Throws MeshError when mesh UVs were demanded but cannot be used, or no texel is valid.
 SurfaceAtlas build_atlas(const Mesh& mesh, const AtlasOptions& options);
