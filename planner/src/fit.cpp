@@ -6,6 +6,7 @@
 #include <numeric>
 #include <random>
 #include <stdexcept>
+#include <tuple>
 
 #include <Eigen/Dense>
 #include <ceres/ceres.h>
@@ -25,6 +26,7 @@ std::string FitOptions::validate() const {
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
   if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
+  if (!(mirror_prior >= 0) || !std::isfinite(mirror_prior)) return "mirror_prior must be a finite number >= 0";
   if (!(colour_prior >= 0) || !std::isfinite(colour_prior)) return "colour_prior must be a finite number >= 0";
   if (!(colour_tolerance > 0) || !std::isfinite(colour_tolerance)) return "colour_tolerance must be > 0";
   return {};
@@ -93,6 +95,19 @@ struct DiffuseLobeResidual {
     return true;
   }
 };
+// The prior on a lobe's shape: a mirror lobe (c_xy = -c_z) within a tenth of c_z, weighted as
+// `weight` samples. It decides only what the samples leave open, such as the lobe at grazing
+// angles no view measured, where c_xy's excess over c_z would grow as (c_xy / c_z)^N.
+struct MirrorPrior {
+  double weight;
+  template <typename T>
+  bool operator()(const T* lobe, T* r) const {
+    using std::abs;
+    r[0] = sqrt(T(weight)) * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
+    return true;
+  }
+};
+
 // value ~ offset + scale * lobe: the lobe alone, each texel's diffuse and weight held.
 struct LobeResidual {
   SampleTerm s;
@@ -251,6 +266,7 @@ class Fitter {
         p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobeResidual, 1, 1, 3>(new DiffuseLobeResidual{term(samples_[k], ch)}),
                            &loss, &c.diffuse[ch], lobe);
     if (picked.empty()) return 0;
+    if (o_.mirror_prior > 0) p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr, lobe);
     for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
@@ -289,6 +305,7 @@ class Fitter {
       }
     }
     if (added < 3) return;
+    if (o_.mirror_prior > 0) p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr, lobe);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options(), &p, &summary);
@@ -443,14 +460,16 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // every texel of a cold fit: k-means on their colours starts new clusters, fitted cold.
   std::vector<std::size_t> fresh;
   if (!cold) clusters = warm->clusters;
-  for (std::size_t j = 0; j < fitted.size(); ++j)
+  // Room for new clusters within max_clusters; without it, the new colours join the nearest.
+  const int room = options.max_clusters - static_cast<int>(clusters.size());
+  for (std::size_t j = 0; j < fitted.size() && room > 0; ++j)
     if (std::none_of(clusters.begin(), clusters.end(), [&](const ClusterFit& k) { return alike(colour[j], k.diffuse); }))
       fresh.push_back(j);
   const std::size_t first_fresh = clusters.size();
   if (!fresh.empty()) {
     std::vector<std::vector<double>> x;
     for (auto j : fresh) x.push_back(colour[j]);
-    const auto l = kmeans(x, std::min<int>(options.initial_clusters, static_cast<int>(x.size())), options.seed);
+    const auto l = kmeans(x, std::min({options.initial_clusters, room, static_cast<int>(x.size())}), options.seed);
     for (std::size_t m = 0; m < fresh.size(); ++m) label[fresh[m]] = static_cast<int>(first_fresh) + l[m];
     clusters.resize(first_fresh + static_cast<std::size_t>(*std::max_element(l.begin(), l.end()) + 1));
   }
@@ -556,13 +575,13 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j])) label[j] = static_cast<int>(clusters.size() - 1);
     ++out.splits;
   }
-  // A cluster goes into another of like colour whose lobe fits its texels about as well (within
-  // split_gain): texels that never saw their highlight fit a lobe of 0 as well as any, and would
-  // render matte from every other direction. The data that did see it decides the lobe.
+  // Two clusters of like colour become one where a single lobe fits both within split_gain (the
+  // split's test, undone): texels that never saw their highlight fit a lobe of 0 as well as any
+  // and would render matte from every other direction, and clusters of one material split by
+  // noise fit their peaks apart. Candidates by how well one's lobe fits the other's texels.
   auto merge_alike = [&] {
     for (;;) {
-      int from = -1, into = -1;
-      double best = 1.0 + options.split_gain;
+      std::vector<std::tuple<double, int, int>> pairs;
       std::vector<double> rho;
       double t;
       for (std::size_t a = 0; a < clusters.size(); ++a) {
@@ -571,22 +590,28 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
           if (a == b || !alike(clusters[a].diffuse, clusters[b].diffuse)) continue;
           double cost = 0;
           for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
-          const double ratio = cost / std::max(clusters[a].cost, 1e-300);
-          if (ratio <= best) {
-            best = ratio;
-            from = static_cast<int>(a);
-            into = static_cast<int>(b);
-          }
+          pairs.emplace_back((cost - clusters[a].cost) / std::max(clusters[a].cost + clusters[b].cost, 1e-300), static_cast<int>(a), static_cast<int>(b));
         }
       }
-      if (from < 0) return;
-      for (int& l : label)
-        if (l == from) l = into;
-      const std::size_t witness = static_cast<std::size_t>(std::find(label.begin(), label.end(), into) - label.begin());
-      compact();
-      const int merged = label[witness];
-      fitter.fit_cluster(members(merged), clusters[static_cast<std::size_t>(merged)], false);
-      ++out.merges;
+      std::sort(pairs.begin(), pairs.end());
+      bool merged = false;
+      for (std::size_t k = 0; k < std::min<std::size_t>(pairs.size(), 3) && !merged; ++k) {
+        const auto [score, from, into] = pairs[k];
+        std::vector<std::size_t> both = members(from), other = members(into);
+        both.insert(both.end(), other.begin(), other.end());
+        std::sort(both.begin(), both.end());
+        ClusterFit joint = clusters[static_cast<std::size_t>(into)];
+        const double cost = fitter.fit_cluster(both, joint, false);
+        if (!(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost + clusters[static_cast<std::size_t>(into)].cost)))
+          continue;
+        clusters[static_cast<std::size_t>(into)] = joint;
+        for (int& l : label)
+          if (l == from) l = into;
+        compact();
+        ++out.merges;
+        merged = true;
+      }
+      if (!merged) return;
     }
   };
   merge_alike();

@@ -64,7 +64,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   simc.scene.material = material;
   Figures f;
   ReconstructionOptions ro;
-  ro.atlas = 96;
+  ro.atlas = 128;
   std::string id;
   {
     sim::InProcessSim sim(rig, simc, 40.0);
@@ -210,7 +210,7 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.03}, Case{"paint", 0.03}, Case{"metal", 1.3}, Case{"mixed", 0.035},
+                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 1.3}, Case{"mixed", 0.035},
                                            Case{"patches", 0.15}),
                          [](const auto& info) { return std::string(info.param.material); });
 

@@ -34,6 +34,10 @@ struct FitOptions {
   // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
   // unconstrained one.
   double lobe_prior = 1.0;
+  // A cluster's lobe is drawn towards a mirror lobe (c_xy = -c_z, within a tenth) as strongly as
+  // this many samples: where no view measured grazing angles, c_xy stays where c_z puts it
+  // instead of wherever (c_xy / c_z)^N happens to cost least.
+  double mirror_prior = 1.0;
   // Texels go to the cluster that fits them best, counting the distance of their diffuse colour
   // from the cluster's in units of colour_tolerance (relative), weighted as colour_prior samples.
   double colour_prior = 1.0, colour_tolerance = 0.1;
