@@ -1,4 +1,6 @@
 find_package(Ceres 2.1 REQUIRED)
+# Debian's libembree-dev: the CPU ray queries of visibility (target `embree`).
+find_package(embree 3.13 REQUIRED)
 
 gonio_add_module(NAME planner
   SOURCES
@@ -9,6 +11,7 @@ gonio_add_module(NAME planner
     src/fit.cpp
     src/mesh.cpp
     src/optimise.cpp
+    src/ray_visibility.cpp
     src/resample.cpp
     src/sample_file.cpp
     src/scan.cpp
@@ -17,4 +20,4 @@ gonio_add_module(NAME planner
     src/uncertainty.cpp
     src/visibility.cpp
   PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE Ceres::ceres)
+  PRIVATE Ceres::ceres embree)

@@ -65,13 +65,14 @@ std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View>
 }
 
 PreparedObject prepare_object(std::string_view mesh_name, const AtlasOptions& atlas_options,
-                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta) {
+                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
+                              VisibilityMethod visibility) {
   if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument(why);
-  return prepare_object(load_mesh_or_builtin(mesh_name), atlas_options, std::move(model), beta);
+  return prepare_object(load_mesh_or_builtin(mesh_name), atlas_options, std::move(model), beta, visibility);
 }
 
 PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas_options, std::shared_ptr<const BrdfModel> model,
-                              std::span<const double> beta) {
+                              std::span<const double> beta, VisibilityMethod visibility) {
   if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument(why);
   PreparedObject o;
   o.mesh = std::move(mesh);
@@ -80,7 +81,10 @@ PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas_options, std:
   o.surface.texels = o.atlas.texels;
   o.surface.mesh = std::make_shared<const Mesh>(o.mesh);
   o.surface.depth.resolution = std::clamp(atlas_options.resolution, 256, 1024);
-  o.surface.visibility = std::make_shared<DepthMapVisibility>(o.mesh, o.atlas.texels, o.surface.depth);
+  if (visibility == VisibilityMethod::rays)
+    o.surface.visibility = std::make_shared<RayVisibility>(o.mesh, o.atlas.texels);
+  else
+    o.surface.visibility = std::make_shared<DepthMapVisibility>(o.mesh, o.atlas.texels, o.surface.depth);
   o.surface.model = std::move(model);
   o.surface.set_uniform_beta(beta);
   return o;

@@ -20,8 +20,11 @@ namespace gp = gonio::planner;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 
+// The GPU evaluator shadow-maps the mesh; the CPU one, compared with it here, does the same (by
+// default the CPU casts rays, which moves the duck's gains by 0.3 % in the median).
 gp::PreparedObject object(const std::string& mesh, int resolution) {
-  return gp::prepare_object(mesh, {.resolution = resolution}, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta);
+  return gp::prepare_object(mesh, {.resolution = resolution}, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta,
+                            gp::VisibilityMethod::depth_maps);
 }
 
 std::shared_ptr<gp::ElevationLimits> everywhere() {

@@ -38,9 +38,8 @@ struct Agreement {
   int facing = 0, occluded = 0, disagree = 0;
 };
 
-Agreement compare_with_rays(const Mesh& mesh, const SurfaceAtlas& atlas, const Eigen::Vector3d& eye,
-                            double cos_max, int stride) {
-  DepthMapVisibility vis(mesh, atlas.texels, {});
+Agreement compare_with_rays(const Visibility& vis, const Mesh& mesh, const SurfaceAtlas& atlas,
+                            const Eigen::Vector3d& eye, double cos_max, int stride) {
   TexelBits bits;
   vis.reachable_from(eye, cos_max, bits);
   Agreement a;
@@ -65,6 +64,13 @@ TEST(Visibility, ConvexSphereIsReachableWhereverItFaces) {
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
   DepthMapVisibility shadow(sphere, atlas.texels, {});
   UnoccludedVisibility exact(atlas.texels);
+  const RayVisibility rays(sphere, atlas.texels);
+  for (const auto& d : fibonacci_sphere(12)) {
+    TexelBits a, b;
+    rays.reachable_from(3.0 * d, cos_max, a);
+    exact.reachable_from(3.0 * d, cos_max, b);
+    EXPECT_EQ(a, b) << "a ray from a convex surface towards where it faces hit it";
+  }
   for (const auto& d : fibonacci_sphere(12)) {
     TexelBits a, b;
     shadow.reachable_from(3.0 * d, cos_max, a);
@@ -81,21 +87,76 @@ TEST(Visibility, ConvexSphereIsReachableWhereverItFaces) {
   }
 }
 
-TEST(Visibility, TorusShadowsItselfAsRayCastingSays) {
-  Mesh torus = make_torus(1.0, 0.4, 48, 24);
-  normalise_to_unit_sphere(torus);
-  const SurfaceAtlas atlas = build_atlas(torus, {.resolution = 128});
+Agreement torus_against_rays(const Visibility& vis, const Mesh& torus, const SurfaceAtlas& atlas) {
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
   Agreement total;
   for (const Eigen::Vector3d& eye : {Eigen::Vector3d(3, 0, 0.4), Eigen::Vector3d(0.5, 2.5, 1.2),
                                      Eigen::Vector3d(-2.2, -1.5, 0.2), Eigen::Vector3d(0.3, 0.2, 3)}) {
-    const Agreement a = compare_with_rays(torus, atlas, eye, cos_max, 5);
+    const Agreement a = compare_with_rays(vis, torus, atlas, eye, cos_max, 5);
     total.facing += a.facing;
     total.occluded += a.occluded;
     total.disagree += a.disagree;
   }
+  return total;
+}
+
+Mesh unit_torus() {
+  Mesh torus = make_torus(1.0, 0.4, 48, 24);
+  normalise_to_unit_sphere(torus);
+  return torus;
+}
+
+TEST(Visibility, TorusShadowsItselfAsRayCastingSays) {
+  const Mesh torus = unit_torus();
+  const SurfaceAtlas atlas = build_atlas(torus, {.resolution = 128});
+  const Agreement total = torus_against_rays(DepthMapVisibility(torus, atlas.texels, {}), torus, atlas);
   EXPECT_GT(total.occluded, total.facing / 20) << "the views should show real self-shadowing";
   EXPECT_LE(total.disagree, total.facing / 50) << total.disagree << " of " << total.facing;
+}
+
+// Embree's rays against the reference's: they differ only where a ray grazes an edge (float
+// against double, and the nudge off the triangle's plane rather than along the shading normal).
+TEST(Visibility, RaysShadowTheTorusAsTheReferenceDoes) {
+  const Mesh torus = unit_torus();
+  const SurfaceAtlas atlas = build_atlas(torus, {.resolution = 128});
+  const Agreement total = torus_against_rays(RayVisibility(torus, atlas.texels), torus, atlas);
+  EXPECT_GT(total.occluded, total.facing / 20) << "the views should show real self-shadowing";
+  EXPECT_LE(total.disagree, total.facing / 1000) << total.disagree << " of " << total.facing;
+  RecordProperty("disagree", total.disagree);
+  RecordProperty("facing", total.facing);
+}
+
+// Past the 250k triangles where the BVH is built at high quality: the subdivided torus has
+// the same surface, so the same texels shadowed.
+TEST(Visibility, RaysAgreeOnAFinelySubdividedTorus) {
+  const Mesh coarse = unit_torus();
+  const Mesh fine = [] {
+    Mesh t = make_torus(1.0, 0.4, 48 * 24, 24 * 12);  // 663,552 triangles
+    normalise_to_unit_sphere(t);
+    return t;
+  }();
+  ASSERT_GT(fine.triangles.size(), 250'000u);
+  const SurfaceAtlas atlas = build_atlas(fine, {.resolution = 64});
+  const RayVisibility vis(fine, atlas.texels);
+  const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
+  int facing = 0, disagree = 0, occluded = 0;
+  for (const Eigen::Vector3d& eye : {Eigen::Vector3d(3, 0, 0.4), Eigen::Vector3d(-2.2, -1.5, 0.2)}) {
+    TexelBits bits;
+    vis.reachable_from(eye, cos_max, bits);
+    for (std::size_t i = 0; i < atlas.texels.size(); i += 3) {
+      const Texel& t = atlas.texels[i];
+      if (!((eye - t.position).normalized().dot(t.normal) > cos_max)) continue;
+      ++facing;
+      // Against the coarse torus: the fine one's texels lie within its chords' sagitta (1e-3).
+      const bool clear = ray_clear(coarse, t.position + 2e-3 * t.normal, t.normal, eye);
+      occluded += !clear;
+      disagree += clear != bit(bits, i);
+    }
+  }
+  EXPECT_GT(occluded, facing / 20);
+  EXPECT_LE(disagree, facing / 500) << disagree << " of " << facing;
+  RecordProperty("disagree", disagree);
+  RecordProperty("facing", facing);
 }
 
 TEST(Visibility, FieldOfViewCutsTheImage) {

@@ -50,13 +50,20 @@ struct PreparedObject {
   PlanningSurface surface;
 };
 
-// Loads (or makes, for a built-in name) the mesh, samples its atlas, sets up shadow-mapped
-// visibility and one parameter vector for every texel.
+// How the CPU side decides what a position sees and lights.
+enum class VisibilityMethod {
+  rays,        // occlusion rays through a BVH (RayVisibility): the default
+  depth_maps,  // shadow maps (DepthMapVisibility), as the GPU evaluator renders them
+};
+
+// Loads (or makes, for a built-in name) the mesh, samples its atlas, sets up visibility and one
+// parameter vector for every texel.
 PreparedObject prepare_object(std::string_view mesh, const AtlasOptions& atlas,
-                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta);
+                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
+                              VisibilityMethod visibility = VisibilityMethod::rays);
 // The same for a mesh already loaded (and oriented).
 PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
-                              std::span<const double> beta);
+                              std::span<const double> beta, VisibilityMethod visibility = VisibilityMethod::rays);
 
 // The one-pixel object of section 5: one point at the origin with normal +z; nothing occludes.
 PlanningSurface one_pixel_surface(std::shared_ptr<const BrdfModel> model, std::span<const double> beta);

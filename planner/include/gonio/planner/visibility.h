@@ -78,6 +78,25 @@ class DepthMapVisibility final : public Visibility {
   DepthMapOptions options_;
 };
 
+// Occlusion rays (Embree) from each facing texel towards the position, through a bounding
+// volume hierarchy of the mesh built once: a position's cost grows with the texels, and only
+// with the logarithm of the triangles. The ray leaves from the texel nudged off its triangle's
+// plane towards the position, so a surface does not shadow itself.
+class RayVisibility final : public Visibility {
+ public:
+  // mesh in the object frame (unit bounding sphere); texels from its atlas. Throws
+  // std::runtime_error where Embree cannot build the scene.
+  RayVisibility(const Mesh& mesh, const std::vector<Texel>& texels);
+  ~RayVisibility() override;
+  RayVisibility(const RayVisibility&) = delete;
+  RayVisibility& operator=(const RayVisibility&) = delete;
+  void reachable_from(const Eigen::Vector3d& eye, double cos_max, TexelBits& out) const override;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 // Texels that a camera at `eye`, looking at the object-frame origin with a square image of
 // full field of view `fov` (radians), has inside its image.
 void inside_field_of_view(const std::vector<Texel>& texels, const Eigen::Vector3d& eye, double fov,
