@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -39,8 +40,8 @@ Eigen::VectorXd angles_of(const View& v) {
 
 class Planner final : public ViewStrategy {
  public:
-  Planner(const SearchOptions& o, std::shared_ptr<const Reachability> reach)
-      : o_(o), reach_(std::move(reach)), sphere_(fibonacci_sphere(o.sphere_points)) {
+  Planner(const SearchOptions& o, std::shared_ptr<const Reachability> reach, std::shared_ptr<const MotionTime> motion)
+      : o_(o), reach_(std::move(reach)), motion_(std::move(motion)), sphere_(fibonacci_sphere(o.sphere_points)) {
     seed_ = o.seed;
   }
   std::string name() const override { return "planner"; }
@@ -61,16 +62,27 @@ class Planner final : public ViewStrategy {
     if (pairs.empty()) return std::nullopt;
     std::vector<double> gains(pairs.size());
     ev.evaluate(pairs, gains);
-    const std::size_t b = static_cast<std::size_t>(std::max_element(gains.begin(), gains.end()) - gains.begin());
+    // What is maximised: the gain, or the gain per second of reaching and taking the view.
+    const View* from = at_ ? &*at_ : nullptr;
+    auto score = [&](const View& v, double gain) {
+      return motion_ ? gain / std::max(motion_->seconds(from, v), 1e-3) : gain;
+    };
+    std::size_t b = 0;
+    double best_score = -std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < pairs.size(); ++k)
+      if (const double sc = score(pairs[k], gains[k]); sc > best_score) {
+        best_score = sc;
+        b = k;
+      }
     PlannedView best{pairs[b], gains[b], 0};
 
     if (o_.refinement != Refinement::none && o_.refine_evaluations > 0) {
-      // Minimise the negative gain over (camera az, el, light az, el); unreachable views are
+      // Minimise the negative score over (camera az, el, light az, el); unreachable views are
       // worse than any reachable one.
       auto f = [&](const Eigen::VectorXd& x) {
         const View v = view_from(x, o_.distance);
         if (!reach_->reachable(v)) return 1e300;
-        return -ev.evaluate(v);
+        return -score(v, ev.evaluate(v));
       };
       const double step = 0.5 * std::sqrt(4.0 * std::numbers::pi / o_.sphere_points);
       const Eigen::VectorXd x0 = angles_of(best.view);
@@ -78,9 +90,9 @@ class Planner final : public ViewStrategy {
           o_.refinement == Refinement::nelder_mead
               ? minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
               : minimise_powell(f, x0, step, o_.refine_evaluations);
-      if (-r.value > best.gain) {
+      if (-r.value > best_score) {
         best.view = view_from(r.x, o_.distance);
-        best.gain = -r.value;
+        best.gain = motion_ ? ev.evaluate(best.view) : -r.value;
       }
     }
     best.evaluations = ev.evaluations() - before;
@@ -91,6 +103,7 @@ class Planner final : public ViewStrategy {
  private:
   SearchOptions o_;
   std::shared_ptr<const Reachability> reach_;
+  std::shared_ptr<const MotionTime> motion_;
   std::vector<Eigen::Vector3d> sphere_;
 };
 
@@ -250,7 +263,10 @@ std::mt19937_64 view_rng(std::uint64_t seed, int index) {
 std::optional<PlannedView> ViewStrategy::next(Evaluator& evaluator) {
   std::mt19937_64 rng = view_rng(seed_, index_);
   auto p = plan(evaluator, index_, rng);
-  if (p) ++index_;
+  if (p) {
+    ++index_;
+    at_ = p->view;
+  }
   return p;
 }
 
@@ -286,9 +302,10 @@ std::unique_ptr<ViewStrategy> make_listed_strategy(std::vector<View> views) {
 }
 
 std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,
-                                            std::shared_ptr<const Reachability> reach) {
+                                            std::shared_ptr<const Reachability> reach,
+                                            std::shared_ptr<const MotionTime> motion) {
   if (auto why = options.validate(); !why.empty()) throw std::invalid_argument(why);
-  if (name == "planner") return std::make_unique<Planner>(options, std::move(reach));
+  if (name == "planner") return std::make_unique<Planner>(options, std::move(reach), std::move(motion));
   if (name == "random") return std::make_unique<RandomViews>(options, std::move(reach));
   if (name == "uniform") return std::make_unique<UniformViews>(options, std::move(reach));
   if (name == "front") return std::make_unique<FrontViews>(options, std::move(reach));

@@ -2,6 +2,8 @@
 // comparison with the baselines.
 
 #include <cmath>
+#include <optional>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -153,6 +155,84 @@ TEST(Planner, BeatsEveryBaselineAfterTwentyViews) {
     RecordProperty(baseline + "_mean_rank", std::to_string(b.mean_rank));
   }
   RecordProperty("planner_mean_rank", std::to_string(planned.mean_rank));
+}
+
+// Views with camera and light both above the horizon take 1 s, others 1000 s; each call's
+// starting view is kept.
+class UpperHalfIsQuick final : public MotionTime {
+ public:
+  double seconds(const View* from, const View& to) const override {
+    froms.push_back(from ? std::optional<View>(*from) : std::nullopt);
+    return to.camera.z() > 0 && to.light.z() > 0 ? 1.0 : 1000.0;
+  }
+  mutable std::vector<std::optional<View>> froms;
+};
+
+TEST(Planner, WeighsTheTimeToTakeAView) {
+  const PreparedObject o = duck(32);
+  auto motion = std::make_shared<UpperHalfIsQuick>();
+  auto ev = make_cpu_evaluator(o.surface, {});
+  auto weighed = make_strategy("planner", {}, everywhere(), motion);
+  auto plain = make_strategy("planner", {}, everywhere());
+  int plain_lower = 0;
+  View last;
+  for (int view = 0; view < 4; ++view) {
+    motion->froms.clear();
+    const auto a = weighed->next(*ev);
+    const auto b = plain->next(*ev);
+    ASSERT_TRUE(a && b);
+    EXPECT_GT(a->view.camera.z(), 0) << "view " << view;
+    EXPECT_GT(a->view.light.z(), 0) << "view " << view;
+    EXPECT_EQ(a->gain, ev->evaluate(a->view)) << "the gain reported is the view's gain, not per second";
+    plain_lower += !(b->view.camera.z() > 0 && b->view.light.z() > 0);
+    // Every candidate is timed from where the rig stands: nowhere yet, then the view before.
+    ASSERT_FALSE(motion->froms.empty());
+    for (const auto& f : motion->froms) {
+      ASSERT_EQ(f.has_value(), view > 0);
+      if (f) {
+        EXPECT_EQ(f->camera, last.camera);
+      }
+    }
+    last = a->view;
+    ev->commit(a->view);
+  }
+  EXPECT_GT(plain_lower, 0) << "by gain alone some view lies below the horizon (else this shows nothing)";
+}
+
+// From where it stood, a resumed planner plans what an uninterrupted one does.
+class DistanceTakesTime final : public MotionTime {
+ public:
+  double seconds(const View* from, const View& to) const override {
+    return 0.1 + (from ? (from->camera - to.camera).norm() + (from->light - to.light).norm() : 0.0);
+  }
+};
+
+TEST(Planner, WeighingMotionResumesWhereTheRigStood) {
+  const PreparedObject o = duck(32);
+  auto motion = std::make_shared<DistanceTakesTime>();
+  SearchOptions so;
+  so.refine_evaluations = 30;
+  auto whole = make_strategy("planner", so, everywhere(), motion);
+  auto ev = make_cpu_evaluator(o.surface, {});
+  std::vector<View> views;
+  for (const auto& r : plan_views(*ev, *whole, 3)) views.push_back(r.view);
+  ASSERT_EQ(views.size(), 3u);
+  auto resumed_ev = make_cpu_evaluator(o.surface, {});
+  resumed_ev->commit(views[0]);
+  resumed_ev->commit(views[1]);
+  auto resumed = make_strategy("planner", so, everywhere(), motion);
+  resumed->seek(2);
+  resumed->arms_at(&views[1]);
+  const auto third = resumed->next(*resumed_ev);
+  ASSERT_TRUE(third);
+  EXPECT_EQ(third->view.camera, views[2].camera);
+  EXPECT_EQ(third->view.light, views[2].light);
+  // Standing elsewhere, it would plan another.
+  auto elsewhere = make_strategy("planner", so, everywhere(), motion);
+  elsewhere->seek(2);
+  const View far{-views[1].camera, -views[1].light};
+  elsewhere->arms_at(&far);
+  EXPECT_NE(elsewhere->next(*resumed_ev)->view.camera, views[2].camera);
 }
 
 }  // namespace

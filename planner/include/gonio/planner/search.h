@@ -48,6 +48,15 @@ class ElevationLimits final : public Reachability {
   double min_, max_, separation_;
 };
 
+// Seconds the rig takes to go to a view and take it, for planning by gain per second.
+class MotionTime {
+ public:
+  virtual ~MotionTime() = default;
+  // Moving from `from` (null: where the rig starts a scan) to `to`, plus capturing `to`;
+  // infinite where `to` cannot be reached.
+  virtual double seconds(const View* from, const View& to) const = 0;
+};
+
 enum class Refinement { none, nelder_mead, powell };
 // "nelder-mead", "powell" or "none"; throws std::invalid_argument naming the choices.
 Refinement parse_refinement(std::string_view name);
@@ -81,10 +90,14 @@ class ViewStrategy {
   int index() const { return index_; }
   // Plans view `index` next, as after that many views.
   void seek(int index) { index_ = index; }
+  // Where the rig stands: the last view planned (next() keeps it), or null before the first.
+  // A strategy that weighs motion plans from here; a resumed scan sets it to its last view.
+  void arms_at(const View* view) { at_ = view ? std::optional<View>(*view) : std::nullopt; }
 
  protected:
   virtual std::optional<PlannedView> plan(Evaluator& evaluator, int index, std::mt19937_64& rng) = 0;
   std::uint64_t seed_ = 1;
+  std::optional<View> at_;
 
  private:
   int index_ = 0;
@@ -96,8 +109,11 @@ std::mt19937_64 view_rng(std::uint64_t seed, int index);
 // "planner", "random", "uniform" (Fibonacci cameras, light at a fixed offset turning around
 // them) or "front" (views bunched at the object's front, light from above, as placed by hand;
 // the front is +x). Throws std::invalid_argument for another name.
+// With `motion`, the planner chooses by gain per second of motion and capture from where the
+// rig stands, instead of by gain (the baselines ignore it).
 std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,
-                                            std::shared_ptr<const Reachability> reach);
+                                            std::shared_ptr<const Reachability> reach,
+                                            std::shared_ptr<const MotionTime> motion = nullptr);
 // Takes the given views in order (their gains measured), then stops.
 std::unique_ptr<ViewStrategy> make_listed_strategy(std::vector<View> views);
 
