@@ -38,6 +38,8 @@ target_compile_definitions(motion_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOUR
 gonio_add_benchmark(capture_bench bench/capture_bench.cpp gonio::sim)
 gonio_add_benchmark(scan_bench bench/scan_bench.cpp gonio::daemon gonio::sim)
 target_compile_definitions(scan_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gonio_add_benchmark(scan_time_bench bench/scan_time_bench.cpp gonio::daemon)
+target_compile_definitions(scan_time_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gonio_add_benchmark(fit_bench bench/fit_bench.cpp gonio::daemon gonio::sim)
 target_compile_definitions(fit_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -83,8 +83,9 @@ std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
   return std::nullopt;
 }
 
-PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::shared_ptr<const gp::Reachability> reach)
-    : options_(o), reach_(std::move(reach)) {
+PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::shared_ptr<const gp::Reachability> reach,
+                                 std::shared_ptr<const gp::MotionTime> motion)
+    : options_(o), reach_(std::move(reach)), motion_(std::move(motion)) {
   if (auto p = o.validate()) throw std::invalid_argument(p->key + " " + p->message);
   gp::EvaluatorOptions eo;
   eo.uncertainty.norm = gp::parse_covariance_norm(o.norm);
@@ -112,7 +113,7 @@ std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp:
   so.stop_gain = options_.stop_gain;
   so.views = options_.views;
   so.seed = options_.seed;
-  return gp::make_strategy(options_.strategy, so, reach_);
+  return gp::make_strategy(options_.strategy, so, reach_, options_.motion_cost ? motion_ : nullptr);
 }
 
 nlohmann::json to_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }

@@ -1,9 +1,11 @@
 #include "gonio/daemon/rig_reachability.h"
 
+#include "gonio/drivers/modbus_axis.h"
 #include "gonio/drivers/safety.h"
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace gonio::daemon {
@@ -36,6 +38,21 @@ std::variant<drivers::Joints, std::string> RigReachability::solve(const planner:
   const drivers::Joints& joints = std::get<drivers::Joints>(j);
   if (auto why = drivers::why_unsafe(rig_, kinematics_, joints); !why.empty()) return why;
   return joints;
+}
+
+RigMotionTime::RigMotionTime(std::shared_ptr<const RigReachability> reach, drivers::Joints start, double capture_seconds)
+    : reach_(std::move(reach)), start_(start), capture_(capture_seconds) {}
+
+double RigMotionTime::seconds(const planner::View* from, const planner::View& to) const {
+  drivers::Joints at = start_;
+  if (from)
+    if (auto j = reach_->joints(*from, start_)) at = *j;
+  const auto target = reach_->joints(to, at);  // the turn nearest where the arms are, as the engine moves
+  if (!target) return std::numeric_limits<double>::infinity();
+  double t = 0.0;
+  for (const auto& a : reach_->rig().axes)
+    t = std::max(t, drivers::trapezoid_time((*target)[a.role] - at[a.role], a.max_velocity, a.max_acceleration));
+  return t + capture_;
 }
 
 }  // namespace gonio::daemon

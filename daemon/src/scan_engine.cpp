@@ -341,6 +341,15 @@ struct ScanEngine::Impl {
     return h;
   }
 
+  // The exposures of one view's bracket, dark frames included.
+  double exposure_seconds_per_view(const ScanSpec& spec) {
+    const HdrSettings h = hdr_settings(spec);
+    double bracket = 0.0;
+    for (int k = 0; k < h.frames; ++k) bracket += h.exposure * std::pow(h.step, k - (h.frames - 1) / 2.0);
+    const bool darks = h.dark_frames && rig->config().light.driver != "fixed";
+    return bracket * (darks ? 2.0 : 1.0);
+  }
+
   // Planner units (bounding-sphere radii) of the rig for this object.
   double planning_distance(const LoadedObject& object) const {
     if (!(object.radius > 0))
@@ -395,7 +404,8 @@ struct ScanEngine::Impl {
         PlanningOptions po = spec.planner;
         if (po.evaluator == "auto" && !options.evaluator.empty()) po.evaluator = options.evaluator;
         po.distance = planning_distance(object);
-        PlanningSession session(std::move(object.mesh), po, reach);
+        auto motion = std::make_shared<RigMotionTime>(reach, home_joints(rig->config()), exposure_seconds_per_view(spec));
+        PlanningSession session(std::move(object.mesh), po, reach, std::move(motion));
         std::vector<gp::View> listed;
         for (const auto& v : spec.views) listed.push_back({po.distance * v.camera, po.distance * v.light});
         auto strategy = session.make_strategy(listed);
@@ -409,6 +419,7 @@ struct ScanEngine::Impl {
         }
         Feedback feedback(spec, journal->scan_dir(id), session, log);
         strategy->seek(first);
+        strategy->arms_at(so_far.empty() ? nullptr : &so_far.back());
         for (int k = first; k < total; ++k) {
           if (!to_acquire.wait_empty()) return;  // plan only once the gantry has taken the last one
           const auto t0 = std::chrono::steady_clock::now();
@@ -639,11 +650,7 @@ struct ScanEngine::Impl {
           }
         }
       }
-      const HdrSettings h = hdr_settings(spec);
-      double bracket = 0.0;
-      for (int k = 0; k < h.frames; ++k) bracket += h.exposure * std::pow(h.step, k - (h.frames - 1) / 2.0);
-      const bool darks = h.dark_frames && rc.light.driver != "fixed";
-      v.exposure_seconds = spec.budget.views * bracket * (darks ? 2.0 : 1.0);
+      v.exposure_seconds = spec.budget.views * exposure_seconds_per_view(spec);
       v.predicted_seconds = v.motion_seconds + v.exposure_seconds;
     } catch (const std::exception& e) {
       v.problems.push_back(e.what());

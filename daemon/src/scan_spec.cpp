@@ -74,6 +74,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     o.refine = t.text("refine", o.refine);
     o.refine_evaluations = t.integer("refine_evaluations", o.refine_evaluations, 0, 100000);
     o.stop_gain = t.number("stop_gain", 0, -1e300, 1e300);
+    o.motion_cost = t.flag("motion_cost", o.motion_cost);
     s.feedback = t.flag("feedback", s.feedback);
     if (auto p = o.validate(); p && p->key != "views") {
       const std::string key = p->key == "min_separation" ? "min_separation_deg" : p->key;

@@ -40,6 +40,9 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   const ScanSpec d = ScanSpec::parse("[object]\nmesh = \"torus\"\n", "d.toml");
   EXPECT_EQ(d.planner.beta, s.planner.beta);
   EXPECT_EQ(d.planner.refine_evaluations, s.planner.refine_evaluations);
+  EXPECT_FALSE(d.planner.motion_cost);
+  EXPECT_EQ(d.planner.motion_cost, s.planner.motion_cost);
+  EXPECT_TRUE(ScanSpec::parse("[object]\nmesh = \"torus\"\n[planner]\nmotion_cost = true\n", "m.toml").planner.motion_cost);
   EXPECT_EQ(d.capture.step, s.capture.step);
   EXPECT_EQ(d.object.units, "mm");
 }

@@ -1,11 +1,14 @@
 #include "gonio/daemon/rig_reachability.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "gonio/drivers/modbus_axis.h"
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/scan.h"
 
@@ -66,6 +69,31 @@ TEST(RigReachability, ThePlannerKeepsToTheRig) {
     ASSERT_EQ(views.size(), 4u) << strategy;
     for (const auto& r : views) EXPECT_EQ(reach->why_unreachable(r.view), "") << strategy;
   }
+}
+
+TEST(RigMotionTime, IsTheSlowestAxissTrapezoidPlusTheCapture) {
+  const drivers::RigConfig rig = sim_rig();
+  auto reach = std::make_shared<RigReachability>(rig);
+  drivers::Joints home;
+  for (const auto& a : rig.axes) home[a.role] = a.home_position;
+  const RigMotionTime motion(reach, home, 0.25);
+  const double d = rig.camera_radius / 0.12;
+  const planner::View a{d * planner::direction(0.3, 20 * kDeg), d * planner::direction(1.2, 40 * kDeg)};
+  const planner::View b{d * planner::direction(-0.9, 50 * kDeg), d * planner::direction(2.5, 10 * kDeg)};
+  ASSERT_EQ(reach->why_unreachable(a), "");
+  ASSERT_EQ(reach->why_unreachable(b), "");
+  EXPECT_DOUBLE_EQ(motion.seconds(&a, a), 0.25) << "staying put costs the capture only";
+  const drivers::Joints ja = *reach->joints(a, home), jb = *reach->joints(b, ja);
+  double slowest = 0;
+  for (const auto& axis : rig.axes)
+    slowest = std::max(slowest, drivers::trapezoid_time(jb[axis.role] - ja[axis.role], axis.max_velocity,
+                                                        axis.max_acceleration));
+  EXPECT_GT(slowest, 0.5);
+  EXPECT_DOUBLE_EQ(motion.seconds(&a, b), slowest + 0.25);
+  EXPECT_GT(motion.seconds(nullptr, a), 0.25) << "the first view is reached from home";
+  const planner::View below{d * planner::direction(0, -60 * kDeg), d * planner::direction(1, 30 * kDeg)};
+  ASSERT_NE(reach->why_unreachable(below), "");
+  EXPECT_EQ(motion.seconds(&a, below), std::numeric_limits<double>::infinity());
 }
 
 }  // namespace

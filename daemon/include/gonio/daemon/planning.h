@@ -57,6 +57,9 @@ struct PlanningOptions {
   int refine_evaluations = 100;
   double stop_gain = 0.0;
   int views = 10;
+  // Choose by gain per second of motion and capture from where the rig stands (with a rig's
+  // motion times; README, "Motion cost"), instead of by gain alone.
+  bool motion_cost = false;
 
   // A problem with one option: its key (as in a scan file's [planner] table) and what is wrong.
   struct Problem {
@@ -71,8 +74,10 @@ class PlanningSession {
   // null for the elevation band and separation of the options. Throws std::invalid_argument
   // for invalid options, MeshError for a mesh that cannot be sampled. Makes the evaluator, and
   // so its GL context: use the session on the thread that made it.
+  // `motion`: the rig's time per view, which the planner weighs when options.motion_cost is set.
   PlanningSession(planner::Mesh mesh, const PlanningOptions& options,
-                  std::shared_ptr<const planner::Reachability> reach = nullptr);
+                  std::shared_ptr<const planner::Reachability> reach = nullptr,
+                  std::shared_ptr<const planner::MotionTime> motion = nullptr);
 
   const PlanningOptions& options() const { return options_; }
   const planner::PreparedObject& object() const { return object_; }
@@ -87,6 +92,7 @@ class PlanningSession {
   PlanningOptions options_;
   planner::PreparedObject object_;
   std::shared_ptr<const planner::Reachability> reach_;
+  std::shared_ptr<const planner::MotionTime> motion_;
   std::unique_ptr<planner::Evaluator> evaluator_;
   std::string evaluator_note_;
 };

@@ -5,6 +5,7 @@
 
 #include "gonio/drivers/kinematics.h"
 #include "gonio/drivers/rig_config.h"
+#include <memory>
 #include <optional>
 #include <string>
 #include <variant>
@@ -23,12 +24,26 @@ class RigReachability final : public planner::Reachability {
   // nullopt where it is unreachable.
   std::optional<drivers::Joints> joints(const planner::View& view, const drivers::Joints& near = {}) const;
   const drivers::GantryKinematics& kinematics() const { return kinematics_; }
+  const drivers::RigConfig& rig() const { return rig_; }
 
  private:
   std::variant<drivers::Joints, std::string> solve(const planner::View& view, const drivers::Joints& near = {}) const;
   drivers::RigConfig rig_;
   drivers::GantryKinematics kinematics_;
   double min_, max_;
+};
+
+// The rig's time to take a view: the axes' trapezoidal moves (concurrent, as Gantry::move_time)
+// from the joints of the view before, or from `start`, plus a fixed capture time.
+class RigMotionTime final : public planner::MotionTime {
+ public:
+  RigMotionTime(std::shared_ptr<const RigReachability> reach, drivers::Joints start, double capture_seconds);
+  double seconds(const planner::View* from, const planner::View& to) const override;
+
+ private:
+  std::shared_ptr<const RigReachability> reach_;
+  drivers::Joints start_;
+  double capture_;
 };
 
 }  // namespace gonio::daemon
