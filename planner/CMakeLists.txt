@@ -1,4 +1,6 @@
 find_package(Ceres 2.1 REQUIRED)
+# Debian's libembree-dev: the CPU ray queries of visibility (target `embree`).
+find_package(embree 3.13 REQUIRED)
 find_package(CGAL 5.5 REQUIRED)  # chart atlases (surface mesh parameterisation); Debian's libcgal-dev
 include(CGAL_Eigen3_support)
 
@@ -18,6 +20,7 @@ gonio_add_module(NAME planner
     src/fit.cpp
     src/mesh.cpp
     src/optimise.cpp
+    src/ray_visibility.cpp
     src/resample.cpp
     src/sample_file.cpp
     src/scan.cpp
@@ -26,4 +29,4 @@ gonio_add_module(NAME planner
     src/uncertainty.cpp
     src/visibility.cpp
   PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE Ceres::ceres gonio_planner_charts)
+  PRIVATE Ceres::ceres embree gonio_planner_charts)
