@@ -21,4 +21,4 @@ gonio_add_module(NAME drivers
     src/safety.cpp
     src/v4l2_camera.cpp
   PUBLIC Eigen3::Eigen spdlog::spdlog
-  PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo opencv_calib3d opencv_imgproc opencv_imgcodecs)
+  PRIVATE PkgConfig::MODBUS PkgConfig::ARAVIS PkgConfig::USB tomlplusplus::tomlplusplus opencv_photo opencv_calib3d opencv_aruco opencv_imgproc opencv_imgcodecs)

@@ -97,7 +97,7 @@ gonio_add_test(NAME camera_tests
 
 gonio_add_test(NAME calibration_tests
   SOURCES drivers/calibration_test.cpp
-  LIBS gonio::drivers
+  LIBS gonio::drivers opencv_aruco opencv_calib3d opencv_imgproc
   LABELS imaging)
 
 gonio_add_test(NAME hdr_tests

@@ -129,10 +129,12 @@ int main(int argc, char** argv) {
   response->add_option("--out", rig.out, "F.json")->required();
   response->add_option("--exposure-ms", rig.exposure_ms, "the middle of 7 exposures x1/8 ... x8 (default: the configuration's)");
   response->callback([&] { rig.action = "response"; });
-  auto* calibrate = rig_cmd->add_subcommand("calibrate", "the camera's intrinsics from chessboard photographs, for [camera] calibration");
+  auto* calibrate = rig_cmd->add_subcommand("calibrate", "the camera's intrinsics from chessboard or ChArUco photographs, for [camera] calibration");
   calibrate->add_option("images", rig.images, "photographs of the board, tilted differently")->required();
-  calibrate->add_option("--board", rig.board, "inner corners, COLUMNSxROWS")->capture_default_str();
+  calibrate->add_option("--board", rig.board, "inner corners, COLUMNSxROWS (a ChArUco board: its squares)")->capture_default_str();
   calibrate->add_option("--square-mm", rig.square_mm, "corner spacing")->capture_default_str();
+  calibrate->add_option("--marker-mm", rig.marker_mm, "a ChArUco board: its markers' side");
+  calibrate->add_option("--dictionary", rig.dictionary, "a ChArUco board: its ArUco dictionary (4x4_50 ... 7x7_1000)")->capture_default_str();
   calibrate->add_flag("--fix-aspect", rig.fix_aspect, "fx = fy");
   calibrate->add_option("--out", rig.out, "the calibration file (JSON)")->required();
   calibrate->callback([&] { rig.action = "calibrate"; });

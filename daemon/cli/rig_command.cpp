@@ -55,12 +55,16 @@ int print_status(gd::Gantry& g) {
 
 }  // namespace
 
-// The camera's intrinsics from chessboard photographs, written for [camera] calibration. Needs
+// The camera's intrinsics from chessboard or ChArUco photographs, written for [camera] calibration. Needs
 // no connection to the rig.
 int run_calibrate(const RigCommand& c) {
   gd::ChessboardOptions o;
+  o.charuco = c.marker_mm > 0;
+  o.marker = c.marker_mm / 1000.0;
+  o.dictionary = c.dictionary;
   const auto x = c.board.find('x');
-  if (x == std::string::npos) throw std::invalid_argument("--board takes COLUMNSxROWS inner corners, e.g. 9x6, not '" + c.board + "'");
+  if (x == std::string::npos)
+    throw std::invalid_argument(std::string("--board takes COLUMNSxROWS ") + (o.charuco ? "squares" : "inner corners") + ", e.g. 9x6, not '" + c.board + "'");
   o.columns = static_cast<int>(parse_number(c.board.substr(0, x), "--board columns"));
   o.rows = static_cast<int>(parse_number(c.board.substr(x + 1), "--board rows"));
   o.square = c.square_mm / 1000.0;

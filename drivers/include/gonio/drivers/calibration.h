@@ -1,6 +1,8 @@
 #pragma once
 // A camera's intrinsics and lens distortion from photographs of a chessboard (OpenCV's
-// calibrateCamera), in gonio's pixel convention (centres at +0.5; OpenCV puts them at 0).
+// calibrateCamera) or a ChArUco board (a chessboard with ArUco markers in its white squares,
+// found even where part of it is out of view or in shadow), in gonio's pixel convention
+// (centres at +0.5; OpenCV puts them at 0).
 
 #include <span>
 #include <string>
@@ -11,8 +13,12 @@
 namespace gonio::drivers {
 
 struct ChessboardOptions {
-  int columns = 9, rows = 6;   // inner corners
+  bool charuco = false;
+  // A chessboard's inner corners; a ChArUco board's squares (OpenCV's squaresX, squaresY).
+  int columns = 9, rows = 6;
   double square = 0.025;       // metres between corners
+  double marker = 0.0;         // ChArUco: the markers' side, metres (< square)
+  std::string dictionary = "4x4_50";  // ChArUco: the markers' ArUco dictionary, as OpenCV's DICT_4X4_50 ...
   bool fix_aspect_ratio = false;  // fx = fy (OpenCV's CALIB_FIX_ASPECT_RATIO)
   std::string validate() const;
 };
@@ -26,7 +32,8 @@ struct IntrinsicsResult {
 };
 
 // Grey frames of one camera, each named for the messages. Throws CameraError naming the problem
-// where fewer than three boards are found or the images differ in size.
+// where fewer than three boards are found (a ChArUco board counts with six corners or more) or
+// the images differ in size.
 IntrinsicsResult calibrate_intrinsics(std::span<const Frame> frames, std::span<const std::string> names,
                                       const ChessboardOptions& options);
 // The same from image files (PNG, JPEG, ...).
