@@ -10,10 +10,10 @@ endforeach()
 string(REPLACE ";" "|" shader_list "${shader_paths}")
 add_custom_command(
   OUTPUT ${shader_header}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${shader_header} -DSHADERS=${shader_list}
-          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_shaders.cmake
+  COMMAND ${CMAKE_COMMAND} -DOUT=${shader_header} -DFILES=${shader_list} -DNAMESPACE=gonio::gpu::shaders
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
   VERBATIM
-  DEPENDS ${shader_paths} ${CMAKE_CURRENT_SOURCE_DIR}/embed_shaders.cmake
+  DEPENDS ${shader_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
   COMMENT "Embedding GPU shaders")
 
 gonio_add_module(NAME gpu
