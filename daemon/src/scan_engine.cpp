@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <map>
 #include <fstream>
 #include <numbers>
 #include <random>
@@ -23,6 +24,7 @@ namespace gp = gonio::planner;
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr const char* kStages[] = {"planned", "moving", "captured"};
 constexpr const char* kStates[] = {"created", "validated", "queued", "running", "paused", "completed", "aborted", "failed"};
 
 double seconds_between(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
@@ -63,6 +65,7 @@ struct Planned {
   double gain = 0.0, plan_seconds = 0.0;
   std::size_t evaluations = 0;
   gp::ViewMetrics metrics;
+  std::shared_ptr<const SurfaceUncertainty> surface;  // the planner's state after this view
 };
 
 // A view photographed, on its way to the disk.
@@ -182,6 +185,7 @@ struct Outcome {
 }  // namespace
 
 const char* to_string(ScanState s) { return kStates[static_cast<int>(s)]; }
+const char* to_string(ViewStage s) { return kStages[static_cast<int>(s)]; }
 
 ScanState parse_scan_state(std::string_view name) {
   for (int i = 0; i < 8; ++i)
@@ -202,6 +206,7 @@ struct ScanEngine::Impl {
   std::condition_variable changed;
   std::deque<std::string> queue;
   std::string active;  // the running scan
+  std::map<std::string, std::shared_ptr<const SurfaceUncertainty>> surfaces;  // per scan, the newest
   Request request = Request::none;
   bool shutdown = false;
   std::thread supervisor;
@@ -257,6 +262,15 @@ struct ScanEngine::Impl {
       log->error("scan {}: its spec no longer parses: {}", r.id, e.what());
     }
     return i;
+  }
+
+  void keep_surface(std::shared_ptr<const SurfaceUncertainty> s) {
+    std::lock_guard lock(mutex);
+    surfaces[s->scan] = std::move(s);
+  }
+
+  void stage(const std::string& id, const Planned& p, int total, ViewStage st) const {
+    if (options.on_stage) options.on_stage({id, p.index, total, st, p.view, p.joints});
   }
 
   void set_state(const std::string& id, ScanState s, const std::string& message = {}) {
@@ -407,6 +421,8 @@ struct ScanEngine::Impl {
           ev.commit(so_far.back());
           near = joints_from_json(v.record.at("joints_deg"));
         }
+        const SurfacePainter painter(session.object());
+        if (!done.empty()) keep_surface(std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, done.back().index)));
         Feedback feedback(spec, journal->scan_dir(id), session, log);
         strategy->seek(first);
         for (int k = first; k < total; ++k) {
@@ -426,11 +442,13 @@ struct ScanEngine::Impl {
           }
           ev.commit(p->view);
           so_far.push_back(p->view);
-          Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field())};
+          Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field()), nullptr};
           const auto joints = reach->joints(p->view, near);
           if (!joints) throw std::logic_error("planned view " + std::to_string(k) + " is unreachable: " + reach->why_unreachable(p->view));
           item.joints = near = *joints;
           item.plan_seconds = seconds_since(t0);
+          item.surface = std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, k));
+          stage(id, item, total, ViewStage::planned);
           const bool full_rank = spec.budget.full_rank_fraction > 0 &&
                                  item.metrics.rank_fraction.back() >= spec.budget.full_rank_fraction;
           const bool certain = spec.budget.p90_log10_u && p90_log10_u(ev.field()) < *spec.budget.p90_log10_u;
@@ -467,6 +485,7 @@ struct ScanEngine::Impl {
           Captured c;
           c.planned = std::move(*item);
           c.wait_seconds = wait;
+          stage(id, c.planned, total, ViewStage::moving);
           auto t = std::chrono::steady_clock::now();
           g.move_to(c.planned.joints);
           c.move_seconds = seconds_since(t);
@@ -477,6 +496,7 @@ struct ScanEngine::Impl {
           c.capture_seconds = seconds_since(t);
           c.calibration = calibration_of(*rig);
           c.light_w_sr = rig->light_intensity();
+          stage(id, c.planned, total, ViewStage::captured);
           if (!to_process.push(std::move(c))) break;
         }
       } catch (const gd::AxisFault& e) {
@@ -542,6 +562,7 @@ struct ScanEngine::Impl {
         }
         ++committed;
         commits.set(committed);
+        if (p.surface) keep_surface(p.surface);
         segment_view_seconds = seconds_since(started);
         if (options.processor) {
           try {
@@ -725,6 +746,8 @@ void ScanEngine::remove(const std::string& id) {
   if (s == ScanState::queued || s == ScanState::running)
     throw ScanError("scan " + id + " is " + to_string(s) + ": pause or abort it first");
   impl_->journal->remove_scan(id);
+  std::lock_guard lock(impl_->mutex);
+  impl_->surfaces.erase(id);
 }
 
 ScanInfo ScanEngine::info(const std::string& id) const { return impl_->info(impl_->row(id)); }
@@ -747,6 +770,13 @@ std::vector<ScanInfo> ScanEngine::scans() const {
 std::vector<ViewRow> ScanEngine::views(const std::string& id) const {
   impl_->row(id);
   return impl_->journal->views(id);
+}
+
+std::shared_ptr<const SurfaceUncertainty> ScanEngine::surface(const std::string& id) const {
+  impl_->row(id);
+  std::lock_guard lock(impl_->mutex);
+  const auto it = impl_->surfaces.find(id);
+  return it == impl_->surfaces.end() ? nullptr : it->second;
 }
 
 Journal& ScanEngine::journal() { return *impl_->journal; }

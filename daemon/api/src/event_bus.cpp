@@ -87,9 +87,20 @@ nlohmann::json to_json(const daemon::ViewReport& r) {
           {"eta_s", r.eta_seconds}};
 }
 
+nlohmann::json to_json(const daemon::ViewProgress& p) {
+  return {{"scan", p.scan},
+          {"index", p.index},
+          {"total", p.total},
+          {"stage", daemon::to_string(p.stage)},
+          {"camera", vec(p.view.camera)},
+          {"light", vec(p.view.light)},
+          {"joints_deg", daemon::joints_to_json(p.joints)}};
+}
+
 void publish_engine_events(EventBus& bus, daemon::EngineOptions& options) {
   auto state = std::move(options.on_state);
   auto view = std::move(options.on_view);
+  auto stage = std::move(options.on_stage);
   options.on_state = [&bus, state](const daemon::ScanInfo& i) {
     if (state) state(i);
     bus.publish("scan", to_json(i));
@@ -98,6 +109,10 @@ void publish_engine_events(EventBus& bus, daemon::EngineOptions& options) {
   options.on_view = [&bus, view](const daemon::ViewReport& r) {
     if (view) view(r);
     bus.publish("view", to_json(r));
+  };
+  options.on_stage = [&bus, stage](const daemon::ViewProgress& p) {
+    if (stage) stage(p);
+    bus.publish(std::string("view_") + daemon::to_string(p.stage), to_json(p));
   };
 }
 

@@ -24,6 +24,7 @@
 #include "gonio/daemon/journal.h"
 #include "gonio/daemon/rig.h"
 #include "gonio/daemon/scan_spec.h"
+#include "gonio/daemon/surface_uncertainty.h"
 
 namespace gonio::daemon {
 
@@ -58,6 +59,19 @@ struct ViewReport {
   double eta_seconds = 0.0;
 };
 
+// A view on its way, before it is committed: planned (committed to the planner's state), the
+// gantry moving to it, photographed.
+enum class ViewStage { planned, moving, captured };
+const char* to_string(ViewStage s);
+
+struct ViewProgress {
+  std::string scan;
+  int index = 0, total = 0;
+  ViewStage stage = ViewStage::planned;
+  planner::View view;  // planner units
+  drivers::Joints joints;
+};
+
 struct Validation {
   std::vector<std::string> problems;  // each names the view or key
   double predicted_seconds = 0.0;     // motion (trapezoids) + exposures
@@ -80,6 +94,7 @@ struct EngineOptions {
   // Observers, called on the engine's threads; they must not call back into the engine.
   std::function<void(const ScanInfo&)> on_state;
   std::function<void(const ViewReport&)> on_view;
+  std::function<void(const ViewProgress&)> on_stage;
   std::shared_ptr<ViewProcessor> processor;
 };
 
@@ -113,6 +128,9 @@ class ScanEngine {
   std::optional<std::string> unfinished(const std::string& spec_text) const;
   std::vector<ScanInfo> scans() const;
   std::vector<ViewRow> views(const std::string& id) const;
+  // The planner's uncertainty on the object after the newest committed view (or the views a
+  // run resumed from); null where the scan has not run since this engine started.
+  std::shared_ptr<const SurfaceUncertainty> surface(const std::string& id) const;
   Journal& journal();
   // Blocks until no scan is queued or running, or the engine stops.
   void wait_idle();

@@ -1,6 +1,6 @@
 #pragma once
-// The events goniod tells its clients (GET /v1/events): scan state changes, committed views,
-// faults, e-stops. Fed by the engine's observers and the API's own rig calls; a window of the
+// The events goniod tells its clients (GET /v1/events): scan state changes, each view planned,
+// moving, captured and committed, faults, e-stops. Fed by the engine's observers and the API's own rig calls; a window of the
 // newest events is kept so that a client reconnecting with Last-Event-ID misses none within it.
 //
 // Ids are consecutive and begin at this bus's start time in microseconds since the epoch: an id
@@ -22,7 +22,7 @@ namespace gonio::api {
 
 struct Event {
   std::uint64_t id = 0;
-  std::string type;  // scan | view | fault | rig | snapshot
+  std::string type;  // scan | view_planned | view_moving | view_captured | view | fault | rig | estop | snapshot
   nlohmann::json data;
 };
 
@@ -60,10 +60,11 @@ class EventBus {
 
 // JSON of what the engine reports, as the events and the routes give it.
 nlohmann::json to_json(const daemon::ScanInfo& i);
-nlohmann::json to_json(const daemon::ViewReport& r);
+nlohmann::json to_json(const daemon::ViewReport& r);  // a committed view: "view"
+nlohmann::json to_json(const daemon::ViewProgress& p);  // "view_planned", "view_moving", "view_captured"
 
-// Sets options.on_state and options.on_view to publish "scan", "view" and (for a state whose
-// message names a fault) "fault" events, after calling the observers already set there.
+// Sets options.on_state, on_view and on_stage to publish "scan", "view", "view_<stage>" and (for
+// a state whose message names a fault) "fault" events, after calling the observers already set.
 void publish_engine_events(EventBus& bus, daemon::EngineOptions& options);
 
 }  // namespace gonio::api
