@@ -190,13 +190,26 @@ target_compile_definitions(corpus_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_C
 
 # goniod's API over real HTTP (loopback TCP, a Unix socket) against the engine on the simulated
 # rig; the hostile-request loop (GONIO_API_HOSTILE_REQUESTS, README) and the OpenAPI document.
+# The dashboard's test drives Debian's chromium with npm's puppeteer-core (.ci/install-deps
+# installs both); without chromium it skips, saying so.
+find_program(GONIO_CHROMIUM NAMES chromium chromium-browser)
+find_program(GONIO_NODE node)
+set(GONIO_NODE_PATH "")
+find_program(GONIO_NPM npm)
+if(GONIO_NPM)
+  execute_process(COMMAND ${GONIO_NPM} root -g OUTPUT_VARIABLE GONIO_NODE_PATH OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+endif()
 gonio_add_test(NAME api_tests
   SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
-  LIBS gonio::api gonio::sim gonio::gpu
+          api/dashboard_test.cpp
+  LIBS gonio::api gonio::sim gonio::gpu PNG::PNG
   LABELS api)
 target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                              GONIOD_BINARY="$<TARGET_FILE:goniod>"
-                                             GONIOCTL_BINARY="$<TARGET_FILE:gonioctl>")
+                                             GONIOCTL_BINARY="$<TARGET_FILE:gonioctl>"
+                                             GONIO_CHROMIUM="${GONIO_CHROMIUM}"
+                                             GONIO_NODE="${GONIO_NODE}"
+                                             GONIO_NODE_PATH="${GONIO_NODE_PATH}")
 add_dependencies(api_tests goniod gonioctl)
 # The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
 # which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.

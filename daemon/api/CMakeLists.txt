@@ -9,7 +9,24 @@ file(READ ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json GONIO_OPENAPI_JSON)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json)
 configure_file(src/openapi.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp @ONLY)
 
+# The dashboard (GET /): plain files, no build step of their own, embedded as string constants.
+set(dashboard_paths)
+foreach(f index.html dashboard.js dashboard.css)
+  list(APPEND dashboard_paths ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/${f})
+endforeach()
+set(dashboard_header ${CMAKE_CURRENT_BINARY_DIR}/generated/gonio_dashboard.h)
+string(REPLACE ";" "|" dashboard_list "${dashboard_paths}")
+add_custom_command(
+  OUTPUT ${dashboard_header}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${dashboard_header} -DFILES=${dashboard_list} -DNAMESPACE=gonio::api::dashboard
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  VERBATIM
+  DEPENDS ${dashboard_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the dashboard")
+
 gonio_add_module(NAME api
   SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
+          ${dashboard_header}
   PUBLIC gonio::daemon nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
+target_include_directories(gonio_api PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -169,6 +169,24 @@ inline std::string planned_spec(int views) {
   return s.str();
 }
 
+// The error code and message of a reply, checking that it is the JSON error form.
+inline std::pair<std::string, std::string> error_of(const Reply& r) {
+  const nlohmann::json j = r.json();
+  EXPECT_TRUE(j.is_object() && j.contains("error")) << r.status << " " << r.body;
+  EXPECT_EQ(r.content_type, "application/json");
+  if (!j.is_object() || !j.contains("error")) return {};
+  return {j["error"].value("code", ""), j["error"].value("message", "")};
+}
+
+#define EXPECT_ERROR(reply, status_, code_, part)                                   \
+  do {                                                                             \
+    const Reply r_ = (reply);                                                      \
+    EXPECT_EQ(r_.status, status_) << r_.body;                                      \
+    const auto [c_, m_] = error_of(r_);                                            \
+    EXPECT_EQ(c_, code_) << r_.body;                                               \
+    EXPECT_TRUE(Contains(m_, part)) << "'" << m_ << "' lacks '" << (part) << "'"; \
+  } while (0)
+
 // Events of a stream, gathered on a thread of their own until `stop` says so.
 struct Follower {
   std::mutex m;

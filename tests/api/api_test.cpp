@@ -4,6 +4,7 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <fstream>
 #include <numbers>
 #include <set>
@@ -16,24 +17,6 @@ namespace {
 
 using nlohmann::json;
 constexpr double kDeg = std::numbers::pi / 180.0;
-
-// The error code and message of a reply, checking that it is the JSON error form.
-std::pair<std::string, std::string> error_of(const Reply& r) {
-  const json j = r.json();
-  EXPECT_TRUE(j.is_object() && j.contains("error")) << r.status << " " << r.body;
-  EXPECT_EQ(r.content_type, "application/json");
-  if (!j.is_object() || !j.contains("error")) return {};
-  return {j["error"].value("code", ""), j["error"].value("message", "")};
-}
-
-#define EXPECT_ERROR(reply, status_, code_, part)                                   \
-  do {                                                                             \
-    const Reply r_ = (reply);                                                      \
-    EXPECT_EQ(r_.status, status_) << r_.body;                                      \
-    const auto [c_, m_] = error_of(r_);                                            \
-    EXPECT_EQ(c_, code_) << r_.body;                                               \
-    EXPECT_TRUE(Contains(m_, part)) << "'" << m_ << "' lacks '" << (part) << "'"; \
-  } while (0)
 
 // A scan's life through the API, as lab software drives it: create, validate, start, follow the
 // events, pause at view 2, resume, abort at view 4, fetch its views and a frame.
@@ -422,17 +405,109 @@ TEST(Api, BadInputIsRefusedNamingTheProblem) {
   Reply r = c.post("/v1/scans", "[object]\nmesh = \"duck.obj\"\n", "application/toml");
   EXPECT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(h.engine->scans().size(), 1u);
-  // Too large a body: 413 before it is read.
+  // Too large a body (not an upload): 413.
   EXPECT_ERROR(c.post("/v1/scans", std::string(70 * 1024, '#'), "application/toml"), 413, "body_too_large",
                "over the size limit");
   // Routes that do not exist, and methods a route does not take.
   EXPECT_ERROR(c.get("/v1/nothing"), 404, "no_route", "no route GET /v1/nothing");
-  EXPECT_ERROR(c.get("/"), 404, "no_route", "no route GET /");
+  EXPECT_ERROR(c.get("/favicon.ico"), 404, "no_route", "no route GET /favicon.ico");
   EXPECT_ERROR(c.del("/v1/status"), 405, "method_not_allowed", "DELETE is not allowed on /v1/status (allowed: GET)");
   EXPECT_ERROR(c.get("/v1/scans/scan-9999"), 404, "no_scan", "there is no scan 'scan-9999'");
   EXPECT_ERROR(c.post("/v1/scans/scan-9999/start"), 404, "no_scan", "there is no scan 'scan-9999'");
   EXPECT_ERROR(c.get("/v1/scans/..%2f..%2fetc/views/0/frame.png"), 404, "no_route", "no route");
   EXPECT_ERROR(c.get("/v1/scans/../views/0/frame.png"), 404, "no_scan", "there is no scan '..'");
+}
+
+}  // namespace
+}  // namespace gonio::api::test
+
+namespace gonio::api::test {
+namespace {
+
+// Each view's way through the engine as events: planned, moving, captured, committed, in that
+// order and with the same directions; then the planner's uncertainty on the mesh after the last.
+TEST(Api, EachViewIsPlannedMovedCapturedAndCommittedAndItsUncertaintyPaintedOnTheMesh) {
+  REQUIRE_GL();
+  Harness h;
+  Client c(h.tcp());
+  Follower events(h.tcp());
+  constexpr int kViews = 4;
+  Reply r = c.post("/v1/scans", planned_spec(kViews), "application/toml");
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.json()["id"];
+  EXPECT_ERROR(c.get("/v1/scans/" + id + "/surface"), 404, "no_surface", "has planned no view since goniod started");
+  EXPECT_ERROR(c.get("/v1/scans/scan-9999/surface"), 404, "no_scan", "there is no scan 'scan-9999'");
+  ASSERT_EQ(c.post("/v1/scans/" + id + "/start").status, 200);
+  ASSERT_TRUE(events.wait([&](const auto& evs) { return has_state(evs, id, "completed"); }));
+
+  const auto evs = events.copy();
+  const std::vector<std::string> stages = {"view_planned", "view_moving", "view_captured", "view"};
+  std::vector<std::vector<std::size_t>> at(kViews);  // per view, where each stage's event came
+  std::vector<std::vector<json>> seen(kViews);
+  for (std::size_t e = 0; e < evs.size(); ++e) {
+    const auto s = std::find(stages.begin(), stages.end(), evs[e].type);
+    if (s == stages.end()) continue;
+    const json d = data(evs[e]);
+    ASSERT_EQ(d["scan"], id);
+    const int k = d["index"];
+    ASSERT_TRUE(k >= 0 && k < kViews) << d.dump();
+    EXPECT_EQ(d["total"], kViews);
+    if (evs[e].type != "view") {
+      EXPECT_EQ(d["stage"], evs[e].type.substr(5));
+    }
+    EXPECT_EQ(static_cast<std::size_t>(s - stages.begin()), at[k].size()) << "view " << k << ": " << evs[e].type << " out of order";
+    at[k].push_back(e);
+    seen[k].push_back(d);
+  }
+  for (int k = 0; k < kViews; ++k) {
+    ASSERT_EQ(at[k].size(), stages.size()) << "view " << k;
+    for (const auto& d : seen[k]) {
+      EXPECT_EQ(d["camera"], seen[k][0]["camera"]) << "view " << k;
+      EXPECT_EQ(d["light"], seen[k][0]["light"]) << "view " << k;
+      EXPECT_EQ(d["joints_deg"], seen[k][0]["joints_deg"]) << "view " << k;
+    }
+    if (k == 0) continue;
+    EXPECT_LT(at[k - 1][0], at[k][0]) << "planned out of order";
+    EXPECT_LT(at[k - 1][2], at[k][1]) << "the gantry moves to view " << k << " before view " << k - 1 << " is captured";
+  }
+
+  // The surface after the last view: the torus's mesh, a value per triangle, full rank where the
+  // view event says (per texel there, per triangle here: close, not equal).
+  r = c.get("/v1/scans/" + id + "/surface");
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json s = r.json();
+  EXPECT_EQ(s["index"], kViews - 1);
+  EXPECT_EQ(s["views_done"], kViews);
+  EXPECT_EQ(s["parameters"], 4);
+  const std::size_t T = s["triangles"].size() / 3, V = s["positions"].size() / 3;
+  EXPECT_EQ(T, 48u * 24u * 2u);
+  EXPECT_EQ(V, 48u * 24u);
+  ASSERT_EQ(s["rank"].size(), T);
+  ASSERT_EQ(s["log10_cov"].size(), T);
+  for (const auto& p : s["positions"]) EXPECT_LE(std::abs(p.get<double>()), 1.0 + 1e-4);
+  for (const auto& v : s["triangles"]) EXPECT_LT(v.get<std::size_t>(), V);
+  std::size_t full = 0;
+  double rank_sum = 0;
+  const bool any_full = s["log10_cov_range"].is_array();
+  const double lo = any_full ? s["log10_cov_range"][0].get<double>() : 0.0, hi = any_full ? s["log10_cov_range"][1].get<double>() : 0.0;
+  for (std::size_t t = 0; t < T; ++t) {
+    const int rank = s["rank"][t];
+    EXPECT_TRUE(rank >= 0 && rank <= 4);
+    rank_sum += rank;
+    EXPECT_EQ(s["log10_cov"][t].is_null(), rank < 4) << "triangle " << t;
+    if (rank < 4) continue;
+    ++full;
+    const double v = s["log10_cov"][t];
+    EXPECT_TRUE(v >= lo - 1e-3 && v <= hi + 1e-3) << v;
+  }
+  EXPECT_EQ(any_full, full > 0);
+  const json& metrics = seen[kViews - 1][3]["metrics"];
+  const double texels_full = metrics["rank_fraction"][4], texels_mean_rank = metrics["mean_rank"];
+  std::printf("after %d views: mean rank %.2f of texels, %.2f of triangles; full rank %.1f%% of texels, %.1f%% of triangles\n",
+              kViews, texels_mean_rank, rank_sum / T, 100 * texels_full, 100.0 * full / T);
+  EXPECT_GT(rank_sum / T, 0.5) << "four views raise the rank";
+  EXPECT_NEAR(rank_sum / T, texels_mean_rank, 0.3);
+  EXPECT_NEAR(static_cast<double>(full) / T, texels_full, 0.1);
 }
 
 }  // namespace

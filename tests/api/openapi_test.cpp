@@ -32,7 +32,7 @@ TEST(ApiOpenApi, EveryRouteIsDocumentedAndEveryDocumentedRouteServed) {
   const auto docs = documented(doc);
   for (const auto& s : served) EXPECT_TRUE(docs.count(s)) << s.first << " " << s.second << " is served, not documented";
   for (const auto& d : docs) EXPECT_TRUE(served.count(d)) << d.first << " " << d.second << " is documented, not served";
-  EXPECT_EQ(served.size(), 24u);
+  EXPECT_EQ(served.size(), 28u);
   // Mutating routes say so: they need the bearer token over TCP.
   for (const auto& r : ApiServer::routes()) {
     std::string m = r.method;

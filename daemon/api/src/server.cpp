@@ -20,6 +20,8 @@
 
 #include <httplib.h>
 
+#include "gonio_dashboard.h"
+
 #include "gonio/daemon/input.h"
 #include "gonio/daemon/log.h"
 #include "gonio/drivers/camera.h"
@@ -559,6 +561,51 @@ struct ApiServer::Impl {
   }
   void document(Call& c) { c.res.set_content(kOpenApiDocument, "application/json"); }
 
+  // The planner's uncertainty on the mesh (the dashboard's picture): flat arrays, per triangle.
+  void surface(Call& c) {
+    const gdm::ScanInfo info = scan(c.params[0]);
+    const auto s = engine.surface(info.id);
+    if (!s) throw HttpError(404, "no_surface", "scan " + info.id + " has planned no view since goniod started");
+    // Rounded: 1e-5 of the bounding sphere is far below a pixel; JSON stays short.
+    auto round_to = [](double x, double q) { return std::round(x / q) * q; };
+    json positions = json::array(), triangles = json::array(), values = json::array();
+    for (const auto& p : s->mesh->positions)
+      for (int k = 0; k < 3; ++k) positions.push_back(round_to(p[k], 1e-5));
+    for (const auto& t : s->mesh->triangles)
+      for (int v : t) triangles.push_back(v);
+    double lo = INFINITY, hi = -INFINITY;
+    for (float v : s->log10_cov) {
+      if (std::isnan(v)) {
+        values.push_back(nullptr);
+        continue;
+      }
+      values.push_back(round_to(v, 1e-4));
+      lo = std::min(lo, static_cast<double>(v));
+      hi = std::max(hi, static_cast<double>(v));
+    }
+    send_json(c.res, {{"scan", info.id},
+                      {"index", s->index},
+                      {"views_done", info.views_done},
+                      {"parameters", s->parameters},
+                      {"positions", positions},
+                      {"triangles", triangles},
+                      {"rank", s->rank},
+                      {"log10_cov", values},
+                      {"log10_cov_range", std::isfinite(lo) ? json{round_to(lo, 1e-4), round_to(hi, 1e-4)} : json(nullptr)}});
+  }
+
+  // The dashboard: one page and its script and style, all from goniod itself.
+  static void page_content(Call& c, const char* body, const char* type) {
+    c.res.set_header("Content-Security-Policy",
+                     "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; frame-ancestors 'none'");
+    c.res.set_header("X-Content-Type-Options", "nosniff");
+    c.res.set_header("Cache-Control", "no-cache");
+    c.res.set_content(body, type);
+  }
+  void page(Call& c) { page_content(c, dashboard::kIndexHtml, "text/html; charset=utf-8"); }
+  void script(Call& c) { page_content(c, dashboard::kDashboardJs, "text/javascript; charset=utf-8"); }
+  void style(Call& c) { page_content(c, dashboard::kDashboardCss, "text/css; charset=utf-8"); }
+
   json snapshot(bool gap) {
     json all = json::array();
     for (const auto& s : engine.scans()) all.push_back(to_json(s));
@@ -621,6 +668,9 @@ struct ApiServer::Impl {
 const std::vector<ApiServer::Impl::Def>& ApiServer::Impl::table() {
   using I = Impl;
   static const std::vector<Def> t = {
+      {"GET", "/", false, &I::page},
+      {"GET", "/dashboard.js", false, &I::script},
+      {"GET", "/dashboard.css", false, &I::style},
       {"GET", "/v1/status", false, &I::status},
       {"GET", "/v1/openapi.json", false, &I::document},
       {"GET", "/v1/events", false, &I::events},
@@ -640,6 +690,7 @@ const std::vector<ApiServer::Impl::Def>& ApiServer::Impl::table() {
       {"POST", "/v1/scans/{id}/resume", true, &I::transition<&gdm::ScanEngine::resume>},
       {"POST", "/v1/scans/{id}/abort", true, &I::transition<&gdm::ScanEngine::abort>},
       {"GET", "/v1/scans/{id}/views", false, &I::views},
+      {"GET", "/v1/scans/{id}/surface", false, &I::surface},
       {"GET", "/v1/scans/{id}/views/{n}/frame.png", false, &I::frame_png},
       {"GET", "/v1/scans/{id}/views/{n}/frame.exr", false, &I::frame_exr},
       {"GET", "/v1/scans/{id}/maps/uncertainty.png", false, &I::uncertainty_map},

@@ -1,0 +1,86 @@
+// Drives goniod's dashboard in headless Chromium (puppeteer-core, the system's chromium) for
+// dashboard_test.cpp, which serves goniod and checks what this reports:
+//   node dashboard_test.cjs URL TOKEN SCAN VIEWS OUT_DIR
+// Pastes the token, clicks the scan's start button, and waits (on DOM conditions, each bounded)
+// until the page shows one committed view: screenshots OUT_DIR/first.png (the surface picture)
+// and prints "held {json}". The test then lets the scan go on; once the page shows all VIEWS
+// views and the scan completed: OUT_DIR/last.png, OUT_DIR/page.png, and "done {json}".
+// Any failure: a message on stderr and exit status 1.
+'use strict';
+
+const path = require('path');
+const puppeteer = require('puppeteer-core');
+
+const [url, token, scan, views, out] = process.argv.slice(2);
+const total = Number(views);
+const WAIT_MS = 60000;
+
+// What the page shows of its scan, as the test checks it.
+async function shown(page) {
+  return page.evaluate(() => {
+    const count = document.getElementById('view-count');
+    return {
+      views: Number(count.dataset.views),
+      view_count_text: count.textContent,
+      surface_index: Number(document.getElementById('surface').dataset.index),
+      full_rank: document.getElementById('surface').dataset.fullRank || '',
+      state: document.getElementById('scan-state').textContent,
+      eta: document.getElementById('eta').textContent,
+      frame: document.getElementById('frame').getAttribute('src'),
+      frame_loaded: document.getElementById('frame').naturalWidth,
+      rig: document.getElementById('rig-axes').textContent,
+      message: document.getElementById('message').textContent,
+      scan_rows: document.querySelectorAll('#scans tbody tr').length,
+    };
+  });
+}
+
+async function main() {
+  const browser = await puppeteer.launch({
+    executablePath: process.env.GONIO_CHROMIUM || '/usr/bin/chromium',
+    headless: true,
+    args: ['--no-sandbox', '--disable-gpu', '--window-size=1400,1800'],
+    defaultViewport: { width: 1400, height: 1800 },
+  });
+  try {
+    const page = await browser.newPage();
+    const errors = [];
+    page.on('pageerror', (e) => errors.push(String(e)));
+    page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+    await page.goto(url, { waitUntil: 'domcontentloaded', timeout: WAIT_MS });
+    await page.waitForSelector('body[data-ready="true"]', { timeout: WAIT_MS });
+    await page.type('#token', token);
+    const start = `#scans tr[data-scan="${scan}"] button[data-action="start"]:not([disabled])`;
+    await page.waitForSelector(start, { timeout: WAIT_MS });
+    const before = await shown(page);
+    await page.click(start);
+
+    // The test holds the scan once view 2 is committed: the page shows view 1 and its picture.
+    await page.waitForFunction(
+      () => document.getElementById('view-count').dataset.views === '1' &&
+            document.getElementById('surface').dataset.index !== '-1' &&
+            document.getElementById('frame').naturalWidth > 0,
+      { timeout: WAIT_MS });
+    const surface = await page.$('#surface');
+    await surface.screenshot({ path: path.join(out, 'first.png') });
+    const first = await shown(page);
+    process.stdout.write('held ' + JSON.stringify({ before, first }) + '\n');
+
+    await page.waitForFunction(
+      (n) => document.getElementById('view-count').dataset.views === String(n) &&
+             document.getElementById('surface').dataset.index === String(n - 1) &&
+             document.getElementById('scan-state').textContent.startsWith('completed'),
+      { timeout: WAIT_MS }, total);
+    await surface.screenshot({ path: path.join(out, 'last.png') });
+    await page.screenshot({ path: path.join(out, 'page.png'), fullPage: true });
+    const last = await shown(page);
+    process.stdout.write('done ' + JSON.stringify({ last, errors }) + '\n');
+  } finally {
+    await browser.close();
+  }
+}
+
+main().catch((e) => {
+  process.stderr.write(`dashboard_test.cjs: ${e.stack || e}\n`);
+  process.exit(1);
+});
