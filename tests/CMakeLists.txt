@@ -201,7 +201,7 @@ if(GONIO_NPM)
 endif()
 gonio_add_test(NAME api_tests
   SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
-          api/dashboard_test.cpp
+          api/upload_test.cpp api/dashboard_test.cpp
   LIBS gonio::api gonio::sim gonio::gpu PNG::PNG
   LABELS api)
 target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -125,6 +125,7 @@ int main(int argc, char** argv) {
     api.tcp = !spec || api_port >= 0;  // --run serves the socket alone unless asked: runs side by side
     api.socket = !config.api.socket.empty() ? config.api.socket : gonio::api::default_socket(dir);
     api.fit_atlas = fit_atlas;
+    api.uploads = dir / "uploads";
     const std::filesystem::path token_file =
         !config.api.token_file.empty() ? config.api.token_file : gonio::api::default_token_file(dir);
     if (api.tcp) api.token = gonio::api::load_or_create_token(token_file);

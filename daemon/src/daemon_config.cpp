@@ -37,6 +37,7 @@ void parse_api(Table& top, ApiConfig& a, const std::string& file, const std::fun
     }
   }
   a.max_body_bytes = static_cast<std::size_t>(t.number("max_body_bytes", static_cast<double>(a.max_body_bytes), 1024, 1 << 30));
+  a.max_mesh_bytes = static_cast<std::size_t>(t.number("max_mesh_bytes", static_cast<double>(a.max_mesh_bytes), 1024, 1 << 30));
   a.threads = t.integer("threads", a.threads, 2, 1024);
   a.max_event_clients = t.integer("max_event_clients", a.max_event_clients, 0, 1023);
   if (a.max_event_clients >= a.threads)

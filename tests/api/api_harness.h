@@ -130,6 +130,7 @@ struct Harness {
     s.token = kToken;
     s.socket = dir.path / "goniod.sock";
     s.fit_atlas = kFitAtlas;
+    s.uploads = dir.path / "state" / "uploads";
     server = std::make_unique<ApiServer>(*engine, bus, s);
   }
   ~Harness() {
@@ -143,6 +144,7 @@ struct Harness {
     c.threads = 8;
     c.max_event_clients = 4;
     c.max_body_bytes = 64 * 1024;
+    c.max_mesh_bytes = 1 << 20;
     c.timeout_s = 2.0;
     return c;
   }

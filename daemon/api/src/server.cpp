@@ -186,6 +186,20 @@ std::string read_whole(const fs::path& p) {
   return s.str();
 }
 
+// n random bytes from /dev/urandom as 2n hex digits.
+std::string random_hex(std::size_t n) {
+  std::vector<unsigned char> random(n);
+  std::ifstream urandom("/dev/urandom", std::ios::binary);
+  if (!urandom.read(reinterpret_cast<char*>(random.data()), static_cast<std::streamsize>(n))) throw ApiError("cannot read /dev/urandom");
+  std::string out;
+  for (unsigned char b : random) {
+    static const char* hex = "0123456789abcdef";
+    out += hex[b >> 4];
+    out += hex[b & 15];
+  }
+  return out;
+}
+
 std::string sse(const Event& e) {
   return "id: " + std::to_string(e.id) + "\nevent: " + e.type + "\ndata: " + e.data.dump() + "\n\n";
 }
@@ -230,7 +244,8 @@ struct ApiServer::Impl {
   void configure(httplib::Server& http, bool tcp) {
     const auto& c = options.config;
     http.new_task_queue = [n = c.threads] { return new httplib::ThreadPool(static_cast<std::size_t>(n)); };
-    http.set_payload_max_length(c.max_body_bytes);
+    // An upload carries a mesh; every other body is held to max_body_bytes in serve().
+    http.set_payload_max_length(c.max_body_bytes + (options.uploads.empty() ? 0 : c.max_mesh_bytes));
     const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(c.timeout_s));
     http.set_read_timeout(t);
     http.set_write_timeout(t);
@@ -311,6 +326,8 @@ struct ApiServer::Impl {
         throw HttpError(404, "no_route", "no route " + req.method + " " + req.path);
       }
       if (tcp && found->mutating) authorise(req, res);
+      if (req.body.size() > options.config.max_body_bytes && !(req.is_multipart_form_data() && found->handler == &Impl::create))
+        throw HttpError(413, "body_too_large", "the request body is over the size limit ([api] max_body_bytes)");
       Call call{req, res, params};
       (this->*found->handler)(call);
     } catch (const HttpError& e) {
@@ -466,6 +483,7 @@ struct ApiServer::Impl {
   }
 
   void create(Call& c) {
+    if (c.req.is_multipart_form_data()) return create_with_upload(c);
     const auto& dirs = options.config.mesh_dirs;
     const fs::path base = dirs.empty() ? fs::path() : dirs.front();
     const gdm::ScanSpec spec = gdm::ScanSpec::parse(c.req.body, "request", base);
@@ -473,13 +491,76 @@ struct ApiServer::Impl {
     if (mesh != "sphere" && mesh != "torus") {
       if (dirs.empty())
         throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "': goniod takes no mesh files over the API "
-                                                 "([api] mesh_dirs is empty): give a built-in shape (sphere, torus)");
+                                                 "([api] mesh_dirs is empty): give a built-in shape (sphere, torus) or upload the mesh");
       const bool allowed = std::any_of(dirs.begin(), dirs.end(), [&](const fs::path& d) { return inside(mesh, d); });
       if (!allowed) throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "' is outside the mesh folders of [api] mesh_dirs");
     }
-    const std::string id = engine.create(c.req.body, "request", base);
+    created(c, engine.create(c.req.body, "request", base));
+  }
+  void created(Call& c, const std::string& id) {
     c.res.set_header("Location", "/v1/scans/" + id);
     send_json(c.res, to_json(engine.info(id)), 201);
+  }
+  // The spec and its mesh in one multipart request (server.h).
+  void create_with_upload(Call& c) {
+    if (options.uploads.empty()) throw HttpError(403, "uploads_off", "this goniod takes no uploaded meshes");
+    for (const auto& [name, part] : c.req.files)
+      if (name != "spec" && name != "mesh")
+        throw HttpError(400, "bad_request", "part '" + name + "': unknown (a scan upload has the parts 'spec' and 'mesh')");
+    if (c.req.files.count("spec") != 1 || c.req.files.count("mesh") != 1)
+      throw HttpError(400, "bad_request", "a scan upload needs one part 'spec' (the TOML) and one part 'mesh' (the file)");
+    const httplib::MultipartFormData spec_part = c.req.get_file_value("spec"), mesh_part = c.req.get_file_value("mesh");
+    if (spec_part.content.size() > options.config.max_body_bytes)
+      throw HttpError(413, "body_too_large", "the spec is over the size limit ([api] max_body_bytes)");
+    if (mesh_part.content.size() > options.config.max_mesh_bytes)
+      throw HttpError(413, "mesh_too_large", "the mesh '" + mesh_part.filename + "' has " + std::to_string(mesh_part.content.size()) +
+                                                 " bytes, over the limit of " + std::to_string(options.config.max_mesh_bytes) +
+                                                 " ([api] max_mesh_bytes)");
+    const std::string& file = mesh_part.filename;
+    if (file.empty() || file.size() > 128 || file.front() == '.' || file.find_first_of("/\\") != std::string::npos ||
+        std::any_of(file.begin(), file.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7f; }))
+      throw HttpError(422, "bad_mesh", "the mesh part's file name '" + file + "' must be a plain file name (no folders, not hidden)");
+    std::string ext = fs::path(file).extension().string();
+    for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    if (ext != ".obj" && ext != ".ply" && ext != ".off" && ext != ".stl")
+      throw HttpError(422, "bad_mesh", "the mesh '" + file + "' is not .obj, .ply, .off or .stl");
+    // A folder of its own: two uploads of one name never meet.
+    fs::path dir;
+    for (int attempt = 0; dir.empty(); ++attempt) {
+      const fs::path d = fs::absolute(options.uploads).lexically_normal() / random_hex(8);
+      std::error_code ec;
+      fs::create_directories(options.uploads, ec);
+      if (fs::create_directory(d, ec)) dir = d;
+      else if (attempt > 8) throw HttpError(500, "storage", "cannot make a folder under '" + options.uploads.string() + "': " + ec.message());
+    }
+    struct Cleanup {  // the upload goes unless a scan takes it
+      fs::path dir;
+      ~Cleanup() {
+        std::error_code ec;
+        if (!dir.empty()) fs::remove_all(dir, ec);
+      }
+    } cleanup{dir};
+    const gdm::ScanSpec spec = gdm::ScanSpec::parse(spec_part.content, "spec", dir);
+    if (spec.object.mesh != (dir / file).lexically_normal().string())
+      throw HttpError(400, "bad_request", "[object] mesh: '" + fs::path(spec.object.mesh).filename().string() +
+                                              "' is not the uploaded file: give mesh = \"" + file + "\"");
+    {
+      std::ofstream out(dir / file, std::ios::binary);
+      out.write(mesh_part.content.data(), static_cast<std::streamsize>(mesh_part.content.size()));
+      if (!out) throw HttpError(500, "storage", "cannot write the uploaded mesh under '" + dir.string() + "'");
+    }
+    try {
+      const planner::Mesh m = planner::load_mesh(dir / file);
+      if (m.triangles.empty()) throw planner::MeshError(file + ": has no triangles");
+    } catch (const planner::MeshError& e) {
+      std::string why = e.what();  // named as the client named it, not by where goniod keeps it
+      for (std::size_t at; (at = why.find(dir.string() + "/")) != std::string::npos;) why.erase(at, dir.string().size() + 1);
+      throw HttpError(422, "bad_mesh", why);
+    }
+    const std::string id = engine.create(spec_part.content, "upload " + file, dir);
+    cleanup.dir.clear();
+    log->info("scan {}: mesh {} uploaded ({} bytes) to {}", id, file, mesh_part.content.size(), dir.string());
+    created(c, id);
   }
   void list(Call& c) {
     json all = json::array();
@@ -810,17 +891,7 @@ std::string load_or_create_token(const fs::path& file) {
     return token;
   }
   if (errno != ENOENT) throw ApiError("cannot read the API token file '" + file.string() + "': " + std::strerror(errno));
-  unsigned char random[32];
-  {
-    std::ifstream urandom("/dev/urandom", std::ios::binary);
-    if (!urandom.read(reinterpret_cast<char*>(random), sizeof random)) throw ApiError("cannot read /dev/urandom");
-  }
-  std::string token;
-  for (unsigned char b : random) {
-    static const char* hex = "0123456789abcdef";
-    token += hex[b >> 4];
-    token += hex[b & 15];
-  }
+  const std::string token = random_hex(32);
   std::error_code ec;
   fs::create_directories(file.parent_path(), ec);
   const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);

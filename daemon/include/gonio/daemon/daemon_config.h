@@ -17,6 +17,7 @@ struct ApiConfig {
   std::filesystem::path token_file; // empty: <state_dir>/api-token, made at first start
   std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
   std::size_t max_body_bytes = 1 << 20;
+  std::size_t max_mesh_bytes = 64 << 20;  // a mesh uploaded with POST /v1/scans
   int threads = 32;                 // requests served at once (an event stream holds one)
   int max_event_clients = 24;       // event streams at once, fewer than threads
   double timeout_s = 5.0;           // reading a request, writing a reply

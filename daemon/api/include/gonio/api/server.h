@@ -5,6 +5,11 @@
 // status (ScanError 409, ConfigError 400, AxisFault 422, an unreachable rig 503, an unknown
 // scan 404). Every error is {"error": {"code": "...", "message": "..."}}.
 //
+// A scan's mesh comes by path (inside [api] mesh_dirs) or uploaded with it: POST /v1/scans as
+// multipart/form-data, a part "spec" (the TOML) and a part "mesh" (the file, at most
+// max_mesh_bytes) whose file name the spec's [object] mesh names; kept in its own folder under
+// ServerOptions::uploads, read before the scan is created (a bad mesh: 422 naming the problem).
+//
 // Auth: over TCP every POST and DELETE needs "Authorization: Bearer <token>"; GETs do not. The
 // Unix socket is guarded by its file mode (0660) and group instead. No CORS headers are sent.
 
@@ -32,6 +37,7 @@ struct ServerOptions {
   std::filesystem::path socket;  // serve this Unix socket; empty: none
   std::string token;             // what TCP's mutating calls must bear
   int fit_atlas = 0;             // the reconstruction's atlas: its results under scans/<id>/fit/<atlas>/; 0: none
+  std::filesystem::path uploads; // meshes uploaded with their scans are kept here; empty: uploads refused
 };
 
 class ApiServer {
