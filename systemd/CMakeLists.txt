@@ -1,4 +1,4 @@
-# goniod's unit, user and tmpfiles (README.md here). The unit names the installed goniod; the
+# goniod's unit, user, tmpfiles and udev rules (README.md here). The unit names the installed goniod; the
 # build's copy (for systemd-analyze verify in the tests) names the built one.
 include(GNUInstallDirs)
 set(GONIOD_PATH ${CMAKE_INSTALL_FULL_BINDIR}/goniod)
@@ -9,4 +9,5 @@ configure_file(goniod.service.in ${CMAKE_CURRENT_BINARY_DIR}/verify/goniod.servi
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/goniod.service DESTINATION lib/systemd/system)
 install(FILES gonio.sysusers DESTINATION lib/sysusers.d RENAME gonio.conf)
 install(FILES gonio.tmpfiles DESTINATION lib/tmpfiles.d RENAME gonio.conf)
+install(FILES 60-gonio.rules DESTINATION lib/udev/rules.d)
 install(FILES ${PROJECT_SOURCE_DIR}/config/goniod.toml DESTINATION ${CMAKE_INSTALL_FULL_SYSCONFDIR}/gonio)

@@ -136,13 +136,12 @@ int main(int argc, char** argv) {
     else
       std::printf("goniod: API on %s\n", api.socket.c_str());
     std::fflush(stdout);
-    // Ready once the engine and the API serve (the rig is connected when first needed). The
-    // watchdog's health check: the journal answers.
-    gonio::api::ServiceNotifier service([&] {
-      engine.scans();
-      return true;
-    });
-    service.ready();
+    // Ready once the engine and the API serve and the rig's state is known (asked again every
+    // 2 s until it answers); the watchdog pings while the journal answers and a running scan
+    // makes progress.
+    const std::chrono::duration<double> stall(config.watchdog_stall_s);
+    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); });
+    service.ready_when([&] { return engine.why_rig_unknown(); }, std::chrono::seconds(2));
 
     if (spec) {
       // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.

@@ -75,6 +75,7 @@ DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& fil
   if (std::find(std::begin(levels), std::end(levels), c.log_level) == std::end(levels))
     t.fail(t.find("log_level"), "log_level", "must be trace, debug, info, warn, error, critical or off");
   c.sim_time_scale = t.number("sim_time_scale", 0, 0, 1e4);
+  c.watchdog_stall_s = t.number("watchdog_stall_s", c.watchdog_stall_s, 1, 1e6);
   parse_api(t, c.api, file, resolve);
   t.no_unknown_keys();
   return c;

@@ -207,6 +207,8 @@ struct ScanEngine::Impl {
   std::deque<std::string> queue;
   std::string active;  // the running scan
   std::map<std::string, std::shared_ptr<const SurfaceUncertainty>> surfaces;  // per scan, the newest
+  // When the running scan last made progress (steady clock): the watchdog's health check.
+  std::atomic<std::chrono::steady_clock::rep> progressed_at{0};
   Request request = Request::none;
   bool shutdown = false;
   std::thread supervisor;
@@ -269,7 +271,10 @@ struct ScanEngine::Impl {
     surfaces[s->scan] = std::move(s);
   }
 
-  void stage(const std::string& id, const Planned& p, int total, ViewStage st) const {
+  void progressed() { progressed_at = std::chrono::steady_clock::now().time_since_epoch().count(); }
+
+  void stage(const std::string& id, const Planned& p, int total, ViewStage st) {
+    progressed();
     if (options.on_stage) options.on_stage({id, p.index, total, st, p.view, p.joints});
   }
 
@@ -304,6 +309,7 @@ struct ScanEngine::Impl {
         id = queue.front();
         queue.pop_front();
         active = id;
+        progressed();  // the run begins: its clock starts now
         request = Request::none;
       }
       set_state(id, ScanState::running);
@@ -372,6 +378,7 @@ struct ScanEngine::Impl {
     if (first >= total) return {ScanState::completed, ""};
 
     std::unique_lock rig_lock(rig_mutex);
+    progressed();
     HdrSettings hdr;
     try {
       prepare_rig();
@@ -561,6 +568,7 @@ struct ScanEngine::Impl {
           return;
         }
         ++committed;
+        progressed();
         commits.set(committed);
         if (p.surface) keep_surface(p.surface);
         segment_view_seconds = seconds_since(started);
@@ -843,6 +851,40 @@ void ScanEngine::clear() {
   gd::Gantry& g = impl_->rig->gantry();
   if (!g.link().connected()) g.connect();
   g.clear();
+}
+
+std::string ScanEngine::why_rig_unknown() {
+  try {
+    rig_status();
+    return {};
+  } catch (const ScanError&) {  // a scan holds the rig: it knows it
+    return {};
+  } catch (const gd::AxisFault&) {  // a drive in fault answered: its state is known
+    return {};
+  } catch (const std::exception& e) {
+    return std::string("the rig does not answer: ") + e.what();
+  }
+}
+
+std::string ScanEngine::why_unhealthy(std::chrono::duration<double> stall) const {
+  try {
+    impl_->journal->scans();
+  } catch (const std::exception& e) {
+    return std::string("the journal does not answer: ") + e.what();
+  }
+  std::string active;
+  {
+    std::lock_guard lock(impl_->mutex);
+    active = impl_->active;
+  }
+  if (active.empty()) return {};
+  const auto since = std::chrono::steady_clock::now() -
+                     std::chrono::steady_clock::time_point(std::chrono::steady_clock::duration(impl_->progressed_at.load()));
+  if (since <= stall) return {};
+  std::ostringstream s;
+  s << "scan " << active << " has made no progress for " << std::chrono::duration<double>(since).count()
+    << " s (a view planned, moved to, captured or committed): stuck";
+  return s.str();
 }
 
 std::string ScanEngine::rig_status() {

@@ -1,5 +1,6 @@
 // goniod as a Type=notify service: run with NOTIFY_SOCKET on a datagram socket this test owns
 // and WATCHDOG_USEC set, it sends READY=1, then WATCHDOG=1 pings, and STOPPING=1 on SIGTERM.
+// In process: READY=1 waits for the rig's state, and the pings stop while a scan is stuck.
 
 #include <fcntl.h>
 #include <signal.h>
@@ -12,11 +13,129 @@
 #include <cstring>
 
 #include "api_harness.h"
+#include "gonio/api/service.h"
 
 extern char** environ;
 
 namespace gonio::api::test {
 namespace {
+
+// A datagram socket the test owns, as systemd's NOTIFY_SOCKET; each read bounded.
+struct NotifySocket {
+  TempDir d;
+  std::string path = (d.path / "notify").string();
+  int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  NotifySocket() {
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
+    EXPECT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0) << std::strerror(errno);
+    timeval t{60, 0};
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &t, sizeof t);
+  }
+  ~NotifySocket() { ::close(fd); }
+  NotifySocket(const NotifySocket&) = delete;
+  NotifySocket& operator=(const NotifySocket&) = delete;
+  std::string next() {
+    char buf[512];
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string("(nothing: ") + std::strerror(errno) + ")";
+  }
+};
+
+// This process as a service of systemd's: NOTIFY_SOCKET and WATCHDOG_USEC set while it lives.
+struct AsService {
+  AsService(const std::string& socket, const char* watchdog_usec) {
+    ::setenv("NOTIFY_SOCKET", socket.c_str(), 1);
+    ::unsetenv("WATCHDOG_PID");
+    if (watchdog_usec) ::setenv("WATCHDOG_USEC", watchdog_usec, 1);
+  }
+  ~AsService() {
+    ::unsetenv("NOTIFY_SOCKET");
+    ::unsetenv("WATCHDOG_USEC");
+  }
+};
+
+// READY=1 only once the rig's state is known: STATUS= says why not while it is not. The
+// engine's check against a rig that does not answer (nothing listens on its port) and one that
+// does (the simulator).
+TEST(GoniodService, ReadyOnlyOnceTheRigsStateIsKnown) {
+  Harness h;
+  EXPECT_EQ(h.engine->why_rig_unknown(), "");
+  auto silent = h.sim.rig();
+  silent.connection.port = 1;  // privileged and unserved on loopback: refused at once
+  TempDir d;
+  gdm::EngineOptions o;
+  o.state_dir = d.path / "state";
+  gdm::ScanEngine unanswered(std::make_unique<gdm::Rig>(silent), std::move(o));
+  const std::string why = unanswered.why_rig_unknown();
+  EXPECT_TRUE(Contains(why, "the rig does not answer")) << why;
+
+  NotifySocket sock;
+  AsService service_env(sock.path, nullptr);
+  int asked = 0;
+  gonio::api::ServiceNotifier service([] { return std::string(); });
+  service.ready_when(
+      [&]() -> std::string {
+        // Twice the silent rig, then the simulator's.
+        return ++asked <= 2 ? unanswered.why_rig_unknown() : h.engine->why_rig_unknown();
+      },
+      std::chrono::milliseconds(10));
+  for (int k = 0; k < 2; ++k) {
+    const std::string m = sock.next();
+    EXPECT_TRUE(Contains(m, "STATUS=waiting: the rig does not answer")) << m;
+    EXPECT_FALSE(Contains(m, "READY=1")) << m;
+  }
+  EXPECT_EQ(sock.next(), "READY=1\nSTATUS=ready");
+  EXPECT_TRUE(service.is_ready());
+  EXPECT_EQ(asked, 3);
+}
+
+// The watchdog pings while a scan makes progress and stop while it is stuck (its processing
+// thread held after view 2 by the test's gate: nothing is planned, moved, captured or committed);
+// released, the pings come back.
+TEST(GoniodService, WatchdogPingsStopWhileAScanIsStuck) {
+  REQUIRE_GL();
+  Harness h;
+  NotifySocket sock;
+  AsService service_env(sock.path, "100000");  // a check every 50 ms
+  constexpr std::chrono::duration<double> kStall(1.0);
+  gonio::api::ServiceNotifier service([&] { return h.engine->why_unhealthy(kStall); });
+  EXPECT_EQ(service.watchdog(), std::chrono::microseconds(100000));
+  service.ready_when([] { return std::string(); }, std::chrono::milliseconds(10));
+  EXPECT_EQ(sock.next(), "READY=1\nSTATUS=ready");
+  EXPECT_EQ(sock.next(), "WATCHDOG=1");  // idle: healthy
+
+  Client c(h.tcp());
+  h.gate.arm(1);
+  const Reply r = c.post("/v1/scans", planned_spec(6), "application/toml");
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.json()["id"];
+  ASSERT_EQ(c.post("/v1/scans/" + id + "/start").status, 200);
+  ASSERT_TRUE(h.gate.wait_held());
+  // Held: within a bounded number of checks the pings give way to the reason, and none comes
+  // while it is held.
+  std::string m;
+  int pings = 0;
+  for (int k = 0; k < 400 && !Contains(m, "STATUS=unhealthy"); ++k) {
+    m = sock.next();
+    if (m == "WATCHDOG=1") ++pings;
+  }
+  ASSERT_TRUE(Contains(m, "STATUS=unhealthy: scan " + id + " has made no progress for")) << m;
+  EXPECT_TRUE(Contains(m, "stuck")) << m;
+  for (int k = 0; k < 5; ++k) {
+    m = sock.next();
+    EXPECT_TRUE(Contains(m, "STATUS=unhealthy")) << "a ping while the scan is stuck: " << m;
+  }
+  h.gate.release();
+  do {
+    m = sock.next();
+  } while (Contains(m, "STATUS=unhealthy"));
+  EXPECT_EQ(m, "WATCHDOG=1\nSTATUS=ready") << "the pings did not come back once the scan went on";
+  std::printf("pings before the stall was seen: %d\n", pings);
+  c.post("/v1/scans/" + id + "/abort");
+  service.stopping();
+}
 
 TEST(GoniodService, NotifiesReadyWatchdogAndStopping) {
   TempDir d;
@@ -57,7 +176,8 @@ TEST(GoniodService, NotifiesReadyWatchdogAndStopping) {
   };
   std::vector<std::string> got;
   got.push_back(next());
-  EXPECT_EQ(got.back(), "READY=1");
+  // The simulated rig answers at once: ready with nothing to wait for.
+  EXPECT_EQ(got.back(), "READY=1\nSTATUS=ready");
   int pings = 0;
   while (pings < 3) {
     got.push_back(next());

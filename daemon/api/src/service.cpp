@@ -9,14 +9,14 @@
 namespace gonio::api {
 
 namespace {
-void notify(const char* state) {
+void notify(const std::string& state) {
   // < 0: the socket is there but the message did not go; 0: not under systemd.
-  if (const int r = sd_notify(0, state); r < 0)
+  if (const int r = sd_notify(0, state.c_str()); r < 0)
     daemon::logger("goniod")->error("sd_notify {}: {}", state, std::strerror(-r));
 }
 }  // namespace
 
-ServiceNotifier::ServiceNotifier(std::function<bool()> healthy) : healthy_(std::move(healthy)) {
+ServiceNotifier::ServiceNotifier(std::function<std::string()> unhealthy) : unhealthy_(std::move(unhealthy)) {
   std::uint64_t usec = 0;
   if (sd_watchdog_enabled(0, &usec) > 0 && usec > 0) {
     interval_ = std::chrono::microseconds(usec);
@@ -31,9 +31,35 @@ ServiceNotifier::~ServiceNotifier() {
   }
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
+  if (ready_thread_.joinable()) ready_thread_.join();
 }
 
-void ServiceNotifier::ready() { notify("READY=1"); }
+void ServiceNotifier::ready_when(std::function<std::string()> not_ready, std::chrono::milliseconds retry) {
+  ready_thread_ = std::thread([this, not_ready = std::move(not_ready), retry] {
+    auto log = daemon::logger("goniod");
+    std::string said;
+    std::unique_lock lock(m_);
+    while (!stop_) {
+      lock.unlock();
+      std::string why;
+      try {
+        why = not_ready();
+      } catch (const std::exception& e) {
+        why = e.what();
+      }
+      if (why.empty()) {
+        ready_ = true;
+        notify("READY=1\nSTATUS=ready");
+        return;
+      }
+      if (why != said) log->warn("not ready: {}", why);
+      said = why;
+      notify("STATUS=waiting: " + why);
+      lock.lock();
+      cv_.wait_for(lock, retry, [&] { return stop_; });
+    }
+  });
+}
 
 void ServiceNotifier::stopping() {
   {
@@ -47,19 +73,25 @@ void ServiceNotifier::stopping() {
 void ServiceNotifier::run() {
   auto log = daemon::logger("goniod");
   std::unique_lock lock(m_);
+  bool failing = false;
   while (!stop_) {
     lock.unlock();
-    bool ok = false;
+    std::string why;
     try {
-      ok = healthy_();
+      why = unhealthy_();
     } catch (const std::exception& e) {
-      log->error("health check: {}", e.what());
+      why = e.what();
     }
-    if (ok) {
-      notify("WATCHDOG=1");
+    if (!ready_) {
+      // not ready yet: systemd's start timeout, not the watchdog, covers a rig that never answers
+    } else if (why.empty()) {
+      notify(failing ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
     } else {
-      log->error("health check failed: no watchdog ping (systemd restarts goniod after WatchdogSec)");
+      if (!failing) log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
+      notify("STATUS=unhealthy: " + why);
     }
+    if (failing && why.empty()) log->info("health check passes again: watchdog pings resume");
+    failing = !why.empty();
     lock.lock();
     cv_.wait_for(lock, interval_ / 2, [&] { return stop_; });
   }

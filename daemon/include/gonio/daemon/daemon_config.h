@@ -33,6 +33,9 @@ struct DaemonConfig {
   std::string evaluator = "auto";
   std::string log_level = "info";
   double sim_time_scale = 0.0;      // --sim only: simulated seconds per second (0: the rig file's)
+  // A running scan with no view planned, moved to, captured or committed for this long is
+  // stuck: the watchdog pings stop (systemd restarts goniod, which resumes the scan).
+  double watchdog_stall_s = 600.0;
   ApiConfig api;
 
   // Strict: throws drivers::ConfigError naming the file, line and key.

@@ -11,6 +11,7 @@
 // and the strategy seeks to the next index: a scan resumed after a crash, a pause or a fault
 // plans exactly the views an uninterrupted one would.
 
+#include <chrono>
 #include <condition_variable>
 #include <filesystem>
 #include <functional>
@@ -148,6 +149,15 @@ class ScanEngine {
   void estop();  // any time, from any thread
   void clear();
   std::string rig_status();
+
+  // Service health (goniod's systemd readiness and watchdog), any thread. Why the rig's state is
+  // not known yet (the rig does not answer), or empty: every axis answered (homed or not, or in
+  // fault), or a scan holds the rig.
+  std::string why_rig_unknown();
+  // Why the engine is unhealthy, or empty: the journal does not answer, or the running scan has
+  // made no progress (a view planned, moved to, captured or committed) for `stall` (a stuck
+  // planner, rig or disk).
+  std::string why_unhealthy(std::chrono::duration<double> stall) const;
 
  private:
   struct Impl;
