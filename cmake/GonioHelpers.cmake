@@ -35,3 +35,18 @@ function(gonio_add_module)
   target_link_libraries(gonio_${M_NAME} PUBLIC ${M_PUBLIC} PRIVATE ${M_PRIVATE})
   gonio_target_warnings(gonio_${M_NAME})
 endfunction()
+
+# gonio_embed_files(HEADER out.h NAMESPACE ns FILES a.ext ... COMMENT text)
+# Writes HEADER with each file as `inline constexpr char kNameExt[]` in namespace ns
+# (cmake/embed_files.cmake), again whenever one of them changes.
+function(gonio_embed_files)
+  cmake_parse_arguments(E "" "HEADER;NAMESPACE;COMMENT" "FILES" ${ARGN})
+  string(REPLACE ";" "|" files "${E_FILES}")
+  add_custom_command(
+    OUTPUT ${E_HEADER}
+    COMMAND ${CMAKE_COMMAND} -DOUT=${E_HEADER} -DFILES=${files} -DNAMESPACE=${E_NAMESPACE}
+            -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    VERBATIM
+    DEPENDS ${E_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    COMMENT "${E_COMMENT}")
+endfunction()

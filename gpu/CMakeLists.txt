@@ -7,14 +7,8 @@ set(shader_paths)
 foreach(s ${GONIO_SHADERS})
   list(APPEND shader_paths ${CMAKE_CURRENT_SOURCE_DIR}/shaders/${s})
 endforeach()
-string(REPLACE ";" "|" shader_list "${shader_paths}")
-add_custom_command(
-  OUTPUT ${shader_header}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${shader_header} -DFILES=${shader_list} -DNAMESPACE=gonio::gpu::shaders
-          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  VERBATIM
-  DEPENDS ${shader_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding GPU shaders")
+gonio_embed_files(HEADER ${shader_header} NAMESPACE gonio::gpu::shaders FILES ${shader_paths}
+                  COMMENT "Embedding GPU shaders")
 
 gonio_add_module(NAME gpu
   SOURCES src/context.cpp src/gpu_evaluator.cpp src/renderer.cpp ${shader_header}

@@ -15,14 +15,8 @@ foreach(f index.html dashboard.js dashboard.css)
   list(APPEND dashboard_paths ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/${f})
 endforeach()
 set(dashboard_header ${CMAKE_CURRENT_BINARY_DIR}/generated/gonio_dashboard.h)
-string(REPLACE ";" "|" dashboard_list "${dashboard_paths}")
-add_custom_command(
-  OUTPUT ${dashboard_header}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${dashboard_header} -DFILES=${dashboard_list} -DNAMESPACE=gonio::api::dashboard
-          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  VERBATIM
-  DEPENDS ${dashboard_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding the dashboard")
+gonio_embed_files(HEADER ${dashboard_header} NAMESPACE gonio::api::dashboard FILES ${dashboard_paths}
+                  COMMENT "Embedding the dashboard")
 
 gonio_add_module(NAME api
   SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
