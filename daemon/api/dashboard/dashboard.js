@@ -165,6 +165,11 @@ function connect() {
   });
   on('snapshot', (d) => {
     state.scans = new Map(d.scans.map((s) => [s.id, s]));
+    if (d.gap && state.selected) {  // events were missed: the selected scan's views afresh
+      const id = state.selected;
+      state.selected = null;
+      select(id);
+    }
     const running = d.scans.find((s) => s.state === 'running');
     if (running) select(running.id);
     else if (!state.selected && d.scans.length) select(d.scans[d.scans.length - 1].id);
