@@ -28,6 +28,14 @@ async function shown(page) {
       eta: document.getElementById('eta').textContent,
       frame: document.getElementById('frame').getAttribute('src'),
       frame_loaded: document.getElementById('frame').naturalWidth,
+      // the frame as drawn for display: the fraction of its pixels that are not near black
+      frame_lit: (() => {
+        const cv = document.getElementById('frame-view');
+        const px = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+        let lit = 0;
+        for (let i = 0; i < px.length; i += 4) if (Math.max(px[i], px[i + 1], px[i + 2]) > 32) ++lit;
+        return lit / (px.length / 4);
+      })(),
       rig: document.getElementById('rig-axes').textContent,
       message: document.getElementById('message').textContent,
       scan_rows: document.querySelectorAll('#scans tbody tr').length,
@@ -57,20 +65,21 @@ async function main() {
 
     // The test holds the scan once view 2 is committed: the page shows view 1 and its picture.
     await page.waitForFunction(
-      () => document.getElementById('view-count').dataset.views === '1' &&
-            document.getElementById('surface').dataset.index !== '-1' &&
-            document.getElementById('frame').naturalWidth > 0,
-      { timeout: WAIT_MS });
+      (scan) => document.getElementById('view-count').dataset.views === '1' &&
+                document.getElementById('surface').dataset.index !== '-1' &&
+                document.getElementById('frame-view').dataset.src === `/v1/scans/${scan}/views/0/frame.png`,
+      { timeout: WAIT_MS }, scan);
     const surface = await page.$('#surface');
     await surface.screenshot({ path: path.join(out, 'first.png') });
     const first = await shown(page);
     process.stdout.write('held ' + JSON.stringify({ before, first }) + '\n');
 
     await page.waitForFunction(
-      (n) => document.getElementById('view-count').dataset.views === String(n) &&
+      (n, scan) => document.getElementById('view-count').dataset.views === String(n) &&
              document.getElementById('surface').dataset.index === String(n - 1) &&
-             document.getElementById('scan-state').textContent.startsWith('completed'),
-      { timeout: WAIT_MS }, total);
+             document.getElementById('scan-state').textContent.startsWith('completed') &&
+             document.getElementById('frame-view').dataset.src === `/v1/scans/${scan}/views/${n - 1}/frame.png`,
+      { timeout: WAIT_MS }, total, scan);
     await surface.screenshot({ path: path.join(out, 'last.png') });
     await page.screenshot({ path: path.join(out, 'page.png'), fullPage: true });
     const last = await shown(page);

@@ -202,6 +202,7 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   EXPECT_GE(first["surface_index"].get<int>(), 0);
   EXPECT_EQ(first["frame"], "/v1/scans/" + id + "/views/0/frame.png");
   EXPECT_GT(first["frame_loaded"].get<int>(), 0);
+  EXPECT_GT(first["frame_lit"].get<double>(), 0.05) << "the first frame is drawn black";
   EXPECT_EQ(first["message"], "") << "the page reported a refusal";
   h.gate.release();
 
@@ -213,6 +214,7 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   EXPECT_EQ(last["view_count_text"], std::to_string(kViews) + " / " + std::to_string(kViews));
   EXPECT_EQ(last["surface_index"], kViews - 1);
   EXPECT_EQ(last["frame"], "/v1/scans/" + id + "/views/" + std::to_string(kViews - 1) + "/frame.png");
+  EXPECT_GT(last["frame_lit"].get<double>(), 0.05) << "the last frame is drawn black";
   EXPECT_EQ(done["errors"], json::array()) << "the page's script failed";
   EXPECT_EQ(h.engine->info(id).state, gdm::ScanState::completed);
 

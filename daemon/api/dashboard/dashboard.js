@@ -233,7 +233,31 @@ function showFrame(id, index) {
   const img = $('frame');
   img.src = `/v1/scans/${id}/views/${index}/frame.png`;
   img.alt = `view ${index + 1}`;
-  $('frame-caption').textContent = `view ${index + 1}`;
+  $('frame-caption').textContent = `view ${index + 1} (levels stretched for display)`;
+}
+
+// A frame is linear and mostly dark (16-bit, exposed for the highlights): drawn stretched so that
+// its 99.5th percentile is white, with a display gamma.
+function drawFrame() {
+  const img = $('frame'), cv = $('frame-view');
+  cv.width = img.naturalWidth;
+  cv.height = img.naturalHeight;
+  const g = cv.getContext('2d');
+  g.drawImage(img, 0, 0);
+  const im = g.getImageData(0, 0, cv.width, cv.height), px = im.data;
+  const histogram = new Uint32Array(256);
+  for (let i = 0; i < px.length; i += 4) ++histogram[Math.max(px[i], px[i + 1], px[i + 2])];
+  let top = 255;
+  for (let seen = 0, n = px.length / 4; top > 1 && seen + histogram[top] < n * 0.005; --top) seen += histogram[top];
+  const lut = new Uint8ClampedArray(256);
+  for (let v = 0; v < 256; ++v) lut[v] = 255 * Math.pow(Math.min(1, v / top), 1 / 2.2);
+  for (let i = 0; i < px.length; i += 4) {
+    px[i] = lut[px[i]];
+    px[i + 1] = lut[px[i + 1]];
+    px[i + 2] = lut[px[i + 2]];
+  }
+  g.putImageData(im, 0, 0);
+  cv.dataset.src = img.getAttribute('src');
 }
 
 function showJoints(deg) {
@@ -490,6 +514,7 @@ function init() {
   const field = $('token');
   field.value = token();
   field.addEventListener('input', () => sessionStorage.setItem(TOKEN_KEY, field.value.trim()));
+  $('frame').addEventListener('load', drawFrame);
   $('estop').addEventListener('click', () => act('e-stop', () => api('POST', '/v1/rig/estop')));
   renderLegend();
   renderAll();
