@@ -199,6 +199,8 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   EXPECT_EQ(first["views"], 1);
   EXPECT_EQ(first["view_count_text"], "1 / " + std::to_string(kViews));
   EXPECT_TRUE(Contains(first["state"].get<std::string>(), "running")) << first.dump();
+  EXPECT_TRUE(Contains(first["eta"].get<std::string>(), " s")) << "no ETA while running: " << first.dump();
+  EXPECT_TRUE(Contains(first["rig"].get<std::string>(), "turntable")) << first.dump();
   EXPECT_GE(first["surface_index"].get<int>(), 0);
   EXPECT_EQ(first["frame"], "/v1/scans/" + id + "/views/0/frame.png");
   EXPECT_GT(first["frame_loaded"].get<int>(), 0);
