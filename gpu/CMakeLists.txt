@@ -8,14 +8,8 @@ set(shader_paths)
 foreach(s ${GONIO_SHADERS})
   list(APPEND shader_paths ${CMAKE_CURRENT_SOURCE_DIR}/shaders/${s})
 endforeach()
-string(REPLACE ";" "|" shader_list "${shader_paths}")
-add_custom_command(
-  OUTPUT ${shader_header}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${shader_header} -DSHADERS=${shader_list}
-          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_shaders.cmake
-  VERBATIM
-  DEPENDS ${shader_paths} ${CMAKE_CURRENT_SOURCE_DIR}/embed_shaders.cmake
-  COMMENT "Embedding GPU shaders")
+gonio_embed_files(HEADER ${shader_header} NAMESPACE gonio::gpu::shaders FILES ${shader_paths}
+                  COMMENT "Embedding GPU shaders")
 
 gonio_add_module(NAME gpu
   SOURCES src/context.cpp src/gpu_evaluator.cpp src/renderer.cpp ${shader_header}

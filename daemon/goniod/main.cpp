@@ -125,6 +125,7 @@ int main(int argc, char** argv) {
     api.tcp = !spec || api_port >= 0;  // --run serves the socket alone unless asked: runs side by side
     api.socket = !config.api.socket.empty() ? config.api.socket : gonio::api::default_socket(dir);
     api.fit_atlas = fit_atlas;
+    api.uploads = dir / "uploads";
     const std::filesystem::path token_file =
         !config.api.token_file.empty() ? config.api.token_file : gonio::api::default_token_file(dir);
     if (api.tcp) api.token = gonio::api::load_or_create_token(token_file);
@@ -135,13 +136,12 @@ int main(int argc, char** argv) {
     else
       std::printf("goniod: API on %s\n", api.socket.c_str());
     std::fflush(stdout);
-    // Ready once the engine and the API serve (the rig is connected when first needed). The
-    // watchdog's health check: the journal answers.
-    gonio::api::ServiceNotifier service([&] {
-      engine.scans();
-      return true;
-    });
-    service.ready();
+    // Ready once the engine and the API serve and the rig's state is known (asked again every
+    // 2 s until it answers); the watchdog pings while the journal answers and a running scan
+    // makes progress.
+    const std::chrono::duration<double> stall(config.watchdog_stall_s);
+    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); });
+    service.ready_when([&] { return engine.why_rig_unknown(); }, std::chrono::seconds(2));
 
     if (spec) {
       // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.

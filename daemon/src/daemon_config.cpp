@@ -37,6 +37,7 @@ void parse_api(Table& top, ApiConfig& a, const std::string& file, const std::fun
     }
   }
   a.max_body_bytes = static_cast<std::size_t>(t.number("max_body_bytes", static_cast<double>(a.max_body_bytes), 1024, 1 << 30));
+  a.max_mesh_bytes = static_cast<std::size_t>(t.number("max_mesh_bytes", static_cast<double>(a.max_mesh_bytes), 1024, 1 << 30));
   a.threads = t.integer("threads", a.threads, 2, 1024);
   a.max_event_clients = t.integer("max_event_clients", a.max_event_clients, 0, 1023);
   if (a.max_event_clients >= a.threads)
@@ -74,6 +75,7 @@ DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& fil
   if (std::find(std::begin(levels), std::end(levels), c.log_level) == std::end(levels))
     t.fail(t.find("log_level"), "log_level", "must be trace, debug, info, warn, error, critical or off");
   c.sim_time_scale = t.number("sim_time_scale", 0, 0, 1e4);
+  c.watchdog_stall_s = t.number("watchdog_stall_s", c.watchdog_stall_s, 1, 1e6);
   parse_api(t, c.api, file, resolve);
   t.no_unknown_keys();
   return c;

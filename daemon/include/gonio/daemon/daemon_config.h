@@ -17,6 +17,7 @@ struct ApiConfig {
   std::filesystem::path token_file; // empty: <state_dir>/api-token, made at first start
   std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
   std::size_t max_body_bytes = 1 << 20;
+  std::size_t max_mesh_bytes = 64 << 20;  // a mesh uploaded with POST /v1/scans
   int threads = 32;                 // requests served at once (an event stream holds one)
   int max_event_clients = 24;       // event streams at once, fewer than threads
   double timeout_s = 5.0;           // reading a request, writing a reply
@@ -32,6 +33,9 @@ struct DaemonConfig {
   std::string evaluator = "auto";
   std::string log_level = "info";
   double sim_time_scale = 0.0;      // --sim only: simulated seconds per second (0: the rig file's)
+  // A running scan with no view planned, moved to, captured or committed for this long is
+  // stuck: the watchdog pings stop (systemd restarts goniod, which resumes the scan).
+  double watchdog_stall_s = 600.0;
   ApiConfig api;
 
   // Strict: throws drivers::ConfigError naming the file, line and key.

@@ -11,6 +11,7 @@
 // and the strategy seeks to the next index: a scan resumed after a crash, a pause or a fault
 // plans exactly the views an uninterrupted one would.
 
+#include <chrono>
 #include <condition_variable>
 #include <filesystem>
 #include <functional>
@@ -24,6 +25,7 @@
 #include "gonio/daemon/journal.h"
 #include "gonio/daemon/rig.h"
 #include "gonio/daemon/scan_spec.h"
+#include "gonio/daemon/surface_uncertainty.h"
 
 namespace gonio::daemon {
 
@@ -58,6 +60,19 @@ struct ViewReport {
   double eta_seconds = 0.0;
 };
 
+// A view on its way, before it is committed: planned (committed to the planner's state), the
+// gantry moving to it, photographed.
+enum class ViewStage { planned, moving, captured };
+const char* to_string(ViewStage s);
+
+struct ViewProgress {
+  std::string scan;
+  int index = 0, total = 0;
+  ViewStage stage = ViewStage::planned;
+  planner::View view;  // planner units
+  drivers::Joints joints;
+};
+
 struct Validation {
   std::vector<std::string> problems;  // each names the view or key
   double predicted_seconds = 0.0;     // motion (trapezoids) + exposures
@@ -80,6 +95,7 @@ struct EngineOptions {
   // Observers, called on the engine's threads; they must not call back into the engine.
   std::function<void(const ScanInfo&)> on_state;
   std::function<void(const ViewReport&)> on_view;
+  std::function<void(const ViewProgress&)> on_stage;
   std::shared_ptr<ViewProcessor> processor;
 };
 
@@ -113,6 +129,9 @@ class ScanEngine {
   std::optional<std::string> unfinished(const std::string& spec_text) const;
   std::vector<ScanInfo> scans() const;
   std::vector<ViewRow> views(const std::string& id) const;
+  // The planner's uncertainty on the object after the newest committed view (or the views a
+  // run resumed from); null where the scan has not run since this engine started.
+  std::shared_ptr<const SurfaceUncertainty> surface(const std::string& id) const;
   Journal& journal();
   // Blocks until no scan is queued or running, or the engine stops.
   void wait_idle();
@@ -130,6 +149,15 @@ class ScanEngine {
   void estop();  // any time, from any thread
   void clear();
   std::string rig_status();
+
+  // Service health (goniod's systemd readiness and watchdog), any thread. Why the rig's state is
+  // not known yet (the rig does not answer), or empty: every axis answered (homed or not, or in
+  // fault), or a scan holds the rig.
+  std::string why_rig_unknown();
+  // Why the engine is unhealthy, or empty: the journal does not answer, or the running scan has
+  // made no progress (a view planned, moved to, captured or committed) for `stall` (a stuck
+  // planner, rig or disk).
+  std::string why_unhealthy(std::chrono::duration<double> stall) const;
 
  private:
   struct Impl;
