@@ -48,6 +48,8 @@ void ServiceNotifier::ready_when(std::function<std::string()> not_ready, std::ch
         why = e.what();
       }
       if (why.empty()) {
+        // Ready and READY=1 as one step: no watchdog ping comes before it.
+        std::lock_guard said_lock(notify_m_);
         ready_ = true;
         notify("READY=1\nSTATUS=ready");
         return;
@@ -82,13 +84,16 @@ void ServiceNotifier::run() {
     } catch (const std::exception& e) {
       why = e.what();
     }
-    if (!ready_) {
-      // not ready yet: systemd's start timeout, not the watchdog, covers a rig that never answers
-    } else if (why.empty()) {
-      notify(failing ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
-    } else {
-      if (!failing) log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
-      notify("STATUS=unhealthy: " + why);
+    {
+      std::lock_guard said_lock(notify_m_);
+      if (!ready_) {
+        // not ready yet: systemd's start timeout, not the watchdog, covers a rig that never answers
+      } else if (why.empty()) {
+        notify(failing ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
+      } else {
+        if (!failing) log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
+        notify("STATUS=unhealthy: " + why);
+      }
     }
     if (failing && why.empty()) log->info("health check passes again: watchdog pings resume");
     failing = !why.empty();

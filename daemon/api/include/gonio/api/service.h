@@ -37,6 +37,7 @@ class ServiceNotifier {
   std::function<std::string()> unhealthy_;
   std::chrono::microseconds interval_{0};
   std::atomic<bool> ready_{false};
+  std::mutex notify_m_;  // READY=1 and the pings in the order they happen
   std::mutex m_;
   std::condition_variable cv_;
   bool stop_ = false;
