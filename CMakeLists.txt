@@ -49,7 +49,7 @@ pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus)
 pkg_check_modules(ARAVIS REQUIRED IMPORTED_TARGET aravis-0.8)
 pkg_check_modules(USB REQUIRED IMPORTED_TARGET libusb-1.0)
 find_package(tomlplusplus REQUIRED)
-find_package(OpenCV 4.6 REQUIRED COMPONENTS core photo calib3d aruco imgproc imgcodecs)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core photo calib3d aruco plot imgproc imgcodecs)
 
 # Bundled real mesh: the duck of Debian's assimp-testmodels (with UVs), converted to OBJ.
 find_program(GONIO_ASSIMP assimp)

@@ -167,7 +167,7 @@ target_compile_definitions(scan_engine_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT
 # The fit of a simulated scan against the scene's ground truth.
 gonio_add_test(NAME fit_scan_tests
   SOURCES fit/fit_scan_test.cpp fit/reconstruction_test.cpp
-  LIBS gonio::daemon gonio::sim gonio::gpu nlohmann_json::nlohmann_json
+  LIBS gonio::daemon gonio::sim gonio::gpu nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc
   LABELS daemon)
 target_compile_definitions(fit_scan_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

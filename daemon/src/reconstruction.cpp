@@ -14,6 +14,7 @@
 #include "gonio/daemon/image_files.h"
 #include "gonio/daemon/input.h"
 #include "gonio/daemon/log.h"
+#include "gonio/daemon/report_plot.h"
 #include "gonio/daemon/rig.h"
 #include "gonio/daemon/uncertainty_png.h"
 #include "gonio/planner/sample_file.h"
@@ -147,8 +148,45 @@ struct Reconstruction::Impl {
     nlohmann::json clusters = nlohmann::json::array();
     for (const auto& c : f.clusters)
       clusters.push_back({{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+    // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
+    // fitted texels), and what the planner expected of the surface after it (its view.json).
     nlohmann::json per_view = nlohmann::json::array();
-    for (std::size_t k = 0; k < samples.views.size(); ++k) per_view.push_back({{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}});
+    std::vector<double> residual, median_log_cov;
+    std::vector<std::vector<double>> rank_over_views(5);
+    for (std::size_t k = 0; k < samples.views.size(); ++k) {
+      double se = 0, sum = 0;
+      std::size_t terms = 0;
+      for (const gp::Sample& smp : samples.of_view(k)) {
+        if (!f.is_fitted(smp.texel)) continue;
+        const double lobe = f.scale[smp.texel] * gp::lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
+        for (int c = 0; c < C; ++c) {
+          se += std::pow(f.rho(smp.texel, c) + lobe - smp.value[c], 2);
+          sum += smp.value[c];
+          ++terms;
+        }
+      }
+      const double r = terms > 0 && sum > 0 ? std::sqrt(se / double(terms)) / (sum / double(terms)) : std::nan("");
+      residual.push_back(r);
+      nlohmann::json entry = {{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}};
+      if (std::isfinite(r)) entry["residual"] = r;
+      per_view.push_back(entry);
+      nlohmann::json metrics;
+      try {
+        std::ifstream in(view_folder(scan_dir, samples.views[k]) / "view.json");
+        metrics = nlohmann::json::parse(in).value("metrics", nlohmann::json::object());
+      } catch (const nlohmann::json::exception& e) {
+        log->warn("view {}: no planner metrics for the report's plot ({})", samples.views[k], e.what());
+      }
+      median_log_cov.push_back(metrics.value("median_log10_cov", std::nan("")));
+      const auto fractions = metrics.value("rank_fraction", std::vector<double>{});
+      for (std::size_t q = 0; q < 5; ++q) rank_over_views[q].push_back(q < fractions.size() ? fractions[q] : std::nan(""));
+    }
+    const double nan = std::nan("");
+    replace_file(dir / "report.png", [&](const fs::path& p) {
+      write_report_png(p.string(), {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
+                                    {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
+                                    {"fit residual of each view's samples (RMS / mean)", {residual}, nan, nan}});
+    });
     const nlohmann::json report = {{"atlas", R},
                                    {"texels", object.atlas.texels.size()},
                                    {"fitted_texels", f.fitted()},

@@ -10,11 +10,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <numbers>
 #include <ostream>
 #include <sstream>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
@@ -91,8 +93,24 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
   const gp::SvbrdfFit& fit = r.refit();
   const gp::PreparedObject& obj = r.object();
-  for (const char* file : {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "samples.bin"})
+  for (const char* file : {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
     EXPECT_TRUE(fs::exists(r.fit_dir() / file)) << file;
+  {
+    // The report: each view's samples as the fit renders them, and its plot (a PNG, three panels).
+    std::ifstream in(r.fit_dir() / "report.json");
+    const nlohmann::json report = nlohmann::json::parse(in);
+    EXPECT_EQ(report.at("views").size(), static_cast<std::size_t>(views));
+    for (const auto& v : report.at("views")) {
+      EXPECT_GT(v.value("residual", 0.0), 0.0) << v;
+      EXPECT_LT(v.value("residual", 0.0), 2.0) << v;
+    }
+    std::ifstream png(r.fit_dir() / "report.png", std::ios::binary);
+    unsigned char head[24] = {};
+    png.read(reinterpret_cast<char*>(head), sizeof head);
+    EXPECT_EQ(std::string(reinterpret_cast<char*>(head) + 1, 3), "PNG");
+    EXPECT_EQ(head[16] << 24 | head[17] << 16 | head[18] << 8 | head[19], 640) << "width";
+    EXPECT_EQ(head[20] << 24 | head[21] << 16 | head[22] << 8 | head[23], 3 * 322) << "height: three panels";
+  }
 
   const sim::SceneMaterial truth(material);
   std::vector<double> rho_err;

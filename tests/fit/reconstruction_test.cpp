@@ -2,6 +2,7 @@
 // captured lost, no NaN written; and a torn sample file taken up again.
 
 #include "gonio/daemon/reconstruction.h"
+#include "gonio/daemon/report_plot.h"
 
 #include <unistd.h>
 
@@ -11,6 +12,8 @@
 #include <numeric>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <nlohmann/json.hpp>
 
 #include "gonio/daemon/image_files.h"
@@ -80,6 +83,42 @@ std::string error_of(Reconstruction& r, int view) {
     return e.what();
   }
   return "no error";
+}
+
+// The report's plot: each panel draws its lines in their colours on its own axes.
+TEST(ReportPlot, DrawsEachSeriesInItsPanel) {
+  const fs::path file = fs::temp_directory_path() / ("report_plot_test-" + std::to_string(::getpid()) + ".png");
+  const std::vector<double> rising = {0.1, 0.3, 0.5, 0.7, 0.9}, falling = {0.9, 0.6, 0.4, 0.2, 0.1};
+  write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0}, {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
+  const cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
+  fs::remove(file);
+  ASSERT_EQ(img.cols, 640);
+  ASSERT_EQ(img.rows, 2 * 322);
+  // Pixels of a colour (BGR) in a panel.
+  auto count = [&](int panel, cv::Scalar bgr) {
+    cv::Mat hit;
+    cv::inRange(img(cv::Rect(0, panel * 322, 640, 322)), bgr, bgr, hit);
+    return cv::countNonZero(hit);
+  };
+  const cv::Scalar first(40, 40, 40), second(200, 80, 30);
+  EXPECT_GT(count(0, first), 300) << "the first line";
+  EXPECT_GT(count(0, second), 300) << "the second line";
+  EXPECT_GT(count(1, first), 300) << "the second panel's line";
+  EXPECT_EQ(count(1, second), 0) << "a line in a panel that has none";
+  // The rising line climbs: its pixels in the left fifth lie lower (larger rows) than in the right fifth.
+  cv::Mat hit;
+  cv::inRange(img(cv::Rect(0, 0, 640, 322)), first, first, hit);
+  double left = 0, right = 0;
+  int nl = 0, nr = 0;
+  for (int y = 0; y < hit.rows; ++y)
+    for (int x = 0; x < hit.cols; ++x)
+      if (hit.at<std::uint8_t>(y, x)) {
+        if (x < 128) left += y, ++nl;
+        if (x >= 512) right += y, ++nr;
+      }
+  ASSERT_GT(nl, 0);
+  ASSERT_GT(nr, 0);
+  EXPECT_GT(left / nl, right / nr + 100);
 }
 
 TEST(Reconstruction, NamesTheViewAndTheFileOfEachProblem) {
