@@ -120,7 +120,7 @@ class Baseline : public ViewStrategy {
     const std::size_t before = ev.evaluations();
     index_ = index;
     rng_ = &rng;
-    for (int attempt = 0; attempt < 10000; ++attempt) {
+    for (attempt_ = 0; attempt_ < 10000; ++attempt_) {
       const View v = propose();
       if (!reach_->reachable(v)) continue;
       PlannedView p{v, ev.evaluate(v), 0};
@@ -140,6 +140,7 @@ class Baseline : public ViewStrategy {
   std::shared_ptr<const Reachability> reach_;
   std::mt19937_64* rng_ = nullptr;  // the stream of the view being proposed
   int index_ = 0;
+  int attempt_ = 0;  // proposals for this view so far that the rig could not reach
 };
 
 class RandomViews final : public Baseline {
@@ -172,8 +173,12 @@ class UniformViews final : public Baseline {
     const double golden = std::numbers::pi * (3.0 - std::sqrt(5.0));
     const Eigen::Vector3d cam = direction(i * golden, std::asin(z));
     const Eigen::Vector3d side = cam.unitOrthogonal();
-    const Eigen::Vector3d axis = Eigen::AngleAxisd(i * golden * 0.5, cam) * side;
-    Eigen::Vector3d light = Eigen::AngleAxisd(45.0 * kDegree, axis) * cam;
+    // Where the rig cannot reach that light (an arm's limit, the camera in the way), the light
+    // turns around the camera at random instead, 30 to 60 degrees off it.
+    const double turn = i * golden * 0.5 + (attempt_ > 0 ? 2 * std::numbers::pi * uniform() : 0.0);
+    const double off = attempt_ > 0 ? 30.0 + 30.0 * uniform() : 45.0;
+    const Eigen::Vector3d axis = Eigen::AngleAxisd(turn, cam) * side;
+    Eigen::Vector3d light = Eigen::AngleAxisd(off * kDegree, axis) * cam;
     light = direction(azimuth_of(light), clamp_elevation(elevation_of(light)));
     return {o_.distance * cam, o_.distance * light};
   }

@@ -1,5 +1,6 @@
 #include "gonio/planner/evaluator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numeric>
 
@@ -75,6 +76,32 @@ TEST(CpuEvaluator, GainIsTheDropOfTheTotalUncertainty) {
     const double after = total_uncertainty(ev->field());
     EXPECT_GT(gain, 0.0);
     EXPECT_NEAR(before - after, gain, 1e-9 * gain);
+  }
+}
+
+// A rig that cannot put the light 40-50 degrees from the camera: the uniform baseline's own
+// placement (45 degrees). It turns the light around the camera instead of giving up.
+TEST(Baselines, UniformTurnsTheLightWhereTheRigCannotReachIt) {
+  class NotNear45 final : public Reachability {
+   public:
+    std::string why_unreachable(const View& v) const override {
+      const double a = std::acos(std::clamp(v.camera.normalized().dot(v.light.normalized()), -1.0, 1.0));
+      return std::abs(a - 45 * kDeg) < 5 * kDeg ? "the light collides with the camera arm" : "";
+    }
+    double min_elevation() const override { return -std::numbers::pi / 2; }
+    double max_elevation() const override { return std::numbers::pi / 2; }
+  };
+  const PreparedObject o = duck(32);
+  auto ev = make_cpu_evaluator(o.surface, {});
+  SearchOptions so;
+  so.views = 6;
+  const auto reach = std::make_shared<NotNear45>();
+  auto uniform = make_strategy("uniform", so, reach);
+  for (int k = 0; k < 6; ++k) {
+    const auto p = uniform->next(*ev);
+    ASSERT_TRUE(p.has_value()) << "view " << k;
+    EXPECT_EQ(reach->why_unreachable(p->view), "") << "view " << k;
+    ev->commit(p->view);
   }
 }
 
