@@ -66,6 +66,14 @@ cv::Mat grey8(const Frame& f) {
   return out;
 }
 
+// The first image sets the size; another size is an error that names the image.
+void same_size(const cv::Mat& g, cv::Size& size, const std::string& name) {
+  if (size.area() == 0) size = g.size();
+  if (g.size() != size)
+    throw CameraError(name + " is " + std::to_string(g.cols) + "x" + std::to_string(g.rows) + ", the others " + std::to_string(size.width) +
+                      "x" + std::to_string(size.height));
+}
+
 // Per-view errors and the result in gonio's convention.
 void finish(IntrinsicsResult& r, const std::vector<std::vector<cv::Point3f>>& object_points,
             const std::vector<std::vector<cv::Point2f>>& image_points, const std::vector<cv::Mat>& rvecs,
@@ -95,9 +103,7 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
   cv::Size size;
   for (std::size_t k = 0; k < images.size(); ++k) {
     const cv::Mat& g = images[k];
-    if (size.area() == 0) size = g.size();
-    if (g.size() != size) throw CameraError(names[k] + " is " + std::to_string(g.cols) + "x" + std::to_string(g.rows) + ", the others " +
-                                            std::to_string(size.width) + "x" + std::to_string(size.height));
+    same_size(g, size, names[k]);
     std::vector<std::vector<cv::Point2f>> markers;
     std::vector<int> marker_ids;
     cv::aruco::detectMarkers(g, board->dictionary, markers, marker_ids);
@@ -142,9 +148,7 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
   cv::Size size;
   for (std::size_t k = 0; k < images.size(); ++k) {
     const cv::Mat& g = images[k];
-    if (size.area() == 0) size = g.size();
-    if (g.size() != size) throw CameraError(names[k] + " is " + std::to_string(g.cols) + "x" + std::to_string(g.rows) + ", the others " +
-                                            std::to_string(size.width) + "x" + std::to_string(size.height));
+    same_size(g, size, names[k]);
     std::vector<cv::Point2f> corners;
     if (!cv::findChessboardCorners(g, board, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
       r.rejected.push_back(names[k] + ": no " + std::to_string(o.columns) + "x" + std::to_string(o.rows) + " chessboard found");
