@@ -9,6 +9,7 @@
 
 #include "gonio/daemon/image_files.h"
 #include "gonio/daemon/input.h"
+#include "gonio/daemon/log.h"
 #include "gonio/drivers/colour.h"
 #include "gonio/drivers/devices.h"
 
@@ -138,12 +139,19 @@ HdrCapture capture_hdr(Rig& rig, const HdrSettings& s) {
     return std::any_of(c.image.flags.begin(), c.image.flags.end(), [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
   };
   for (int k = 0; k < s.extend && saturated(); ++k) {
-    const double e = *std::min_element(c.exposures.begin(), c.exposures.end()) / s.step;
-    c.exposures.push_back(e);
-    c.bracket.push_back(rig.capture(e, s.timeout));
+    const double shortest = *std::min_element(c.exposures.begin(), c.exposures.end());
+    gd::Frame lit = rig.capture(shortest / s.step, s.timeout);
+    // A camera at its shortest exposure rounds up: a frame no shorter than the last adds nothing.
+    const double taken = lit.exposure > 0 ? lit.exposure : shortest / s.step;
+    if (!(taken < shortest * (1 - 1e-6))) {
+      daemon::logger("rig")->info("the bracket stops at {} s: the camera takes no shorter exposure", shortest);
+      break;
+    }
+    c.exposures.push_back(taken);
+    c.bracket.push_back(std::move(lit));
     if (darks) {
       rig.switch_light(false);
-      c.darks.push_back(rig.capture(e, s.timeout));
+      c.darks.push_back(rig.capture(taken, s.timeout));
       rig.switch_light(true);
     }
     c.image = gd::merge_bracket(c.bracket, c.darks, options);

@@ -1,5 +1,7 @@
 #include "gonio/daemon/scan_spec.h"
 
+#include <algorithm>
+
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -96,7 +98,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     s.capture.exposure = t.number("exposure_ms", 0, 0, 1e6) / 1000.0;
     s.capture.frames = t.integer("hdr_frames", s.capture.frames, 1, 15);
     s.capture.step = t.number("hdr_step", s.capture.step, 1.001, 16);
-    s.capture.extend = t.integer("hdr_extend", s.capture.extend, 0, 15 - s.capture.frames);
+    s.capture.extend = t.integer("hdr_extend", std::min(s.capture.extend, 15 - s.capture.frames), 0, 15 - s.capture.frames);
     s.capture.dark_frames = t.flag("dark_frames", s.capture.dark_frames);
     t.no_unknown_keys();
   }

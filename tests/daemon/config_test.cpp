@@ -43,6 +43,17 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   EXPECT_FALSE(d.planner.motion_cost);
   EXPECT_EQ(d.planner.motion_cost, s.planner.motion_cost);
   EXPECT_TRUE(ScanSpec::parse("[object]\nmesh = \"torus\"\n[planner]\nmotion_cost = true\n", "m.toml").planner.motion_cost);
+  // The bracket's extension: 3 shorter exposures by default, fewer where the bracket leaves no
+  // room under the 15 frames a bracket may take; more is refused at its key.
+  EXPECT_EQ(d.capture.extend, s.capture.extend);
+  EXPECT_EQ(d.capture.extend, 3);
+  EXPECT_EQ(ScanSpec::parse("[object]\nmesh = \"torus\"\n[capture]\nhdr_frames = 13\n", "x.toml").capture.extend, 2);
+  try {
+    ScanSpec::parse("[object]\nmesh = \"torus\"\n[capture]\nhdr_frames = 13\nhdr_extend = 3\n", "x.toml");
+    FAIL() << "13 frames and 3 more accepted";
+  } catch (const gonio::drivers::ConfigError& e) {
+    EXPECT_STREQ(e.what(), "x.toml:5: capture.hdr_extend: 3 is out of range [0, 2]");
+  }
   EXPECT_EQ(d.capture.step, s.capture.step);
   EXPECT_EQ(d.object.units, "mm");
 }
