@@ -353,16 +353,27 @@ SurfaceAtlas build_atlas(const Mesh& mesh, const AtlasOptions& options) {
 
   std::vector<Eigen::Vector2d> uv;
   std::string layout = "generated";
-  if (options.charts) {
-    const ChartLayout c = chart_layout(mesh, R);
-    fill(mesh, c.uv, atlas);
-    layout = "charts (" + std::to_string(c.charts) + ", CGAL's LSCM)";
-  } else if (generated_layout(mesh, R, uv)) {
-    fill(mesh, uv, atlas);
-  } else {
-    sampled_layout(mesh, atlas);
-    layout = "generated, sampled (more triangles than cells)";
+  std::string why_not_charts;
+  const bool charted = options.charts && [&] {
+    try {
+      const ChartLayout c = chart_layout(mesh, R);
+      fill(mesh, c.uv, atlas);
+      layout = "charts (" + std::to_string(c.charts) + ", CGAL's LSCM)";
+      return true;
+    } catch (const MeshError& e) {  // too many charts for the atlas: the layouts below still fit
+      why_not_charts = e.what();
+      return false;
+    }
+  }();
+  if (!charted) {
+    if (generated_layout(mesh, R, uv)) {
+      fill(mesh, uv, atlas);
+    } else {
+      sampled_layout(mesh, atlas);
+      layout = "generated, sampled (more triangles than cells)";
+    }
   }
+  if (!why_not_charts.empty()) layout += " (" + why_not_charts + ")";
   atlas.source = why_not_uvs.empty() ? layout : layout + "; " + why_not_uvs;
   if (atlas.texels.empty()) throw MeshError("the atlas has no valid texel");
   order_spatially(atlas);

@@ -185,6 +185,26 @@ TEST(Atlas, ChartsForAScannedMesh) {
   expect_charts(mesh, 1024, 3.0);
 }
 
+TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
+  // 3,000 separate triangles, each a chart of its own needing a cell of 3 x 3 texels or more: far
+  // too many for 64^2 texels, where one cell per pair of triangles still fits.
+  Mesh soup;
+  for (int k = 0; k < 3000; ++k) {
+    const double z = 2.0 * (k + 0.5) / 3000 - 1.0, r = std::sqrt(1 - z * z), phi = 2.399963 * k;  // a Fibonacci sphere
+    const Eigen::Vector3d p(0.5 * r * std::cos(phi), 0.5 * r * std::sin(phi), 0.5 * z);
+    const Eigen::Vector3d n = p.normalized(), t = n.unitOrthogonal() * 0.01, b = n.cross(t);
+    const int first = static_cast<int>(soup.positions.size());
+    soup.positions.insert(soup.positions.end(), {p, p + t, p + b});
+    soup.triangles.push_back({first, first + 1, first + 2});
+  }
+  compute_corner_normals(soup, 1.0);
+  const SurfaceAtlas a = build_atlas(soup, {.resolution = 64, .uv = UvSource::generated, .charts = true});
+  EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
+  EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
+  expect_consistent(a);
+  EXPECT_GT(a.texels.size(), 1000u);
+}
+
 TEST(Atlas, ClearErrors) {
   const Mesh sphere = make_sphere(2);
   try {
