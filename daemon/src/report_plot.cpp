@@ -28,6 +28,7 @@ cv::Mat panel(const ReportSeries& s) {
     for (const auto& l : s.lines)
       for (double v : l)
         if (std::isfinite(v)) lo = std::min(lo, v), hi = std::max(hi, v);
+    if (!std::isfinite(lo)) lo = 0, hi = 1;  // no value at all: an empty panel
     if (!(hi > lo)) lo -= 0.5, hi += 0.5;
     const double pad = 0.05 * (hi - lo);
     lo -= pad;

@@ -4,6 +4,7 @@
 #include <EGL/egl.h>
 #include <EGL/eglext.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -221,7 +222,7 @@ void aim_depth_program(const Program& depth, const Eigen::Vector3d& eye) {
   // The image frames the unit sphere: a half-angle whose tangent is 1 / sqrt(d^2 - 1), over NDC's [-1, 1].
   const double focal = std::sqrt(d * d - 1.0);
   set_matrix(depth, "clip_from_object",
-             clip_from_view(focal, focal, 1.0, 1.0, 2, 2, d - 1.001, d + 1.001) * view_from_object(rows, -rows * eye));
+             clip_from_view(focal, focal, 1.0, 1.0, 2, 2, std::max(1e-3, d - 1.001), d + 1.001) * view_from_object(rows, -rows * eye));
 }
 
 }  // namespace gonio::gpu
