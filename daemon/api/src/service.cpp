@@ -48,8 +48,12 @@ void ServiceNotifier::ready_when(std::function<std::string()> not_ready, std::ch
         why = e.what();
       }
       if (why.empty()) {
-        // Ready and READY=1 as one step: no watchdog ping comes before it.
+        // Ready and READY=1 as one step: no watchdog ping comes before it, none after stopping.
         std::lock_guard said_lock(notify_m_);
+        {
+          std::lock_guard stop_lock(m_);
+          if (stop_) return;
+        }
         ready_ = true;
         notify("READY=1\nSTATUS=ready");
         return;
@@ -64,6 +68,7 @@ void ServiceNotifier::ready_when(std::function<std::string()> not_ready, std::ch
 }
 
 void ServiceNotifier::stopping() {
+  std::lock_guard said_lock(notify_m_);  // STOPPING=1 after any READY=1, never before it
   {
     std::lock_guard lock(m_);
     stop_ = true;
@@ -95,8 +100,10 @@ void ServiceNotifier::run() {
         notify("STATUS=unhealthy: " + why);
       }
     }
-    if (failing && why.empty()) log->info("health check passes again: watchdog pings resume");
-    failing = !why.empty();
+    if (ready_) {  // before readiness nothing is pinged, so nothing fails or resumes
+      if (failing && why.empty()) log->info("health check passes again: watchdog pings resume");
+      failing = !why.empty();
+    }
     lock.lock();
     cv_.wait_for(lock, interval_ / 2, [&] { return stop_; });
   }
