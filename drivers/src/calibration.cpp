@@ -1,6 +1,7 @@
 #include "gonio/drivers/calibration.h"
 
 #include <cmath>
+#include <set>
 
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
@@ -114,6 +115,16 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
                            std::to_string(found) + " ChArUco corners found, fewer than 6");
       continue;
     }
+    // Corners all on one line of the board give no homography: the view says nothing of the lens.
+    std::set<int> rows, columns;
+    for (int j = 0; j < found; ++j) {
+      rows.insert(i.at<int>(j) / (o.columns - 1));
+      columns.insert(i.at<int>(j) % (o.columns - 1));
+    }
+    if (rows.size() < 2 || columns.size() < 2) {
+      r.rejected.push_back(names[k] + ": its " + std::to_string(found) + " ChArUco corners lie on one line of the board");
+      continue;
+    }
     corners.push_back(c);
     ids.push_back(i);
     std::vector<cv::Point3f> obj;
@@ -130,7 +141,11 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
   cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
   std::vector<cv::Mat> rvecs, tvecs;
   const int flags = o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0;
-  r.rms = cv::aruco::calibrateCameraCharuco(corners, ids, board, size, K, dist, rvecs, tvecs, flags);
+  try {
+    r.rms = cv::aruco::calibrateCameraCharuco(corners, ids, board, size, K, dist, rvecs, tvecs, flags);
+  } catch (const cv::Exception& e) {
+    throw CameraError("the ChArUco calibration failed: " + e.msg);
+  }
   finish(r, object_points, image_points, rvecs, tvecs, K, dist, size);
   return r;
 }
@@ -163,7 +178,11 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
   cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
   std::vector<cv::Mat> rvecs, tvecs;
   const int flags = o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0;
-  r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs, flags);
+  try {
+    r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs, flags);
+  } catch (const cv::Exception& e) {
+    throw CameraError("the chessboard calibration failed: " + e.msg);
+  }
   finish(r, object_points, image_points, rvecs, tvecs, K, dist, size);
   return r;
 }
