@@ -26,6 +26,7 @@
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
+#include "../temp_dir.h"
 
 namespace gonio::api::test {
 
@@ -53,21 +54,9 @@ inline bool have_gl(std::string& why) {
     if (!::gonio::api::test::have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl;  \
   } while (0)
 
-// A fresh folder, removed afterwards. Short: a Unix socket's path has at most 107 characters.
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static std::atomic<int> serial{0};
-    path = fs::temp_directory_path() / ("gonio-api-" + std::to_string(::getpid()) + "-" + std::to_string(serial++));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
+// A fresh folder, removed afterwards; a short name, for the Unix socket inside.
+struct TempDir : gonio::test::TempDir {
+  TempDir() : gonio::test::TempDir("gonio-api") {}
 };
 
 // Holds the processing thread once view `index` of any scan is committed, until released.

@@ -41,6 +41,7 @@
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"
+#include "../temp_dir.h"
 
 namespace gonio::daemon {
 namespace {
@@ -74,23 +75,9 @@ bool have_gl(std::string& why) {
     if (!have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl;  \
   } while (0)
 
-// A fresh state directory, removed afterwards.
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static std::atomic<int> serial{0};
-    const auto* test = ::testing::UnitTest::GetInstance()->current_test_info();
-    path = fs::temp_directory_path() / ("scan_engine_test-" + std::string(test ? test->name() : "x") + "-" +
-                                        std::to_string(::getpid()) + "-" + std::to_string(serial++));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
+// A fresh state directory, named for the test, removed afterwards.
+struct TempDir : gonio::test::TempDir {
+  TempDir() : gonio::test::TempDir(std::string("scan_engine_test-") + ::testing::UnitTest::GetInstance()->current_test_info()->name()) {}
 };
 
 // What the engine reported, in order, and a gate that holds the processing thread inside
