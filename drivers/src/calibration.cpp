@@ -75,10 +75,21 @@ void same_size(const cv::Mat& g, cv::Size& size, const std::string& name) {
                       "x" + std::to_string(size.height));
 }
 
-// Per-view errors and the result in gonio's convention.
-void finish(IntrinsicsResult& r, const std::vector<std::vector<cv::Point3f>>& object_points,
-            const std::vector<std::vector<cv::Point2f>>& image_points, const std::vector<cv::Mat>& rvecs,
-            const std::vector<cv::Mat>& tvecs, const cv::Mat& K, const cv::Mat& dist, cv::Size size) {
+// The intrinsics from each view's board points and where they were found (a ChArUco board's
+// found corners are a chessboard's, so one solver serves both), with per-view errors, in
+// gonio's convention.
+IntrinsicsResult solve(IntrinsicsResult r, const std::vector<std::vector<cv::Point3f>>& object_points,
+                       const std::vector<std::vector<cv::Point2f>>& image_points, cv::Size size, const ChessboardOptions& o,
+                       const std::string& board) {
+  r.used = static_cast<int>(image_points.size());
+  if (r.used < 3) throw CameraError("a calibration needs three images with the " + board + " found, " + std::to_string(r.used) + " had it");
+  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
+  std::vector<cv::Mat> rvecs, tvecs;
+  try {
+    r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs, o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0);
+  } catch (const cv::Exception& e) {
+    throw CameraError("the " + board + " calibration failed: " + e.msg);
+  }
   for (std::size_t k = 0; k < image_points.size(); ++k) {
     std::vector<cv::Point2f> projected;
     cv::projectPoints(object_points[k], rvecs[k], tvecs[k], K, dist, projected);
@@ -92,13 +103,13 @@ void finish(IntrinsicsResult& r, const std::vector<std::vector<cv::Point3f>>& ob
   c.cx = K.at<double>(0, 2) + 0.5;  // OpenCV's pixel centres sit at integers, gonio's at +0.5
   c.cy = K.at<double>(1, 2) + 0.5;
   for (int k = 0; k < 5 && k < static_cast<int>(dist.total()); ++k) c.distortion[k] = dist.at<double>(k);
+  return r;
 }
 
 // A ChArUco calibration: markers found, the chessboard corners between them interpolated.
 IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span<const std::string> names, const ChessboardOptions& o) {
   IntrinsicsResult r;
   const cv::Ptr<cv::aruco::CharucoBoard> board = charuco_board(o);
-  std::vector<cv::Mat> corners, ids;
   std::vector<std::vector<cv::Point3f>> object_points;
   std::vector<std::vector<cv::Point2f>> image_points;
   cv::Size size;
@@ -125,8 +136,6 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
       r.rejected.push_back(names[k] + ": its " + std::to_string(found) + " ChArUco corners lie on one line of the board");
       continue;
     }
-    corners.push_back(c);
-    ids.push_back(i);
     std::vector<cv::Point3f> obj;
     std::vector<cv::Point2f> img;
     for (int j = 0; j < found; ++j) {
@@ -136,18 +145,7 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
     object_points.push_back(obj);
     image_points.push_back(img);
   }
-  r.used = static_cast<int>(corners.size());
-  if (r.used < 3) throw CameraError("a calibration needs three images with the ChArUco board found, " + std::to_string(r.used) + " had it");
-  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
-  std::vector<cv::Mat> rvecs, tvecs;
-  const int flags = o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0;
-  try {
-    r.rms = cv::aruco::calibrateCameraCharuco(corners, ids, board, size, K, dist, rvecs, tvecs, flags);
-  } catch (const cv::Exception& e) {
-    throw CameraError("the ChArUco calibration failed: " + e.msg);
-  }
-  finish(r, object_points, image_points, rvecs, tvecs, K, dist, size);
-  return r;
+  return solve(std::move(r), object_points, image_points, size, o, "ChArUco board");
 }
 
 IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const std::string> names, const ChessboardOptions& o) {
@@ -173,18 +171,7 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
     image_points.push_back(corners);
     object_points.push_back(object);
   }
-  r.used = static_cast<int>(image_points.size());
-  if (r.used < 3) throw CameraError("a calibration needs three images with the chessboard found, " + std::to_string(r.used) + " had it");
-  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
-  std::vector<cv::Mat> rvecs, tvecs;
-  const int flags = o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0;
-  try {
-    r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs, flags);
-  } catch (const cv::Exception& e) {
-    throw CameraError("the chessboard calibration failed: " + e.msg);
-  }
-  finish(r, object_points, image_points, rvecs, tvecs, K, dist, size);
-  return r;
+  return solve(std::move(r), object_points, image_points, size, o, "chessboard");
 }
 
 }  // namespace
