@@ -86,6 +86,27 @@ struct Reconstruction::Impl {
 
   fs::path samples_file() const { return dir / "samples.bin"; }
 
+  // What the planner expected of the surface after a view (its view.json), for the report's
+  // plot; read once per view. NaN and empty where the file does not say.
+  struct PlannedMetrics {
+    double median_log10_cov = std::nan("");
+    std::vector<double> rank_fraction;
+  };
+  mutable std::map<int, PlannedMetrics> planned;
+  const PlannedMetrics& planned_metrics(int view) const {
+    if (auto it = planned.find(view); it != planned.end()) return it->second;
+    PlannedMetrics p;
+    try {
+      std::ifstream in(view_folder(scan_dir, view) / "view.json");
+      const nlohmann::json metrics = nlohmann::json::parse(in).value("metrics", nlohmann::json::object());
+      p.median_log10_cov = metrics.value("median_log10_cov", p.median_log10_cov);
+      p.rank_fraction = metrics.value("rank_fraction", p.rank_fraction);
+    } catch (const nlohmann::json::exception& e) {
+      log->warn("view {}: no planner metrics for the report's plot ({})", view, e.what());
+    }
+    return planned.emplace(view, std::move(p)).first->second;
+  }
+
   [[noreturn]] void fail(int index, const std::string& what) const {
     throw ReconstructionError("view " + std::to_string(index) + " of " + scan_dir.string() + ": " + what);
   }
@@ -170,16 +191,9 @@ struct Reconstruction::Impl {
       nlohmann::json entry = {{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}};
       if (std::isfinite(r)) entry["residual"] = r;
       per_view.push_back(entry);
-      nlohmann::json metrics;
-      try {
-        std::ifstream in(view_folder(scan_dir, samples.views[k]) / "view.json");
-        metrics = nlohmann::json::parse(in).value("metrics", nlohmann::json::object());
-      } catch (const nlohmann::json::exception& e) {
-        log->warn("view {}: no planner metrics for the report's plot ({})", samples.views[k], e.what());
-      }
-      median_log_cov.push_back(metrics.value("median_log10_cov", std::nan("")));
-      const auto fractions = metrics.value("rank_fraction", std::vector<double>{});
-      for (std::size_t q = 0; q < 5; ++q) rank_over_views[q].push_back(q < fractions.size() ? fractions[q] : std::nan(""));
+      const PlannedMetrics& planned = planned_metrics(samples.views[k]);
+      median_log_cov.push_back(planned.median_log10_cov);
+      for (std::size_t q = 0; q < 5; ++q) rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
     }
     const double nan = std::nan("");
     replace_file(dir / "report.png", [&](const fs::path& p) {
