@@ -52,12 +52,37 @@ double Evaluator::evaluate(const View& view) {
 namespace {
 
 constexpr std::size_t kChunkWords = 32;  // 2048 texels per chunk
+// Texels a batch of views goes through together: their state (~330 bytes a texel) stays in
+// a core's L2 cache from one view to the next.
+constexpr std::size_t kTileWords = 4;
 constexpr std::size_t kCacheCapacity = 1024;
 
 // What one position reaches: lit = unoccluded and within the angle limit; seen = lit and
 // inside the camera's image, for when the position holds the camera.
 struct Reach {
   TexelBits lit, seen;
+};
+
+// One position's directions to the texels of a tile [t0, t1) (words) that it reaches, in their
+// local frames, and which of them it faces within the angle limit.
+struct PositionTile {
+  std::uint64_t faces[kTileWords];
+  double dir[kTileWords * 64][3];
+
+  void fill(const PlanningSurface& s, const Eigen::Vector3d& p, const TexelBits& lit, double cos_max,
+            std::size_t t0, std::size_t t1) {
+    for (std::size_t w = t0; w < t1; ++w) {
+      std::uint64_t bits = lit[w], facing = 0;
+      while (bits) {
+        const int b = std::countr_zero(bits);
+        bits &= bits - 1;
+        const std::size_t j = (w - t0) * 64 + static_cast<std::size_t>(b);
+        if (local_direction(s.texels[w * 64 + static_cast<std::size_t>(b)], p.x(), p.y(), p.z(), dir[j]) > cos_max)
+          facing |= std::uint64_t{1} << b;
+      }
+      faces[w - t0] = facing;
+    }
+  }
 };
 
 }  // namespace
@@ -85,7 +110,8 @@ class CpuEvaluator final : public Evaluator {
         cos_max_(std::cos(options.uncertainty.max_angle)),
         words_(texel_words(s_.texels.size())),
         chunks_((words_ + kChunkWords - 1) / kChunkWords),
-        total_H_(static_cast<std::size_t>(L_) * L_, 0.0) {
+        total_H_(static_cast<std::size_t>(L_) * L_, 0.0),
+        lafortune_(dynamic_cast<const LafortuneModel*>(s_.model.get()) != nullptr) {
     if (auto why = o_.validate(); !why.empty()) throw std::invalid_argument(why);
     if (s_.beta.size() != s_.texels.size() * L_)
       throw std::invalid_argument("the surface needs one parameter vector per texel");
@@ -99,43 +125,7 @@ class CpuEvaluator final : public Evaluator {
     if (views.size() != gains.size()) throw std::invalid_argument("one gain per view");
     std::vector<const Reach*> cams(views.size()), lights(views.size());
     prepare(views, cams, lights);
-    evaluations_ += views.size();
-    if (views.size() >= 2 * static_cast<std::size_t>(pool_.size())) {
-      pool_.for_each(views.size(), [&](std::size_t k) {
-        if (!separated(views[k])) {
-          gains[k] = 0.0;
-          return;
-        }
-        double total = 0.0;
-        Accumulator acc(L_), part(L_);
-        for (std::size_t c = 0; c < chunks_; ++c) {
-          part.clear();
-          total += chunk(views[k], *cams[k], *lights[k], c, part);
-          acc.add(part);  // chunk by chunk, as the texel-parallel path adds them
-        }
-        gains[k] = finish(total, acc);
-      });
-    } else {
-      std::vector<double> partial(chunks_);
-      std::vector<Accumulator> accs(chunks_, Accumulator(L_));
-      for (std::size_t k = 0; k < views.size(); ++k) {
-        if (!separated(views[k])) {
-          gains[k] = 0.0;
-          continue;
-        }
-        pool_.for_each(chunks_, [&](std::size_t c) {
-          accs[c].clear();
-          partial[c] = chunk(views[k], *cams[k], *lights[k], c, accs[c]);
-        });
-        double total = 0.0;
-        Accumulator acc(L_);
-        for (std::size_t c = 0; c < chunks_; ++c) {
-          total += partial[c];
-          acc.add(accs[c]);
-        }
-        gains[k] = finish(total, acc);
-      }
-    }
+    evaluate_with(views, cams, lights, gains);
   }
 
   void rebase(std::span<const double> beta, std::span<const View> committed) override {
@@ -153,7 +143,7 @@ class CpuEvaluator final : public Evaluator {
     const Reach& l = *light[0];
     if (o_.objective == Objective::homogeneous) {
       std::vector<Accumulator> accs(chunks_, Accumulator(L_));
-      pool_.for_each(chunks_, [&](std::size_t k) { chunk(view, c, l, k, accs[k]); });
+      pool_.for_each(chunks_, [&](std::size_t k) { accumulate(view, c, l, k, accs[k]); });
       for (const auto& a : accs)
         for (int i = 0; i < L_ * L_; ++i) total_H_[i] += a.H[i];
     }
@@ -165,6 +155,72 @@ class CpuEvaluator final : public Evaluator {
   }
 
  private:
+  void evaluate_with(std::span<const View> views, std::span<const Reach* const> cams,
+                     std::span<const Reach* const> lights, std::span<double> gains) {
+    evaluations_ += views.size();
+    if (o_.objective == Objective::homogeneous) {
+      std::vector<Accumulator> accs(chunks_, Accumulator(L_));
+      for (std::size_t k = 0; k < views.size(); ++k) {
+        if (!separated(views[k])) {
+          gains[k] = 0.0;
+          continue;
+        }
+        pool_.for_each(chunks_, [&](std::size_t c) {
+          accs[c].clear();
+          accumulate(views[k], *cams[k], *lights[k], c, accs[c]);
+        });
+        Accumulator acc(L_);
+        for (const auto& a : accs) acc.add(a);
+        gains[k] = homogeneous_gain(acc);
+      }
+      return;
+    }
+    // Tile by tile, every view: a tile's texels are read from memory once for the whole batch,
+    // and each position's directions to them computed once for all the views that use it.
+    // Each view's gain over a chunk still adds its texels in order, and the chunks' sums are
+    // added in order, so the result depends neither on the batch nor on the threads.
+    const std::size_t K = views.size();
+    std::vector<const Reach*> reaches;  // the batch's distinct positions
+    std::vector<Eigen::Vector3d> positions;
+    std::vector<std::size_t> cam_of(K), light_of(K);
+    {
+      std::unordered_map<const Reach*, std::size_t> index;
+      auto position = [&](const Reach* r, const Eigen::Vector3d& p) {
+        auto [it, fresh] = index.try_emplace(r, reaches.size());
+        if (fresh) {
+          reaches.push_back(r);
+          positions.push_back(p);
+        }
+        return it->second;
+      };
+      for (std::size_t k = 0; k < K; ++k) {
+        cam_of[k] = position(cams[k], views[k].camera);
+        light_of[k] = position(lights[k], views[k].light);
+      }
+    }
+    std::vector<char> active(K);
+    for (std::size_t k = 0; k < K; ++k) active[k] = separated(views[k]);
+    std::vector<double> partial(chunks_ * K, 0.0);
+    pool_.for_each(chunks_, [&](std::size_t c) {
+      thread_local std::vector<PositionTile> tiles;
+      if (tiles.size() < reaches.size()) tiles.resize(reaches.size());
+      double* sums = &partial[c * K];
+      const std::size_t w0 = c * kChunkWords, w1 = std::min(words_, w0 + kChunkWords);
+      for (std::size_t t0 = w0; t0 < w1; t0 += kTileWords) {
+        const std::size_t t1 = std::min(w1, t0 + kTileWords);
+        for (std::size_t p = 0; p < reaches.size(); ++p) tiles[p].fill(s_, positions[p], reaches[p]->lit, cos_max_, t0, t1);
+        for (std::size_t k = 0; k < K; ++k)
+          if (active[k])
+            sums[k] = tile_gain(sums[k], tiles[cam_of[k]], tiles[light_of[k]], cams[k]->seen, lights[k]->lit, t0, t1);
+      }
+    });
+    for (std::size_t k = 0; k < K; ++k) {
+      double total = 0.0;
+      for (std::size_t c = 0; c < chunks_; ++c) total += partial[c * K + k];
+      gains[k] = active[k] ? total : 0.0;
+    }
+  }
+
   // Sum of w g g^T, for the homogeneous objective.
   struct Accumulator {
     explicit Accumulator(int L) : H(static_cast<std::size_t>(L) * L, 0.0) {}
@@ -187,27 +243,47 @@ class CpuEvaluator final : public Evaluator {
   // Camera and light far enough apart for the view to gain anything (section 6.2).
   bool separated(const View& view) const { return separation(view) >= o_.min_separation; }
 
-  double chunk(const View& view, const Reach& cam, const Reach& light, std::size_t c,
-               Accumulator& acc) const {
-    double gain = 0.0;
-    if (o_.objective == Objective::homogeneous) {
-      const double rho = o_.uncertainty.factor_two ? 2.0 : 1.0;
-      for_each_sample(view, cam, light, c, [&](std::size_t, const double* g, double w) {
-        for (int r = 0; r < L_; ++r)
-          for (int q = 0; q < L_; ++q) acc.H[r * L_ + q] += rho * w * g[r] * g[q];
-      });
-    } else {
-      for_each_sample(view, cam, light, c, [&](std::size_t i, const double* g, double w) {
-        gain += field_.gain(i, g, w);
-      });
+  // gain plus the gains of the tile's samples, in texel order, given the positions' tiles; what
+  // for_each_sample and field_.gain give, in the same order of operations.
+  double tile_gain(double gain, const PositionTile& cam, const PositionTile& light, const TexelBits& seen,
+                   const TexelBits& lit, std::size_t t0, std::size_t t1) const {
+    std::size_t index[64];
+    const double *li[64], *lo[64];
+    double g[64 * 16];
+    for (std::size_t w = t0; w < t1; ++w) {
+      std::uint64_t bits = seen[w] & lit[w] & cam.faces[w - t0] & light.faces[w - t0];
+      int n = 0;
+      while (bits) {
+        const int b = std::countr_zero(bits);
+        bits &= bits - 1;
+        const std::size_t j = (w - t0) * 64 + static_cast<std::size_t>(b);
+        index[n] = w * 64 + static_cast<std::size_t>(b);
+        lo[n] = cam.dir[j];
+        li[n] = light.dir[j];
+        __builtin_prefetch(&s_.beta[index[n] * L_]);
+        field_.prefetch(index[n]);
+        ++n;
+      }
+      for (int j = 0; j < n; ++j) sample_gradient(s_, lafortune_, L_, index[j], li[j], lo[j], &g[j * L_]);
+      for (int j = 0; j < n; ++j) gain += field_.gain(index[j], &g[j * L_], li[j][2] * lo[j][2]);
     }
     return gain;
   }
 
-  double finish(double total, const Accumulator& acc) const {
-    if (o_.objective != Objective::homogeneous) return total;
+  // Adds the chunk's w g g^T to acc (the homogeneous objective).
+  void accumulate(const View& view, const Reach& cam, const Reach& light, std::size_t c,
+                  Accumulator& acc) const {
+    const double rho = o_.uncertainty.factor_two ? 2.0 : 1.0;
+    for_each_sample(view, cam, light, c, [&](std::size_t, const double* g, double w) {
+      for (int r = 0; r < L_; ++r)
+        for (int q = 0; q < L_; ++q) acc.H[r * L_ + q] += rho * w * g[r] * g[q];
+    });
+  }
+
+  // U(sum H) - U(sum H + the view's), the homogeneous objective.
+  double homogeneous_gain(const Accumulator& view) const {
     std::vector<double> after(total_H_);
-    for (std::size_t i = 0; i < after.size(); ++i) after[i] += acc.H[i];
+    for (std::size_t i = 0; i < after.size(); ++i) after[i] += view.H[i];
     return rank_continued_uncertainty_of(total_H_.data(), L_, o_.uncertainty) -
            rank_continued_uncertainty_of(after.data(), L_, o_.uncertainty);
   }
@@ -271,6 +347,7 @@ class CpuEvaluator final : public Evaluator {
   double cos_max_;
   std::size_t words_, chunks_;
   std::vector<double> total_H_;
+  bool lafortune_;
   std::size_t evaluations_ = 0;
   std::mutex cache_mutex_;
   std::unordered_map<PositionKey, std::unique_ptr<Reach>, PositionKeyHash> cache_;

@@ -178,6 +178,38 @@ TEST(Calibration, AChArUcoBoardPhotographedByAKnownCameraGivesItsIntrinsics) {
   EXPECT_EQ(o.validate(), "a ChArUco board's markers must be smaller than its squares");
 }
 
+// A photograph that shows only two rows of squares has its corners on one line of the board:
+// refused by name, while the others calibrate.
+TEST(Calibration, AChArUcoViewWithItsCornersOnOneLineIsRefused) {
+  ChessboardOptions o;
+  o.charuco = true;
+  o.columns = 8;
+  o.rows = 6;
+  o.square = 0.02;
+  o.marker = 0.015;
+  o.dictionary = "4x4_50";
+  const double pixel = 0.00025;
+  const int margin = 40, per_square = static_cast<int>(o.square / pixel);
+  const auto board = cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
+                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
+  cv::Mat picture;
+  board->draw(cv::Size(o.columns * per_square + 2 * margin, o.rows * per_square + 2 * margin), picture, margin);
+  auto frames = photograph(picture, pixel, margin, o.columns * o.square, o.rows * o.square);
+  // Square rows 2 and 3 alone: their markers give the corners between them, one row of them.
+  cv::Mat strip(picture.size(), picture.type(), cv::Scalar(255));
+  const cv::Rect rows23(0, margin + 2 * per_square, picture.cols, 2 * per_square);
+  picture(rows23).copyTo(strip(rows23));
+  frames.push_back(photograph(strip, pixel, margin, o.columns * o.square, o.rows * o.square)[2]);
+  std::vector<std::string> names;
+  for (std::size_t k = 0; k < frames.size(); ++k) names.push_back("view " + std::to_string(k));
+  const IntrinsicsResult r = calibrate_intrinsics(frames, names, o);
+  EXPECT_EQ(r.used, 8);
+  ASSERT_EQ(r.rejected.size(), 1u);
+  EXPECT_EQ(r.rejected[0].rfind("view 8: its ", 0), 0u) << r.rejected[0];
+  EXPECT_NE(r.rejected[0].find("ChArUco corners lie on one line of the board"), std::string::npos) << r.rejected[0];
+  EXPECT_NEAR(r.camera.fx / kFx, 1.0, 0.005);
+}
+
 TEST(Calibration, SaysWhatIsWrong) {
   if (!std::filesystem::exists(kData / "left01.jpg")) GTEST_SKIP() << "opencv-doc is not installed";
   ChessboardOptions wrong;

@@ -12,6 +12,27 @@
 
 namespace gonio::planner {
 
+// The unit direction from texel t towards (px, py, pz) in its local frame (tangent, bitangent,
+// normal); returns its cosine to the normal, out[2].
+inline double local_direction(const Texel& t, double px, double py, double pz, double out[3]) {
+  const double x = px - t.position.x(), y = py - t.position.y(), z = pz - t.position.z();
+  const double inv = 1.0 / std::sqrt(x * x + y * y + z * z);
+  out[0] = inv * (x * t.tangent.x() + y * t.tangent.y() + z * t.tangent.z());
+  out[1] = inv * (x * t.bitangent.x() + y * t.bitangent.y() + z * t.bitangent.z());
+  out[2] = inv * (x * t.normal.x() + y * t.normal.y() + z * t.normal.z());
+  return out[2];
+}
+
+// The BRDF's gradient at texel i for unit directions li (to the light) and lo (to the camera)
+// in its local frame; the Lafortune lobe without the model's virtual call.
+inline void sample_gradient(const PlanningSurface& s, bool lafortune, int L, std::size_t i, const double* li,
+                            const double* lo, double* g) {
+  if (lafortune)
+    LafortuneModel::lobe_gradient(&s.beta[i * 4], li[0] * lo[0] + li[1] * lo[1], li[2] * lo[2], g);
+  else
+    s.model->gradient(&s.beta[i * L], Eigen::Vector3d(li[0], li[1], li[2]), Eigen::Vector3d(lo[0], lo[1], lo[2]), g);
+}
+
 // Calls fn(texel, g, w) for each texel whose bit is set in both `seen` (by the camera) and `lit`
 // (by the light) among words [word_begin, word_end), and that faces both within cos_max, in
 // texel order. A word's texels go through each stage (directions, gradients, fn) together, so
@@ -47,32 +68,14 @@ void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits
     int kept = 0;
     for (int j = 0; j < n; ++j) {
       const Texel& t = s.texels[index[j]];
-      const double ox = cx - t.position.x(), oy = cy - t.position.y(), oz = cz - t.position.z();
-      const double ix = lx - t.position.x(), iy = ly - t.position.y(), iz = lz - t.position.z();
-      const double so = 1.0 / std::sqrt(ox * ox + oy * oy + oz * oz);
-      const double si = 1.0 / std::sqrt(ix * ix + iy * iy + iz * iz);
-      const double co = so * (ox * t.normal.x() + oy * t.normal.y() + oz * t.normal.z());
-      const double ci = si * (ix * t.normal.x() + iy * t.normal.y() + iz * t.normal.z());
+      const double co = local_direction(t, cx, cy, cz, lo[kept]);
+      const double ci = local_direction(t, lx, ly, lz, li[kept]);
       if (!(co > cos_max && ci > cos_max)) continue;
       index[kept] = index[j];
-      li[kept][0] = si * (ix * t.tangent.x() + iy * t.tangent.y() + iz * t.tangent.z());
-      li[kept][1] = si * (ix * t.bitangent.x() + iy * t.bitangent.y() + iz * t.bitangent.z());
-      li[kept][2] = ci;
-      lo[kept][0] = so * (ox * t.tangent.x() + oy * t.tangent.y() + oz * t.tangent.z());
-      lo[kept][1] = so * (ox * t.bitangent.x() + oy * t.bitangent.y() + oz * t.bitangent.z());
-      lo[kept][2] = co;
       weight[kept] = ci * co;
       ++kept;
     }
-    if (lafortune) {
-      for (int j = 0; j < kept; ++j)
-        LafortuneModel::lobe_gradient(&s.beta[index[j] * 4], li[j][0] * lo[j][0] + li[j][1] * lo[j][1],
-                                      li[j][2] * lo[j][2], &g[j * L]);
-    } else {
-      for (int j = 0; j < kept; ++j)
-        s.model->gradient(&s.beta[index[j] * L], Eigen::Vector3d(li[j][0], li[j][1], li[j][2]),
-                          Eigen::Vector3d(lo[j][0], lo[j][1], lo[j][2]), &g[j * L]);
-    }
+    for (int j = 0; j < kept; ++j) sample_gradient(s, lafortune, L, index[j], li[j], lo[j], &g[j * L]);
     for (int j = 0; j < kept; ++j) fn(index[j], static_cast<const double*>(&g[j * L]), weight[j]);
   }
 }
