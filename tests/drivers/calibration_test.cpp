@@ -116,6 +116,31 @@ void expect_truth(const IntrinsicsResult& r) {
   EXPECT_LT(r.rms, 0.3);
 }
 
+// An 8 x 6 ChArUco board of 20 mm squares and 15 mm markers (4x4_50), and its picture at
+// kCharucoPixel metres per pixel inside a kCharucoMargin-pixel white margin.
+constexpr double kCharucoPixel = 0.00025;
+constexpr int kCharucoMargin = 40;
+
+ChessboardOptions charuco_options() {
+  ChessboardOptions o;
+  o.charuco = true;
+  o.columns = 8;
+  o.rows = 6;
+  o.square = 0.02;
+  o.marker = 0.015;
+  o.dictionary = "4x4_50";
+  return o;
+}
+
+cv::Mat charuco_picture(const ChessboardOptions& o) {
+  const auto board = cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
+                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
+  const int per_square = static_cast<int>(o.square / kCharucoPixel);
+  cv::Mat picture;
+  board->draw(cv::Size(o.columns * per_square + 2 * kCharucoMargin, o.rows * per_square + 2 * kCharucoMargin), picture, kCharucoMargin);
+  return picture;
+}
+
 TEST(Calibration, AChessboardPhotographedByAKnownCameraGivesItsIntrinsics) {
   // 10 x 7 squares of 14 mm (9 x 6 inner corners), drawn at 0.175 mm per pixel, a white margin:
   // small enough to stay whole in every photograph, as a chessboard must.
@@ -137,23 +162,10 @@ TEST(Calibration, AChessboardPhotographedByAKnownCameraGivesItsIntrinsics) {
 }
 
 TEST(Calibration, AChArUcoBoardPhotographedByAKnownCameraGivesItsIntrinsics) {
-  ChessboardOptions o;
-  o.charuco = true;
-  o.columns = 8;
-  o.rows = 6;
-  o.square = 0.02;
-  o.marker = 0.015;
-  o.dictionary = "4x4_50";
+  ChessboardOptions o = charuco_options();
   ASSERT_EQ(o.validate(), "");
-  const double pixel = 0.00025;
-  const int margin = 40;
-  const auto board = cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
-                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
-  cv::Mat picture;
-  board->draw(cv::Size(static_cast<int>(o.columns * o.square / pixel) + 2 * margin, static_cast<int>(o.rows * o.square / pixel) + 2 * margin),
-              picture, margin);
   // OpenCV's board frame: the outer corner of the first square; the picture's y runs the same way.
-  auto frames = photograph(picture, pixel, margin, o.columns * o.square, o.rows * o.square);
+  auto frames = photograph(charuco_picture(o), kCharucoPixel, kCharucoMargin, o.columns * o.square, o.rows * o.square);
   // Part of the board out of view in one photograph: ChArUco still finds the corners it shows.
   Frame& cut = frames[3];
   for (int y = 0; y < kHeight; ++y)
@@ -181,25 +193,15 @@ TEST(Calibration, AChArUcoBoardPhotographedByAKnownCameraGivesItsIntrinsics) {
 // A photograph that shows only two rows of squares has its corners on one line of the board:
 // refused by name, while the others calibrate.
 TEST(Calibration, AChArUcoViewWithItsCornersOnOneLineIsRefused) {
-  ChessboardOptions o;
-  o.charuco = true;
-  o.columns = 8;
-  o.rows = 6;
-  o.square = 0.02;
-  o.marker = 0.015;
-  o.dictionary = "4x4_50";
-  const double pixel = 0.00025;
-  const int margin = 40, per_square = static_cast<int>(o.square / pixel);
-  const auto board = cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
-                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
-  cv::Mat picture;
-  board->draw(cv::Size(o.columns * per_square + 2 * margin, o.rows * per_square + 2 * margin), picture, margin);
-  auto frames = photograph(picture, pixel, margin, o.columns * o.square, o.rows * o.square);
+  const ChessboardOptions o = charuco_options();
+  const cv::Mat picture = charuco_picture(o);
+  const int per_square = static_cast<int>(o.square / kCharucoPixel), margin = kCharucoMargin;
+  auto frames = photograph(picture, kCharucoPixel, margin, o.columns * o.square, o.rows * o.square);
   // Square rows 2 and 3 alone: their markers give the corners between them, one row of them.
   cv::Mat strip(picture.size(), picture.type(), cv::Scalar(255));
   const cv::Rect rows23(0, margin + 2 * per_square, picture.cols, 2 * per_square);
   picture(rows23).copyTo(strip(rows23));
-  frames.push_back(photograph(strip, pixel, margin, o.columns * o.square, o.rows * o.square)[2]);
+  frames.push_back(photograph(strip, kCharucoPixel, margin, o.columns * o.square, o.rows * o.square)[2]);
   std::vector<std::string> names;
   for (std::size_t k = 0; k < frames.size(); ++k) names.push_back("view " + std::to_string(k));
   const IntrinsicsResult r = calibrate_intrinsics(frames, names, o);
