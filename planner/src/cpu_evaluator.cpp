@@ -9,6 +9,7 @@
 #include <mutex>
 #include <stdexcept>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "gonio/planner/evaluator.h"
 #include "gonio/planner/samples.h"
@@ -55,6 +56,10 @@ constexpr std::size_t kChunkWords = 32;  // 2048 texels per chunk
 // Texels a batch of views goes through together: their state (~330 bytes a texel) stays in
 // a core's L2 cache from one view to the next.
 constexpr std::size_t kTileWords = 4;
+// Views evaluated together, and the positions among them: each position keeps 6 kB of
+// directions per tile (128: 0.8 MB a thread), each view a partial sum per chunk.
+constexpr std::size_t kGroupPositions = 128;
+constexpr std::size_t kGroupViews = 4096;
 constexpr std::size_t kCacheCapacity = 1024;
 
 // What one position reaches: lit = unoccluded and within the angle limit; seen = lit and
@@ -175,12 +180,30 @@ class CpuEvaluator final : public Evaluator {
       }
       return;
     }
-    // Tile by tile, every view: a tile's texels are read from memory once for the whole batch,
-    // and each position's directions to them computed once for all the views that use it.
-    // Each view's gain over a chunk still adds its texels in order, and the chunks' sums are
-    // added in order, so the result depends neither on the batch nor on the threads.
+    // In groups of views over few positions, which bounds what a thread keeps of their directions.
+    for (std::size_t k0 = 0; k0 < views.size();) {
+      std::unordered_set<const Reach*> group;
+      std::size_t k1 = k0;
+      while (k1 < views.size() && k1 - k0 < kGroupViews) {
+        group.insert(cams[k1]);
+        group.insert(lights[k1]);
+        if (group.size() > kGroupPositions) break;
+        ++k1;
+      }
+      const std::size_t n = k1 - k0;
+      gains_of_group(views.subspan(k0, n), cams.subspan(k0, n), lights.subspan(k0, n), gains.subspan(k0, n));
+      k0 = k1;
+    }
+  }
+
+  // Tile by tile, every view: a tile's texels are read from memory once for the whole group,
+  // and each position's directions to them computed once for all the views that use it.
+  // Each view's gain over a chunk still adds its texels in order, and the chunks' sums are
+  // added in order, so the result depends neither on the batch nor on the threads.
+  void gains_of_group(std::span<const View> views, std::span<const Reach* const> cams,
+                      std::span<const Reach* const> lights, std::span<double> gains) {
     const std::size_t K = views.size();
-    std::vector<const Reach*> reaches;  // the batch's distinct positions
+    std::vector<const Reach*> reaches;  // the group's distinct positions
     std::vector<Eigen::Vector3d> positions;
     std::vector<std::size_t> cam_of(K), light_of(K);
     {
@@ -202,7 +225,7 @@ class CpuEvaluator final : public Evaluator {
     for (std::size_t k = 0; k < K; ++k) active[k] = separated(views[k]);
     std::vector<double> partial(chunks_ * K, 0.0);
     pool_.for_each(chunks_, [&](std::size_t c) {
-      thread_local std::vector<PositionTile> tiles;
+      thread_local std::vector<PositionTile> tiles;  // at most kGroupPositions, kept per thread
       if (tiles.size() < reaches.size()) tiles.resize(reaches.size());
       double* sums = &partial[c * K];
       const std::size_t w0 = c * kChunkWords, w1 = std::min(words_, w0 + kChunkWords);

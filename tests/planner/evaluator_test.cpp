@@ -65,6 +65,26 @@ TEST(CpuEvaluator, GainsDoNotDependOnThreadsOrBatching) {
   EXPECT_EQ(a->evaluations(), views.size() + 6);
 }
 
+// A batch is evaluated in groups (of at most 4096 views over 128 positions): however it is
+// split, each view's gain is the one it has alone.
+TEST(CpuEvaluator, BigBatchesGiveEachViewItsOwnGain) {
+  const PreparedObject o = duck(48);
+  auto ev = make_cpu_evaluator(o.surface, {});
+  warm_up(*ev, 4);
+  std::vector<View> views = candidates(70);  // 4,830 pairs of 70 positions
+  const auto d = fibonacci_sphere(300);
+  for (int i = 0; i + 1 < 300; i += 2) views.push_back({3.0 * d[i], 3.0 * d[i + 1]});  // 300 more positions
+  std::vector<double> gains(views.size());
+  ev->evaluate(views, gains);
+  int positive = 0;
+  for (std::size_t k = 0; k < views.size(); k += 7) {
+    EXPECT_EQ(gains[k], ev->evaluate(views[k])) << k;
+    positive += gains[k] > 0;
+  }
+  for (std::size_t k = views.size() - 150; k < views.size(); ++k) EXPECT_EQ(gains[k], ev->evaluate(views[k])) << k;
+  EXPECT_GT(positive, 300);
+}
+
 TEST(CpuEvaluator, GainIsTheDropOfTheTotalUncertainty) {
   const PreparedObject o = duck(64);
   auto ev = make_cpu_evaluator(o.surface, {});
