@@ -16,7 +16,7 @@ gonio_add_test(NAME planner_tests
 target_compile_definitions(planner_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus")
 
 gonio_add_test(NAME fit_tests
-  SOURCES fit/fit_test.cpp
+  SOURCES fit/fit_test.cpp fit/resample_test.cpp
   LIBS gonio::planner
   LABELS planner)
 

@@ -1,5 +1,6 @@
 #include "gonio/planner/resample.h"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <stdexcept>
@@ -22,6 +23,21 @@ std::string ResampleOptions::validate() const {
   return {};
 }
 
+namespace {
+
+// Catmull-Rom weights of the four pixel centres around a point at fraction t past the second.
+// Exact for quadratics, where bilinear weights are exact only for lines: a highlight a few
+// pixels wide keeps its peak instead of being cut towards its neighbours.
+void cubic_weights(double t, double w[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2 * t2 - t);
+  w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+  w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+}
+
+}  // namespace
+
 std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility, const ViewGeometry& view,
                                   const RadianceImage& image, const ResampleOptions& options, ResampleStats* stats) {
   if (auto why = image.validate(); !why.empty()) throw std::invalid_argument(why);
@@ -42,7 +58,9 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
 
   ResampleStats s;
   std::vector<Sample> out;
-  const int W = image.width, H = image.height, C = image.channels, m = options.edge_margin;
+  // The lookup's own pixels must be measurements too: the cubic one reaches one pixel further.
+  const int W = image.width, H = image.height, C = image.channels;
+  const int m = std::max(options.edge_margin, options.cubic ? 1 : 0);
   auto valid_at = [&](int x, int y) { return image.valid[static_cast<std::size_t>(y) * W + x] != 0; };
   for (std::size_t w = 0; w < seen.size(); ++w) {
     std::uint64_t bits = seen[w] & lit[w];
@@ -57,7 +75,6 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
       if (!(co > cos_max && ci > cos_max)) continue;
       ++s.seen_and_lit;
       Eigen::Vector2d px;
-      // Bilinear between the four pixel centres around the point.
       if (!view.camera.project(t.position, px)) {
         ++s.outside;
         continue;
@@ -76,14 +93,23 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
         continue;
       }
       const double ax = fx - x0, ay = fy - y0;
+      // Between the pixel centres around the point: 4 x 4 of them (cubic) or 2 x 2 (bilinear).
+      double wx[4] = {0, 1 - ax, ax, 0}, wy[4] = {0, 1 - ay, ay, 0};
+      if (options.cubic) {
+        cubic_weights(ax, wx);
+        cubic_weights(ay, wy);
+      }
       const double r2 = to_light.squaredNorm() * view.metres_per_unit * view.metres_per_unit;
       const double irradiance = view.intensity * ci / r2;  // W m^-2 at the point
       Sample smp;
       smp.texel = static_cast<std::uint32_t>(i);
       bool dark = false;
       for (int c = 0; c < C; ++c) {
-        auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
-        const double L = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) + ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
+        double L = 0;
+        for (int j = 0; j < 4; ++j)
+          for (int k = 0; k < 4; ++k)
+            if (wx[k] != 0 && wy[j] != 0)
+              L += wy[j] * wx[k] * image.values[(static_cast<std::size_t>(y0 - 1 + j) * W + (x0 - 1 + k)) * C + c];
         dark = dark || !(L > options.noise_floor);
         smp.value[c] = static_cast<float>(L / irradiance);
       }

@@ -228,7 +228,7 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 1.3}, Case{"mixed", 0.035},
+                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.3}, Case{"mixed", 0.045},
                                            Case{"patches", 0.15}),
                          [](const auto& info) { return std::string(info.param.material); });
 

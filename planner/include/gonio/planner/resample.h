@@ -39,8 +39,11 @@ struct ViewGeometry {
 struct ResampleOptions {
   double max_angle = 80.0 * std::numbers::pi / 180.0;  // beyond this from the normal: no sample
   // Pixels around the lookup that must all be valid measurements (a silhouette, a shadow's or a
-  // highlight's clipped edge nearby makes the bilinear lookup mix two things).
+  // highlight's clipped edge nearby makes the lookup mix two things).
   int edge_margin = 1;
+  // The radiance between pixel centres by Catmull-Rom (4 x 4 pixels) rather than bilinear (2 x 2):
+  // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes.
+  bool cubic = true;
   // Radiance below this (W m^-2 sr^-1, any channel) is noise, not a sample.
   double noise_floor = 0.0;
   std::string validate() const;
