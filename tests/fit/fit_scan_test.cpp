@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <map>
 #include <ostream>
 #include <sstream>
 
@@ -255,14 +256,30 @@ TEST(FitScanLoop, FeedbackPlansForTheMeasuredMaterial) {
   EXPECT_LE(a.rerender, b.rerender * 1.25);
 }
 
-// Planned against fixed patterns of the same size: the held-out error after k views. Slow (a
-// dozen scans): run with GONIO_FIT_BASELINES=1 (README, "The fit").
+// Planned against fixed patterns of the same size: the held-out error after k views, and how
+// many views each pattern needs to reach the planner's error at 12 (the paper's claim, end to
+// end). Slow (some twenty scans): run with GONIO_FIT_BASELINES=1 (README, "The fit").
 TEST(FitScanLoop, PlannedAgainstBaselines) {
   if (!getenv("GONIO_FIT_BASELINES")) GTEST_SKIP() << "set GONIO_FIT_BASELINES=1";
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   const std::string material = getenv("GONIO_FIT_MATERIAL") ? getenv("GONIO_FIT_MATERIAL") : "paint";
+  std::map<std::pair<std::string, int>, double> error;  // over every valid pixel
+  auto error_after = [&](const std::string& strategy, int k) {
+    auto [it, fresh] = error.try_emplace({strategy, k}, 0.0);
+    if (fresh) it->second = scan_and_fit({material, k, strategy, true}).rerender_all;
+    return it->second;
+  };
   for (int k : {8, 12, 20})
-    for (const char* strategy : {"planner", "uniform", "random", "front"}) scan_and_fit({material, k, strategy, true});
+    for (const char* strategy : {"planner", "uniform", "random", "front"}) error_after(strategy, k);
+  const double target = error_after("planner", 12);
+  for (const char* strategy : {"uniform", "random", "front"}) {
+    int needed = 0;
+    for (int k = 12; k <= 30 && needed == 0; k += 2)
+      if (error_after(strategy, k) <= target) needed = k;
+    std::printf("%s reaches the planner's %.4f at 12 views after %s views\n", strategy, target,
+                needed ? std::to_string(needed).c_str() : "more than 30");
+    EXPECT_TRUE(needed == 0 || needed > 12) << strategy << " matched the planner with as many views";
+  }
 }
 
 }  // namespace
