@@ -164,6 +164,22 @@ class CpuEvaluator final : public Evaluator {
                      std::span<const Reach* const> lights, std::span<double> gains) {
     evaluations_ += views.size();
     if (o_.objective == Objective::homogeneous) {
+      // Each view's chunks added in order: over the views where there are enough of them, over
+      // the chunks otherwise.
+      if (views.size() >= 2 * static_cast<std::size_t>(pool_.size())) {
+        pool_.for_each(views.size(), [&](std::size_t k) {
+          gains[k] = 0.0;
+          if (!separated(views[k])) return;
+          Accumulator acc(L_), part(L_);
+          for (std::size_t c = 0; c < chunks_; ++c) {
+            part.clear();
+            accumulate(views[k], *cams[k], *lights[k], c, part);
+            acc.add(part);
+          }
+          gains[k] = homogeneous_gain(acc);
+        });
+        return;
+      }
       std::vector<Accumulator> accs(chunks_, Accumulator(L_));
       for (std::size_t k = 0; k < views.size(); ++k) {
         if (!separated(views[k])) {
@@ -224,15 +240,25 @@ class CpuEvaluator final : public Evaluator {
     std::vector<char> active(K);
     for (std::size_t k = 0; k < K; ++k) active[k] = separated(views[k]);
     std::vector<double> partial(chunks_ * K, 0.0);
-    pool_.for_each(chunks_, [&](std::size_t c) {
+    // A task is a chunk and a block of the views; blocks only where there are fewer chunks than
+    // threads to keep busy (a small surface).
+    const std::size_t threads = static_cast<std::size_t>(pool_.size());
+    const std::size_t blocks = chunks_ >= 2 * threads ? 1 : std::min(K, (2 * threads + chunks_ - 1) / chunks_);
+    pool_.for_each(chunks_ * blocks, [&](std::size_t task) {
       thread_local std::vector<PositionTile> tiles;  // at most kGroupPositions, kept per thread
       if (tiles.size() < reaches.size()) tiles.resize(reaches.size());
+      const std::size_t c = task / blocks, b = task % blocks;
+      const std::size_t k0 = K * b / blocks, k1 = K * (b + 1) / blocks;
+      std::vector<char> used(reaches.size(), 0);
+      for (std::size_t k = k0; k < k1; ++k)
+        if (active[k]) used[cam_of[k]] = used[light_of[k]] = 1;
       double* sums = &partial[c * K];
       const std::size_t w0 = c * kChunkWords, w1 = std::min(words_, w0 + kChunkWords);
       for (std::size_t t0 = w0; t0 < w1; t0 += kTileWords) {
         const std::size_t t1 = std::min(w1, t0 + kTileWords);
-        for (std::size_t p = 0; p < reaches.size(); ++p) tiles[p].fill(s_, positions[p], reaches[p]->lit, cos_max_, t0, t1);
-        for (std::size_t k = 0; k < K; ++k)
+        for (std::size_t p = 0; p < reaches.size(); ++p)
+          if (used[p]) tiles[p].fill(s_, positions[p], reaches[p]->lit, cos_max_, t0, t1);
+        for (std::size_t k = k0; k < k1; ++k)
           if (active[k])
             sums[k] = tile_gain(sums[k], tiles[cam_of[k]], tiles[light_of[k]], cams[k]->seen, lights[k]->lit, t0, t1);
       }

@@ -80,6 +80,10 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
         continue;
       }
       const double fx = px.x() - 0.5, fy = px.y() - 0.5;
+      if (!(fx > -1 && fy > -1 && fx < W && fy < H)) {  // also before the cast: far off, a point's int overflows
+        ++s.outside;
+        continue;
+      }
       const int x0 = static_cast<int>(std::floor(fx)), y0 = static_cast<int>(std::floor(fy));
       if (x0 - m < 0 || y0 - m < 0 || x0 + 1 + m >= W || y0 + 1 + m >= H) {
         ++s.outside;
@@ -105,11 +109,14 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
       smp.texel = static_cast<std::uint32_t>(i);
       bool dark = false;
       for (int c = 0; c < C; ++c) {
+        auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
         double L = 0;
         for (int j = 0; j < 4; ++j)
           for (int k = 0; k < 4; ++k)
-            if (wx[k] != 0 && wy[j] != 0)
-              L += wy[j] * wx[k] * image.values[(static_cast<std::size_t>(y0 - 1 + j) * W + (x0 - 1 + k)) * C + c];
+            if (wx[k] != 0 && wy[j] != 0) L += wy[j] * wx[k] * v(x0 - 1 + k, y0 - 1 + j);
+        // Beside a peak the cubic dips below its neighbours (a weight of -0.07): never below the
+        // least of the four nearest.
+        L = std::max(L, std::min({v(x0, y0), v(x0 + 1, y0), v(x0, y0 + 1), v(x0 + 1, y0 + 1)}));
         dark = dark || !(L > options.noise_floor);
         smp.value[c] = static_cast<float>(L / irradiance);
       }

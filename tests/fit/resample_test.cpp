@@ -6,54 +6,71 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 
 #include <gtest/gtest.h>
 
 namespace gonio::planner {
 namespace {
 
-// A highlight 1.5 pixels wide (its standard deviation) on a diffuse plane z = 0, seen from
-// above: texels at every fraction of a pixel across it.
-TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
-  const int size = 64;
+// A camera above the plane z = 0, a 64 x 64 frame of it, and texels at quarter-pixel steps
+// across its middle.
+struct FlatPatch {
+  static constexpr int kSize = 64;
   ViewGeometry view;
-  view.camera = PinholeCamera::looking_at({0.0, 0.0, 3.0}, 20.0 * std::numbers::pi / 180, size, size);
-  view.light = {0.5, 0.4, 3.0};
-  const double footprint = 2 * 3.0 * std::tan(10.0 * std::numbers::pi / 180) / size;  // plane units per pixel
-  const double sigma = 1.5 * footprint;
-  auto radiance = [&](const Eigen::Vector3d& p) { return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma)); };
-  RadianceImage image;
-  image.width = image.height = size;
-  for (int y = 0; y < size; ++y)
-    for (int x = 0; x < size; ++x) {
-      const Eigen::Vector3d c = view.camera.centre(), d = view.camera.ray(x + 0.5, y + 0.5);
-      image.values.push_back(static_cast<float>(radiance(c - c.z() / d.z() * d)));
-      image.valid.push_back(1);
-    }
+  double footprint;  // plane units per pixel
   std::vector<Texel> texels;
-  for (int j = -12; j <= 12; ++j)
-    for (int i = -12; i <= 12; ++i) {
-      Texel t;
-      t.position = {i * footprint / 4, j * footprint / 4, 0.0};  // quarter-pixel steps across the peak
-      t.normal = Eigen::Vector3d::UnitZ();
-      t.tangent = Eigen::Vector3d::UnitX();
-      t.bitangent = Eigen::Vector3d::UnitY();
-      texels.push_back(t);
-    }
-  const UnoccludedVisibility visibility(texels);
-  auto worst_error = [&](bool cubic) {
+
+  FlatPatch() {
+    view.camera = PinholeCamera::looking_at({0.0, 0.0, 3.0}, 20.0 * std::numbers::pi / 180, kSize, kSize);
+    view.light = {0.5, 0.4, 3.0};
+    footprint = 2 * 3.0 * std::tan(10.0 * std::numbers::pi / 180) / kSize;
+    for (int j = -12; j <= 12; ++j)
+      for (int i = -12; i <= 12; ++i) {
+        Texel t;
+        t.position = {i * footprint / 4, j * footprint / 4, 0.0};
+        t.normal = Eigen::Vector3d::UnitZ();
+        t.tangent = Eigen::Vector3d::UnitX();
+        t.bitangent = Eigen::Vector3d::UnitY();
+        texels.push_back(t);
+      }
+  }
+  // The frame of a radiance given per pixel centre's point on the plane (or per pixel).
+  RadianceImage frame(const std::function<double(const Eigen::Vector3d&, int, int)>& radiance) const {
+    RadianceImage image;
+    image.width = image.height = kSize;
+    for (int y = 0; y < kSize; ++y)
+      for (int x = 0; x < kSize; ++x) {
+        const Eigen::Vector3d c = view.camera.centre(), d = view.camera.ray(x + 0.5, y + 0.5);
+        image.values.push_back(static_cast<float>(radiance(c - c.z() / d.z() * d, x, y)));
+        image.valid.push_back(1);
+      }
+    return image;
+  }
+  // A sample's radiance again (its BRDF value times the irradiance).
+  double radiance_of(const Sample& s) const {
+    const Eigen::Vector3d to_light = view.light - texels[s.texel].position;
+    return s.value[0] * view.intensity * to_light.normalized().z() / to_light.squaredNorm();
+  }
+  std::vector<Sample> resample(const RadianceImage& image, bool cubic) const {
     ResampleOptions o;
     o.cubic = cubic;
-    ResampleStats stats;
-    const auto samples = resample_view(texels, visibility, view, image, o, &stats);
-    EXPECT_EQ(samples.size(), texels.size());
+    return resample_view(texels, UnoccludedVisibility(texels), view, image, o);
+  }
+};
+
+// A highlight 1.5 pixels wide (its standard deviation) on a diffuse plane.
+TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
+  const FlatPatch patch;
+  const double sigma = 1.5 * patch.footprint;
+  auto radiance = [&](const Eigen::Vector3d& p) { return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma)); };
+  const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
+  auto worst_error = [&](bool cubic) {
+    const auto samples = patch.resample(image, cubic);
+    EXPECT_EQ(samples.size(), patch.texels.size());
     double worst = 0;
-    for (const Sample& s : samples) {
-      const Texel& t = texels[s.texel];
-      const Eigen::Vector3d to_light = view.light - t.position;
-      const double irradiance = view.intensity * to_light.normalized().z() / to_light.squaredNorm();
-      worst = std::max(worst, std::abs(s.value[0] * irradiance / radiance(t.position) - 1));
-    }
+    for (const Sample& s : samples)
+      worst = std::max(worst, std::abs(patch.radiance_of(s) / radiance(patch.texels[s.texel].position) - 1));
     return worst;
   };
   const double linear = worst_error(false), cubic = worst_error(true);
@@ -61,6 +78,22 @@ TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
   // Measured: bilinear 0.279, Catmull-Rom 0.039.
   EXPECT_GT(linear, 0.2);
   EXPECT_LT(cubic, 0.05);
+}
+
+// One pixel 10,000 times its neighbours: beside it the cubic's negative weights would make the
+// radiance negative (a dropped sample) or too low; it stays at least its nearest pixels' least.
+TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
+  const FlatPatch patch;
+  const RadianceImage image = patch.frame([](const Eigen::Vector3d&, int x, int y) { return x == 32 && y == 32 ? 1e4 : 1.0; });
+  const auto samples = patch.resample(image, true);
+  ASSERT_EQ(samples.size(), patch.texels.size());
+  double least = 1e300, most = 0;
+  for (const Sample& s : samples) {
+    least = std::min(least, patch.radiance_of(s));
+    most = std::max(most, patch.radiance_of(s));
+  }
+  EXPECT_NEAR(least, 1.0, 1e-6);
+  EXPECT_GT(most, 1e3);  // the lookups next to the spike do see it
 }
 
 }  // namespace

@@ -58,7 +58,7 @@ TEST(CpuEvaluator, GainsDoNotDependOnThreadsOrBatching) {
   int positive = 0;
   for (std::size_t k = 0; k < views.size(); ++k) {
     EXPECT_EQ(ga[k], gb[k]) << k;
-    EXPECT_EQ(b->evaluate(views[k]), gb[k]) << k;  // one at a time: texel-parallel path
+    EXPECT_EQ(b->evaluate(views[k]), gb[k]) << k;  // one at a time
     positive += ga[k] > 0;
   }
   EXPECT_GT(positive, static_cast<int>(views.size()) / 2);

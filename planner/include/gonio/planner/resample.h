@@ -38,11 +38,13 @@ struct ViewGeometry {
 
 struct ResampleOptions {
   double max_angle = 80.0 * std::numbers::pi / 180.0;  // beyond this from the normal: no sample
-  // Pixels around the lookup that must all be valid measurements (a silhouette, a shadow's or a
-  // highlight's clipped edge nearby makes the lookup mix two things).
+  // Pixels around the four nearest pixel centres that must all be valid measurements (a
+  // silhouette, a shadow's or a highlight's clipped edge nearby makes the lookup mix two
+  // things); the cubic lookup reads one pixel around them, so it checks at least that.
   int edge_margin = 1;
   // The radiance between pixel centres by Catmull-Rom (4 x 4 pixels) rather than bilinear (2 x 2):
-  // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes.
+  // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes;
+  // never below the least of the four nearest pixels (the cubic's undershoot beside a peak).
   bool cubic = true;
   // Radiance below this (W m^-2 sr^-1, any channel) is noise, not a sample.
   double noise_floor = 0.0;
