@@ -9,7 +9,6 @@
 #include <mutex>
 #include <stdexcept>
 #include <unordered_map>
-#include <unordered_set>
 
 #include "gonio/planner/evaluator.h"
 #include "gonio/planner/samples.h"
@@ -197,46 +196,50 @@ class CpuEvaluator final : public Evaluator {
       return;
     }
     // In groups of views over few positions, which bounds what a thread keeps of their directions.
-    for (std::size_t k0 = 0; k0 < views.size();) {
-      std::unordered_set<const Reach*> group;
-      std::size_t k1 = k0;
-      while (k1 < views.size() && k1 - k0 < kGroupViews) {
-        group.insert(cams[k1]);
-        group.insert(lights[k1]);
-        if (group.size() > kGroupPositions) break;
-        ++k1;
+    Group g;
+    std::unordered_map<const Reach*, std::size_t> index;  // of g's positions
+    std::size_t k0 = 0;
+    for (std::size_t k = 0; k <= views.size(); ++k) {
+      const bool fits = k < views.size() && k - k0 < kGroupViews &&
+                        index.size() + !index.count(cams[k]) + !index.count(lights[k]) <= kGroupPositions;
+      if (!fits && k > k0) {
+        const std::size_t n = k - k0;
+        gains_of_group(g, views.subspan(k0, n), cams.subspan(k0, n), lights.subspan(k0, n), gains.subspan(k0, n));
+        g = {};
+        index.clear();
+        k0 = k;
       }
-      const std::size_t n = k1 - k0;
-      gains_of_group(views.subspan(k0, n), cams.subspan(k0, n), lights.subspan(k0, n), gains.subspan(k0, n));
-      k0 = k1;
+      if (k == views.size()) break;
+      auto position = [&](const Reach* r, const Eigen::Vector3d& p) {
+        auto [it, fresh] = index.try_emplace(r, g.reaches.size());
+        if (fresh) {
+          g.reaches.push_back(r);
+          g.positions.push_back(p);
+        }
+        return it->second;
+      };
+      g.cam_of.push_back(position(cams[k], views[k].camera));
+      g.light_of.push_back(position(lights[k], views[k].light));
     }
   }
+
+  // A group's distinct positions (with what each reaches), and each view's two among them.
+  struct Group {
+    std::vector<const Reach*> reaches;
+    std::vector<Eigen::Vector3d> positions;
+    std::vector<std::size_t> cam_of, light_of;
+  };
 
   // Tile by tile, every view: a tile's texels are read from memory once for the whole group,
   // and each position's directions to them computed once for all the views that use it.
   // Each view's gain over a chunk still adds its texels in order, and the chunks' sums are
   // added in order, so the result depends neither on the batch nor on the threads.
-  void gains_of_group(std::span<const View> views, std::span<const Reach* const> cams,
+  void gains_of_group(const Group& g, std::span<const View> views, std::span<const Reach* const> cams,
                       std::span<const Reach* const> lights, std::span<double> gains) {
     const std::size_t K = views.size();
-    std::vector<const Reach*> reaches;  // the group's distinct positions
-    std::vector<Eigen::Vector3d> positions;
-    std::vector<std::size_t> cam_of(K), light_of(K);
-    {
-      std::unordered_map<const Reach*, std::size_t> index;
-      auto position = [&](const Reach* r, const Eigen::Vector3d& p) {
-        auto [it, fresh] = index.try_emplace(r, reaches.size());
-        if (fresh) {
-          reaches.push_back(r);
-          positions.push_back(p);
-        }
-        return it->second;
-      };
-      for (std::size_t k = 0; k < K; ++k) {
-        cam_of[k] = position(cams[k], views[k].camera);
-        light_of[k] = position(lights[k], views[k].light);
-      }
-    }
+    const auto& reaches = g.reaches;
+    const auto& positions = g.positions;
+    const auto &cam_of = g.cam_of, &light_of = g.light_of;
     std::vector<char> active(K);
     for (std::size_t k = 0; k < K; ++k) active[k] = separated(views[k]);
     std::vector<double> partial(chunks_ * K, 0.0);

@@ -11,8 +11,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <numbers>
 #include <map>
+#include <numbers>
 #include <ostream>
 #include <sstream>
 
