@@ -20,6 +20,7 @@ gonio_add_module(NAME planner
     src/fit.cpp
     src/mesh.cpp
     src/optimise.cpp
+    src/placement.cpp
     src/ray_visibility.cpp
     src/resample.cpp
     src/sample_file.cpp

@@ -8,6 +8,7 @@ gonio_add_test(NAME planner_tests
     planner/evaluator_test.cpp
     planner/mesh_corpus_test.cpp
     planner/mesh_test.cpp
+    planner/placement_test.cpp
     planner/planner_test.cpp
     planner/uncertainty_test.cpp
     planner/visibility_test.cpp

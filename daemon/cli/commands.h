@@ -102,6 +102,9 @@ struct RigCommand {
   double marker_mm = 0.0;     // > 0: a ChArUco board with markers of this side
   std::string dictionary = "4x4_50";
   bool fix_aspect = false;
+  // placement: the scan whose [object] is measured, and how many views
+  std::string scan;
+  int views = 8;
 };
 
 int run_plan(const PlanCommand& c);

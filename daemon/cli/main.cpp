@@ -138,6 +138,11 @@ int main(int argc, char** argv) {
   calibrate->add_flag("--fix-aspect", rig.fix_aspect, "fx = fy");
   calibrate->add_option("--out", rig.out, "the calibration file (JSON)")->required();
   calibrate->callback([&] { rig.action = "calibrate"; });
+  auto* placement = rig_cmd->add_subcommand("placement", "where the scan's object stands on the turntable, for its [object] offset_mm and turn_deg");
+  placement->add_option("scan", rig.scan, "the scan file (TOML) whose [object] is on the turntable")->required();
+  placement->add_option("--views", rig.views, "photographs around the object, the light beside the camera")->capture_default_str();
+  placement->add_option("--out", rig.out, "also write the two lines to this file");
+  placement->callback([&] { rig.action = "placement"; });
   rig_cmd->add_subcommand("estop", "stop every axis and latch")->callback([&] { rig.action = "estop"; });
   rig_cmd->add_subcommand("clear", "clear faults and the e-stop latch")->callback([&] { rig.action = "clear"; });
 

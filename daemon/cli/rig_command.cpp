@@ -1,12 +1,15 @@
 // gonio rig: bring-up and manual control of the gantry through the real drivers.
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <numbers>
 
 #include "capture_command.h"
 #include "commands.h"
 
+#include "gonio/daemon/placement.h"
+#include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/calibration.h"
 #include "gonio/drivers/camera.h"
 #include "gonio/drivers/gantry.h"
@@ -54,6 +57,31 @@ int print_status(gd::Gantry& g) {
 }
 
 }  // namespace
+
+// The object's placement from silhouettes the rig photographs; the spec's own offset and turn
+// are the first guess.
+int run_placement(daemon::Rig& rig, const RigCommand& c) {
+  const daemon::ScanSpec spec = daemon::ScanSpec::load(c.scan);
+  daemon::PlacementCaptureOptions o;
+  o.views = c.views;
+  const daemon::PlacementCalibration r = daemon::calibrate_placement(rig, spec.object, o);
+  for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
+  const auto& p = r.placement;
+  std::printf("%zu views: %.2f %% of the silhouettes' pixels disagree with the mesh's (each view:", r.views.size(), 100 * p.disagreement);
+  for (double d : p.per_view) std::printf(" %.2f", 100 * d);
+  std::printf(")\n");
+  if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
+  if (!p.turn_determined) std::printf("the silhouettes are the same at any turn (a shape symmetric about the axis): turn_deg kept\n");
+  const std::string lines = daemon::placement_toml(p);
+  std::printf("[object]\n%s", lines.c_str());
+  if (!c.out.empty()) {
+    std::ofstream out(c.out);
+    out << "[object]\n" << lines;
+    if (!out) throw std::runtime_error("cannot write '" + c.out + "'");
+    std::printf("wrote %s\n", c.out.c_str());
+  }
+  return 0;
+}
 
 // The camera's intrinsics from chessboard or ChArUco photographs, written for [camera] calibration. Needs
 // no connection to the rig.
@@ -117,6 +145,8 @@ int run_rig(const RigCommand& c) {
       return run_capture(rig, {c.out, c.hdr, c.dark, c.exposure_ms / 1000.0});
     } else if (c.action == "response") {
       return run_response(rig, c.out, c.exposure_ms / 1000.0);
+    } else if (c.action == "placement") {
+      return run_placement(rig, c);
     } else if (c.action == "estop") {
       g.estop();
     } else if (c.action == "clear") {

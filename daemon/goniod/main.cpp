@@ -93,6 +93,7 @@ int main(int argc, char** argv) {
         simulator.scene.mesh = spec->object.mesh;
         simulator.scene.up = spec->object.up;
         simulator.scene.turn = spec->object.turn;
+        simulator.scene.offset = spec->object.offset;
         if (const double r = gdm::load_object(spec->object).radius; r > 0) simulator.scene.radius = r;
       }
       simulated = std::make_unique<gonio::sim::InProcessSim>(rig, simulator, time_scale > 0 ? time_scale : config.sim_time_scale);

@@ -309,7 +309,9 @@ gp::ResampleStats Reconstruction::add_view(int index) {
   try {
     cal = calibration_from_json(meta.at("calibration"));
     g.intensity = meta.at("light_w_sr").get<double>();
-    g.light = read_vec(meta.at("light_in_object_m"), "light_in_object_m") / m.radius_m;
+    // The rig's positions are from its centre; the mesh's frame is centred on the object.
+    const Eigen::Vector3d offset = m.spec.object.offset / m.radius_m;
+    g.light = read_vec(meta.at("light_in_object_m"), "light_in_object_m") / m.radius_m - offset;
     const Eigen::Vector3d eye = read_vec(meta.at("camera_in_object_m"), "camera_in_object_m") / m.radius_m;
     gp::PinholeCamera cam;
     cam.width = cal.width;
@@ -319,7 +321,7 @@ gp::ResampleStats Reconstruction::add_view(int index) {
     cam.cx = cal.cx;
     cam.cy = cal.cy;
     cam.distortion = cal.distortion;
-    g.camera = cam.placed_at(eye);
+    g.camera = cam.placed_at(eye).relative_to(offset);
   } catch (const std::exception& e) {
     m.fail(index, "view.json: " + std::string(e.what()));
   }

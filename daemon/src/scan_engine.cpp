@@ -427,6 +427,10 @@ struct ScanEngine::Impl {
         PlanningOptions po = spec.planner;
         if (po.evaluator == "auto" && !options.evaluator.empty()) po.evaluator = options.evaluator;
         po.distance = planning_distance(object);
+        // Views are planned from the rig's centre; the planner's state holds them as the object
+        // standing off it saw them (its candidates' gains are taken at the planned positions).
+        const Eigen::Vector3d shift = spec.object.offset / object.radius;
+        auto as_seen = [shift](const gp::View& v) { return gp::View{v.camera - shift, v.light - shift}; };
         auto motion = std::make_shared<RigMotionTime>(reach, home_joints(rig->config()), exposure_seconds_per_view(spec));
         PlanningSession session(std::move(object.mesh), po, reach, std::move(motion));
         std::vector<gp::View> listed;
@@ -434,9 +438,11 @@ struct ScanEngine::Impl {
         auto strategy = session.make_strategy(listed);
         gp::Evaluator& ev = session.evaluator();
         gd::Joints near = home_joints(rig->config());
-        std::vector<gp::View> so_far;  // every view planned, in order
+        std::vector<gp::View> so_far;  // every view planned, in order, as the object saw it
+        std::optional<gp::View> last;  // the last one, as planned
         for (const auto& v : done) {  // the state after the committed views, as planned
-          so_far.push_back({vec_of(v.record.at("camera")), vec_of(v.record.at("light"))});
+          last = gp::View{vec_of(v.record.at("camera")), vec_of(v.record.at("light"))};
+          so_far.push_back(as_seen(*last));
           ev.commit(so_far.back());
           near = joints_from_json(v.record.at("joints_deg"));
         }
@@ -444,7 +450,7 @@ struct ScanEngine::Impl {
         if (!done.empty()) keep_surface(std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, done.back().index)));
         Feedback feedback(spec, journal->scan_dir(id), session, log);
         strategy->seek(first);
-        strategy->arms_at(so_far.empty() ? nullptr : &so_far.back());
+        strategy->arms_at(last ? &*last : nullptr);
         for (int k = first; k < total; ++k) {
           if (!to_acquire.wait_empty()) return;  // plan only once the gantry has taken the last one
           const auto t0 = std::chrono::steady_clock::now();
@@ -460,8 +466,8 @@ struct ScanEngine::Impl {
                            std::to_string(po.stop_gain);
             break;
           }
-          ev.commit(p->view);
-          so_far.push_back(p->view);
+          so_far.push_back(as_seen(p->view));
+          ev.commit(so_far.back());
           Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field()), nullptr};
           const auto joints = reach->joints(p->view, near);
           if (!joints) throw std::logic_error("planned view " + std::to_string(k) + " is unreachable: " + reach->why_unreachable(p->view));

@@ -26,6 +26,12 @@ PinholeCamera PinholeCamera::placed_at(const Eigen::Vector3d& eye) const {
   return c;
 }
 
+PinholeCamera PinholeCamera::relative_to(const Eigen::Vector3d& origin) const {
+  PinholeCamera c = *this;
+  c.translation += camera_from_object * origin;  // x_here = x_there + origin
+  return c;
+}
+
 Eigen::Vector3d PinholeCamera::centre() const { return -camera_from_object.transpose() * translation; }
 
 Eigen::Vector3d PinholeCamera::ray(double u, double v) const {

@@ -30,8 +30,9 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
   // The rig works in metres, the renderer in bounding-sphere radii: scale the intensity so the
   // inverse-square falloff is the one in metres.
   const double R = sim.scene.radius;
-  const auto view = gpu::PinholeCamera::looking_at(pose.camera_in_object / R, sim.camera_fov, width, height);
-  return impl_->renderer->render(view, {pose.light_in_object / R, lamp * sim.lamp_intensity / (R * R)}).radiance;
+  const Eigen::Vector3d offset = sim.scene.offset / R;  // the camera aims at the rig's centre, not the object's
+  const auto view = gpu::PinholeCamera::looking_at(pose.camera_in_object / R, sim.camera_fov, width, height).relative_to(offset);
+  return impl_->renderer->render(view, {pose.light_in_object / R - offset, lamp * sim.lamp_intensity / (R * R)}).radiance;
 }
 
 }  // namespace gonio::sim

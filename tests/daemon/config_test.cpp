@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "gonio/daemon/daemon_config.h"
+#include "gonio/daemon/placement.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/rig_config.h"
 #include "../planner/test_support.h"
@@ -56,6 +57,10 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   }
   EXPECT_EQ(d.capture.step, s.capture.step);
   EXPECT_EQ(d.object.units, "mm");
+  EXPECT_EQ(d.object.offset, s.object.offset);
+  EXPECT_EQ(d.object.offset, Eigen::Vector3d::Zero());
+  const ScanSpec placed = ScanSpec::parse("[object]\nmesh = \"torus\"\noffset_mm = [12, -3.5, 4]\n", "p.toml");
+  EXPECT_LT((placed.object.offset - Eigen::Vector3d(0.012, -0.0035, 0.004)).norm(), 1e-15);
 }
 
 TEST(ScanSpec, RefusesBadSpecsNamingFileLineAndKey) {
@@ -76,6 +81,8 @@ TEST(ScanSpec, RefusesBadSpecsNamingFileLineAndKey) {
                                "light = [0, 1, 0]\n"),
                        "s.toml:6: view[1].camera: must not be zero"));
   EXPECT_TRUE(Contains(refusal("[object\nmesh = 1\n"), "s.toml:1:"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\noffset_mm = [1, 2]\n"), "s.toml:3: object.offset_mm: takes x, y, z"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\noffset_mm = [1, 2, 1e9]\n"), "object.offset_mm"));
 }
 
 TEST(ScanSpec, ListedViewsAreDirectionsAndBoundTheBudget) {
@@ -129,3 +136,28 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
 
 }  // namespace
 }  // namespace gonio::daemon
+
+// The mesh the placement varies is the one the scan uses: at any turn, as large as load_object
+// says, whether the spec gives its size or its file's units do.
+TEST(Placement, TheMeshAtATurnIsTheScansOwn) {
+  for (double radius : {0.0, 0.15}) {
+    gonio::daemon::ObjectSpec spec;
+    spec.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
+    spec.units = "cm";
+    spec.up = "y";
+    spec.radius = radius;
+    const auto mesh_at_turn = gonio::daemon::mesh_at_turn(spec);
+    for (double turn : {0.0, 0.7, -2.0}) {
+      spec.turn = turn;
+      const gonio::daemon::LoadedObject loaded = gonio::daemon::load_object(spec);
+      const gonio::planner::Mesh m = mesh_at_turn(turn);
+      double extent = 0.0;
+      for (const auto& p : m.positions) extent = std::max(extent, p.norm());
+      EXPECT_NEAR(extent, loaded.radius, 1e-12 * loaded.radius) << radius << " " << turn;
+      gonio::planner::Mesh turned = loaded.mesh;
+      gonio::planner::normalise_to_unit_sphere(turned);
+      ASSERT_EQ(turned.positions.size(), m.positions.size());
+      EXPECT_LT((turned.positions[7] * loaded.radius - m.positions[7]).norm(), 1e-12) << radius << " " << turn;
+    }
+  }
+}

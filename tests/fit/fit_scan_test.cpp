@@ -13,12 +13,14 @@
 #include <fstream>
 #include <map>
 #include <numbers>
+#include <optional>
 #include <ostream>
 #include <sstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "gonio/daemon/placement.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
@@ -55,6 +57,8 @@ struct Scan {
   int views = 12;
   std::string strategy = "planner";
   bool feedback = true;
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // where the object stands off the rig's centre, metres
+  std::optional<Eigen::Vector3d> told = std::nullopt;  // what the scan's spec says of it (default: the truth)
 };
 
 Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = nullptr) {
@@ -65,6 +69,8 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   simc.scene.material = material;
+  simc.scene.offset = s.offset;
+  const Eigen::Vector3d told = s.told.value_or(s.offset);
   Figures f;
   ReconstructionOptions ro;
   ro.atlas = 128;
@@ -77,6 +83,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
     std::ostringstream spec;
     spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000
+         << "\noffset_mm = [" << told.x() * 1e3 << ", " << told.y() * 1e3 << ", " << told.z() * 1e3 << "]"
          << "\n[planner]\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
          << "\"\nfeedback = " << (s.feedback ? "true" : "false") << "\n[budget]\nviews = " << views << "\n";
     id = engine.create(spec.str());
@@ -163,8 +170,10 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   const double shortest = rig.camera.exposure / std::pow(capture.step, (capture.frames - 1) / 2.0 + capture.extend);
   const double saturation = sensor.full_well / (sensor.electrons_per_radiance_second * shortest);
   for (std::size_t v = 0; v < held_out().size(); ++v) {
-    const auto cam = gpu::PinholeCamera::looking_at(held_out()[v].first / Rm, simc.camera_fov, W, H);
-    const gpu::PointLight lamp{held_out()[v].second / Rm, simc.lamp_intensity / (Rm * Rm)};
+    // The fitted object where the scan's spec put it (the truth's frame is the rig's).
+    const Eigen::Vector3d shift = told / Rm;
+    const auto cam = gpu::PinholeCamera::looking_at(held_out()[v].first / Rm, simc.camera_fov, W, H).relative_to(shift);
+    const gpu::PointLight lamp{held_out()[v].second / Rm - shift, simc.lamp_intensity / (Rm * Rm)};
     renderer.set_parameters(fitted_mask);
     const auto mask = renderer.render(cam, lamp);
     renderer.set_parameters(maps);
@@ -280,6 +289,88 @@ TEST(FitScanLoop, PlannedAgainstBaselines) {
                 needed ? std::to_string(needed).c_str() : "more than 30");
     EXPECT_TRUE(needed == 0 || needed > 12) << strategy << " matched the planner with as many views";
   }
+}
+
+// The placement calibration on the simulated rig: the gantry photographs the object its
+// scene puts off the rig's centre, and the mesh is matched to the silhouettes.
+PlacementCalibration measure_placement(const sim::SimConfig& simc, const ObjectSpec& object) {
+  gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  sim::InProcessSim sim(rig, simc, 40.0);
+  Rig r(sim.rig());
+  r.gantry().connect();
+  r.gantry().home();
+  return calibrate_placement(r, object);
+}
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  simc.scene.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
+  simc.scene.up = "y";
+  simc.scene.material = "clay";
+  simc.scene.turn = 25 * kDeg;
+  simc.scene.offset = Eigen::Vector3d(0.014, -0.009, 0.006);
+  ObjectSpec duck;  // as a user first describes it: upright, centred, not turned
+  duck.mesh = simc.scene.mesh;
+  duck.up = "y";
+  duck.radius = simc.scene.radius;
+  const PlacementCalibration c = measure_placement(simc, duck);
+  const gp::Placement& p = c.placement;
+  std::printf("duck: offset (%.2f, %.2f, %.2f) mm, turn %.2f deg, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3,
+              p.offset.y() * 1e3, p.offset.z() * 1e3, p.turn / kDeg, 100 * p.disagreement);
+  EXPECT_EQ(c.views.size(), 8u);
+  EXPECT_TRUE(c.skipped.empty());
+  EXPECT_TRUE(p.turn_determined);
+  EXPECT_LT((p.offset - simc.scene.offset).norm(), 1e-3) << p.offset.transpose();
+  EXPECT_NEAR(p.turn, simc.scene.turn, 1 * kDeg);
+  EXPECT_LT(p.disagreement, 0.03);
+  EXPECT_EQ(c.warning, "");
+}
+
+// A spec that gives the object the wrong size cannot be placed, and says so.
+TEST(FitScanPlacement, AMeshOfTheWrongSizeIsReported) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  ObjectSpec torus;
+  torus.mesh = "torus";
+  torus.radius = simc.scene.radius * 0.8;
+  const PlacementCalibration c = measure_placement(simc, torus);
+  EXPECT_GT(c.placement.disagreement, 0.15);
+  EXPECT_NE(c.warning.find("disagree with the mesh's at its best placement: check the mesh, its size (radius_mm, units) and up axis"),
+            std::string::npos) << c.warning;
+}
+
+// A torus standing 18 mm off the rig's centre: scanned with its measured placement it fits as
+// the centred one does; scanned as if centred, it does not.
+TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  simc.scene.material = "clay";
+  simc.scene.offset = Eigen::Vector3d(0.012, -0.010, 0.008);
+  ObjectSpec torus;
+  torus.mesh = "torus";
+  torus.radius = simc.scene.radius;
+  const PlacementCalibration c = measure_placement(simc, torus);
+  const gp::Placement& p = c.placement;
+  std::printf("torus: offset (%.2f, %.2f, %.2f) mm, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3, p.offset.y() * 1e3,
+              p.offset.z() * 1e3, 100 * p.disagreement);
+  EXPECT_FALSE(p.turn_determined) << "a torus looks the same at any turn";
+  EXPECT_EQ(p.turn, 0.0);
+  EXPECT_LT((p.offset - simc.scene.offset).norm(), 1e-3) << p.offset.transpose();
+
+  Scan measured{"clay"};
+  measured.offset = simc.scene.offset;
+  measured.told = p.offset;
+  const Figures placed = scan_and_fit(measured);
+  Scan centred = measured;
+  centred.told = Eigen::Vector3d::Zero();
+  const Figures unplaced = scan_and_fit(centred);
+  std::printf("off-centre clay: held-out %.4f with the measured placement, %.4f as if centred\n", placed.rerender, unplaced.rerender);
+  EXPECT_LT(placed.rho_median, 0.02);
+  EXPECT_LT(placed.rerender, 0.02);
+  EXPECT_GT(unplaced.rerender, 2 * placed.rerender);
 }
 
 }  // namespace

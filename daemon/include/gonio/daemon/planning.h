@@ -25,6 +25,9 @@ struct ObjectSpec {
   std::string up = "z";      // z | y (the OBJ and glTF convention)
   double turn = 0.0;         // about the turntable's axis at turntable angle 0, radians
   double radius = 0.0;       // the bounding sphere's radius, metres; 0: from the mesh and its units
+  // Where its centre stands from the rig's centre (the arms' aim), in the turntable's frame at
+  // angle 0, metres (gonio rig calibrate placement measures it).
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();
   // What is wrong (key and message), or nothing.
   std::optional<std::pair<std::string, std::string>> validate() const;
 };

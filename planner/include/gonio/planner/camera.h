@@ -25,6 +25,9 @@ struct PinholeCamera {
   static PinholeCamera looking_at(const Eigen::Vector3d& eye, double fov, int width, int height);
   // The same intrinsics placed at `eye`, looking at the origin.
   PinholeCamera placed_at(const Eigen::Vector3d& eye) const;
+  // The same camera in a frame whose origin lies at `origin` of this one (an object standing
+  // off the rig's centre: the camera still looks where it looked).
+  PinholeCamera relative_to(const Eigen::Vector3d& origin) const;
   Eigen::Vector3d centre() const;  // in the object frame
   // The unit ray through the undistorted pixel (u, v), in the object frame.
   Eigen::Vector3d ray(double u, double v) const;

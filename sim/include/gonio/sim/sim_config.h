@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 namespace gonio::sim {
 
 // The object on the simulated turntable: a mesh (file or "sphere" / "torus"), its ground-truth
@@ -22,6 +24,8 @@ struct SceneConfig {
   double radius = 0.1;   // metres
   std::string up = "z";  // "z" or "y"
   double turn = 0.0;     // radians
+  // Where the object's centre stands from the rig's centre, in the turntable's frame, metres.
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();
 };
 
 struct SimConfig {

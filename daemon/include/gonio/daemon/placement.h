@@ -1,0 +1,53 @@
+#pragma once
+// The object's placement on the turntable, measured on the rig (`gonio rig calibrate
+// placement`): the gantry photographs the object from views around it with the light beside the
+// camera, each photograph's silhouette is cut from the background, and the planner's
+// estimate_placement matches the mesh to them. The result is [object] offset_mm and turn_deg.
+
+#include <string>
+#include <vector>
+
+#include "gonio/daemon/planning.h"
+#include "gonio/daemon/rig.h"
+#include "gonio/planner/placement.h"
+
+namespace gonio::daemon {
+
+struct PlacementCaptureOptions {
+  int views = 8;  // turntable angles, evenly around
+  // The camera's elevations, taken in turn; each clamped into the camera arm's soft limits.
+  std::vector<double> elevations = {0.26, 0.70};  // radians (15 and 40 degrees)
+  // The light's azimuth from the camera's: the rig's minimum separation plus this margin.
+  double light_margin = 0.09;  // radians (5 degrees)
+  HdrSettings hdr;             // exposure 0: the rig's [camera] exposure_ms
+  std::string validate() const;
+};
+
+struct PlacementCalibration {
+  planner::Placement placement;
+  std::vector<planner::SilhouetteView> views;  // those taken, in order
+  std::vector<std::string> skipped;            // views not taken, each saying why
+  // Not empty where the best placement still leaves the silhouettes far apart (a mesh of the
+  // wrong size or up axis, another object on the turntable): the placement is not to be trusted.
+  std::string warning;
+};
+
+// Above this disagreement a calibration carries a warning.
+inline constexpr double kPlacementDisagreementWarning = 0.08;
+
+// The object as the scan's spec describes it, in metres and centred as the planner centres it,
+// at any turn: what estimate_placement varies.
+planner::MeshAtTurn mesh_at_turn(const ObjectSpec& object);
+
+// The silhouette in an HDR capture: pixels clipped in every exposure count as object.
+std::vector<std::uint8_t> silhouette_mask(const drivers::HdrImage& image);
+
+// Moves the gantry through the views, photographs and measures; the spec's offset and turn are
+// the first guess. Throws std::invalid_argument for bad options, an uncalibrated camera or
+// fewer than three views taken, and the devices' errors.
+PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const PlacementCaptureOptions& options = {});
+
+// "offset_mm = [x, y, z]" and "turn_deg = t" for the scan's [object] table.
+std::string placement_toml(const planner::Placement& placement);
+
+}  // namespace gonio::daemon
