@@ -4,6 +4,7 @@
 #include <fstream>
 #include <iostream>
 #include <numbers>
+#include <optional>
 
 #include "capture_command.h"
 #include "commands.h"
@@ -60,8 +61,7 @@ int print_status(gd::Gantry& g) {
 
 // The object's placement from silhouettes the rig photographs; the spec's own offset and turn
 // are the first guess.
-int run_placement(daemon::Rig& rig, const RigCommand& c) {
-  const daemon::ScanSpec spec = daemon::ScanSpec::load(c.scan);
+int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
   daemon::PlacementCaptureOptions o;
   o.views = c.views;
   const daemon::PlacementCalibration r = daemon::calibrate_placement(rig, spec.object, o);
@@ -77,6 +77,7 @@ int run_placement(daemon::Rig& rig, const RigCommand& c) {
   if (!c.out.empty()) {
     std::ofstream out(c.out);
     out << "[object]\n" << lines;
+    out.close();
     if (!out) throw std::runtime_error("cannot write '" + c.out + "'");
     std::printf("wrote %s\n", c.out.c_str());
   }
@@ -119,6 +120,8 @@ int run_rig(const RigCommand& c) {
   } else if (c.action == "jog") {
     jog_degrees = parse_number(c.delta, "jog " + c.axis + " DELTA (degrees)");
   }
+  std::optional<daemon::ScanSpec> spec;
+  if (c.action == "placement") spec = daemon::ScanSpec::load(c.scan);
   gd::RigConfig config = gd::RigConfig::load(c.config);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
@@ -146,7 +149,7 @@ int run_rig(const RigCommand& c) {
     } else if (c.action == "response") {
       return run_response(rig, c.out, c.exposure_ms / 1000.0);
     } else if (c.action == "placement") {
-      return run_placement(rig, c);
+      return run_placement(rig, *spec, c);
     } else if (c.action == "estop") {
       g.estop();
     } else if (c.action == "clear") {

@@ -18,6 +18,12 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 }
 
+double azimuth_apart(double separation, double elevation) {
+  // Two directions at elevation e, azimuths d apart, are 2 asin(cos e sin(d / 2)) apart.
+  const double s = std::sin(0.5 * separation) / std::cos(elevation);
+  return s <= 1.0 ? 2.0 * std::asin(s) : std::numeric_limits<double>::quiet_NaN();
+}
+
 std::string PlacementCaptureOptions::validate() const {
   if (views < 3 || views > 360) return "views must lie in [3, 360]";
   if (elevations.empty()) return "at least one elevation is needed";
@@ -63,10 +69,8 @@ std::vector<std::uint8_t> silhouette_mask(const gd::HdrImage& image) {
       brightness[i] += image.radiance[i * ch + c];
       clipped[i] |= (image.flags[i * ch + c] & gd::kHdrSaturated) != 0;
     }
-  float top = 0.0f;
-  for (float b : brightness) top = std::max(top, b);
   for (std::size_t i = 0; i < n; ++i)
-    if (clipped[i]) brightness[i] = std::max(top, 1.0f);  // brighter than anything measured
+    if (clipped[i]) brightness[i] = std::numeric_limits<float>::infinity();  // brighter than anything measured
   return gp::silhouette_mask(brightness);
 }
 
@@ -98,11 +102,16 @@ PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, con
   for (int k = 0; k < o.views; ++k) {
     const double azimuth = 2.0 * std::numbers::pi * k / o.views;
     const double elevation = std::clamp(o.elevations[k % o.elevations.size()], tilt.soft_min, tilt.soft_max);
-    const double light_azimuth = azimuth + rc.min_separation + o.light_margin;
+    const double apart = azimuth_apart(rc.min_separation + o.light_margin, elevation);
+    const std::string name = "view " + std::to_string(k + 1);
+    if (!std::isfinite(apart)) {
+      out.skipped.push_back(name + ": no light at its elevation is far enough from the camera");
+      continue;
+    }
+    const double light_azimuth = azimuth + apart;
     auto along = [](double a, double e) { return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)); };
     const Eigen::Vector3d camera = gantry.kinematics().camera_along(along(azimuth, elevation));
     const Eigen::Vector3d light = gantry.kinematics().light_along(along(light_azimuth, elevation));
-    const std::string name = "view " + std::to_string(k + 1);
     // A view the rig may not take is skipped; a fault while moving ends the calibration.
     const auto joints = gantry.kinematics().inverse(camera, light, gantry.position());
     std::string why = std::holds_alternative<std::string>(joints) ? "unreachable: " + std::get<std::string>(joints)

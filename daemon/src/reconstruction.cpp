@@ -259,6 +259,27 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
   std::error_code ec;
   fs::create_directories(m.dir, ec);
   if (ec) throw ReconstructionError("cannot make " + m.dir.string() + ": " + ec.message());
+  // The samples hold where the object stood: a spec whose object has changed since (a placement
+  // measured after the scan, another size) has them made again from the frames.
+  const fs::path object_file = m.dir / "object.json";
+  const nlohmann::json object = {{"mesh", spec.object.mesh}, {"units", spec.object.units}, {"up", spec.object.up},
+                                 {"turn_rad", spec.object.turn}, {"radius_m", spec.object.radius},
+                                 {"offset_m", to_json(spec.object.offset)}};
+  bool same_object = false;
+  try {
+    same_object = fs::exists(object_file) && read_json_file(object_file.string(), [](const JsonPath&) { return std::string("a key"); }) == object;
+  } catch (const std::exception& e) {
+    m.log->warn("{}: {}", object_file.string(), e.what());
+  }
+  if (fs::exists(m.samples_file()) && !same_object) {
+    m.log->info("{}: samples made for the object as it was described before; resampling", m.samples_file().string());
+    fs::remove(m.samples_file());
+  }
+  try {
+    write_json_file(object_file.string(), object);
+  } catch (const std::exception& e) {
+    throw ReconstructionError(e.what());
+  }
   if (fs::exists(m.samples_file())) {
     try {
       m.samples = gp::read_samples(m.samples_file());

@@ -16,13 +16,16 @@ namespace {
 // Sets every pixel whose centre lies inside the triangle a, b, c (either winding).
 void fill_triangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int width, int height,
                    std::vector<std::uint8_t>& mask) {
+  if (!a.allFinite() || !b.allFinite() || !c.allFinite()) return;
   const double area = (b - a).x() * (c - a).y() - (b - a).y() * (c - a).x();
   if (area == 0.0) return;
   const double s = area > 0 ? 1.0 : -1.0;
-  const int x0 = std::max(0, static_cast<int>(std::floor(std::min({a.x(), b.x(), c.x()}) - 0.5)));
-  const int x1 = std::min(width - 1, static_cast<int>(std::ceil(std::max({a.x(), b.x(), c.x()}) - 0.5)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(std::min({a.y(), b.y(), c.y()}) - 0.5)));
-  const int y1 = std::min(height - 1, static_cast<int>(std::ceil(std::max({a.y(), b.y(), c.y()}) - 0.5)));
+  // The pixel range, clamped before the cast (a vertex just in front of the camera projects
+  // arbitrarily far out).
+  auto first = [](double lo, int n) { return static_cast<int>(std::clamp(std::floor(lo - 0.5), 0.0, double(n))); };
+  auto last = [](double hi, int n) { return static_cast<int>(std::clamp(std::ceil(hi - 0.5), -1.0, double(n - 1))); };
+  const int x0 = first(std::min({a.x(), b.x(), c.x()}), width), x1 = last(std::max({a.x(), b.x(), c.x()}), width);
+  const int y0 = first(std::min({a.y(), b.y(), c.y()}), height), y1 = last(std::max({a.y(), b.y(), c.y()}), height);
   auto edge = [s](const Eigen::Vector2d& p, const Eigen::Vector2d& q, double x, double y) {
     return s * ((q.x() - p.x()) * (y - p.y()) - (q.y() - p.y()) * (x - p.x()));
   };
@@ -79,6 +82,8 @@ Placement estimate_placement(const MeshAtTurn& mesh_at_turn, std::span<const Sil
     if (v.mask.size() != static_cast<std::size_t>(v.camera.width) * v.camera.height)
       throw std::invalid_argument("view " + std::to_string(k) + ": its mask has " + std::to_string(v.mask.size()) +
                                   " pixels, its camera " + std::to_string(v.camera.width) + " x " + std::to_string(v.camera.height));
+    if (std::any_of(v.mask.begin(), v.mask.end(), [](std::uint8_t m) { return m > 1; }))
+      throw std::invalid_argument("view " + std::to_string(k) + ": a mask holds 0 (background) and 1 (object) only");
     const auto n = static_cast<std::size_t>(std::count(v.mask.begin(), v.mask.end(), 1));
     if (n == 0) throw std::invalid_argument("view " + std::to_string(k) + ": the object is nowhere in its silhouette");
     object_pixels += n;
@@ -140,11 +145,12 @@ std::vector<std::uint8_t> silhouette_mask(std::span<const float> radiance) {
   for (float v : radiance)
     if (std::isfinite(v)) top = std::max(top, v);
   if (!(top > 0.0f)) throw std::invalid_argument("the image is dark: no object to tell from the background");
-  // Log radiance over six decades below the brightest pixel; darker (and noise at or below
-  // zero) counts as the floor.
+  // Log radiance over six decades below the brightest finite pixel; darker (noise at or below
+  // zero, NaN) counts as the floor, +inf as the top.
   constexpr int kBins = 256;
   const double hi = std::log10(double(top)), lo = hi - 6.0;
   auto bin = [&](float v) {
+    if (v == std::numeric_limits<float>::infinity()) return kBins - 1;
     const double l = (std::isfinite(v) && v > 0.0f) ? std::log10(double(v)) : lo;
     return std::clamp(static_cast<int>((l - lo) / (hi - lo) * kBins), 0, kBins - 1);
   };

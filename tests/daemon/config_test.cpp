@@ -161,3 +161,15 @@ TEST(Placement, TheMeshAtATurnIsTheScansOwn) {
     }
   }
 }
+
+// The calibration's light stands the asked separation from the camera at any elevation.
+TEST(Placement, TheLightStandsTheSeparationApartAtAnyElevation) {
+  auto along = [](double a, double e) { return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)); };
+  for (double e : {0.0, 0.26, 0.70, 1.2})
+    for (double sep : {0.05, 0.2, 0.35}) {
+      const double d = gonio::daemon::azimuth_apart(sep, e);
+      ASSERT_TRUE(std::isfinite(d)) << e << " " << sep;
+      EXPECT_NEAR(std::acos(along(0.3, e).dot(along(0.3 + d, e))), sep, 1e-9) << e << " " << sep;
+    }
+  EXPECT_TRUE(std::isnan(gonio::daemon::azimuth_apart(0.5, 1.5)));  // near the pole nothing is 29 degrees away at 86
+}

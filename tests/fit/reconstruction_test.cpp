@@ -196,5 +196,26 @@ TEST(Reconstruction, TakesUpATornSampleFileAndABrokenOne) {
   EXPECT_GT(samples_at_4, 1000u);
 }
 
+// Samples hold where the object stood: a placement measured after the scan, written into its
+// spec, has every view sampled again; the same spec keeps them.
+TEST(Reconstruction, ResamplesWhereTheObjectIsDescribedAnew) {
+  REQUIRE_GL();
+  Copy c;
+  {
+    Reconstruction r = c.open();
+    EXPECT_EQ(r.add_views(), 4);
+  }
+  EXPECT_EQ(c.open().sampled_views().size(), 4u);
+  std::ifstream in(c.dir / "scan.toml");
+  std::string spec((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto at = spec.find("[object]\n");
+  ASSERT_NE(at, std::string::npos) << spec;
+  spec.insert(at + 9, "offset_mm = [3, 0, 0]\n");
+  std::ofstream(c.dir / "scan.toml") << spec;
+  Reconstruction r = c.open();
+  EXPECT_TRUE(r.sampled_views().empty());
+  EXPECT_EQ(r.add_views(), 4);
+}
+
 }  // namespace
 }  // namespace gonio::daemon

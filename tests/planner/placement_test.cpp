@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <gtest/gtest.h>
@@ -90,6 +91,14 @@ TEST(Placement, RefusesSilhouettesItCannotUse) {
   } catch (const std::invalid_argument& e) {
     EXPECT_STREQ(e.what(), "view 1: its mask has 10 pixels, its camera 320 x 240");
   }
+  auto scaled = views;
+  for (auto& m : scaled[0].mask) m *= 255;
+  try {
+    gp::estimate_placement(box_at, scaled);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "view 0: a mask holds 0 (background) and 1 (object) only");
+  }
   auto empty = views;
   std::fill(empty[2].mask.begin(), empty[2].mask.end(), 0);
   try {
@@ -98,6 +107,42 @@ TEST(Placement, RefusesSilhouettesItCannotUse) {
   } catch (const std::invalid_argument& e) {
     EXPECT_STREQ(e.what(), "view 2: the object is nowhere in its silhouette");
   }
+}
+
+// A square of known pixels, by hand: a pixel is inside where its centre is; a triangle with a
+// corner far outside the frame (or behind it) costs no out-of-range write.
+TEST(Placement, TheSilhouetteCoversThePixelsWhoseCentresItHolds) {
+  gp::PinholeCamera cam;
+  cam.width = 40;
+  cam.height = 30;
+  cam.fx = cam.fy = 100.0;
+  cam.cx = 20.0;
+  cam.cy = 15.0;
+  cam.translation = Eigen::Vector3d(0, 0, 1);  // the object frame's origin 1 m ahead
+  // A square from pixel coordinates (10.2, 5.2) to (17.7, 12.7) at z = 0: centres 10.5 ... 17.5.
+  gp::Mesh square;
+  for (auto [u, v] : {std::pair{10.2, 5.2}, {17.7, 5.2}, {17.7, 12.7}, {10.2, 12.7}})
+    square.positions.emplace_back((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 0.0);
+  square.triangles = {{0, 1, 2}, {0, 2, 3}};
+  const auto mask = gp::silhouette_of(square, Eigen::Vector3d::Zero(), cam);
+  int n = 0;
+  for (int y = 0; y < cam.height; ++y)
+    for (int x = 0; x < cam.width; ++x) {
+      const bool in = x >= 10 && x <= 17 && y >= 5 && y <= 12;
+      EXPECT_EQ(mask[y * cam.width + x], in ? 1 : 0) << x << " " << y;
+      n += mask[y * cam.width + x];
+    }
+  EXPECT_EQ(n, 64);
+  // Corners projecting 1e12 pixels out: the part in the frame is filled, nothing beyond it.
+  gp::Mesh huge;
+  huge.positions = {{-1e10, -1e10, 0}, {1e10, -1e10, 0}, {0, 1e10, 0}};
+  huge.triangles = {{0, 1, 2}};
+  const auto all = gp::silhouette_of(huge, Eigen::Vector3d::Zero(), cam);
+  EXPECT_EQ(std::count(all.begin(), all.end(), 1), cam.width * cam.height);
+  // A corner behind the camera: the triangle is left out.
+  huge.positions[2] = {0, 0, -2};
+  const auto none = gp::silhouette_of(huge, Eigen::Vector3d::Zero(), cam);
+  EXPECT_EQ(std::count(none.begin(), none.end(), 1), 0);
 }
 
 TEST(Placement, OtsuTellsTheObjectFromADarkNoisyBackground) {
@@ -122,6 +167,12 @@ TEST(Placement, OtsuTellsTheObjectFromADarkNoisyBackground) {
     }
   EXPECT_EQ(agree, img.size());
   EXPECT_EQ(found, inside);
+  // Clipped pixels (+inf) are object, NaN background.
+  img[0] = std::numeric_limits<float>::infinity();
+  img[1] = std::numeric_limits<float>::quiet_NaN();
+  const auto marked = gp::silhouette_mask(img);
+  EXPECT_EQ(marked[0], 1);
+  EXPECT_EQ(marked[1], 0);
   EXPECT_THROW(gp::silhouette_mask(std::vector<float>(16, 0.0f)), std::invalid_argument);
   EXPECT_THROW(gp::silhouette_mask(std::vector<float>(16, 2.0f)), std::invalid_argument);
 }

@@ -1,6 +1,5 @@
 #pragma once
-// The object's placement on the turntable, measured on the rig (`gonio rig calibrate
-// placement`): the gantry photographs the object from views around it with the light beside the
+// The object's placement on the turntable, measured on the rig (`gonio rig placement`): the gantry photographs the object from views around it with the light beside the
 // camera, each photograph's silhouette is cut from the background, and the planner's
 // estimate_placement matches the mesh to them. The result is [object] offset_mm and turn_deg.
 
@@ -34,6 +33,10 @@ struct PlacementCalibration {
 
 // Above this disagreement a calibration carries a warning.
 inline constexpr double kPlacementDisagreementWarning = 0.08;
+
+// The azimuth step that puts two directions at this elevation `separation` apart (radians); NaN
+// where none does (the elevation too steep).
+double azimuth_apart(double separation, double elevation);
 
 // The object as the scan's spec describes it, in metres and centred as the planner centres it,
 // at any turn: what estimate_placement varies.

@@ -25,8 +25,10 @@ struct ObjectSpec {
   std::string up = "z";      // z | y (the OBJ and glTF convention)
   double turn = 0.0;         // about the turntable's axis at turntable angle 0, radians
   double radius = 0.0;       // the bounding sphere's radius, metres; 0: from the mesh and its units
-  // Where its centre stands from the rig's centre (the arms' aim), in the turntable's frame at
-  // angle 0, metres (gonio rig calibrate placement measures it).
+  // Where its centre (the centre of its bounding box, turned by `turn` and upright by `up`)
+  // stands from the rig's centre (the arms' aim), in the turntable's frame, metres: it turns
+  // with the turntable. `gonio rig placement` measures it with `turn`; a new turn moves the
+  // box's centre on the object, so measure both again.
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
   // What is wrong (key and message), or nothing.
   std::optional<std::pair<std::string, std::string>> validate() const;
