@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <numeric>
 #include <random>
 #include <stdexcept>
@@ -23,6 +24,7 @@ std::string FitOptions::validate() const {
   if (!(relative_noise >= 0) || !(absolute_noise > 0) || !std::isfinite(relative_noise) || !std::isfinite(absolute_noise))
     return "the noise model needs relative_noise >= 0 and absolute_noise > 0";
   if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
+  if (!(min_lobe_contrast >= 0) || !std::isfinite(min_lobe_contrast)) return "min_lobe_contrast must be a finite number >= 0";
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
   if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
@@ -35,6 +37,18 @@ std::string FitOptions::validate() const {
 double lafortune_lobe(const Lobe& l, const float wi[3], const float wo[3]) {
   const double base = l.c_xy * (double(wi[0]) * wo[0] + double(wi[1]) * wo[1]) + l.c_z * double(wi[2]) * wo[2];
   return base > 1e-12 ? std::exp(std::min(300.0, l.n * std::log(base))) : 0.0;
+}
+
+double lobe_contrast(const Lobe& a, const Lobe& b) {
+  double contrast = (a.n > 0 && b.n > 0) ? std::abs(std::log(a.n / b.n)) : std::numeric_limits<double>::infinity();
+  for (double theta : {0.0, std::numbers::pi / 6, std::numbers::pi / 3}) {
+    const float s = static_cast<float>(std::sin(theta)), c = static_cast<float>(std::cos(theta));
+    const float wi[3] = {s, 0.0f, c}, wo[3] = {-s, 0.0f, c};
+    const double fa = lafortune_lobe(a, wi, wo), fb = lafortune_lobe(b, wi, wo);
+    if (fa > 0 && fb > 0) contrast = std::max(contrast, std::abs(std::log(fa / fb)));
+    else if (fa > 0 || fb > 0) return std::numeric_limits<double>::infinity();
+  }
+  return contrast;
 }
 
 std::size_t SvbrdfFit::fitted() const {
@@ -563,7 +577,7 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       continue;
     }
     const double cost = fitter.fit_cluster(in_a, a, false) + fitter.fit_cluster(in_b, b, false);
-    if (!(cost < (1.0 - options.split_gain) * parent.cost)) {
+    if (!(cost < (1.0 - options.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast) {
       final_[static_cast<std::size_t>(worst)] = true;
       continue;
     }
@@ -602,7 +616,10 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
         std::sort(both.begin(), both.end());
         ClusterFit joint = clusters[static_cast<std::size_t>(into)];
         const double cost = fitter.fit_cluster(both, joint, false);
-        if (!(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost + clusters[static_cast<std::size_t>(into)].cost)))
+        const bool one_material = lobe_contrast(clusters[static_cast<std::size_t>(from)].lobe, clusters[static_cast<std::size_t>(into)].lobe) <
+                                  options.min_lobe_contrast;
+        if (!one_material &&
+            !(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost + clusters[static_cast<std::size_t>(into)].cost)))
           continue;
         clusters[static_cast<std::size_t>(into)] = joint;
         for (int& l : label)

@@ -20,6 +20,7 @@ std::string ResampleOptions::validate() const {
   if (!(max_angle > 0 && max_angle < std::numbers::pi / 2)) return "max_angle must lie in (0, 90) degrees";
   if (edge_margin < 0 || edge_margin > 16) return "edge_margin must lie in [0, 16] pixels";
   if (!(noise_floor >= 0) || !std::isfinite(noise_floor)) return "noise_floor must be a finite number >= 0";
+  if (!(lookup_tolerance >= 0) || !std::isfinite(lookup_tolerance)) return "lookup_tolerance must be a finite number >= 0";
   return {};
 }
 
@@ -108,6 +109,7 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
       Sample smp;
       smp.texel = static_cast<std::uint32_t>(i);
       bool dark = false;
+      double spread = 0;  // the cubic's and the bilinear lookup's difference, relative
       for (int c = 0; c < C; ++c) {
         auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
         double L = 0;
@@ -117,6 +119,10 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
         // Beside a peak the cubic dips below its neighbours (a weight of -0.07): never below the
         // least of the four nearest.
         L = std::max(L, std::min({v(x0, y0), v(x0 + 1, y0), v(x0, y0 + 1), v(x0 + 1, y0 + 1)}));
+        if (options.cubic) {
+          const double bilinear = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) + ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
+          spread = std::max(spread, std::abs(L - bilinear) / std::max(L, 1e-300));
+        }
         dark = dark || !(L > options.noise_floor);
         smp.value[c] = static_cast<float>(L / irradiance);
       }
@@ -129,7 +135,8 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
         smp.wi[k] = static_cast<float>(li[k]);
         smp.wo[k] = static_cast<float>(lo[k]);
       }
-      smp.weight = static_cast<float>(ci * co);
+      const double trust = options.lookup_tolerance > 0 ? 1.0 / (1.0 + std::pow(spread / options.lookup_tolerance, 2)) : 1.0;
+      smp.weight = static_cast<float>(ci * co * trust);
       out.push_back(smp);
     }
   }

@@ -84,7 +84,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     std::ostringstream spec;
     spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000
          << "\noffset_mm = [" << told.x() * 1e3 << ", " << told.y() * 1e3 << ", " << told.z() * 1e3 << "]"
-         << "\n[planner]\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
+         << "\n[planner]\nseed = " << (getenv("GONIO_FIT_SEED") ? getenv("GONIO_FIT_SEED") : "1") << "\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
          << "\"\nfeedback = " << (s.feedback ? "true" : "false") << "\n[budget]\nviews = " << views << "\n";
     id = engine.create(spec.str());
     engine.start(id);
@@ -218,8 +218,9 @@ bool have_gl() {
 }
 
 // A material and the held-out re-render error its 12-view scan is held to: as measured (README,
-// "The fit"), with a margin. The sharp metal lobe and the multi-material objects are not yet at
-// the 2 % the fit aims for; these bounds catch regressions until they are.
+// "The fit"), with a margin. The random patches are not yet at the 2 % the fit aims for, and
+// the sharp metal lobe and the two-material object reach it with some planner seeds only
+// (GONIO_FIT_SEED); these bounds catch regressions.
 struct Case {
   const char* material;
   double rerender_bound;
@@ -238,8 +239,8 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.3}, Case{"mixed", 0.045},
-                                           Case{"patches", 0.15}),
+                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.03}, Case{"mixed", 0.04},
+                                           Case{"patches", 0.12}),
                          [](const auto& info) { return std::string(info.param.material); });
 
 // The closed loop: paint scanned from the default beta (a broad lobe), once with each view planned

@@ -159,6 +159,30 @@ TEST(Fit, TexelsThatNeverSawTheirHighlightTakeTheLobeOfTheirColour) {
   }
 }
 
+// One material whose highlight the samples show a little wider or narrower region by region
+// (exponents 57 to 63, as lookups err differently across a scan): the cost test alone splits it
+// to fit each region's error; lobes closer than min_lobe_contrast stay one cluster.
+TEST(Fit, LobesOfOneMaterialStayOneCluster) {
+  Truth truth;
+  for (std::size_t i = 0; i < 160; ++i) {
+    truth.rho.push_back({0.25, 0, 0});
+    truth.lobe.push_back({-1.0, 1.0, 57.0 + 2.0 * double(i / 40)});
+  }
+  const auto samples = draw(truth, 60, 1, 5);
+  FitOptions cost_only;
+  cost_only.min_lobe_contrast = 0.0;
+  const SvbrdfFit split = fit_svbrdf(samples, 160, 1, cost_only);
+  const SvbrdfFit one = fit_svbrdf(samples, 160, 1, {});
+  std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(), one.clusters.size(),
+              one.clusters.front().lobe.n);
+  EXPECT_GE(split.clusters.size(), 2u);
+  ASSERT_EQ(one.clusters.size(), 1u);
+  EXPECT_NEAR(one.clusters.front().lobe.n, 60.0, 1.5);
+  EXPECT_LT(lobe_contrast(Lobe{-1.0, 1.0, 57.0}, Lobe{-1.0, 1.0, 63.0}), FitOptions{}.min_lobe_contrast);
+  EXPECT_GT(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}), 1.0);
+  EXPECT_EQ(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-1.0, 1.0, 60.0}), 0.0);
+}
+
 TEST(Fit, DegenerateDataGivesNoNaN) {
   // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one
   // texel with too few samples, one cluster of identical samples.

@@ -52,9 +52,10 @@ struct FlatPatch {
     const Eigen::Vector3d to_light = view.light - texels[s.texel].position;
     return s.value[0] * view.intensity * to_light.normalized().z() / to_light.squaredNorm();
   }
-  std::vector<Sample> resample(const RadianceImage& image, bool cubic) const {
+  std::vector<Sample> resample(const RadianceImage& image, bool cubic, double lookup_tolerance = 0.1) const {
     ResampleOptions o;
     o.cubic = cubic;
+    o.lookup_tolerance = lookup_tolerance;
     return resample_view(texels, UnoccludedVisibility(texels), view, image, o);
   }
 };
@@ -94,6 +95,45 @@ TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
   }
   EXPECT_NEAR(least, 1.0, 1e-6);
   EXPECT_GT(most, 1e3);  // the lookups next to the spike do see it
+}
+
+// On the same highlight, the lookups that err most count least: a sample's weight falls where
+// the cubic and bilinear lookups part, and the weighted error (its spread and its mean) is less.
+TEST(Resample, UncertainLookupsCountLess) {
+  const FlatPatch patch;
+  const double sigma = 1.5 * patch.footprint;
+  auto radiance = [&](const Eigen::Vector3d& p) { return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma)); };
+  const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
+  const auto full = patch.resample(image, true, 0.0), weighed = patch.resample(image, true, 0.1);
+  ASSERT_EQ(full.size(), weighed.size());
+  double least = 1.0, bias_full = 0, bias_weighed = 0, err_full = 0, err_weighed = 0, w_full = 0, w_weighed = 0;
+  for (std::size_t k = 0; k < full.size(); ++k) {
+    const double cosines = patch.texels[full[k].texel].normal.dot((patch.view.camera.centre() - patch.texels[full[k].texel].position).normalized()) *
+                           patch.texels[full[k].texel].normal.dot((patch.view.light - patch.texels[full[k].texel].position).normalized());
+    EXPECT_NEAR(full[k].weight, cosines, 1e-6);  // tolerance 0: cos(theta_i) cos(theta_o) alone
+    EXPECT_EQ(full[k].value[0], weighed[k].value[0]);  // the value is the same; only its weight
+    EXPECT_LE(weighed[k].weight, full[k].weight * (1 + 1e-6));
+    least = std::min(least, double(weighed[k].weight / full[k].weight));
+    const double e = patch.radiance_of(full[k]) / radiance(patch.texels[full[k].texel].position) - 1;
+    bias_full += full[k].weight * e;
+    bias_weighed += weighed[k].weight * e;
+    err_full += full[k].weight * e * e;
+    err_weighed += weighed[k].weight * e * e;
+    w_full += full[k].weight;
+    w_weighed += weighed[k].weight;
+  }
+  const double rms_full = std::sqrt(err_full / w_full), rms_weighed = std::sqrt(err_weighed / w_weighed);
+  bias_full /= w_full;
+  bias_weighed /= w_weighed;
+  std::printf("least weight share %.3f; weighted RMS error %.4f, unweighted %.4f; mean error %.5f, unweighted %.5f\n", least,
+              rms_weighed, rms_full, bias_weighed, bias_full);
+  // Measured: the least share 0.158; RMS 0.0139 against 0.0158, mean 0.0059 against 0.0078.
+  EXPECT_LT(least, 0.5);  // the peak's worst lookups count less than half
+  EXPECT_LT(rms_weighed, 0.92 * rms_full);
+  EXPECT_LT(std::abs(bias_weighed), 0.8 * std::abs(bias_full));
+  ResampleOptions bad;
+  bad.lookup_tolerance = -1;
+  EXPECT_EQ(bad.validate(), "lookup_tolerance must be a finite number >= 0");
 }
 
 }  // namespace

@@ -28,6 +28,10 @@ struct FitOptions {
   // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
   double relative_noise = 0.02, absolute_noise = 1e-3;
   double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share
+  // Lobes closer than this are one material (lobe_contrast): a split into two such is refused,
+  // and two such clusters of like colour merge. The split's cost test alone keeps splits that
+  // fit the lookups' systematic errors, region by region, once samples are many.
+  double min_lobe_contrast = 0.15;
   double max_exponent = 500;
   double huber = 3.0;        // residuals beyond this many sigma count linearly (outliers)
   // A texel's lobe weight t is drawn towards its cluster's (1) as strongly as this many of its
@@ -87,5 +91,10 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
 
 // Lafortune value with the guard the fit uses: 0 where the lobe's base is <= 0.
 double lafortune_lobe(const Lobe& lobe, const float wi[3], const float wo[3]);
+
+// How far apart two lobes look: the largest |ln| ratio of their values in the mirror direction at
+// incidence 0, 30 and 60 degrees, and of their exponents (a width); infinite where one lobe is 0
+// and the other not.
+double lobe_contrast(const Lobe& a, const Lobe& b);
 
 }  // namespace gonio::planner

@@ -46,6 +46,11 @@ struct ResampleOptions {
   // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes;
   // never below the least of the four nearest pixels (the cubic's undershoot beside a peak).
   bool cubic = true;
+  // Where the radiance curves within a few pixels (a narrow highlight's peak, a material's
+  // border) the lookup errs most: a sample whose cubic and bilinear lookups differ by this share
+  // of its value counts half, by twice as much a fifth (weight / (1 + (difference / tolerance)^2)).
+  // 0: every lookup counts in full. Cubic lookups only.
+  double lookup_tolerance = 0.1;
   // Radiance below this (W m^-2 sr^-1, any channel) is noise, not a sample.
   double noise_floor = 0.0;
   std::string validate() const;
@@ -56,7 +61,7 @@ struct Sample {
   std::uint32_t texel = 0;
   float wi[3] = {}, wo[3] = {};  // local frame (tangent, bitangent, normal), towards light / camera
   float value[3] = {};           // BRDF value per channel (1/sr); channels beyond the view's: 0
-  float weight = 0;              // cos(theta_i) cos(theta_o)
+  float weight = 0;              // cos(theta_i) cos(theta_o), less where the lookup is uncertain
 };
 static_assert(sizeof(Sample) == 44);
 
