@@ -10,6 +10,7 @@
 #include "commands.h"
 
 #include "gonio/daemon/placement.h"
+#include "gonio/daemon/radiometry.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/calibration.h"
 #include "gonio/drivers/camera.h"
@@ -62,7 +63,7 @@ int print_status(gd::Gantry& g) {
 // The object's placement from silhouettes the rig photographs; the spec's own offset and turn
 // are the first guess.
 int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
-  daemon::PlacementCaptureOptions o;
+  daemon::AroundOptions o;
   o.views = c.views;
   const daemon::PlacementCalibration r = daemon::calibrate_placement(rig, spec.object, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
@@ -81,6 +82,24 @@ int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComma
     if (!out) throw std::runtime_error("cannot write '" + c.out + "'");
     std::printf("wrote %s\n", c.out.c_str());
   }
+  return 0;
+}
+
+// counts_per_radiance from a diffuse reference, written into the camera's calibration.
+int run_radiometry(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
+  daemon::RadiometryOptions o;
+  o.views.views = c.views;
+  const daemon::RadiometryCalibration r = daemon::calibrate_radiometry(rig, spec.object, c.albedo, o);
+  for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
+  std::printf("%zu views, %zu samples: counts_per_radiance %.6g (each view:", r.per_view.size(), r.samples, r.counts_per_radiance);
+  for (double v : r.per_view) std::printf(" %.6g", v);
+  std::printf(")\n");
+  if (r.per_channel.size() > 1) std::printf("per channel: %.6g %.6g %.6g\n", r.per_channel[0], r.per_channel[1], r.per_channel[2]);
+  if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
+  gd::CameraCalibration calibration = *rig.calibration();  // calibrate_radiometry needed one
+  calibration.counts_per_radiance = r.counts_per_radiance;
+  daemon::write_json_file(c.out, daemon::calibration_to_json(calibration));
+  std::printf("wrote %s\n", c.out.c_str());
   return 0;
 }
 
@@ -105,7 +124,7 @@ int run_calibrate(const RigCommand& c) {
               r.camera.distortion[3], r.camera.distortion[4]);
   std::printf("reprojection error: RMS %.4f px\n", r.rms);
   daemon::write_json_file(c.out, daemon::calibration_to_json(r.camera));
-  std::printf("wrote %s (counts_per_radiance 0: set it from a reference target)\n", c.out.c_str());
+  std::printf("wrote %s (counts_per_radiance 0: gonio rig radiometry measures it)\n", c.out.c_str());
   return 0;
 }
 
@@ -121,7 +140,7 @@ int run_rig(const RigCommand& c) {
     jog_degrees = parse_number(c.delta, "jog " + c.axis + " DELTA (degrees)");
   }
   std::optional<daemon::ScanSpec> spec;
-  if (c.action == "placement") spec = daemon::ScanSpec::load(c.scan);
+  if (c.action == "placement" || c.action == "radiometry") spec = daemon::ScanSpec::load(c.scan);
   gd::RigConfig config = gd::RigConfig::load(c.config);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
@@ -150,6 +169,8 @@ int run_rig(const RigCommand& c) {
       return run_response(rig, c.out, c.exposure_ms / 1000.0);
     } else if (c.action == "placement") {
       return run_placement(rig, *spec, c);
+    } else if (c.action == "radiometry") {
+      return run_radiometry(rig, *spec, c);
     } else if (c.action == "estop") {
       g.estop();
     } else if (c.action == "clear") {

@@ -7,7 +7,6 @@
 #include <stdexcept>
 
 #include "gonio/daemon/log.h"
-#include "gonio/drivers/colour.h"
 
 namespace gonio::daemon {
 
@@ -16,21 +15,6 @@ namespace gp = gonio::planner;
 
 namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
-}
-
-double azimuth_apart(double separation, double elevation) {
-  // Two directions at elevation e, azimuths d apart, are 2 asin(cos e sin(d / 2)) apart.
-  const double s = std::sin(0.5 * separation) / std::cos(elevation);
-  return s <= 1.0 ? 2.0 * std::asin(s) : std::numeric_limits<double>::quiet_NaN();
-}
-
-std::string PlacementCaptureOptions::validate() const {
-  if (views < 3 || views > 360) return "views must lie in [3, 360]";
-  if (elevations.empty()) return "at least one elevation is needed";
-  for (double e : elevations)
-    if (!(std::abs(e) < std::numbers::pi / 2)) return "each elevation must lie in (-90, 90) degrees";
-  if (!(light_margin >= 0.0 && light_margin < std::numbers::pi / 2)) return "light_margin must lie in [0, 90) degrees";
-  return hdr.validate();
 }
 
 gp::MeshAtTurn mesh_at_turn(const ObjectSpec& object) {
@@ -74,70 +58,20 @@ std::vector<std::uint8_t> silhouette_mask(const gd::HdrImage& image) {
   return gp::silhouette_mask(brightness);
 }
 
-PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const PlacementCaptureOptions& o) {
-  if (auto why = o.validate(); !why.empty()) throw std::invalid_argument(why);
+PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const AroundOptions& o) {
   auto log = logger("placement");
   const gp::MeshAtTurn mesh = mesh_at_turn(object);
-  gd::Gantry& gantry = rig.gantry();
-  if (!gantry.link().connected()) gantry.connect();
-  rig.open_devices();
-  const auto calibration = rig.calibration();
-  if (!calibration) throw std::invalid_argument("the camera is not calibrated (give [camera] calibration in the rig file)");
-  gp::PinholeCamera intrinsics;
-  intrinsics.width = calibration->width;
-  intrinsics.height = calibration->height;
-  intrinsics.fx = calibration->fx;
-  intrinsics.fy = calibration->fy;
-  intrinsics.cx = calibration->cx;
-  intrinsics.cy = calibration->cy;
-  intrinsics.distortion = calibration->distortion;
-
-  const gd::RigConfig& rc = rig.config();
-  const auto& tilt = rc.axis(gd::AxisRole::camera_elevation);
-  HdrSettings hdr = o.hdr;
-  if (!(hdr.exposure > 0)) hdr.exposure = rc.camera.exposure;
-  if (!rc.camera.response.empty()) hdr.response = load_response(rc.camera.response, rc.camera.format);
-
   PlacementCalibration out;
-  for (int k = 0; k < o.views; ++k) {
-    const double azimuth = 2.0 * std::numbers::pi * k / o.views;
-    const double elevation = std::clamp(o.elevations[k % o.elevations.size()], tilt.soft_min, tilt.soft_max);
-    const double apart = azimuth_apart(rc.min_separation + o.light_margin, elevation);
-    const std::string name = "view " + std::to_string(k + 1);
-    if (!std::isfinite(apart)) {
-      out.skipped.push_back(name + ": no light at its elevation is far enough from the camera");
-      continue;
-    }
-    const double light_azimuth = azimuth + apart;
-    auto along = [](double a, double e) { return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)); };
-    const Eigen::Vector3d camera = gantry.kinematics().camera_along(along(azimuth, elevation));
-    const Eigen::Vector3d light = gantry.kinematics().light_along(along(light_azimuth, elevation));
-    // A view the rig may not take is skipped; a fault while moving ends the calibration.
-    const auto joints = gantry.kinematics().inverse(camera, light, gantry.position());
-    std::string why = std::holds_alternative<std::string>(joints) ? "unreachable: " + std::get<std::string>(joints)
-                                                                  : gantry.why_unsafe(std::get<gd::Joints>(joints));
-    if (!why.empty()) {
-      out.skipped.push_back(name + ": " + why);
-      log->warn("placement: {} not taken: {}", name, why);
-      continue;
-    }
-    gantry.move_to(std::get<gd::Joints>(joints));
-    const gd::RigPose pose = gantry.kinematics().forward(gantry.position());
-    const HdrCapture capture = capture_hdr(rig, hdr);
-    if (capture.image.width != intrinsics.width || capture.image.height != intrinsics.height)
-      throw std::invalid_argument(name + ": the frame is " + std::to_string(capture.image.width) + " x " +
-                                  std::to_string(capture.image.height) + ", the calibration's " +
-                                  std::to_string(intrinsics.width) + " x " + std::to_string(intrinsics.height));
-    gp::SilhouetteView v{intrinsics.placed_at(pose.camera_in_object), {}};
+  std::vector<std::string> unused;
+  out.skipped = capture_around(rig, o, [&](AroundView& v) {
     try {
-      v.mask = silhouette_mask(capture.image);
+      out.views.push_back({v.camera, silhouette_mask(v.capture.image)});
     } catch (const std::invalid_argument& e) {
-      out.skipped.push_back(name + ": " + e.what());
-      log->warn("placement: {} not used: {}", name, e.what());
-      continue;
+      unused.push_back(v.name + ": " + e.what());
+      log->warn("placement: {} not used: {}", v.name, e.what());
     }
-    out.views.push_back(std::move(v));
-  }
+  });
+  out.skipped.insert(out.skipped.end(), unused.begin(), unused.end());
   if (out.views.size() < 3)
     throw std::invalid_argument("only " + std::to_string(out.views.size()) + " views could be taken (3 are needed)" +
                                 (out.skipped.empty() ? "" : ": " + out.skipped.front()));

@@ -7,6 +7,7 @@
 
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/placement.h"
+#include "gonio/daemon/radiometry.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/rig_config.h"
 #include "../planner/test_support.h"
@@ -172,4 +173,33 @@ TEST(Placement, TheLightStandsTheSeparationApartAtAnyElevation) {
       EXPECT_NEAR(std::acos(along(0.3, e).dot(along(0.3 + d, e))), sep, 1e-9) << e << " " << sep;
     }
   EXPECT_TRUE(std::isnan(gonio::daemon::azimuth_apart(0.5, 1.5)));  // near the pole nothing is 29 degrees away at 86
+}
+
+// The scale is the weighted median of value x pi / albedo; views that disagree are reported.
+TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
+  using gonio::planner::Sample;
+  auto view = [](std::initializer_list<std::pair<float, float>> values) {
+    std::vector<Sample> v;
+    for (auto [value, weight] : values) {
+      Sample s;
+      s.value[0] = value;
+      s.weight = weight;
+      v.push_back(s);
+    }
+    return v;
+  };
+  const double albedo = 0.5, k = albedo / std::numbers::pi;  // value = scale * albedo / pi
+  const auto c = gonio::daemon::radiometric_scale({view({{float(100 * k), 1}, {float(101 * k), 1}, {float(1000 * k), 0.1f}}),
+                                                   view({{float(100.5 * k), 2}})},
+                                                  1, albedo);
+  EXPECT_NEAR(c.counts_per_radiance, 100.5, 1e-3);
+  ASSERT_EQ(c.per_view.size(), 2u);
+  EXPECT_NEAR(c.per_view[0], 101.0, 1e-3);  // 1 of the weight 2.1 lies at 100: less than half
+  EXPECT_EQ(c.samples, 4u);
+  EXPECT_EQ(c.warning, "");
+  const auto apart = gonio::daemon::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
+  EXPECT_EQ(apart.warning, "the views disagree by 10.0 % (100 to 110): is the reference diffuse, and where its [object] says?");
+  EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 0.0), std::invalid_argument);
+  EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 1.2), std::invalid_argument);
+  EXPECT_THROW(gonio::daemon::radiometric_scale({{}, {}}, 1, 0.5), std::invalid_argument);
 }

@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "gonio/daemon/placement.h"
+#include "gonio/daemon/radiometry.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
@@ -372,6 +373,63 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
   EXPECT_LT(placed.rho_median, 0.02);
   EXPECT_LT(placed.rerender, 0.02);
   EXPECT_GT(unplaced.rerender, 2 * placed.rerender);
+}
+
+// The camera's radiometric scale from a diffuse reference: the simulated camera's own, which it
+// knows exactly, found again from photographs of a matte torus of known albedo standing off
+// the rig's centre.
+RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const ObjectSpec& reference, double albedo, double* truth) {
+  gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  sim::InProcessSim sim(rig, simc, 40.0);
+  Rig r(sim.rig());
+  r.gantry().connect();
+  r.gantry().home();
+  r.open_devices();
+  *truth = r.calibration()->counts_per_radiance;
+  return calibrate_radiometry(r, reference, albedo);
+}
+
+TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  simc.scene.material.clear();
+  simc.scene.numbers = {0.25, 0.0, 0.0, 1.0};  // Lambertian: rho_d = albedo / pi
+  simc.scene.offset = Eigen::Vector3d(0.006, 0.004, -0.003);
+  ObjectSpec reference;
+  reference.mesh = "torus";
+  reference.radius = simc.scene.radius;
+  reference.offset = simc.scene.offset;
+  double truth = 0;
+  const RadiometryCalibration c = measure_radiometry(simc, reference, 0.25 * std::numbers::pi, &truth);
+  std::printf("counts per radiance %.6g against the camera's %.6g (%+.3f %%); views %.6g to %.6g; %zu samples\n", c.counts_per_radiance,
+              truth, 100 * (c.counts_per_radiance / truth - 1), *std::min_element(c.per_view.begin(), c.per_view.end()),
+              *std::max_element(c.per_view.begin(), c.per_view.end()), c.samples);
+  EXPECT_EQ(c.per_view.size(), 6u);
+  EXPECT_TRUE(c.skipped.empty()) << c.skipped.front();
+  EXPECT_NEAR(c.counts_per_radiance / truth, 1.0, 0.01);
+  for (double v : c.per_view) EXPECT_NEAR(v / truth, 1.0, 0.02);
+  EXPECT_EQ(c.warning, "");
+  EXPECT_GT(c.samples, 5000u);
+}
+
+// A reference that stands 15 mm from where its spec says: each view's samples take other
+// pixels and normals, the views disagree by several per cent, and the calibration says so. (A
+// glossy one of the right albedo does not matter: the median passes over its highlights.)
+TEST(FitScanRadiometry, AReferenceNotWhereItsSpecSaysIsReported) {
+  if (!have_gl()) GTEST_SKIP() << "no GL context";
+  sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+  simc.scene.material = "paint";
+  ObjectSpec reference;
+  reference.mesh = "torus";
+  reference.radius = simc.scene.radius;
+  double truth = 0;
+  const RadiometryCalibration right = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
+  EXPECT_NEAR(right.counts_per_radiance / truth, 1.0, 0.01);
+  EXPECT_EQ(right.warning, "");
+  reference.offset = Eigen::Vector3d(0.015, 0, 0);
+  const RadiometryCalibration wrong = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
+  EXPECT_NE(wrong.warning.find("the views disagree by"), std::string::npos) << wrong.warning;
+  EXPECT_NE(wrong.warning.find("is the reference diffuse, and where its [object] says?"), std::string::npos) << wrong.warning;
 }
 
 }  // namespace

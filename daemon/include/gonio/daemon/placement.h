@@ -7,20 +7,10 @@
 #include <vector>
 
 #include "gonio/daemon/planning.h"
-#include "gonio/daemon/rig.h"
+#include "gonio/daemon/rig_views.h"
 #include "gonio/planner/placement.h"
 
 namespace gonio::daemon {
-
-struct PlacementCaptureOptions {
-  int views = 8;  // turntable angles, evenly around
-  // The camera's elevations, taken in turn; each clamped into the camera arm's soft limits.
-  std::vector<double> elevations = {0.26, 0.70};  // radians (15 and 40 degrees)
-  // The light's azimuth from the camera's: the rig's minimum separation plus this margin.
-  double light_margin = 0.09;  // radians (5 degrees)
-  HdrSettings hdr;             // exposure 0: the rig's [camera] exposure_ms
-  std::string validate() const;
-};
 
 struct PlacementCalibration {
   planner::Placement placement;
@@ -34,10 +24,6 @@ struct PlacementCalibration {
 // Above this disagreement a calibration carries a warning.
 inline constexpr double kPlacementDisagreementWarning = 0.08;
 
-// The azimuth step that puts two directions at this elevation `separation` apart (radians); NaN
-// where none does (the elevation too steep).
-double azimuth_apart(double separation, double elevation);
-
 // The object as the scan's spec describes it, in metres and centred as the planner centres it,
 // at any turn: what estimate_placement varies.
 planner::MeshAtTurn mesh_at_turn(const ObjectSpec& object);
@@ -45,10 +31,11 @@ planner::MeshAtTurn mesh_at_turn(const ObjectSpec& object);
 // The silhouette in an HDR capture: pixels clipped in every exposure count as object.
 std::vector<std::uint8_t> silhouette_mask(const drivers::HdrImage& image);
 
-// Moves the gantry through the views, photographs and measures; the spec's offset and turn are
-// the first guess. Throws std::invalid_argument for bad options, an uncalibrated camera or
-// fewer than three views taken, and the devices' errors.
-PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const PlacementCaptureOptions& options = {});
+// Moves the gantry through the views (the light just beyond the rig's minimum separation from
+// the camera, so that what the camera sees is lit), photographs and measures; the spec's offset
+// and turn are the first guess. Throws std::invalid_argument for bad options, an uncalibrated
+// camera or fewer than three views taken, and the devices' errors.
+PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const AroundOptions& options = {});
 
 // "offset_mm = [x, y, z]" and "turn_deg = t" for the scan's [object] table.
 std::string placement_toml(const planner::Placement& placement);
