@@ -105,6 +105,7 @@ struct RigCommand {
   // placement: the scan whose [object] is measured, and how many views
   std::string scan;
   int views = 8;
+  int radiometry_views = 6;
   double albedo = 0.0;  // radiometry: the reference's
 };
 

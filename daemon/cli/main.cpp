@@ -146,7 +146,7 @@ int main(int argc, char** argv) {
   auto* radiometry = rig_cmd->add_subcommand("radiometry", "the camera's counts_per_radiance from a diffuse reference of known albedo, for [camera] calibration");
   radiometry->add_option("scan", rig.scan, "a scan file (TOML) whose [object] is the reference, where it stands")->required();
   radiometry->add_option("--albedo", rig.albedo, "the reference's diffuse reflectance, 0 to 1 (a white standard's certificate)")->required();
-  radiometry->add_option("--views", rig.views, "photographs around the reference")->default_val(6);
+  radiometry->add_option("--views", rig.radiometry_views, "photographs around the reference")->capture_default_str();
   radiometry->add_option("--out", rig.out, "the calibration (JSON): the camera's, with counts_per_radiance set")->required();
   radiometry->callback([&] { rig.action = "radiometry"; });
   rig_cmd->add_subcommand("estop", "stop every axis and latch")->callback([&] { rig.action = "estop"; });

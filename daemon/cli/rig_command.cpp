@@ -88,7 +88,7 @@ int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComma
 // counts_per_radiance from a diffuse reference, written into the camera's calibration.
 int run_radiometry(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
   daemon::RadiometryOptions o;
-  o.views.views = c.views;
+  o.views.views = c.radiometry_views;
   const daemon::RadiometryCalibration r = daemon::calibrate_radiometry(rig, spec.object, c.albedo, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
   std::printf("%zu views, %zu samples: counts_per_radiance %.6g (each view:", r.per_view.size(), r.samples, r.counts_per_radiance);

@@ -59,6 +59,7 @@ std::vector<std::uint8_t> silhouette_mask(const gd::HdrImage& image) {
 }
 
 PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const AroundOptions& o) {
+  if (o.views < 3) throw std::invalid_argument("views must be 3 or more: the placement needs silhouettes from three sides");
   auto log = logger("placement");
   const gp::MeshAtTurn mesh = mesh_at_turn(object);
   PlacementCalibration out;

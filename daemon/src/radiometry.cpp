@@ -83,6 +83,8 @@ RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference
                                                         std::make_shared<gp::LafortuneModel>(),
                                                         std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
   const Eigen::Vector3d offset = reference.offset / R;
+  rig.open_devices();
+  if (!(rig.light_intensity() > 0)) throw std::invalid_argument("the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
   std::vector<std::vector<gp::Sample>> views;
   std::vector<std::string> empty;
   int channels = 0;
@@ -94,11 +96,15 @@ RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference
     g.light = v.pose.light_in_object / R - offset;
     g.intensity = rig.light_intensity();
     g.metres_per_unit = R;
-    if (!(g.intensity > 0)) throw std::invalid_argument("the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
     const gp::RadianceImage image = radiance_image(v.capture.image, 1.0);
     channels = image.channels;
     gp::ResampleStats stats;
-    auto samples = gp::resample_view(object.atlas.texels, *object.surface.visibility, g, image, {}, &stats);
+    std::vector<gp::Sample> samples;
+    try {
+      samples = gp::resample_view(object.atlas.texels, *object.surface.visibility, g, image, {}, &stats);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(v.name + ": " + e.what());
+    }
     if (samples.empty()) {
       empty.push_back(v.name + ": no valid sample (" + std::to_string(stats.seen_and_lit) + " texels seen and lit, " +
                       std::to_string(stats.invalid) + " on invalid pixels)");

@@ -16,6 +16,7 @@
 #include "gonio/daemon/log.h"
 #include "gonio/daemon/report_plot.h"
 #include "gonio/daemon/rig.h"
+#include "gonio/daemon/rig_views.h"
 #include "gonio/daemon/uncertainty_png.h"
 #include "gonio/planner/sample_file.h"
 
@@ -143,7 +144,8 @@ struct Reconstruction::Impl {
     write_mesh();
 
     // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as
-    // the planner counts it, but from the samples actually taken.
+    // the planner counts it, but from the samples actually taken, each with the weight the fit
+    // gives it (less where its lookup was uncertain).
     const gp::LafortuneModel model;
     const std::vector<double> beta = f.planner_beta(spec.planner.beta);
     gp::UncertaintyField field(object.atlas.texels.size(), 4, {});
@@ -259,24 +261,29 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
   std::error_code ec;
   fs::create_directories(m.dir, ec);
   if (ec) throw ReconstructionError("cannot make " + m.dir.string() + ": " + ec.message());
-  // The samples hold where the object stood: a spec whose object has changed since (a placement
-  // measured after the scan, another size) has them made again from the frames.
-  const fs::path object_file = m.dir / "object.json";
-  const nlohmann::json object = {{"mesh", spec.object.mesh}, {"units", spec.object.units}, {"up", spec.object.up},
-                                 {"turn_rad", spec.object.turn}, {"radius_m", spec.object.radius},
-                                 {"offset_m", to_json(spec.object.offset)}};
-  bool same_object = false;
+  // The samples hold where the object stood and how they were taken: a spec whose object has
+  // changed since (a placement measured after the scan, another size), or other resampling
+  // options, has them made again from the frames.
+  const fs::path made_for = m.dir / "samples.json";
+  const gp::ResampleOptions& ro = options.resample;
+  const nlohmann::json key = {
+      {"object", {{"mesh", spec.object.mesh}, {"units", spec.object.units}, {"up", spec.object.up}, {"turn_rad", spec.object.turn},
+                  {"radius_m", spec.object.radius}, {"offset_m", to_json(spec.object.offset)}}},
+      {"resample", {{"max_angle_rad", ro.max_angle}, {"edge_margin", ro.edge_margin}, {"cubic", ro.cubic},
+                    {"lookup_tolerance", ro.lookup_tolerance}, {"noise_floor", ro.noise_floor}}}};
+  bool same = false;
   try {
-    same_object = fs::exists(object_file) && read_json_file(object_file.string(), [](const JsonPath&) { return std::string("a key"); }) == object;
+    same = fs::exists(made_for) && read_json_file(made_for.string(), [](const JsonPath&) { return std::string("a key"); }) == key;
   } catch (const std::exception& e) {
-    m.log->warn("{}: {}", object_file.string(), e.what());
+    m.log->warn("{}: {}", made_for.string(), e.what());
   }
-  if (fs::exists(m.samples_file()) && !same_object) {
-    m.log->info("{}: samples made for the object as it was described before; resampling", m.samples_file().string());
+  if (fs::exists(m.samples_file()) && !same) {
+    m.log->info("{}: samples made for another object or resampling ({} says which); resampling", m.samples_file().string(),
+                made_for.string());
     fs::remove(m.samples_file());
   }
   try {
-    write_json_file(object_file.string(), object);
+    write_json_file(made_for.string(), key);
   } catch (const std::exception& e) {
     throw ReconstructionError(e.what());
   }
@@ -334,15 +341,7 @@ gp::ResampleStats Reconstruction::add_view(int index) {
     const Eigen::Vector3d offset = m.spec.object.offset / m.radius_m;
     g.light = read_vec(meta.at("light_in_object_m"), "light_in_object_m") / m.radius_m - offset;
     const Eigen::Vector3d eye = read_vec(meta.at("camera_in_object_m"), "camera_in_object_m") / m.radius_m;
-    gp::PinholeCamera cam;
-    cam.width = cal.width;
-    cam.height = cal.height;
-    cam.fx = cal.fx;
-    cam.fy = cal.fy;
-    cam.cx = cal.cx;
-    cam.cy = cal.cy;
-    cam.distortion = cal.distortion;
-    g.camera = cam.placed_at(eye).relative_to(offset);
+    g.camera = pinhole(cal).placed_at(eye).relative_to(offset);
   } catch (const std::exception& e) {
     m.fail(index, "view.json: " + std::string(e.what()));
   }

@@ -10,6 +10,7 @@
 #include "gonio/daemon/image_files.h"
 #include "gonio/daemon/input.h"
 #include "gonio/daemon/log.h"
+#include "gonio/daemon/rig_views.h"
 #include "gonio/drivers/colour.h"
 #include "gonio/drivers/devices.h"
 
@@ -220,24 +221,14 @@ void write_frame_png(const std::string& path, const gd::Frame& f) {
 
 void write_radiance_exr(const std::string& path, const gd::HdrImage& img) {
   const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
-  std::vector<float> valid01(img.flags.size());
-  for (std::size_t i = 0; i < valid01.size(); ++i) valid01[i] = (img.flags[i] & gd::kHdrValid) ? 1.0f : 0.0f;
-  std::vector<float> rgb = img.radiance, rgb_valid = valid01;
-  if (gd::is_bayer(img.format)) {
-    rgb = gd::demosaic(img.radiance, img.width, img.height, img.format);
-    rgb_valid = gd::demosaic(valid01, img.width, img.height, img.format);
-  }
-  const int ch = gd::is_bayer(img.format) ? 3 : gd::channels(img.format);
+  const planner::RadianceImage r = radiance_image(img, 1.0);  // counts per second, as merged
+  const int ch = r.channels;
   std::vector<std::string> names = ch == 3 ? std::vector<std::string>{"R", "G", "B"} : std::vector<std::string>{"Y"};
   names.push_back("valid");
   std::vector<std::vector<float>> planes(ch + 1, std::vector<float>(n));
   for (std::size_t i = 0; i < n; ++i) {
-    bool all = true;
-    for (int c = 0; c < ch; ++c) {
-      planes[c][i] = rgb[i * ch + c];
-      all = all && rgb_valid[i * ch + c] == 1.0f;  // a mean of ones and zeros is one only if all are
-    }
-    planes[ch][i] = all ? 1.0f : 0.0f;
+    for (int c = 0; c < ch; ++c) planes[c][i] = r.values[i * ch + c];
+    planes[ch][i] = r.valid[i] ? 1.0f : 0.0f;
   }
   std::vector<std::pair<std::string, const float*>> channels;
   for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());

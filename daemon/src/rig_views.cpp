@@ -29,18 +29,22 @@ double azimuth_apart(double separation, double elevation) {
   return s <= 1.0 ? 2.0 * std::asin(s) : std::numeric_limits<double>::quiet_NaN();
 }
 
+gp::PinholeCamera pinhole(const gd::CameraCalibration& calibration) {
+  gp::PinholeCamera c;
+  c.width = calibration.width;
+  c.height = calibration.height;
+  c.fx = calibration.fx;
+  c.fy = calibration.fy;
+  c.cx = calibration.cx;
+  c.cy = calibration.cy;
+  c.distortion = calibration.distortion;
+  return c;
+}
+
 gp::PinholeCamera calibrated_intrinsics(Rig& rig) {
   const auto calibration = rig.calibration();
   if (!calibration) throw std::invalid_argument("the camera is not calibrated (give [camera] calibration in the rig file)");
-  gp::PinholeCamera c;
-  c.width = calibration->width;
-  c.height = calibration->height;
-  c.fx = calibration->fx;
-  c.fy = calibration->fy;
-  c.cx = calibration->cx;
-  c.cy = calibration->cy;
-  c.distortion = calibration->distortion;
-  return c;
+  return pinhole(*calibration);
 }
 
 std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o, const std::function<void(AroundView&)>& take) {

@@ -245,7 +245,7 @@ void align(Chart& c) {
   mean /= double(c.uv.size());
   Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
   for (const auto& p : c.uv) cov += (p - mean) * (p - mean).transpose();
-  // The major axis along x: flat charts, low shelves.
+  // The major axis along x: a flat box, which the packing may still turn.
   const Eigen::Matrix2d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvectors();  // ascending
   Eigen::Matrix2d r;
   r << axes.col(1).transpose(), axes.col(0).transpose();
@@ -260,26 +260,64 @@ void align(Chart& c) {
   c.size = hi - lo;
 }
 
-// Shelf packing at `scale` atlas pixels per unit length, charts in order, `gutter` texels apart;
-// the charts' pixel origins, or false where they do not fit.
+// A chart's place on the atlas: the corner of its cell (the gutter, then the chart) and whether
+// it is turned a quarter.
+struct Placement {
+  Eigen::Vector2i origin = Eigen::Vector2i::Zero();
+  bool turned = false;
+};
+
+// Skyline packing at `scale` atlas pixels per unit length, charts in order, `gutter` texels
+// apart: each chart, as it is or turned a quarter, where its top ends lowest (then leftmost),
+// resting on the charts below. The places, or false where they do not fit.
 bool pack(const std::vector<Chart>& charts, const std::vector<std::size_t>& order, double scale, int R, int gutter,
-          std::vector<Eigen::Vector2i>* origin) {
-  if (origin) origin->assign(charts.size(), Eigen::Vector2i::Zero());
-  int x = 0, y = 0, shelf = 0;
+          std::vector<Placement>* places) {
+  if (places) places->assign(charts.size(), Placement{});
+  struct Segment {
+    int x, width, y;
+  };
+  std::vector<Segment> skyline{{0, R, 0}};
   for (std::size_t i : order) {
     // A cell: the gutter, then the chart (its texel centres half a texel in from its box).
-    const int w = gutter + static_cast<int>(std::ceil(scale * charts[i].size.x())) + 1;
-    const int h = gutter + static_cast<int>(std::ceil(scale * charts[i].size.y())) + 1;
-    if (w > R || h > R) return false;
-    if (x + w > R) {
-      x = 0;
-      y += shelf;
-      shelf = 0;
+    const int w0 = gutter + static_cast<int>(std::ceil(scale * charts[i].size.x())) + 1;
+    const int h0 = gutter + static_cast<int>(std::ceil(scale * charts[i].size.y())) + 1;
+    int best_top = R + 1, best_x = 0, best_w = 0, best_h = 0;
+    bool best_turned = false;
+    for (bool turned : {false, true}) {
+      const int w = turned ? h0 : w0, h = turned ? w0 : h0;
+      if (w > R || h > R) continue;
+      for (std::size_t k = 0; k < skyline.size(); ++k) {
+        const int x = skyline[k].x;
+        if (x + w > R) break;
+        int y = 0;
+        for (std::size_t m = k; m < skyline.size() && skyline[m].x < x + w; ++m) y = std::max(y, skyline[m].y);
+        if (y + h < best_top || (y + h == best_top && x < best_x)) {
+          best_top = y + h;
+          best_x = x;
+          best_w = w;
+          best_h = h;
+          best_turned = turned;
+        }
+      }
     }
-    if (y + h > R) return false;
-    if (origin) (*origin)[i] = {x + gutter, y + gutter};
-    x += w;
-    shelf = std::max(shelf, h);
+    if (best_top > R) return false;
+    if (places) (*places)[i] = {{best_x + gutter, best_top - best_h + gutter}, best_turned};
+    // The skyline under [best_x, best_x + best_w) rises to the chart's top.
+    std::vector<Segment> next;
+    for (const Segment& s : skyline) {
+      const int a = s.x, b = s.x + s.width;
+      if (b <= best_x || a >= best_x + best_w) {
+        next.push_back(s);
+        continue;
+      }
+      if (a < best_x) next.push_back({a, best_x - a, s.y});
+      if (a <= best_x) next.push_back({best_x, best_w, best_top});
+      if (b > best_x + best_w) next.push_back({best_x + best_w, b - best_x - best_w, s.y});
+    }
+    skyline.clear();
+    for (const Segment& s : next)
+      if (!skyline.empty() && skyline.back().y == s.y) skyline.back().width += s.width;
+      else skyline.push_back(s);
   }
   return true;
 }
@@ -304,7 +342,7 @@ ChartLayout chart_layout(const Mesh& mesh, int R, int gutter) {
   }
   std::vector<std::size_t> order(charts.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return charts[a].size.y() > charts[b].size.y(); });
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return charts[a].size.maxCoeff() > charts[b].size.maxCoeff(); });
   if (!pack(charts, order, 0.0, R, gutter, nullptr))
     throw MeshError("a chart atlas of " + std::to_string(charts.size()) + " charts does not fit " + std::to_string(R) + "^2 texels");
   // The largest scale that still fits.
@@ -316,15 +354,19 @@ ChartLayout chart_layout(const Mesh& mesh, int R, int gutter) {
     const double mid = 0.5 * (lo + hi);
     (pack(charts, order, mid, R, gutter, nullptr) ? lo : hi) = mid;
   }
-  std::vector<Eigen::Vector2i> origin;
-  pack(charts, order, lo, R, gutter, &origin);
+  std::vector<Placement> places;
+  pack(charts, order, lo, R, gutter, &places);
   ChartLayout out;
   out.charts = charts.size();
   out.uv.assign(3 * mesh.triangles.size(), Eigen::Vector2d::Zero());  // triangles of no area: no texel
   for (std::size_t i = 0; i < charts.size(); ++i)
     for (std::size_t j = 0; j < charts[i].tris.size(); ++j)
-      for (int k = 0; k < 3; ++k)
-        out.uv[3 * static_cast<std::size_t>(charts[i].tris[j]) + k] = origin[i].cast<double>() + Eigen::Vector2d::Constant(0.5) + lo * charts[i].uv[3 * j + k];
+      for (int k = 0; k < 3; ++k) {
+        // A quarter turn (u, v) -> (height - v, u) keeps the box's corner at 0 and the winding.
+        const Eigen::Vector2d& p = charts[i].uv[3 * j + k];
+        const Eigen::Vector2d q = places[i].turned ? Eigen::Vector2d(charts[i].size.y() - p.y(), p.x()) : p;
+        out.uv[3 * static_cast<std::size_t>(charts[i].tris[j]) + k] = places[i].origin.cast<double>() + Eigen::Vector2d::Constant(0.5) + lo * q;
+      }
   return out;
 }
 

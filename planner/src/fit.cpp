@@ -41,12 +41,13 @@ double lafortune_lobe(const Lobe& l, const float wi[3], const float wo[3]) {
 
 double lobe_contrast(const Lobe& a, const Lobe& b) {
   double contrast = (a.n > 0 && b.n > 0) ? std::abs(std::log(a.n / b.n)) : std::numeric_limits<double>::infinity();
+  // Log values, without the exponential's underflow or cap; a base at or below the lobe's guard
+  // counts as the guard (a lobe of 0 there).
   for (double theta : {0.0, std::numbers::pi / 6, std::numbers::pi / 3}) {
-    const float s = static_cast<float>(std::sin(theta)), c = static_cast<float>(std::cos(theta));
-    const float wi[3] = {s, 0.0f, c}, wo[3] = {-s, 0.0f, c};
-    const double fa = lafortune_lobe(a, wi, wo), fb = lafortune_lobe(b, wi, wo);
-    if (fa > 0 && fb > 0) contrast = std::max(contrast, std::abs(std::log(fa / fb)));
-    else if (fa > 0 || fb > 0) return std::numeric_limits<double>::infinity();
+    const double s2 = std::pow(std::sin(theta), 2), c2 = std::pow(std::cos(theta), 2);  // the mirror direction: wi.xy . wo.xy = -s2
+    const double base_a = -a.c_xy * s2 + a.c_z * c2, base_b = -b.c_xy * s2 + b.c_z * c2;
+    if (!(base_a > 1e-12) && !(base_b > 1e-12)) continue;  // both 0 there
+    contrast = std::max(contrast, std::abs(a.n * std::log(std::max(1e-12, base_a)) - b.n * std::log(std::max(1e-12, base_b))));
   }
   return contrast;
 }
@@ -595,30 +596,33 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // noise fit their peaks apart. Candidates by how well one's lobe fits the other's texels.
   auto merge_alike = [&] {
     for (;;) {
-      std::vector<std::tuple<double, int, int>> pairs;
+      // Pairs of one material first (they merge whatever the cost), then the best-scored 3 others.
+      std::vector<std::tuple<bool, double, int, int>> pairs;
       std::vector<double> rho;
       double t;
+      std::size_t one_material_pairs = 0;
       for (std::size_t a = 0; a < clusters.size(); ++a) {
         const auto texels_of = members(static_cast<int>(a));
         for (std::size_t b = 0; b < clusters.size(); ++b) {
           if (a == b || !alike(clusters[a].diffuse, clusters[b].diffuse)) continue;
+          const bool distinct = !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
+          one_material_pairs += !distinct;
           double cost = 0;
           for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
-          pairs.emplace_back((cost - clusters[a].cost) / std::max(clusters[a].cost + clusters[b].cost, 1e-300), static_cast<int>(a), static_cast<int>(b));
+          pairs.emplace_back(distinct, (cost - clusters[a].cost) / std::max(clusters[a].cost + clusters[b].cost, 1e-300), static_cast<int>(a),
+                             static_cast<int>(b));
         }
       }
       std::sort(pairs.begin(), pairs.end());
       bool merged = false;
-      for (std::size_t k = 0; k < std::min<std::size_t>(pairs.size(), 3) && !merged; ++k) {
-        const auto [score, from, into] = pairs[k];
+      for (std::size_t k = 0; k < std::min<std::size_t>(pairs.size(), one_material_pairs + 3) && !merged; ++k) {
+        const auto [distinct, score, from, into] = pairs[k];
         std::vector<std::size_t> both = members(from), other = members(into);
         both.insert(both.end(), other.begin(), other.end());
         std::sort(both.begin(), both.end());
         ClusterFit joint = clusters[static_cast<std::size_t>(into)];
         const double cost = fitter.fit_cluster(both, joint, false);
-        const bool one_material = lobe_contrast(clusters[static_cast<std::size_t>(from)].lobe, clusters[static_cast<std::size_t>(into)].lobe) <
-                                  options.min_lobe_contrast;
-        if (!one_material &&
+        if (distinct &&
             !(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost + clusters[static_cast<std::size_t>(into)].cost)))
           continue;
         clusters[static_cast<std::size_t>(into)] = joint;

@@ -181,6 +181,13 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   EXPECT_LT(lobe_contrast(Lobe{-1.0, 1.0, 57.0}, Lobe{-1.0, 1.0, 63.0}), FitOptions{}.min_lobe_contrast);
   EXPECT_GT(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}), 1.0);
   EXPECT_EQ(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-1.0, 1.0, 60.0}), 0.0);
+  // Symmetric, and finite where a lobe is 0 at some of the angles (c_z < 0: nothing at normal
+  // incidence) or its value would under- or overflow a double.
+  const Lobe grazing{-1.0, -0.5, 10.0}, other{-1.0, -0.5, 12.0}, huge{-2.0, 2.0, 500.0}, tiny{-0.1, 0.1, 500.0};
+  EXPECT_EQ(lobe_contrast(grazing, other), lobe_contrast(other, grazing));
+  EXPECT_NEAR(lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)), 1e-9);  // at 60 degrees only
+  EXPECT_NEAR(lobe_contrast(huge, Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);  // values of 2^500 and 2^501
+  EXPECT_NEAR(lobe_contrast(tiny, Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
 TEST(Fit, DegenerateDataGivesNoNaN) {

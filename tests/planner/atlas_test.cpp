@@ -136,8 +136,9 @@ void expect_charts(const Mesh& mesh, int resolution, double max_spread) {
   const SurfaceAtlas a = build_atlas(mesh, {.resolution = resolution, .uv = UvSource::generated, .charts = true});
   EXPECT_TRUE(Contains(a.source, "charts (")) << a.source;
   expect_consistent(a);
-  // Chart boxes on shelves: 39-46 % of the atlas is surface on the torus, the duck and the bunny.
-  EXPECT_GT(a.texels.size(), static_cast<std::size_t>(resolution) * resolution * 35 / 100) << "charts packed loosely";
+  // Chart boxes on a skyline: 49, 49 and 42 % of the atlas is surface on the torus, the duck and
+  // the bunny.
+  EXPECT_GT(a.texels.size(), static_cast<std::size_t>(resolution) * resolution * 40 / 100) << "charts packed loosely";
   for (const auto& uv : a.corner_uv) {
     EXPECT_GE(uv.minCoeff(), 0.0f);
     EXPECT_LE(uv.maxCoeff(), 1.0f);

@@ -32,7 +32,9 @@ struct AroundView {
   HdrCapture capture;
 };
 
-// The calibrated camera's intrinsics. Throws std::invalid_argument where it is not calibrated.
+// A calibration's intrinsics and distortion as the planner's camera model (its pose: none yet).
+planner::PinholeCamera pinhole(const drivers::CameraCalibration& calibration);
+// The calibrated camera's. Throws std::invalid_argument where it is not calibrated.
 planner::PinholeCamera calibrated_intrinsics(Rig& rig);
 
 // Connects, opens the devices, and calls `take` with each view taken, in order; returns the views
