@@ -83,6 +83,7 @@ RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference
                                                         std::make_shared<gp::LafortuneModel>(),
                                                         std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
   const Eigen::Vector3d offset = reference.offset / R;
+  if (!rig.gantry().link().connected()) rig.gantry().connect();  // a light on the gantry's bus answers through it
   rig.open_devices();
   if (!(rig.light_intensity() > 0)) throw std::invalid_argument("the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
   std::vector<std::vector<gp::Sample>> views;

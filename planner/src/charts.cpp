@@ -343,12 +343,15 @@ ChartLayout chart_layout(const Mesh& mesh, int R, int gutter) {
   std::vector<std::size_t> order(charts.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return charts[a].size.maxCoeff() > charts[b].size.maxCoeff(); });
-  if (!pack(charts, order, 0.0, R, gutter, nullptr))
+  // At any scale above 0 a cell is at least a texel wider than at 0: the least that can fit.
+  constexpr double kLeast = 1e-9;
+  if (!pack(charts, order, kLeast, R, gutter, nullptr))
     throw MeshError("a chart atlas of " + std::to_string(charts.size()) + " charts does not fit " + std::to_string(R) + "^2 texels");
-  // The largest scale that still fits.
+  // The largest scale that still fits (feasibility is not quite monotone in the scale: this is a
+  // scale that fits, near the largest).
   double area = 0;
   for (double a : g.area) area += a;
-  double lo = 0.0, hi = 2.0 * R / std::sqrt(area + 1e-300);
+  double lo = kLeast, hi = 2.0 * R / std::sqrt(area + 1e-300);
   while (pack(charts, order, hi, R, gutter, nullptr)) hi *= 2.0;
   for (int it = 0; it < 40; ++it) {
     const double mid = 0.5 * (lo + hi);

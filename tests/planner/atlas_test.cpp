@@ -186,12 +186,11 @@ TEST(Atlas, ChartsForAScannedMesh) {
   expect_charts(mesh, 1024, 3.0);
 }
 
-TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
-  // 3,000 separate triangles, each a chart of its own needing a cell of 3 x 3 texels or more: far
-  // too many for 64^2 texels, where one cell per pair of triangles still fits.
+// Separate triangles on a sphere, each a chart of its own.
+Mesh triangle_soup(int count) {
   Mesh soup;
-  for (int k = 0; k < 3000; ++k) {
-    const double z = 2.0 * (k + 0.5) / 3000 - 1.0, r = std::sqrt(1 - z * z), phi = 2.399963 * k;  // a Fibonacci sphere
+  for (int k = 0; k < count; ++k) {
+    const double z = 2.0 * (k + 0.5) / count - 1.0, r = std::sqrt(1 - z * z), phi = 2.399963 * k;  // a Fibonacci sphere
     const Eigen::Vector3d p(0.5 * r * std::cos(phi), 0.5 * r * std::sin(phi), 0.5 * z);
     const Eigen::Vector3d n = p.normalized(), t = n.unitOrthogonal() * 0.01, b = n.cross(t);
     const int first = static_cast<int>(soup.positions.size());
@@ -199,11 +198,21 @@ TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
     soup.triangles.push_back({first, first + 1, first + 2});
   }
   compute_corner_normals(soup, 1.0);
-  const SurfaceAtlas a = build_atlas(soup, {.resolution = 64, .uv = UvSource::generated, .charts = true});
-  EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
-  EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
-  expect_consistent(a);
-  EXPECT_GT(a.texels.size(), 1000u);
+  return soup;
+}
+
+TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
+  // 3,000 charts needing a cell of 3 x 3 texels or more: far too many for 64^2 texels, where one
+  // cell per pair of triangles still fits. And 300: cells of 3 x 3 at no size would fit (441),
+  // but any chart of some size takes 4 x 4 (256 fit), so they do not either.
+  for (int count : {3000, 300}) {
+    SCOPED_TRACE(count);
+    const SurfaceAtlas a = build_atlas(triangle_soup(count), {.resolution = 64, .uv = UvSource::generated, .charts = true});
+    EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
+    EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
+    expect_consistent(a);
+    EXPECT_GT(a.texels.size(), count == 3000 ? 1000u : 250u);
+  }
 }
 
 TEST(Atlas, ClearErrors) {
