@@ -1,5 +1,6 @@
 #include "gonio/drivers/calibration.h"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 
@@ -167,7 +168,17 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
       r.rejected.push_back(names[k] + ": no " + std::to_string(o.columns) + "x" + std::to_string(o.rows) + " chessboard found");
       continue;
     }
-    cv::cornerSubPix(g, corners, cv::Size(11, 11), cv::Size(-1, -1), cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+    // The refinement's window stays within its own square: a board that is small or seen
+    // slanted in the frame would pull each corner towards its neighbours.
+    double nearest = 1e300;
+    for (int j = 0; j < o.rows; ++j)
+      for (int i = 0; i < o.columns; ++i) {
+        const cv::Point2f p = corners[static_cast<std::size_t>(j * o.columns + i)];
+        if (i + 1 < o.columns) nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>(j * o.columns + i + 1)] - p));
+        if (j + 1 < o.rows) nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>((j + 1) * o.columns + i)] - p));
+      }
+    const int half = std::clamp(static_cast<int>(0.5 * nearest) - 1, 2, 11);
+    cv::cornerSubPix(g, corners, cv::Size(half, half), cv::Size(-1, -1), cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
     image_points.push_back(corners);
     object_points.push_back(object);
   }
