@@ -25,6 +25,7 @@ std::string FitOptions::validate() const {
     return "the noise model needs relative_noise >= 0 and absolute_noise > 0";
   if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
   if (!(min_lobe_contrast >= 0) || !std::isfinite(min_lobe_contrast)) return "min_lobe_contrast must be a finite number >= 0";
+  if (!(split_significance >= 0) || !std::isfinite(split_significance)) return "split_significance must be a finite number >= 0";
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
   if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
@@ -578,7 +579,20 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       continue;
     }
     const double cost = fitter.fit_cluster(in_a, a, false) + fitter.fit_cluster(in_b, b, false);
-    if (!(cost < (1.0 - options.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast) {
+    // Two lobes the samples cannot tell apart (their difference within split_significance
+    // standard deviations of their estimates: a weak lobe seen on few texels) are one.
+    auto significant = [&] {
+      if (!(options.split_significance > 0)) return true;
+      ClusterFit ca = a, cb = b;
+      Eigen::Matrix3d sa, sb;
+      fitter.fit_diffuse_lobe(in_a, ca, &sa);
+      fitter.fit_diffuse_lobe(in_b, cb, &sb);
+      const Eigen::Matrix3d s = sa + sb;
+      if (!s.allFinite() || s.isZero()) return true;  // no covariance to judge by
+      const Eigen::Vector3d d(a.lobe.c_xy - b.lobe.c_xy, a.lobe.c_z - b.lobe.c_z, a.lobe.n - b.lobe.n);
+      return d.dot(s.ldlt().solve(d)) >= options.split_significance * options.split_significance;
+    };
+    if (!(cost < (1.0 - options.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast || !significant()) {
       final_[static_cast<std::size_t>(worst)] = true;
       continue;
     }

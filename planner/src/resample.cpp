@@ -37,6 +37,16 @@ void cubic_weights(double t, double w[4]) {
   w[3] = 0.5 * (t3 - t2);
 }
 
+// A cubic's value between the middle two of four samples, kept where the samples allow it: never
+// below the lesser of the two, and above the greater only where they stand higher than the outer
+// two (a peak between them). Where the samples run one way (a highlight's flank, a material's
+// border) the value lies between its two neighbours, so a step two pixels off cannot reach in.
+double shaped(double cubic, const double v[4]) {
+  const double lo = std::min(v[1], v[2]), hi = std::max(v[1], v[2]);
+  const bool peak = v[1] > v[0] && v[2] > v[3];
+  return std::max(lo, peak ? cubic : std::min(cubic, hi));
+}
+
 }  // namespace
 
 std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility, const ViewGeometry& view,
@@ -113,12 +123,18 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
       for (int c = 0; c < C; ++c) {
         auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
         double L = 0;
-        for (int j = 0; j < 4; ++j)
-          for (int k = 0; k < 4; ++k)
-            if (wx[k] != 0 && wy[j] != 0) L += wy[j] * wx[k] * v(x0 - 1 + k, y0 - 1 + j);
-        // Beside a peak the cubic dips below its neighbours (a weight of -0.07): never below the
-        // least of the four nearest.
-        L = std::max(L, std::min({v(x0, y0), v(x0 + 1, y0), v(x0, y0 + 1), v(x0 + 1, y0 + 1)}));
+        if (options.cubic) {
+          // Along each of the four rows, then down the four results, each pass kept in shape.
+          double rows[4];
+          for (int j = 0; j < 4; ++j) {
+            const double row[4] = {v(x0 - 1, y0 - 1 + j), v(x0, y0 - 1 + j), v(x0 + 1, y0 - 1 + j), v(x0 + 2, y0 - 1 + j)};
+            rows[j] = shaped(wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3], row);
+          }
+          L = shaped(wy[0] * rows[0] + wy[1] * rows[1] + wy[2] * rows[2] + wy[3] * rows[3], rows);
+        } else {
+          for (int j = 1; j < 3; ++j)
+            for (int k = 1; k < 3; ++k) L += wy[j] * wx[k] * v(x0 - 1 + k, y0 - 1 + j);
+        }
         if (options.cubic) {
           const double bilinear = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) + ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
           spread = std::max(spread, std::abs(L - bilinear) / std::max(L, 1e-300));

@@ -220,8 +220,8 @@ bool have_gl() {
 
 // A material and the held-out re-render error its 12-view scan is held to: as measured (README,
 // "The fit"), with a margin. The random patches are not yet at the 2 % the fit aims for, and
-// the sharp metal lobe and the two-material object reach it with some planner seeds only
-// (GONIO_FIT_SEED); these bounds catch regressions.
+// the sharp metal lobe reaches it with most planner seeds (GONIO_FIT_SEED), not all; these
+// bounds catch regressions.
 struct Case {
   const char* material;
   double rerender_bound;
@@ -240,7 +240,7 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.03}, Case{"mixed", 0.04},
+                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.03}, Case{"mixed", 0.025},
                                            Case{"patches", 0.12}),
                          [](const auto& info) { return std::string(info.param.material); });
 

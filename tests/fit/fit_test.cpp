@@ -190,6 +190,28 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   EXPECT_NEAR(lobe_contrast(tiny, Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
+// A weak, broad lobe (a tenth of the diffuse at its peak) on few texels: the cost test and the
+// contrast alone split it by its samples' noise into lobes the samples cannot tell apart; the
+// split's significance keeps it one.
+TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
+  Truth truth;
+  for (std::size_t i = 0; i < 40; ++i) {
+    truth.rho.push_back({0.55, 0, 0});
+    truth.lobe.push_back({-0.25, 0.25, 2.0});
+  }
+  int split_without = 0, split_with = 0;
+  for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+    const auto samples = draw(truth, 12, 1, seed);
+    FitOptions without;
+    without.split_significance = 0.0;
+    split_without += fit_svbrdf(samples, 40, 1, without).clusters.size() > 1;
+    split_with += fit_svbrdf(samples, 40, 1, {}).clusters.size() > 1;
+  }
+  std::printf("split in %d of 8 draws without the significance, %d with\n", split_without, split_with);
+  EXPECT_GE(split_without, 1);
+  EXPECT_EQ(split_with, 0);
+}
+
 TEST(Fit, DegenerateDataGivesNoNaN) {
   // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one
   // texel with too few samples, one cluster of identical samples.

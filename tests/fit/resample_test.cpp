@@ -97,6 +97,31 @@ TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
   EXPECT_GT(most, 1e3);  // the lookups next to the spike do see it
 }
 
+// A material's border, a step from 1 to 0.2 across a column: the cubic's outer pixels reach
+// across it where the nearest four do not, and its overshoot (up to 7 % of the step) would make a
+// sample of one material partly the other's. Kept in shape, every lookup whose nearest four lie
+// on one side gives that side exactly.
+TEST(Resample, ALookupBesideAStepTakesNothingFromAcrossIt) {
+  const FlatPatch patch;
+  const RadianceImage image = patch.frame([](const Eigen::Vector3d&, int x, int) { return x < 33 ? 1.0 : 0.2; });
+  const auto samples = patch.resample(image, true, 0.0);
+  ASSERT_EQ(samples.size(), patch.texels.size());
+  int one_side = 0;
+  double worst = 0;
+  for (const Sample& s : samples) {
+    Eigen::Vector2d px;
+    ASSERT_TRUE(patch.view.camera.project(patch.texels[s.texel].position, px));
+    const int x0 = static_cast<int>(std::floor(px.x() - 0.5));
+    if (x0 + 1 < 33 || x0 >= 33) {  // the nearest four on one side
+      ++one_side;
+      worst = std::max(worst, std::abs(patch.radiance_of(s) - (x0 < 33 ? 1.0 : 0.2)));
+    }
+  }
+  std::printf("%d lookups with their nearest four on one side: worst error %.2e\n", one_side, worst);
+  EXPECT_GT(one_side, 400);
+  EXPECT_LT(worst, 1e-6);
+}
+
 // On the same highlight, the lookups that err most count least: a sample's weight falls where
 // the cubic and bilinear lookups part, and the weighted error (its spread and its mean) is less.
 TEST(Resample, UncertainLookupsCountLess) {

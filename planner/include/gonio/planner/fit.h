@@ -32,6 +32,10 @@ struct FitOptions {
   // and two such clusters of like colour merge. The split's cost test alone keeps splits that
   // fit the lookups' systematic errors, region by region, once samples are many.
   double min_lobe_contrast = 0.15;
+  // A split's two lobes must differ by this many standard deviations of their estimates
+  // (Mahalanobis, ceres::Covariance; 0: not asked): a weak lobe on few texels is not split by
+  // noise.
+  double split_significance = 3.0;
   double max_exponent = 500;
   double huber = 3.0;        // residuals beyond this many sigma count linearly (outliers)
   // A texel's lobe weight t is drawn towards its cluster's (1) as strongly as this many of its

@@ -43,8 +43,10 @@ struct ResampleOptions {
   // things); the cubic lookup reads one pixel around them, so it checks at least that.
   int edge_margin = 1;
   // The radiance between pixel centres by Catmull-Rom (4 x 4 pixels) rather than bilinear (2 x 2):
-  // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes;
-  // never below the least of the four nearest pixels (the cubic's undershoot beside a peak).
+  // a sharp highlight only a few pixels wide keeps its height. Slightly noisier on broad lobes.
+  // Kept in shape, row by row and then down: never below the lesser of the two nearest pixels
+  // (the cubic's undershoot beside a peak), and above the greater only at a peak, so a step a
+  // pixel or two away (a material's border) does not reach in.
   bool cubic = true;
   // Where the radiance curves within a few pixels (a narrow highlight's peak, a material's
   // border) the lookup errs most: a sample whose cubic and bilinear lookups differ by this share
