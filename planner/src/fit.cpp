@@ -581,16 +581,18 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     const double cost = fitter.fit_cluster(in_a, a, false) + fitter.fit_cluster(in_b, b, false);
     // Two lobes the samples cannot tell apart (their difference within split_significance
     // standard deviations of their estimates: a weak lobe seen on few texels) are one.
+    // The lobes compared are those whose covariance is taken (each child's diffuse and lobe
+    // fitted together); where Ceres finds none (a lobe its samples do not determine), the two
+    // cannot be told apart.
     auto significant = [&] {
       if (!(options.split_significance > 0)) return true;
       ClusterFit ca = a, cb = b;
       Eigen::Matrix3d sa, sb;
       fitter.fit_diffuse_lobe(in_a, ca, &sa);
       fitter.fit_diffuse_lobe(in_b, cb, &sb);
-      const Eigen::Matrix3d s = sa + sb;
-      if (!s.allFinite() || s.isZero()) return true;  // no covariance to judge by
-      const Eigen::Vector3d d(a.lobe.c_xy - b.lobe.c_xy, a.lobe.c_z - b.lobe.c_z, a.lobe.n - b.lobe.n);
-      return d.dot(s.ldlt().solve(d)) >= options.split_significance * options.split_significance;
+      if (!sa.allFinite() || !sb.allFinite() || sa.isZero() || sb.isZero()) return false;
+      const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
+      return d.dot((sa + sb).ldlt().solve(d)) >= options.split_significance * options.split_significance;
     };
     if (!(cost < (1.0 - options.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast || !significant()) {
       final_[static_cast<std::size_t>(worst)] = true;
