@@ -82,19 +82,18 @@ RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference
   const gp::PreparedObject object = gp::prepare_object(std::move(loaded.mesh), {.resolution = o.atlas},
                                                         std::make_shared<gp::LafortuneModel>(),
                                                         std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
-  const Eigen::Vector3d offset = reference.offset / R;
+  const gp::ObjectFrame frame{R, reference.offset};
   if (!rig.gantry().link().connected()) rig.gantry().connect();  // a light on the gantry's bus answers through it
   rig.open_devices();
   if (!(rig.light_intensity() > 0)) throw std::invalid_argument("the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
+  const gp::PinholeCamera intrinsics = calibrated_intrinsics(rig);
   std::vector<std::vector<gp::Sample>> views;
   std::vector<std::string> empty;
   int channels = 0;
   auto skipped = capture_around(rig, o.views, [&](AroundView& v) {
     gp::ViewGeometry g;
-    g.camera = v.camera;
-    g.camera.translation /= R;  // into the mesh's units, then onto its centre
-    g.camera = g.camera.relative_to(offset);
-    g.light = v.pose.light_in_object / R - offset;
+    g.camera = frame.camera(intrinsics, v.pose.camera_in_object);
+    g.light = frame.point(v.pose.light_in_object);
     g.intensity = rig.light_intensity();
     g.metres_per_unit = R;
     const gp::RadianceImage image = radiance_image(v.capture.image, 1.0);

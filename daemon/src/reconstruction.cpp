@@ -338,10 +338,9 @@ gp::ResampleStats Reconstruction::add_view(int index) {
     cal = calibration_from_json(meta.at("calibration"));
     g.intensity = meta.at("light_w_sr").get<double>();
     // The rig's positions are from its centre; the mesh's frame is centred on the object.
-    const Eigen::Vector3d offset = m.spec.object.offset / m.radius_m;
-    g.light = read_vec(meta.at("light_in_object_m"), "light_in_object_m") / m.radius_m - offset;
-    const Eigen::Vector3d eye = read_vec(meta.at("camera_in_object_m"), "camera_in_object_m") / m.radius_m;
-    g.camera = pinhole(cal).placed_at(eye).relative_to(offset);
+    const gp::ObjectFrame frame{m.radius_m, m.spec.object.offset};
+    g.light = frame.point(read_vec(meta.at("light_in_object_m"), "light_in_object_m"));
+    g.camera = frame.camera(pinhole(cal), read_vec(meta.at("camera_in_object_m"), "camera_in_object_m"));
   } catch (const std::exception& e) {
     m.fail(index, "view.json: " + std::string(e.what()));
   }

@@ -55,11 +55,8 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     s.object.up = t.text("up", s.object.up);
     s.object.turn = t.number("turn_deg", 0, -360, 360) * kDeg;
     s.object.radius = t.number("radius_mm", 0, 0, 1e4) / 1000.0;
-    if (const toml::node* m = t.find("offset_mm")) {
-      const auto v = t.numbers("offset_mm", {}, -1e4, 1e4);
-      if (v.size() != 3) t.fail(m, "offset_mm", "takes x, y, z");
-      s.object.offset = Eigen::Vector3d(v[0], v[1], v[2]) / 1000.0;
-    }
+    const auto offset = t.triple("offset_mm", {0, 0, 0}, -1e4, 1e4);
+    s.object.offset = Eigen::Vector3d(offset[0], offset[1], offset[2]) / 1000.0;
     if (auto p = s.object.validate()) t.fail(p->first == "mesh" ? mesh : t.find(p->first), p->first, p->second);
     t.no_unknown_keys();
   }

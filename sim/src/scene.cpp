@@ -30,9 +30,10 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
   // The rig works in metres, the renderer in bounding-sphere radii: scale the intensity so the
   // inverse-square falloff is the one in metres.
   const double R = sim.scene.radius;
-  const Eigen::Vector3d offset = sim.scene.offset / R;  // the camera aims at the rig's centre, not the object's
-  const auto view = gpu::PinholeCamera::looking_at(pose.camera_in_object / R, sim.camera_fov, width, height).relative_to(offset);
-  return impl_->renderer->render(view, {pose.light_in_object / R - offset, lamp * sim.lamp_intensity / (R * R)}).radiance;
+  const planner::ObjectFrame frame{R, sim.scene.offset};  // the camera aims at the rig's centre, not the object's
+  const auto intrinsics = gpu::PinholeCamera::looking_at(pose.camera_in_object, sim.camera_fov, width, height);  // posed below
+  const auto view = frame.camera(intrinsics, pose.camera_in_object);
+  return impl_->renderer->render(view, {frame.point(pose.light_in_object), lamp * sim.lamp_intensity / (R * R)}).radiance;
 }
 
 }  // namespace gonio::sim

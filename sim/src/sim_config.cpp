@@ -58,11 +58,8 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
     c.scene.up = s.text("up", "z");
     if (c.scene.up != "z" && c.scene.up != "y") s.fail(s.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");
     c.scene.turn = s.number("turn_deg", 0, -360, 360) * kDeg;
-    if (const toml::node* m = s.find("offset_mm")) {
-      const auto v = s.numbers("offset_mm", {}, -1e4, 1e4);
-      if (v.size() != 3) s.fail(m, "offset_mm", "takes x, y, z");
-      c.scene.offset = Eigen::Vector3d(v[0], v[1], v[2]) / 1000.0;
-    }
+    const auto offset = s.triple("offset_mm", {0, 0, 0}, -1e4, 1e4);
+    c.scene.offset = Eigen::Vector3d(offset[0], offset[1], offset[2]) / 1000.0;
     s.no_unknown_keys();
   }
   t.no_unknown_keys();

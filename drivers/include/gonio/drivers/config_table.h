@@ -3,6 +3,7 @@
 // type and range and says, for anything wrong, the file, the line and the key; keys that were
 // never read are reported as unknown. For the rig file and every other file gonio reads.
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -156,6 +157,15 @@ class Table {
       out.push_back(v);
     }
     return out;
+  }
+
+  // Three numbers (x, y, z), each in [lo, hi]; the fallback where the key is absent.
+  std::array<double, 3> triple(const std::string& key, std::array<double, 3> fallback, double lo, double hi) {
+    const toml::node* n = find(key);
+    if (!n) return fallback;
+    const std::vector<double> v = numbers(key, {}, lo, hi);
+    if (v.size() != 3) fail(n, key, "takes x, y, z");
+    return {v[0], v[1], v[2]};
   }
 
   std::vector<std::uint8_t> bytes(const std::string& key) {

@@ -37,4 +37,18 @@ struct PinholeCamera {
   std::string validate() const;
 };
 
+// The frame of an object standing on the rig: positions in its bounding-sphere radii from its
+// own centre, where the rig gives them in metres from its centre (the point the arms aim at).
+// The simulator's renderer, the fit's resampling and the radiometric calibration all read a
+// rig pose through it.
+struct ObjectFrame {
+  double radius = 1.0;                                // metres
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();   // the object's centre from the rig's, metres
+  Eigen::Vector3d point(const Eigen::Vector3d& in_rig) const { return (in_rig - offset) / radius; }
+  // `intrinsics` at `eye` (metres, in the rig's frame), aiming at the rig's centre.
+  PinholeCamera camera(const PinholeCamera& intrinsics, const Eigen::Vector3d& eye) const {
+    return intrinsics.placed_at(eye / radius).relative_to(offset / radius);
+  }
+};
+
 }  // namespace gonio::planner
