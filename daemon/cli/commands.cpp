@@ -346,7 +346,6 @@ int run_fit(const FitCommand& c) {
   gonio::daemon::ReconstructionOptions o;
   o.atlas = c.atlas;
   o.fit.max_clusters = c.max_clusters;
-  o.fit.initial_clusters = std::min(o.fit.initial_clusters, c.max_clusters);
   gonio::daemon::Reconstruction r(gonio::daemon::ScanSpec::load(dir / "scan.toml"), dir, o);
   const int added = r.add_views();
   const auto& fit = r.refit();

@@ -17,7 +17,8 @@ namespace gonio::planner {
 
 std::string FitOptions::validate() const {
   if (max_clusters < 1 || max_clusters > 64) return "max_clusters must lie in [1, 64]";
-  if (initial_clusters < 1 || initial_clusters > max_clusters) return "initial_clusters must lie in [1, max_clusters]";
+  if (min_cluster_texels < 1) return "min_cluster_texels must be at least 1";
+  if (initial_clusters < 1) return "initial_clusters must be at least 1";
   if (rounds < 0 || rounds > 20) return "rounds must lie in [0, 20]";
   if (min_samples < 1) return "min_samples must be >= 1";
   if (max_cluster_samples < 100) return "max_cluster_samples must be >= 100";
@@ -111,15 +112,17 @@ struct DiffuseLobeResidual {
     return true;
   }
 };
-// The prior on a lobe's shape: a mirror lobe (c_xy = -c_z) within a tenth of c_z, weighted as
-// `weight` samples. It decides only what the samples leave open, such as the lobe at grazing
-// angles no view measured, where c_xy's excess over c_z would grow as (c_xy / c_z)^N.
+// The prior on a lobe's shape: its mirror peak as high at grazing angles as at the normal
+// (c_xy = -c_z), within a tenth, weighted as `weight` samples. The ratio of the two is
+// (|c_xy| / c_z)^N, about e^(N (|c_xy| / c_z - 1)): the prior decides only what the samples
+// leave open, the lobe at angles no view measured, which a sharp lobe would otherwise take to
+// any height from a small excess of c_xy.
 struct MirrorPrior {
   double weight;
   template <typename T>
   bool operator()(const T* lobe, T* r) const {
     using std::abs;
-    r[0] = sqrt(T(weight)) * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
+    r[0] = sqrt(T(weight)) * lobe[2] * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
     return true;
   }
 };
@@ -377,16 +380,17 @@ class Fitter {
   std::vector<std::size_t> begin_, order_;
 };
 
+double squared_distance(const std::vector<double>& a, const std::vector<double>& b) {
+  double s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
+  return s;
+}
+
 // k-means on points of equal dimension, seeded k-means++ start, deterministic.
 std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::uint64_t seed) {
   const std::size_t n = x.size();
   std::vector<int> label(n, 0);
   if (n == 0 || k <= 1) return label;
-  auto d2 = [](const std::vector<double>& a, const std::vector<double>& b) {
-    double s = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
-    return s;
-  };
   std::mt19937_64 rng(seed);
   auto unit = [&] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
   std::vector<std::vector<double>> centre{x[static_cast<std::size_t>(unit() * n) % n]};
@@ -395,7 +399,7 @@ std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::u
     double total = 0;
     for (std::size_t i = 0; i < n; ++i) {
       dist[i] = std::numeric_limits<double>::infinity();
-      for (const auto& c : centre) dist[i] = std::min(dist[i], d2(x[i], c));
+      for (const auto& c : centre) dist[i] = std::min(dist[i], squared_distance(x[i], c));
       total += dist[i];
     }
     if (!(total > 0)) break;  // fewer distinct points than k
@@ -409,7 +413,7 @@ std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::u
     for (std::size_t i = 0; i < n; ++i) {
       int best = 0;
       for (std::size_t c = 1; c < centre.size(); ++c)
-        if (d2(x[i], centre[c]) < d2(x[i], centre[best])) best = static_cast<int>(c);
+        if (squared_distance(x[i], centre[c]) < squared_distance(x[i], centre[best])) best = static_cast<int>(c);
       changed = changed || best != label[i];
       label[i] = best;
     }
@@ -426,6 +430,52 @@ std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::u
         for (auto& v : sum) v /= m;
       if (m > 0) centre[c] = sum;
     }
+  }
+  return label;
+}
+
+// k-means labels with centres of like colour made one, and groups of fewer than `least` texels
+// (mixed texels along a border, mostly) joined to the nearest larger one, renumbered from 0: as
+// many clusters as the colours tell apart and enough texels can fit a lobe to.
+template <typename Alike>
+std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std::vector<double>>& x, const Alike& alike, int least) {
+  if (label.empty()) return label;
+  const auto k = static_cast<std::size_t>(*std::max_element(label.begin(), label.end()) + 1);
+  std::vector<std::vector<double>> mean(k, std::vector<double>(x[0].size(), 0.0));
+  std::vector<int> count(k, 0);
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const auto c = static_cast<std::size_t>(label[i]);
+    for (std::size_t d = 0; d < x[i].size(); ++d) mean[c][d] += x[i][d];
+    ++count[c];
+  }
+  for (std::size_t c = 0; c < k; ++c)
+    for (double& v : mean[c]) v /= std::max(1, count[c]);
+  // group[c]: the first centre of c's colour, which stands for them all.
+  std::vector<std::size_t> group(k);
+  std::iota(group.begin(), group.end(), std::size_t{0});
+  for (std::size_t a = 0; a < k; ++a)
+    for (std::size_t b = 0; b < a; ++b)
+      if (count[b] > 0 && group[b] == b && alike(mean[a], mean[b])) {
+        group[a] = b;
+        break;
+      }
+  std::vector<int> size(k, 0);
+  for (std::size_t c = 0; c < k; ++c) size[group[c]] += count[c];
+  for (std::size_t c = 0; c < k; ++c) {
+    if (group[c] != c || size[c] >= least) continue;
+    std::size_t nearest = c;
+    for (std::size_t g = 0; g < k; ++g)
+      if (group[g] == g && size[g] >= least && (nearest == c || squared_distance(mean[c], mean[g]) < squared_distance(mean[c], mean[nearest])))
+        nearest = g;
+    for (std::size_t& g : group)  // none large enough: nearest == c, and they stay as they are
+      if (g == c) g = nearest;
+  }
+  std::vector<int> renumber(k, -1);
+  int next = 0;
+  for (int& l : label) {
+    int& r = renumber[group[static_cast<std::size_t>(l)]];
+    if (r < 0) r = next++;
+    l = r;
   }
   return label;
 }
@@ -485,7 +535,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   if (!fresh.empty()) {
     std::vector<std::vector<double>> x;
     for (auto j : fresh) x.push_back(colour[j]);
-    const auto l = kmeans(x, std::min({options.initial_clusters, room, static_cast<int>(x.size())}), options.seed);
+    const auto l = distinct_colours(kmeans(x, std::min({options.initial_clusters, room, static_cast<int>(x.size())}), options.seed), x, alike,
+                                    options.min_cluster_texels);
     for (std::size_t m = 0; m < fresh.size(); ++m) label[fresh[m]] = static_cast<int>(first_fresh) + l[m];
     clusters.resize(first_fresh + static_cast<std::size_t>(*std::max_element(l.begin(), l.end()) + 1));
   }
@@ -574,7 +625,7 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     std::vector<double> rho;
     double t;
     for (auto i : texels_of) (fitter.texel_fit(i, a.lobe, rho, t) <= fitter.texel_fit(i, b.lobe, rho, t) ? in_a : in_b).push_back(i);
-    if (in_a.empty() || in_b.empty()) {
+    if (static_cast<int>(std::min(in_a.size(), in_b.size())) < options.min_cluster_texels) {
       final_[static_cast<std::size_t>(worst)] = true;
       continue;
     }
@@ -606,11 +657,13 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j])) label[j] = static_cast<int>(clusters.size() - 1);
     ++out.splits;
   }
-  // Two clusters of like colour become one where a single lobe fits both within split_gain (the
-  // split's test, undone): texels that never saw their highlight fit a lobe of 0 as well as any
-  // and would render matte from every other direction, and clusters of one material split by
-  // noise fit their peaks apart. Candidates by how well one's lobe fits the other's texels.
-  auto merge_alike = [&] {
+  // Two clusters become one where a single lobe fits both within split_gain (the split's test,
+  // undone), whatever their colours (each texel keeps its own diffuse): texels that never saw
+  // their highlight fit a lobe of 0 as well as any and would render matte from every other
+  // direction, clusters of one material split by noise fit their peaks apart, and a few texels
+  // that straddle a border, of a colour of their own, fit a lobe of their own to what no view
+  // measured. Candidates by how well one's lobe fits the other's texels.
+  auto merge = [&] {
     for (;;) {
       // Pairs of one material first (they merge whatever the cost), then the best-scored 3 others.
       std::vector<std::tuple<bool, double, int, int>> pairs;
@@ -620,8 +673,9 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       for (std::size_t a = 0; a < clusters.size(); ++a) {
         const auto texels_of = members(static_cast<int>(a));
         for (std::size_t b = 0; b < clusters.size(); ++b) {
-          if (a == b || !alike(clusters[a].diffuse, clusters[b].diffuse)) continue;
-          const bool distinct = !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
+          if (a == b) continue;
+          const bool distinct =
+              !alike(clusters[a].diffuse, clusters[b].diffuse) || !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
           one_material_pairs += !distinct;
           double cost = 0;
           for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
@@ -651,12 +705,12 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       if (!merged) return;
     }
   };
-  merge_alike();
+  merge();
   for (int round = 0; round < options.rounds; ++round) {
     reassign();
     compact();
     for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], false);
-    merge_alike();
+    merge();
   }
 
   // Each texel: its own diffuse colour and lobe weight on its cluster's lobe.

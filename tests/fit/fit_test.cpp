@@ -4,6 +4,7 @@
 
 #include "gonio/planner/fit.h"
 
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -193,6 +194,52 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
 // A weak, broad lobe (a tenth of the diffuse at its peak) on few texels: the cost test and the
 // contrast alone split it by its samples' noise into lobes the samples cannot tell apart; the
 // split's significance keeps it one.
+// Four colours, each its own lobe, 50 texels each, and five texels of a colour between two of
+// them (texels that straddle a border): the k-means starts one cluster per colour, the four
+// materials apart, and the five join a neighbour rather than fit a lobe to themselves.
+TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
+  const std::array<std::array<double, 3>, 4> colour{{{0.30, 0.12, 0.08}, {0.20, 0.45, 0.25}, {0.10, 0.15, 0.50}, {0.45, 0.45, 0.40}}};
+  const std::array<Lobe, 4> lobe{Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}, Lobe{-0.8, 0.8, 20.0}, Lobe{-0.6, 0.6, 8.0}};
+  Truth truth;
+  for (std::size_t i = 0; i < 205; ++i) {
+    const std::size_t m = i / 50;
+    const double shade = 1.0 + 0.05 * std::sin(0.37 * double(i));
+    if (m < 4) {
+      truth.rho.push_back({colour[m][0] * shade, colour[m][1] * shade, colour[m][2] * shade});
+      truth.lobe.push_back(lobe[m]);
+    } else {
+      truth.rho.push_back({0.25, 0.285, 0.165});
+      truth.lobe.push_back(lobe[0]);
+    }
+  }
+  const auto samples = draw(truth, 40, 3, 5);
+  const SvbrdfFit fit = fit_svbrdf(samples, 205, 3, {});
+  ASSERT_EQ(fit.fitted(), 205u);
+  EXPECT_EQ(fit.clusters.size(), 4u);
+  for (std::size_t m = 0; m < 4; ++m) {
+    int same = 0;
+    for (std::size_t i = 50 * m; i < 50 * m + 50; ++i) same += fit.cluster[i] == fit.cluster[50 * m];
+    EXPECT_EQ(same, 50) << "material " << m;
+    for (std::size_t other = 0; other < m; ++other) EXPECT_NE(fit.cluster[50 * m], fit.cluster[50 * other]) << m << " and " << other;
+  }
+  EXPECT_LT(relative_brdf_error(fit, truth, 3), 0.02);
+  // Counted as a group of their own, the five get a lobe of their own.
+  FitOptions any_size;
+  any_size.min_cluster_texels = 1;
+  EXPECT_EQ(fit.merges, 0);
+  // Counted as a group of their own, the five start a cluster; the lobe they would fit pays
+  // nothing over the one they share, and the merge joins them to it.
+  const SvbrdfFit alone = fit_svbrdf(samples, 205, 3, any_size);
+  EXPECT_EQ(alone.clusters.size(), 4u);
+  EXPECT_EQ(alone.merges, 1);
+  any_size.min_cluster_texels = 0;
+  EXPECT_EQ(any_size.validate(), "min_cluster_texels must be at least 1");
+  FitOptions few;  // fewer clusters allowed than the k-means would start: it starts fewer
+  few.max_clusters = 3;
+  EXPECT_EQ(few.validate(), "");
+  EXPECT_EQ(fit_svbrdf(samples, 205, 3, few).clusters.size(), 3u);
+}
+
 TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
   Truth truth;
   for (std::size_t i = 0; i < 40; ++i) {
@@ -210,6 +257,24 @@ TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
   std::printf("split in %d of 8 draws without the significance, %d with\n", split_without, split_with);
   EXPECT_GE(split_without, 1);
   EXPECT_EQ(split_with, 0);
+}
+
+// Forward scattering: c_xy beyond c_z, so that the peak at 60 degrees is three times the one at
+// the normal. The pull towards a mirror lobe settles only what the samples leave open; these,
+// up to 75 degrees, show the lobe as it is.
+TEST(Fit, AnOffSpecularLobeIsFittedAsItsSamplesShowIt) {
+  Truth truth;
+  for (std::size_t i = 0; i < 100; ++i) {
+    truth.rho.push_back({0.25, 0, 0});
+    truth.lobe.push_back({-1.1, 1.0, 15.0});
+  }
+  const SvbrdfFit fit = fit_svbrdf(draw(truth, 40, 1, 7), 100, 1, {});
+  ASSERT_EQ(fit.fitted(), 100u);
+  const auto b = fit.beta(0);
+  std::printf("c_xy / c_z %.4f, N %.2f\n", -b[1] / b[2], b[3]);
+  EXPECT_NEAR(-b[1] / b[2], 1.1, 0.01);
+  EXPECT_NEAR(b[3], 15.0, 1.5);
+  EXPECT_LT(relative_brdf_error(fit, truth, 1), 0.02);
 }
 
 TEST(Fit, DegenerateDataGivesNoNaN) {

@@ -21,13 +21,18 @@ namespace gonio::planner {
 
 struct FitOptions {
   int max_clusters = 6;
-  int initial_clusters = 2;  // k of the k-means on diffuse colour
+  // The k-means on diffuse colour starts this many clusters at most (and no more than
+  // max_clusters); centres of like colour (colour_tolerance) are one.
+  int initial_clusters = 6;
+  // A cluster's lobe is fitted to this many texels at least: a smaller colour group joins the
+  // nearest, and a split leaving fewer on one side is refused.
+  int min_cluster_texels = 10;
   int rounds = 2;            // reassignments after the splits
   int min_samples = 3;       // a texel with fewer is not fitted (it has 1 + channels unknowns)
   int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
   // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
   double relative_noise = 0.02, absolute_noise = 1e-3;
-  double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share
+  double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share (a merge: raises by less)
   // Lobes closer than this are one material (lobe_contrast): a split into two such is refused,
   // and two such clusters of like colour merge. The split's cost test alone keeps splits that
   // fit the lookups' systematic errors, region by region, once samples are many.
@@ -42,8 +47,9 @@ struct FitOptions {
   // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
   // unconstrained one.
   double lobe_prior = 1.0;
-  // A cluster's lobe is drawn towards a mirror lobe (c_xy = -c_z, within a tenth) as strongly as
-  // this many samples: where no view measured grazing angles, c_xy stays where c_z puts it
+  // A cluster's lobe is drawn towards a mirror lobe, its peak at grazing angles within a tenth of
+  // the one at the normal ((|c_xy| / c_z)^N within e^±0.1), as strongly as this many samples:
+  // where no view measured grazing angles, the lobe stays as high there as where views did,
   // instead of wherever (c_xy / c_z)^N happens to cost least.
   double mirror_prior = 1.0;
   // Texels go to the cluster that fits them best, counting the distance of their diffuse colour
@@ -73,7 +79,7 @@ struct SvbrdfFit {
   std::vector<int> samples;     // per texel
   double rms = 0.0;             // of the normalised residuals (model - value) / sigma
   int splits = 0;
-  int merges = 0;  // clusters merged into one of like colour whose lobe fits them as well
+  int merges = 0;  // clusters merged into one whose lobe fits them as well
 
   std::size_t texels() const { return cluster.size(); }
   std::size_t fitted() const;
