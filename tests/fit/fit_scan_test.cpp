@@ -44,6 +44,9 @@ struct Figures {
   double rerender = 0;                  // held-out RMSE / mean radiance, on fitted texels' pixels
   double held_out_fitted = 0;           // the share of held-out lit pixels on fitted texels
   double rerender_all = 0;              // on every valid pixel, unfitted texels at the prior beta
+  double floor = 0;                     // the truth's own parameters in the fit's atlas, on the same pixels
+  double rerender_interior = 0;         // on fitted texels' pixels away from a material boundary
+  double interior = 0;                  // the share of those pixels that is
 };
 
 // Held-out views: camera and light directions the planner did not choose (checked below).
@@ -159,8 +162,27 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
     fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + 3] = 1.0f,
     fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4] = fit.is_fitted(i) ? 1.0f : 0.0f;
+  // The truth's parameters in the fit's own atlas re-render what a perfect fit at this
+  // resolution would: the comparison's floor.
+  const std::vector<float> truth_maps = sim::parameter_map(obj.atlas, truth);
+  // Fitted texels within a texel and a half of a material boundary on the surface, where a
+  // lookup blends across it: no map at this resolution holds the step.
+  std::vector<float> interior_mask = fitted_mask;
+  for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
+    const gp::Texel& t = obj.atlas.texels[i];
+    const double reach = 1.5 * std::sqrt(t.area);
+    const auto here = truth.at(t.position);
+    bool boundary = false;
+    for (int k = 0; k < 8 && !boundary; ++k) {
+      const double a = k * std::numbers::pi / 4;
+      boundary = truth.at(t.position + reach * (std::cos(a) * t.tangent + std::sin(a) * t.bitangent)) != here;
+    }
+    if (boundary) interior_mask[(static_cast<std::size_t>(t.y) * R + t.x) * 4] = 0.0f;
+  }
   gpu::Renderer renderer(obj.mesh, obj.atlas);
   double se = 0, sum = 0;
+  double se_floor = 0, se_interior = 0, sum_interior = 0;
+  std::size_t n_interior = 0;
   std::size_t n = 0, bad = 0, seen = 0;
   double se_all = 0, sum_all = 0;  // every valid pixel, unfitted texels at the scan's prior
   const double Rm = simc.scene.radius;
@@ -177,6 +199,10 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     const gpu::PointLight lamp{held_out()[v].second / Rm - shift, simc.lamp_intensity / (Rm * Rm)};
     renderer.set_parameters(fitted_mask);
     const auto mask = renderer.render(cam, lamp);
+    renderer.set_parameters(interior_mask);
+    const auto inside = renderer.render(cam, lamp);
+    renderer.set_parameters(truth_maps);
+    const auto best = renderer.render(cam, lamp);
     renderer.set_parameters(maps);
     const auto img = renderer.render(cam, lamp);
     for (std::size_t k = 0; k < img.radiance.size(); ++k) {
@@ -193,8 +219,15 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
         continue;
       }
       se += std::pow(img.radiance[k] - truth_images[v][k], 2);
+      se_floor += std::pow(best.radiance[k] - truth_images[v][k], 2);
       sum += truth_images[v][k];
       ++n;
+      // Every lookup of this pixel's point on texels away from a boundary.
+      if (inside.radiance[k] >= mask.radiance[k] * (1 - 1e-5f)) {
+        se_interior += std::pow(img.radiance[k] - truth_images[v][k], 2);
+        sum_interior += truth_images[v][k];
+        ++n_interior;
+      }
     }
   }
   EXPECT_GT(n, 5000u);
@@ -202,6 +235,11 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   f.rerender_all = std::sqrt(se_all / std::max<std::size_t>(seen, 1)) / (sum_all / std::max<std::size_t>(seen, 1));
   EXPECT_EQ(bad, 0u) << "pixels the fitted maps render as not finite";
   f.rerender = std::sqrt(se / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
+  f.floor = std::sqrt(se_floor / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
+  f.rerender_interior = std::sqrt(se_interior / std::max<std::size_t>(n_interior, 1)) / (sum_interior / std::max<std::size_t>(n_interior, 1));
+  f.interior = double(n_interior) / std::max<std::size_t>(n, 1);
+  std::printf("%s: the truth in the fit's atlas re-renders %.4f; away from material boundaries (%.0f %% of the pixels) the fit re-renders %.4f\n",
+              material.c_str(), f.floor, 100 * f.interior, f.rerender_interior);
   std::printf("%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels (%.4f on all)\n",
               material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted, f.rerender_all);
   std::error_code ec;
@@ -219,9 +257,9 @@ bool have_gl() {
 }
 
 // A material and the held-out re-render error its 12-view scan is held to: as measured (README,
-// "The fit"), with a margin. The random patches are not yet at the 2 % the fit aims for, and
-// the sharp metal lobe reaches it with most planner seeds (GONIO_FIT_SEED), not all; these
-// bounds catch regressions.
+// "The fit"), with a margin, to catch regressions. Every material is also held to the fit's
+// aim: within 2 % away from material boundaries, and within 2 % of what its true parameters
+// re-render in the fit's atlas (the random patches' borders run across its texels).
 struct Case {
   const char* material;
   double rerender_bound;
@@ -237,11 +275,14 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
   EXPECT_LT(f.rho_p90, 0.03);
   EXPECT_GT(f.held_out_fitted, 0.6);
   EXPECT_LT(f.rerender, GetParam().rerender_bound);
+  EXPECT_LT(f.rerender_interior, 0.02);
+  EXPECT_LT(f.rerender, f.floor + 0.02);
+  EXPECT_GT(f.interior, 0.85);  // what lies away from the boundaries is most of what is compared
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.02}, Case{"paint", 0.02}, Case{"metal", 0.03}, Case{"mixed", 0.025},
-                                           Case{"patches", 0.12}),
+                         ::testing::Values(Case{"clay", 0.012}, Case{"paint", 0.008}, Case{"metal", 0.015}, Case{"mixed", 0.022},
+                                           Case{"patches", 0.07}),
                          [](const auto& info) { return std::string(info.param.material); });
 
 // The closed loop: paint scanned from the default beta (a broad lobe), once with each view planned
