@@ -435,8 +435,9 @@ std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::u
 }
 
 // k-means labels with centres of like colour made one, and groups of fewer than `least` texels
-// (mixed texels along a border, mostly) joined to the nearest larger one, renumbered from 0: as
-// many clusters as the colours tell apart and enough texels can fit a lobe to.
+// (mixed texels along a border, mostly) joined to the nearest larger one, or all to the largest
+// where none is; renumbered from 0: as many clusters as the colours tell apart and enough texels
+// can fit a lobe to.
 template <typename Alike>
 std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std::vector<double>>& x, const Alike& alike, int least) {
   if (label.empty()) return label;
@@ -461,13 +462,13 @@ std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std:
       }
   std::vector<int> size(k, 0);
   for (std::size_t c = 0; c < k; ++c) size[group[c]] += count[c];
+  const std::size_t largest = static_cast<std::size_t>(std::max_element(size.begin(), size.end()) - size.begin());
   for (std::size_t c = 0; c < k; ++c) {
     if (group[c] != c || size[c] >= least) continue;
-    std::size_t nearest = c;
+    std::size_t nearest = largest;
     for (std::size_t g = 0; g < k; ++g)
-      if (group[g] == g && size[g] >= least && (nearest == c || squared_distance(mean[c], mean[g]) < squared_distance(mean[c], mean[nearest])))
-        nearest = g;
-    for (std::size_t& g : group)  // none large enough: nearest == c, and they stay as they are
+      if (group[g] == g && size[g] >= least && squared_distance(mean[c], mean[g]) < squared_distance(mean[c], mean[nearest])) nearest = g;
+    for (std::size_t& g : group)
       if (g == c) g = nearest;
   }
   std::vector<int> renumber(k, -1);
@@ -531,6 +532,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   for (std::size_t j = 0; j < fitted.size() && room > 0; ++j)
     if (std::none_of(clusters.begin(), clusters.end(), [&](const ClusterFit& k) { return alike(colour[j], k.diffuse); }))
       fresh.push_back(j);
+  // Too few to fit a lobe to: the warm clusters take them.
+  if (!cold && static_cast<int>(fresh.size()) < options.min_cluster_texels) fresh.clear();
   const std::size_t first_fresh = clusters.size();
   if (!fresh.empty()) {
     std::vector<std::vector<double>> x;
@@ -607,7 +610,7 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   while (static_cast<int>(clusters.size()) < options.max_clusters) {
     int worst = -1;
     for (std::size_t k = 0; k < clusters.size(); ++k)
-      if (!final_[k] && clusters[k].texels >= 2 && (worst < 0 || clusters[k].cost > clusters[static_cast<std::size_t>(worst)].cost))
+      if (!final_[k] && static_cast<int>(clusters[k].texels) >= 2 * options.min_cluster_texels && (worst < 0 || clusters[k].cost > clusters[static_cast<std::size_t>(worst)].cost))
         worst = static_cast<int>(k);
     if (worst < 0) break;
     const auto texels_of = members(worst);
@@ -662,7 +665,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // their highlight fit a lobe of 0 as well as any and would render matte from every other
   // direction, clusters of one material split by noise fit their peaks apart, and a few texels
   // that straddle a border, of a colour of their own, fit a lobe of their own to what no view
-  // measured. Candidates by how well one's lobe fits the other's texels.
+  // measured. Candidates by how well one's lobe fits the other's texels. A split just made can
+  // be undone only by a joint lobe better than its parent's, which the split had refined.
   auto merge = [&] {
     for (;;) {
       // Pairs of one material first (they merge whatever the cost), then the best-scored 3 others.

@@ -191,9 +191,6 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   EXPECT_NEAR(lobe_contrast(tiny, Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
-// A weak, broad lobe (a tenth of the diffuse at its peak) on few texels: the cost test and the
-// contrast alone split it by its samples' noise into lobes the samples cannot tell apart; the
-// split's significance keeps it one.
 // Four colours, each its own lobe, 50 texels each, and five texels of a colour between two of
 // them (texels that straddle a border): the k-means starts one cluster per colour, the four
 // materials apart, and the five join a neighbour rather than fit a lobe to themselves.
@@ -223,15 +220,23 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
     for (std::size_t other = 0; other < m; ++other) EXPECT_NE(fit.cluster[50 * m], fit.cluster[50 * other]) << m << " and " << other;
   }
   EXPECT_LT(relative_brdf_error(fit, truth, 3), 0.02);
-  // Counted as a group of their own, the five get a lobe of their own.
-  FitOptions any_size;
-  any_size.min_cluster_texels = 1;
   EXPECT_EQ(fit.merges, 0);
+  // Their colour is as near the first material's as the second's; their samples show the first's lobe.
+  for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(fit.cluster[i], fit.cluster[0]) << "texel " << i;
+  // Refitted warm, the five (a colour no cluster has) are too few to start one: the clusters
+  // there take them.
+  const SvbrdfFit again = fit_svbrdf(samples, 205, 3, {}, &fit);
+  EXPECT_EQ(again.clusters.size(), 4u);
+  EXPECT_EQ(again.merges, 0);
+  for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(again.cluster[i], again.cluster[0]) << "texel " << i;
   // Counted as a group of their own, the five start a cluster; the lobe they would fit pays
   // nothing over the one they share, and the merge joins them to it.
+  FitOptions any_size;
+  any_size.min_cluster_texels = 1;
   const SvbrdfFit alone = fit_svbrdf(samples, 205, 3, any_size);
   EXPECT_EQ(alone.clusters.size(), 4u);
   EXPECT_EQ(alone.merges, 1);
+  for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(alone.cluster[i], alone.cluster[0]) << "texel " << i;
   any_size.min_cluster_texels = 0;
   EXPECT_EQ(any_size.validate(), "min_cluster_texels must be at least 1");
   FitOptions few;  // fewer clusters allowed than the k-means would start: it starts fewer
@@ -240,6 +245,9 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
   EXPECT_EQ(fit_svbrdf(samples, 205, 3, few).clusters.size(), 3u);
 }
 
+// A weak, broad lobe (a tenth of the diffuse at its peak) on few texels: the cost test and the
+// contrast alone split it by its samples' noise into lobes the samples cannot tell apart; the
+// split's significance keeps it one.
 TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
   Truth truth;
   for (std::size_t i = 0; i < 40; ++i) {

@@ -3,7 +3,7 @@
 // 2003, "Image-based reconstruction of spatial appearance and geometric detail"): texels are
 // clustered by diffuse colour (k-means), each cluster gets one Lafortune lobe by non-linear least
 // squares (Ceres); the cluster that fits worst is split along its parameter covariance while a
-// split pays; a cluster goes into one of like colour whose lobe fits it as well; texels go to the
+// split pays; a cluster goes into another whose lobe fits it as well; texels go to the
 // cluster that fits them best; finally each texel keeps its own
 // diffuse colour and a non-negative weight of its cluster's lobe:
 //   f_i,c(wi, wo) = rho_i,c + t_i max(0, c_xy (wi.x wo.x + wi.y wo.y) + c_z wi.z wo.z)^N.
