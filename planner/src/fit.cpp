@@ -674,19 +674,32 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       std::vector<double> rho;
       double t;
       std::size_t one_material_pairs = 0;
-      for (std::size_t a = 0; a < clusters.size(); ++a) {
+      // excess[a][b]: what a's texels cost under b's lobe beyond a's own cost, in parts of the
+      // two clusters' cost.
+      const std::size_t n = clusters.size();
+      std::vector<std::vector<double>> excess(n, std::vector<double>(n, 0.0));
+      for (std::size_t a = 0; a < n; ++a) {
         const auto texels_of = members(static_cast<int>(a));
-        for (std::size_t b = 0; b < clusters.size(); ++b) {
+        for (std::size_t b = 0; b < n; ++b) {
+          if (a == b) continue;
+          double cost = 0;
+          for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
+          excess[a][b] = (cost - clusters[a].cost) / std::max(clusters[a].cost + clusters[b].cost, 1e-300);
+        }
+      }
+      for (std::size_t a = 0; a < n; ++a)
+        for (std::size_t b = 0; b < n; ++b) {
           if (a == b) continue;
           const bool distinct =
               !alike(clusters[a].diffuse, clusters[b].diffuse) || !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
+          // Were each cluster's cost quadratic about its lobe, one lobe for both would cost at
+          // least e f / (e + f) more than the two apart: distinct pairs beyond twice the
+          // merge's margin are not refitted.
+          const double e = excess[a][b], f = excess[b][a];
+          if (distinct && e > 0 && f > 0 && e * f / (e + f) > 2 * options.split_gain) continue;
           one_material_pairs += !distinct;
-          double cost = 0;
-          for (auto i : texels_of) cost += fitter.texel_fit(i, clusters[b].lobe, rho, t);
-          pairs.emplace_back(distinct, (cost - clusters[a].cost) / std::max(clusters[a].cost + clusters[b].cost, 1e-300), static_cast<int>(a),
-                             static_cast<int>(b));
+          pairs.emplace_back(distinct, e, static_cast<int>(a), static_cast<int>(b));
         }
-      }
       std::sort(pairs.begin(), pairs.end());
       bool merged = false;
       for (std::size_t k = 0; k < std::min<std::size_t>(pairs.size(), one_material_pairs + 3) && !merged; ++k) {
