@@ -141,7 +141,9 @@ int run_rig(const RigCommand& c) {
   }
   std::optional<daemon::ScanSpec> spec;
   if (c.action == "placement" || c.action == "radiometry") spec = daemon::ScanSpec::load(c.scan);
-  gd::RigConfig config = gd::RigConfig::load(c.config);
+  // `response` makes the curve the rig file names; every other action needs it there.
+  gd::RigConfig config =
+      gd::RigConfig::load(c.config, c.action == "response" ? gd::RigConfig::Files::may_be_made : gd::RigConfig::Files::must_exist);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
   sim::register_devices(sim::SimConfig::load(c.config));

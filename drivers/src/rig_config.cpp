@@ -1,5 +1,6 @@
 #include "gonio/drivers/rig_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -18,6 +19,7 @@ using config::Table;
 using config::describe;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kQuarterTurn = std::numbers::pi / 2 + 1e-12;  // 90°, and what rounding adds to it
 
 RegisterProfile read_profile(Table& t) {
   RegisterProfile p = RegisterProfile::gonio();
@@ -121,11 +123,35 @@ const AxisConfig& RigConfig::axis(AxisRole role) const {
   throw ConfigError(std::string("the rig has no ") + to_string(role) + " axis");
 }
 
-RigConfig RigConfig::load(const std::filesystem::path& path) {
-  return parse(config::read_file(path, "rig configuration"), path.string());
+std::string visible(std::string_view text) {
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c >= 0x20 && c != 0x7f) {
+      out += ch;
+      continue;
+    }
+    switch (c) {
+      case 0: out += "\\0"; break;
+      case '\n': out += "\\n"; break;
+      case '\r': out += "\\r"; break;
+      case '\t': out += "\\t"; break;
+      default: {
+        static const char* hex = "0123456789abcdef";
+        out += "\\x";
+        out += hex[c >> 4];
+        out += hex[c & 15];
+      }
+    }
+  }
+  return out;
 }
 
-RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
+RigConfig RigConfig::load(const std::filesystem::path& path, Files files) {
+  return parse(config::read_file(path, "rig configuration"), path.string(), files);
+}
+
+RigConfig RigConfig::parse(const std::string& text, const std::string& file, Files files) {
   const toml::table root = config::parse(text, file);
   Table top(root, "", file);
   RigConfig c;
@@ -173,6 +199,13 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     c.camera_side_offset = t.number("camera_side_offset_mm", 0, -1e5, 1e5) / 1000.0;
     c.light_side_offset = t.number("light_side_offset_mm", 0, -1e5, 1e5) / 1000.0;
     c.min_separation = t.number("min_separation_deg", 5, 0, 179) * kDeg;
+    if (!(c.min_separation > 0))
+      t.fail(t.find("min_separation_deg"), "min_separation_deg", "must be above 0: the light arm would be let into the camera");
+    // An arm's pivot above or below the object's centre by more than its radius never points at it.
+    if (std::abs(c.camera_pivot_height) >= c.camera_radius)
+      t.fail(t.find("camera_pivot_height_mm"), "camera_pivot_height_mm", "must be within the camera arm's reach (camera_radius_mm)");
+    if (std::abs(c.light_pivot_height) >= c.light_radius)
+      t.fail(t.find("light_pivot_height_mm"), "light_pivot_height_mm", "must be within the light arm's reach (light_radius_mm)");
     t.no_unknown_keys();
   } else {
     top.fail(nullptr, "geometry", "missing");
@@ -188,6 +221,8 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     Table t(*node.as_table(), where, file);
     AxisConfig a;
     a.name = t.text("name", "", true);
+    if (a.name.empty() || std::any_of(a.name.begin(), a.name.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7f; }))
+      t.fail(t.find("name"), "name", "must be a name (not empty, no control characters)");
     if (!names.insert(a.name).second) t.fail(t.find("name"), "name", "'" + a.name + "' is used twice");
     const std::string role = t.text("role", "", true);
     if (role == "turntable") a.role = AxisRole::turntable;
@@ -201,6 +236,12 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     a.soft_min = t.number("soft_min_deg", 0, -3600, 3600, true) * kDeg;
     a.soft_max = t.number("soft_max_deg", 0, -3600, 3600, true) * kDeg;
     if (!(a.soft_min < a.soft_max)) t.fail(t.find("soft_max_deg"), "soft_max_deg", "must be above soft_min_deg");
+    // An elevation is measured from the horizon: past ±90° the arm would be over the zenith,
+    // which the kinematics cannot mean.
+    if (a.role == AxisRole::camera_elevation || a.role == AxisRole::light_elevation) {
+      if (a.soft_min < -kQuarterTurn) t.fail(t.find("soft_min_deg"), "soft_min_deg", "an elevation arm's limit must lie within ±90°");
+      if (a.soft_max > kQuarterTurn) t.fail(t.find("soft_max_deg"), "soft_max_deg", "an elevation arm's limit must lie within ±90°");
+    }
     a.max_velocity = t.number("max_velocity_deg_s", 0, 1e-3, 1e5, true) * kDeg;
     a.max_acceleration = t.number("max_acceleration_deg_s2", 0, 1e-3, 1e6, true) * kDeg;
     a.tolerance = t.number("tolerance_deg", 0.01, 1e-6, 10) * kDeg;
@@ -267,10 +308,19 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file) {
     c.camera.format = *pf;
     c.camera.width = t.integer("width", 640, 1, 16384);
     c.camera.height = t.integer("height", 480, 1, 16384);
-    if (const std::string r = t.text("response", ""); !r.empty()) {
+    // A file the rig refers to, from the rig file's folder; refused where it is not there.
+    auto referenced = [&](const std::string& key) -> std::string {
+      const std::string r = t.text(key, "");
+      if (r.empty()) return {};
       const std::filesystem::path p(r);
-      c.camera.response = (p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p).string();
-    }
+      const std::filesystem::path found = p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p;
+      std::error_code ec;
+      if (files == Files::must_exist && !std::filesystem::is_regular_file(found, ec))
+        t.fail(t.find(key), key, "'" + found.string() + "' is not a file");
+      return found.string();
+    };
+    c.camera.response = referenced("response");
+    // Not checked: `gonio rig calibrate` may be about to write it; read, and refused, where used.
     if (const std::string r = t.text("calibration", ""); !r.empty()) {
       const std::filesystem::path p(r);
       c.camera.calibration = (p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p).string();

@@ -48,6 +48,12 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
       c.scene.material.clear();
       c.scene.numbers = s.numbers("material", {}, -1e6, 1e6);
       if (c.scene.numbers.size() != 4) s.fail(m, "material", "takes rho_d, c_xy, c_z, N");
+      // What a Lafortune lobe can mean: a diffuse part that reflects no more than it receives
+      // (rho_d in [0, 1]), a lobe that is not negative towards the normal (c_z >= 0), an exponent above 0.
+      const auto& v = c.scene.numbers;
+      if (v[0] < 0 || v[0] > 1) s.fail(m, "material", "rho_d " + std::to_string(v[0]) + " must lie in [0, 1]");
+      if (v[2] < 0) s.fail(m, "material", "c_z " + std::to_string(v[2]) + " must not be negative");
+      if (!(v[3] > 0) || v[3] > 10000) s.fail(m, "material", "N " + std::to_string(v[3]) + " must lie in (0, 10000]");
     } else {
       c.scene.material = s.text("material", c.scene.material);
       if (!is_scene_material(c.scene.material))

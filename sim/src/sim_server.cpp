@@ -298,6 +298,7 @@ struct SimServer::Impl {
       if (regs[0]) drop = true;
       if (regs[1]) hang_until = Clock::now() + std::chrono::milliseconds(regs[1]);
       reply_delay = regs[2] / 1000.0;
+      if (touched(3, 1)) camera_failed = regs[3] != 0;
       regs[0] = regs[1] = 0;
     }
   }

@@ -186,6 +186,47 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
                        "axis[0].max_acceleration_deg_s2: is below one acceleration step of profile 'p' (98.0"));
 }
 
+// What parses but cannot be a rig: an empty or unprintable axis name, a response curve that is
+// not there, no separation between the arms, an elevation arm past the zenith, a pivot beyond
+// the arm's reach, a simulated material no Lafortune lobe can be. Each named by file:line:key.
+TEST(RigConfig, RefusesWhatNoRigCanBeNamingLineAndKey) {
+  const std::string geometry = minimal_geometry(), axes = minimal_axes();
+  auto with_axis0 = [&](const std::string& from, const std::string& to) {
+    std::string a = axes;
+    a.replace(a.find(from), from.size(), to);
+    return geometry + a;
+  };
+  EXPECT_TRUE(Contains(config_error(with_axis0("name = \"a0\"", "name = \"\"")), "rig.toml:5: axis[0].name: must be a name"));
+  EXPECT_TRUE(Contains(config_error(with_axis0("name = \"a0\"", "name = \"a\\u0000b\"")),
+                       "rig.toml:5: axis[0].name: 'a\\0b' holds a control character"));
+  EXPECT_TRUE(Contains(config_error(geometry + "min_separation_deg = 0\n" + axes), "rig.toml:4: geometry.min_separation_deg: must be above 0"));
+  EXPECT_TRUE(Contains(config_error(geometry + "camera_pivot_height_mm = 99999\n" + axes),
+                       "rig.toml:4: geometry.camera_pivot_height_mm: must be within the camera arm's reach"));
+  EXPECT_TRUE(Contains(config_error(geometry + "light_pivot_height_mm = -700\n" + axes),
+                       "rig.toml:4: geometry.light_pivot_height_mm: must be within the light arm's reach"));
+  // axis[1] is the camera's elevation: 180 degrees would be over the zenith and down the far side.
+  std::string elevation = axes;
+  const std::size_t second = elevation.find("soft_max_deg = 80", elevation.find("camera_elevation"));
+  elevation.replace(second, 17, "soft_max_deg = 180");
+  EXPECT_TRUE(Contains(config_error(geometry + elevation), "axis[1].soft_max_deg: an elevation arm's limit must lie within ±90°"));
+  EXPECT_EQ(config_error(with_axis0("soft_max_deg = 80", "soft_max_deg = 180")), "(no error)") << "a turntable turns as far as it likes";
+  const std::string camera = "[camera]\ndriver = \"virtual\"\nresponse = \"/no/such/response.json\"\n";
+  EXPECT_TRUE(Contains(config_error(geometry + axes + camera), "camera.response: '/no/such/response.json' is not a file"));
+  EXPECT_NO_THROW(RigConfig::parse(geometry + axes + camera, "rig.toml", RigConfig::Files::may_be_made));  // gonio rig response makes it
+  auto sim_refusal = [&](const std::string& material) {
+    try {
+      sim::SimConfig::parse(geometry + axes + "[sim.scene]\nmaterial = " + material + "\n", "s.toml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, 0.8, -10]"), "sim.scene.material: N -10.000000 must lie in (0, 10000]"));
+  EXPECT_TRUE(Contains(sim_refusal("[1.5, -0.8, 0.8, 10]"), "sim.scene.material: rho_d 1.500000 must lie in [0, 1]"));
+  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, -0.8, 10]"), "sim.scene.material: c_z -0.800000 must not be negative"));
+  EXPECT_EQ(sim_refusal("[0.3, -1.17, 1.0, 9]"), "(no error)") << "an off-mirror lobe is a lobe";
+}
+
 // Invalid UTF-8 is reported at the line and column of its first byte, wherever it stands (toml++
 // alone puts one that begins a line on the line before).
 TEST(RigConfig, ReportsInvalidUtf8AtItsLine) {
@@ -684,6 +725,12 @@ TEST(Gantry, ReportsALimitSwitchAndTakesInjectionsOverTheWire) {
   g.link().write(g.axis(AxisRole::turntable).config().unit, 33, 1, &fault);
   EXPECT_THROW(g.axis(AxisRole::turntable).read(), AxisFault);
   EXPECT_TRUE(Contains(g.axis(AxisRole::turntable).fault_message(), "drive fault 2"));
+  // The camera fails (each capture times out) and recovers by register 3.
+  const std::uint16_t on = 1, off = 0;
+  g.link().write(sim::SimServer::kControlUnit, 3, 1, &on);
+  EXPECT_TRUE(rig.server->camera_failed());
+  g.link().write(sim::SimServer::kControlUnit, 3, 1, &off);
+  EXPECT_FALSE(rig.server->camera_failed());
   const std::uint16_t hang_ms = 600;
   g.link().write(sim::SimServer::kControlUnit, 1, 1, &hang_ms);
   EXPECT_THROW(g.axis(AxisRole::light_azimuth).read(), LinkError);

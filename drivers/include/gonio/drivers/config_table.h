@@ -3,6 +3,7 @@
 // type and range and says, for anything wrong, the file, the line and the key; keys that were
 // never read are reported as unknown. For the rig file and every other file gonio reads.
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -140,7 +141,11 @@ class Table {
       return fallback;
     }
     if (!n->is_string()) fail(n, key, "must be a string");
-    return *n->value<std::string>();
+    std::string v = *n->value<std::string>();
+    // No configuration value means a control character; a path with one cannot even be opened.
+    if (std::any_of(v.begin(), v.end(), [](char c) { return static_cast<unsigned char>(c) < 0x20 || c == 0x7f; }))
+      fail(n, key, "'" + visible(v) + "' holds a control character");
+    return v;
   }
 
   std::vector<double> numbers(const std::string& key, std::vector<double> fallback, double lo, double hi) {

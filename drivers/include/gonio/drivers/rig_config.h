@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <cstdint>
 #include <vector>
 
@@ -18,6 +19,10 @@ class ConfigError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// `text` as a message may quote it: control bytes written out (\0, \n, \x1b, ...), so that
+// none cuts a message short or reaches a terminal raw.
+std::string visible(std::string_view text);
 
 // What an axis moves on the common BRDF gantry: a turntable under the object, a camera arm
 // that tilts in one vertical plane, a light arm that turns about the vertical and tilts.
@@ -94,8 +99,11 @@ struct RigConfig {
   // Strict: an unknown key, a wrong type, a missing axis or an out-of-range value is an error
   // naming the file, line and key. The [sim] table is the simulator's (sim/sim_config.h): it is
   // left to it, unread here.
-  static RigConfig load(const std::filesystem::path& path);
-  static RigConfig parse(const std::string& text, const std::string& source_name);
+  // Files the rig file names (the camera's response curve) must exist, except for the rig
+  // procedures that make them (`gonio rig response`).
+  enum class Files { must_exist, may_be_made };
+  static RigConfig load(const std::filesystem::path& path, Files files = Files::must_exist);
+  static RigConfig parse(const std::string& text, const std::string& source_name, Files files = Files::must_exist);
 };
 
 }  // namespace gonio::drivers

@@ -103,7 +103,7 @@ class SimServer {
   double lamp() const;
 
   // Sim control unit id (an axis configured on it is refused): holding registers 0 = drop connections (write 1), 1 = hang for N ms,
-  // 2 = reply delay in ms. Per axis unit: 32 = stall (0/1), 33 = drive fault code, 34 = limit
+  // 2 = reply delay in ms, 3 = camera fault (1: every capture times out, 0: frames again). Per axis unit: 32 = stall (0/1), 33 = drive fault code, 34 = limit
   // switch (1 low, 2 high).
   static constexpr int kControlUnit = 100;
 
