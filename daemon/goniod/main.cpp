@@ -141,7 +141,7 @@ int main(int argc, char** argv) {
     // 2 s until it answers); the watchdog pings while the journal answers and a running scan
     // makes progress.
     const std::chrono::duration<double> stall(config.watchdog_stall_s);
-    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); });
+    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); }, [&] { return engine.storage_fault(); });
     service.ready_when([&] { return engine.why_rig_unknown(); }, std::chrono::seconds(2));
 
     if (spec) {

@@ -210,12 +210,16 @@ void Journal::commit_view(const std::string& id, int index, const nlohmann::json
   if (ec) throw JournalError("cannot rename '" + tmp.string() + "': " + ec.message());
   fsync_path(final_dir.parent_path(), true);
   std::lock_guard lock(mutex_);
-  Statement(db_, "INSERT INTO views (scan, n, record, committed) VALUES (?, ?, ?, ?)")
-      .bind(1, id)
-      .bind(2, index)
-      .bind(3, record.dump())
-      .bind(4, now())
-      .step();
+  try {
+    Statement(db_, "INSERT INTO views (scan, n, record, committed) VALUES (?, ?, ?, ?)")
+        .bind(1, id)
+        .bind(2, index)
+        .bind(3, record.dump())
+        .bind(4, now())
+        .step();
+  } catch (const JournalError& e) {  // its files stay, and go at the next run (discard_uncommitted)
+    throw JournalError("journalling view " + std::to_string(index) + " failed: " + e.what());
+  }
 }
 
 int Journal::discard_uncommitted(const std::string& id) {

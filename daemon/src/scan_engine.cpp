@@ -24,6 +24,7 @@ namespace gp = gonio::planner;
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr auto kStorageRetry = std::chrono::seconds(1);  // a state the journal could not take, written again
 constexpr const char* kStages[] = {"planned", "moving", "captured"};
 constexpr const char* kStates[] = {"created", "validated", "queued", "running", "paused", "completed", "aborted", "failed"};
 
@@ -213,6 +214,14 @@ struct ScanEngine::Impl {
   Request request = Request::none;
   bool shutdown = false;
   std::thread supervisor;
+  // States the journal could not take (a full disk, a failed write): held here, reported as the
+  // scans' states, and written again until the journal takes them.
+  struct Held {
+    ScanState state;
+    std::string message;
+  };
+  std::map<std::string, Held> held;
+  std::string storage_fault;  // the newest journal write that failed, while any state is held
 
   // Held by a running scan for its whole run and by each manual call: one owner of the rig.
   std::mutex rig_mutex;
@@ -226,7 +235,7 @@ struct ScanEngine::Impl {
       const ScanState st = parse_scan_state(s.state);
       if (st == ScanState::running || st == ScanState::queued) {
         log->info("scan {} was {} when goniod stopped: resuming it", s.id, s.state);
-        journal->set_state(s.id, "queued", s.state == "running" ? "resumed after a restart" : "");
+        record_state(s.id, ScanState::queued, s.state == "running" ? "resumed after a restart" : "");
         queue.push_back(s.id);
       }
     }
@@ -256,6 +265,13 @@ struct ScanEngine::Impl {
     i.id = r.id;
     i.state = parse_scan_state(r.state);
     i.message = r.message;
+    {
+      std::lock_guard lock(mutex);
+      if (const auto h = held.find(r.id); h != held.end()) {
+        i.state = h->second.state;
+        i.message = h->second.message;
+      }
+    }
     i.views_done = static_cast<int>(journal->views(r.id).size());
     try {
       const ScanSpec spec = ScanSpec::parse(r.spec, r.id);
@@ -279,15 +295,78 @@ struct ScanEngine::Impl {
     if (options.on_stage) options.on_stage({id, p.index, total, st, p.view, p.joints});
   }
 
+  // The scan's state as the engine knows it: held where the journal could not take it.
+  ScanState state_of(const std::string& id) const { return info(row(id)).state; }
+
+  // Journals a scan's new state; throws JournalError where the journal cannot take it (the
+  // lifecycle calls: the caller hears of it, and nothing changed).
   void set_state(const std::string& id, ScanState s, const std::string& message = {}) {
     journal->set_state(id, to_string(s), message);
+    {
+      std::lock_guard lock(mutex);
+      held.erase(id);
+      if (held.empty()) storage_fault.clear();
+    }
+    announce(id, s, message);
+  }
+
+  // The supervisor's set_state: a state the journal cannot take is held in memory, reported as
+  // the scan's, and written by flush_held() once the journal takes writes again. A running scan
+  // whose state cannot be journalled does not run: it is held paused, the fault named.
+  void record_state(const std::string& id, ScanState s, const std::string& message = {}) {
+    try {
+      set_state(id, s, message);
+    } catch (const std::exception& e) {
+      Held h{s, message};
+      if (s == ScanState::running) h = {ScanState::paused, std::string("fault: storage: ") + e.what()};
+      log->error("scan {}: the journal cannot take its state {} ({}): held in memory, written again when it can", id,
+                 to_string(s), e.what());
+      {
+        std::lock_guard lock(mutex);
+        held[id] = h;
+        storage_fault = e.what();
+      }
+      announce(id, h.state, h.message);
+    }
+  }
+
+  // Writes the held states again; true when none is left.
+  bool flush_held() {
+    std::map<std::string, Held> pending;
+    {
+      std::lock_guard lock(mutex);
+      pending = held;
+    }
+    for (const auto& [id, h] : pending) {
+      try {
+        journal->set_state(id, to_string(h.state), h.message);
+      } catch (const std::exception& e) {
+        std::lock_guard lock(mutex);
+        storage_fault = e.what();
+        return false;
+      }
+      log->info("scan {}: its state {} is journalled now", id, to_string(h.state));
+      std::lock_guard lock(mutex);
+      if (auto it = held.find(id); it != held.end() && it->second.state == h.state && it->second.message == h.message) held.erase(it);
+    }
+    std::lock_guard lock(mutex);
+    if (held.empty()) storage_fault.clear();
+    return held.empty();
+  }
+
+  void announce(const std::string& id, ScanState s, const std::string& message) {
     if (message.empty()) {
       log->info("scan {}: {}", id, to_string(s));
     } else {
       log->info("scan {}: {} ({})", id, to_string(s), message);
     }
-    if (options.on_state) options.on_state(info(row(id)));
     changed.notify_all();
+    if (!options.on_state) return;
+    try {
+      options.on_state(info(row(id)));
+    } catch (const std::exception& e) {  // the journal cannot be read back: the state is said, not shown
+      log->error("scan {}: cannot report its state: {}", id, e.what());
+    }
   }
 
   // Queued in the journal before the supervisor can take it, so "running" never comes first.
@@ -305,6 +384,13 @@ struct ScanEngine::Impl {
       std::string id;
       {
         std::unique_lock lock(mutex);
+        // Held states are written again every kStorageRetry until the journal takes them.
+        while (!shutdown && queue.empty() && !held.empty()) {
+          changed.wait_for(lock, kStorageRetry);
+          lock.unlock();
+          flush_held();
+          lock.lock();
+        }
         changed.wait(lock, [&] { return shutdown || !queue.empty(); });
         if (shutdown) return;
         id = queue.front();
@@ -313,7 +399,13 @@ struct ScanEngine::Impl {
         progressed();  // the run begins: its clock starts now
         request = Request::none;
       }
-      set_state(id, ScanState::running);
+      record_state(id, ScanState::running);
+      if (state_of(id) != ScanState::running) {  // held paused: the journal took no "running"
+        std::lock_guard lock(mutex);
+        active.clear();
+        changed.notify_all();
+        continue;
+      }
       Outcome o;
       try {
         o = run(id);
@@ -327,7 +419,7 @@ struct ScanEngine::Impl {
       }
       // goniod stopping mid-scan leaves it to be resumed at the next start.
       if (stopping && o.state == ScanState::paused && o.message == "paused") o = {ScanState::queued, "goniod stopped"};
-      set_state(id, o.state, o.message);  // before the scan stops being active: wait_idle() sees it
+      record_state(id, o.state, o.message);  // before the scan stops being active: wait_idle() sees it
       {
         std::lock_guard lock(mutex);
         active.clear();
@@ -717,7 +809,7 @@ Validation ScanEngine::validate(const std::string& id) {
 
 void ScanEngine::start(const std::string& id) {
   std::lock_guard control(impl_->control_mutex);
-  ScanState s = parse_scan_state(impl_->row(id).state);
+  ScanState s = impl_->state_of(id);
   if (s == ScanState::created) {
     const Validation v = impl_->validate_scan(id);
     if (!v.ok()) throw ScanError("scan " + id + " is not valid: " + impl_->row(id).message);
@@ -735,7 +827,10 @@ void ScanEngine::pause(const std::string& id) {
     return;  // the run ends after the view in flight
   }
   auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
-  if (it == impl_->queue.end()) throw ScanError("scan " + id + " is " + to_string(info(id).state) + ": only a running or queued scan pauses");
+  if (it == impl_->queue.end()) {
+    lock.unlock();
+    throw ScanError("scan " + id + " is " + to_string(info(id).state) + ": only a running or queued scan pauses");
+  }
   impl_->queue.erase(it);
   lock.unlock();
   impl_->set_state(id, ScanState::paused, "paused");
@@ -743,7 +838,7 @@ void ScanEngine::pause(const std::string& id) {
 
 void ScanEngine::resume(const std::string& id) {
   std::lock_guard control(impl_->control_mutex);
-  const ScanState s = parse_scan_state(impl_->row(id).state);
+  const ScanState s = impl_->state_of(id);
   if (s != ScanState::paused) throw ScanError("scan " + id + " is " + to_string(s) + ": only a paused scan resumes");
   impl_->enqueue(id);
 }
@@ -758,7 +853,7 @@ void ScanEngine::abort(const std::string& id) {
   auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
   if (it != impl_->queue.end()) impl_->queue.erase(it);
   lock.unlock();
-  const ScanState s = parse_scan_state(impl_->row(id).state);
+  const ScanState s = impl_->state_of(id);
   if (s == ScanState::completed || s == ScanState::aborted || s == ScanState::failed)
     throw ScanError("scan " + id + " is " + to_string(s) + " already");
   impl_->set_state(id, ScanState::aborted, "aborted");
@@ -766,7 +861,7 @@ void ScanEngine::abort(const std::string& id) {
 
 void ScanEngine::remove(const std::string& id) {
   std::lock_guard control(impl_->control_mutex);
-  const ScanState s = parse_scan_state(impl_->row(id).state);
+  const ScanState s = impl_->state_of(id);
   if (s == ScanState::queued || s == ScanState::running)
     throw ScanError("scan " + id + " is " + to_string(s) + ": pause or abort it first");
   impl_->journal->remove_scan(id);
@@ -901,6 +996,15 @@ std::string ScanEngine::why_unhealthy(std::chrono::duration<double> stall) const
   s << "scan " << active << " has made no progress for " << std::chrono::duration<double>(since).count()
     << " s (a view planned, moved to, captured or committed): stuck";
   return s.str();
+}
+
+std::string ScanEngine::storage_fault() const {
+  std::lock_guard lock(impl_->mutex);
+  if (impl_->held.empty()) return {};
+  std::string ids;
+  for (const auto& [id, h] : impl_->held) ids += (ids.empty() ? "" : ", ") + id;
+  return impl_->storage_fault + " (the state of scan " + ids + " is held in memory and written again every " +
+         std::to_string(std::chrono::duration_cast<std::chrono::seconds>(kStorageRetry).count()) + " s)";
 }
 
 std::string ScanEngine::rig_status() {

@@ -8,6 +8,8 @@
 
 #include "gonio/daemon/scan_engine.h"
 
+#include <fcntl.h>
+#include <sys/mount.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -15,12 +17,14 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <fstream>
 #include <iostream>
 #include <mutex>
 #include <numbers>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -159,13 +163,23 @@ struct Harness {
   gonio::sim::InProcessSim sim;
   std::unique_ptr<ScanEngine> engine;
 
-  explicit Harness(double time_scale = kTimeScale) : sim(GONIO_SOURCE_DIR "/config/sim.toml", time_scale) {
+  // state: the state directory; empty: dir.
+  explicit Harness(double time_scale = kTimeScale, fs::path state = {})
+      : sim(GONIO_SOURCE_DIR "/config/sim.toml", time_scale), state_dir(state.empty() ? dir.path : state) {
+    restart();
+  }
+  // A new engine on the same state directory, as goniod started again; `meanwhile` runs while
+  // none is there.
+  void restart(const std::function<void()>& meanwhile = {}) {
+    engine.reset();
+    if (meanwhile) meanwhile();
     EngineOptions o;
-    o.state_dir = dir.path;
+    o.state_dir = state_dir;
     o.on_state = [this](const ScanInfo& i) { rec.on_state(i); };
     o.on_view = [this](const ViewReport& r) { rec.on_view(r); };
     engine = std::make_unique<ScanEngine>(std::make_unique<Rig>(sim.rig()), std::move(o));
   }
+  fs::path state_dir;
   // The gate is opened before the engine stops, whatever a failed assertion left behind.
   ~Harness() {
     rec.release();
@@ -1038,6 +1052,135 @@ TEST(ScanEngine, ManualControlWhileIdle) {
   EXPECT_THROW(e.clear(), ScanError);
   h.rec.release();
   ASSERT_TRUE(h.rec.wait_state(id, ScanState::completed));
+}
+
+// --- a full disk ----------------------------------------------------------------------------
+
+// A tmpfs of `size` on `at` (made) for its scope. Needs CAP_SYS_ADMIN (CI runs as root).
+struct Tmpfs {
+  fs::path at;
+  bool mounted = false;
+  std::string why;
+  Tmpfs(fs::path p, const std::string& size) : at(std::move(p)) {
+    fs::create_directories(at);
+    mounted = ::mount("tmpfs", at.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, ("size=" + size).c_str()) == 0;
+    if (!mounted) why = std::string("cannot mount a tmpfs to fill: ") + std::strerror(errno);
+  }
+  ~Tmpfs() {
+    if (mounted) ::umount2(at.c_str(), MNT_DETACH);
+  }
+  Tmpfs(const Tmpfs&) = delete;
+  Tmpfs& operator=(const Tmpfs&) = delete;
+};
+
+// The journal's file system, small, under a roomy one for the frames (state/scans): filling the
+// first fails every journal write and no frame file.
+struct SmallJournalDisk {
+  gonio::test::TempDir root{"scan_engine_disk"};
+  Tmpfs state{root.path / "state", "8m"};
+  std::optional<Tmpfs> scans;
+  SmallJournalDisk() {
+    if (state.mounted) scans.emplace(state.at / "scans", "512m");
+  }
+  bool ok() const { return state.mounted && scans && scans->mounted; }
+  std::string why() const { return state.mounted ? scans->why : state.why; }
+
+  // Writes a file until the journal's file system has no byte left.
+  void fill() {
+    const int fd = ::open(ballast().c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+    ASSERT_GE(fd, 0) << std::strerror(errno);
+    std::vector<char> chunk(1 << 20, 'x');
+    for (std::size_t n = chunk.size(); n >= 512; n /= 2)
+      while (::write(fd, chunk.data(), n) == static_cast<ssize_t>(n)) {
+      }
+    EXPECT_EQ(errno, ENOSPC);
+    ::close(fd);
+  }
+  void free() { fs::remove(ballast()); }
+  fs::path ballast() const { return state.at / "ballast"; }
+};
+
+#define REQUIRE_SMALL_DISK(d)               \
+  do {                                      \
+    if (!(d).ok()) GTEST_SKIP() << (d).why(); \
+  } while (0)
+
+// The disk fills while view 1 is being committed: view 2's row cannot be journalled, nor the
+// pause that follows. The scan is paused (held in memory, said by storage_fault()), the engine
+// goes on answering; once space returns the pause is journalled, and a resume takes every view
+// exactly once.
+TEST(ScanEngineFaults, AFullDiskAtAViewsRowPausesTheScanAndLosesNothing) {
+  REQUIRE_GL();
+  SmallJournalDisk disk;
+  REQUIRE_SMALL_DISK(disk);
+  Harness h(kTimeScale, disk.state.at);
+  ScanEngine& e = *h.engine;
+  const std::string id = e.create(listed_spec(listed_views()), "disk.toml");
+  h.rec.arm(id, 1);
+  e.start(id);
+  ASSERT_TRUE(h.rec.wait_held());
+  disk.fill();
+  h.rec.release();
+  ASSERT_TRUE(h.rec.wait_state(id, ScanState::paused));
+  e.wait_idle();
+  const ScanInfo paused = e.info(id);
+  EXPECT_EQ(paused.state, ScanState::paused);
+  EXPECT_TRUE(paused.message.starts_with("fault: storage: journalling view 2 failed: ")) << paused.message;
+  EXPECT_TRUE(Contains(paused.message, "database or disk is full")) << paused.message;
+  EXPECT_EQ(paused.views_done, 2);
+  const std::string fault = e.storage_fault();
+  EXPECT_TRUE(Contains(fault, "database or disk is full") && Contains(fault, id)) << fault;
+  EXPECT_EQ(e.journal().scan(id)->state, "running");  // the pause is not on disk yet
+  EXPECT_THROW(e.resume(id), JournalError);           // nor can a resume be: nothing changes
+  EXPECT_EQ(e.info(id).state, ScanState::paused);
+
+  disk.free();
+  ASSERT_TRUE(poll_until([&] { return e.storage_fault().empty(); }));
+  EXPECT_EQ(e.journal().scan(id)->state, "paused");
+  e.resume(id);
+  ASSERT_TRUE(h.rec.wait_state(id, ScanState::completed));
+  e.wait_idle();
+  ExpectIndices(e.views(id), 6);
+  EXPECT_EQ(static_cast<int>(view_folders(e.journal(), id).size()), 6);
+}
+
+// The disk fills after the last view of one scan is committed, with another queued behind it:
+// the first's outcome (completed) and the second's start (running) cannot be journalled. Both are
+// held: the first completed, the second paused naming the fault. goniod stopped meanwhile and
+// started once space has returned goes on with nothing lost: the first completed, the second
+// run to its end.
+TEST(ScanEngineFaults, AFullDiskAtAnOutcomeAndAStartHoldsBothStatesUntilARestart) {
+  REQUIRE_GL();
+  SmallJournalDisk disk;
+  REQUIRE_SMALL_DISK(disk);
+  Harness h(kTimeScale, disk.state.at);
+  const std::string first = h.engine->create(listed_spec(listed_views()), "first.toml");
+  const std::string second = h.engine->create(listed_spec(listed_views()), "second.toml");
+  h.rec.arm(first, 5);
+  h.engine->start(first);
+  ASSERT_TRUE(h.rec.wait_held());
+  h.engine->start(second);
+  disk.fill();
+  h.rec.release();
+  ASSERT_TRUE(h.rec.wait_state(first, ScanState::completed));
+  ASSERT_TRUE(h.rec.wait_state(second, ScanState::paused));
+  h.engine->wait_idle();
+  EXPECT_EQ(h.engine->info(first).state, ScanState::completed);
+  const ScanInfo held = h.engine->info(second);
+  EXPECT_TRUE(held.message.starts_with("fault: storage: ")) << held.message;
+  EXPECT_EQ(held.views_done, 0);
+  const std::string fault = h.engine->storage_fault();
+  EXPECT_TRUE(Contains(fault, first) && Contains(fault, second)) << fault;
+  EXPECT_EQ(h.engine->journal().scan(first)->state, "running");
+  EXPECT_EQ(h.engine->journal().scan(second)->state, "queued");
+
+  h.restart([&] { disk.free(); });  // stopped while the disk was full, started once it is not
+  ASSERT_TRUE(h.rec.wait_state(second, ScanState::completed));
+  h.engine->wait_idle();
+  EXPECT_EQ(h.engine->info(first).state, ScanState::completed);
+  ExpectIndices(h.engine->views(first), 6);
+  ExpectIndices(h.engine->views(second), 6);
+  EXPECT_TRUE(h.engine->storage_fault().empty());
 }
 
 }  // namespace

@@ -16,7 +16,8 @@ void notify(const std::string& state) {
 }
 }  // namespace
 
-ServiceNotifier::ServiceNotifier(std::function<std::string()> unhealthy) : unhealthy_(std::move(unhealthy)) {
+ServiceNotifier::ServiceNotifier(std::function<std::string()> unhealthy, std::function<std::string()> degraded)
+    : unhealthy_(std::move(unhealthy)), degraded_(std::move(degraded)) {
   std::uint64_t usec = 0;
   if (sd_watchdog_enabled(0, &usec) > 0 && usec > 0) {
     interval_ = std::chrono::microseconds(usec);
@@ -80,12 +81,13 @@ void ServiceNotifier::stopping() {
 void ServiceNotifier::run() {
   auto log = daemon::logger("goniod");
   std::unique_lock lock(m_);
-  bool failing = false;
+  bool failing = false, was_degraded = false;
   while (!stop_) {
     lock.unlock();
-    std::string why;
+    std::string why, degraded;
     try {
       why = unhealthy_();
+      if (degraded_) degraded = degraded_();
     } catch (const std::exception& e) {
       why = e.what();
     }
@@ -93,8 +95,12 @@ void ServiceNotifier::run() {
       std::lock_guard said_lock(notify_m_);
       if (!ready_) {
         // not ready yet: systemd's start timeout, not the watchdog, covers a rig that never answers
+      } else if (why.empty() && !degraded.empty()) {
+        notify("WATCHDOG=1\nSTATUS=degraded: " + degraded);
+        was_degraded = true;
       } else if (why.empty()) {
-        notify(failing ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
+        notify(failing || was_degraded ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
+        was_degraded = false;
       } else {
         if (!failing) log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
         notify("STATUS=unhealthy: " + why);

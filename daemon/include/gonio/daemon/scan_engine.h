@@ -37,7 +37,8 @@ ScanState parse_scan_state(std::string_view name);  // throws std::invalid_argum
 // control while a scan runs); what() says why.
 class ScanError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  // A scan id from a request may hold anything: quoted visibly.
+  explicit ScanError(const std::string& what) : std::runtime_error(drivers::visible(what)) {}
 };
 
 struct ScanInfo {
@@ -158,6 +159,9 @@ class ScanEngine {
   // made no progress (a view planned, moved to, captured or committed) for `stall` (a stuck
   // planner, rig or disk).
   std::string why_unhealthy(std::chrono::duration<double> stall) const;
+  // Empty, or why the journal took no write of late: a scan's state held in memory instead (a
+  // full disk), written again until it is taken. goniod goes on serving meanwhile.
+  std::string storage_fault() const;
 
  private:
   struct Impl;

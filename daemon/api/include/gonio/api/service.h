@@ -18,8 +18,10 @@ class ServiceNotifier {
  public:
   // Both checks return why not (empty: fine). `unhealthy` is called from the watchdog thread
   // every half WatchdogSec; a call that fails (or hangs) stops the pings, and systemd restarts
-  // goniod.
-  explicit ServiceNotifier(std::function<std::string()> unhealthy);
+  // goniod. `degraded` (optional) is asked with it: what goniod serves through but a person
+  // should know (a journal that takes no writes), said in STATUS= while the pings go on, since
+  // a restart would not mend it.
+  explicit ServiceNotifier(std::function<std::string()> unhealthy, std::function<std::string()> degraded = {});
   ~ServiceNotifier();  // stops both threads
   ServiceNotifier(const ServiceNotifier&) = delete;
   ServiceNotifier& operator=(const ServiceNotifier&) = delete;
@@ -34,7 +36,7 @@ class ServiceNotifier {
 
  private:
   void run();
-  std::function<std::string()> unhealthy_;
+  std::function<std::string()> unhealthy_, degraded_;
   std::chrono::microseconds interval_{0};
   std::atomic<bool> ready_{false};
   std::mutex notify_m_;  // READY=1 and the pings in the order they happen
