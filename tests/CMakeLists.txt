@@ -204,7 +204,7 @@ if(GONIO_NPM)
   execute_process(COMMAND ${GONIO_NPM} root -g OUTPUT_VARIABLE GONIO_NODE_PATH OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
 endif()
 gonio_add_test(NAME api_tests
-  SOURCES api/api_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
+  SOURCES api/api_test.cpp api/connections_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
           api/upload_test.cpp api/dashboard_test.cpp
   LIBS gonio::api gonio::sim gonio::gpu PNG::PNG
   LABELS api)

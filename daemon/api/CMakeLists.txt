@@ -19,7 +19,7 @@ gonio_embed_files(HEADER ${dashboard_header} NAMESPACE gonio::api::dashboard FIL
                   COMMENT "Embedding the dashboard")
 
 gonio_add_module(NAME api
-  SOURCES src/event_bus.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
+  SOURCES src/event_bus.cpp src/connections.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
           ${dashboard_header}
   PUBLIC gonio::daemon nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD)

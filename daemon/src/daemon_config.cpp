@@ -38,12 +38,20 @@ void parse_api(Table& top, ApiConfig& a, const std::string& file, const std::fun
   }
   a.max_body_bytes = static_cast<std::size_t>(t.number("max_body_bytes", static_cast<double>(a.max_body_bytes), 1024, 1 << 30));
   a.max_mesh_bytes = static_cast<std::size_t>(t.number("max_mesh_bytes", static_cast<double>(a.max_mesh_bytes), 1024, 1 << 30));
+  a.max_uploads = t.integer("max_uploads", a.max_uploads, 1, 64);
   a.threads = t.integer("threads", a.threads, 2, 1024);
   a.max_event_clients = t.integer("max_event_clients", a.max_event_clients, 0, 1023);
   if (a.max_event_clients >= a.threads)
     t.fail(t.find("max_event_clients"), "max_event_clients",
            "must be fewer than threads (" + std::to_string(a.threads) + "): each stream holds a thread");
   a.timeout_s = t.number("timeout_s", a.timeout_s, 0.1, 3600);
+  a.header_timeout_s = t.number("header_timeout_s", a.header_timeout_s, 0.05, 600);
+  a.min_body_rate = t.number("min_body_rate", a.min_body_rate, 0, 1e12);
+  a.max_connections = t.integer("max_connections", a.max_connections, 1, 65536);
+  a.max_client_connections = t.integer("max_client_connections", a.max_client_connections, 1, 65536);
+  if (a.max_client_connections > a.max_connections)
+    t.fail(t.find("max_client_connections"), "max_client_connections",
+           "must be at most max_connections (" + std::to_string(a.max_connections) + ")");
   a.event_window = t.integer("event_window", a.event_window, 1, 1 << 20);
   t.no_unknown_keys();
 }

@@ -87,5 +87,65 @@ TEST(Api, AMeshUploadedWithItsScanIsKeptOrRefusedNamingTheProblem) {
   EXPECT_EQ(h.engine->scans().size(), 1u);
 }
 
+// A deleted scan takes its uploaded mesh with it; an upload no scan refers to (its scan deleted
+// while goniod was down, a crash mid-upload) is removed when goniod starts.
+TEST(Api, UploadsGoWithTheirScansAndOrphansAtStart) {
+  const std::string boundary = "gonio-test-boundary";
+  const std::string type = "multipart/form-data; boundary=" + boundary;
+  const std::string cube = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+  auto spec = [](const std::string& file) { return "[object]\nmesh = \"" + file + "\"\nunits = \"mm\"\n[budget]\nviews = 2\n"; };
+  auto h = std::make_unique<Harness>();
+  const fs::path uploads = h->dir.path / "state" / "uploads";
+  std::string kept, gone;
+  {
+    Client c(h->tcp());
+    kept = c.post("/v1/scans", multipart({{"spec", "", spec("a.obj")}, {"mesh", "a.obj", cube}}, boundary), type).json()["id"];
+    gone = c.post("/v1/scans", multipart({{"spec", "", spec("b.obj")}, {"mesh", "b.obj", cube}}, boundary), type).json()["id"];
+    ASSERT_EQ(entries(uploads), 2u);
+    ASSERT_EQ(c.del("/v1/scans/" + gone).status, 200);
+    EXPECT_EQ(entries(uploads), 1u) << "the deleted scan's upload stayed";
+  }
+  // Debris of an upload cut short, and of a scan the journal no longer has.
+  fs::create_directories(uploads / "0123456789abcdef");
+  std::ofstream(uploads / "0123456789abcdef" / "c.obj") << cube;
+  h->server.reset();  // goniod started again on the same state
+  h->server = std::make_unique<ApiServer>(*h->engine, h->bus, [&] {
+    ServerOptions s;
+    s.config = Harness::small_config();
+    s.config.port = 0;
+    s.token = kToken;
+    s.socket = h->dir.path / "goniod.sock";
+    s.uploads = uploads;
+    return s;
+  }());
+  EXPECT_EQ(entries(uploads), 1u) << "the orphaned upload stayed";
+  EXPECT_FALSE(fs::exists(uploads / "0123456789abcdef"));
+  Client c(h->tcp());
+  EXPECT_EQ(c.post("/v1/scans/" + kept + "/validate").status, 200) << "the kept scan lost its mesh";
+}
+
+// A body over every limit is refused naming the limit it hit: an upload's mesh limit, or the
+// body limit of any other request.
+TEST(Api, EachRefusedBodyNamesTheLimitItHit) {
+  Harness h;  // max_body_bytes 64 KiB, max_mesh_bytes 1 MiB
+  Client c(h.tcp());
+  const std::string boundary = "gonio-test-boundary";
+  const std::string huge = multipart({{"spec", "", "[object]\nmesh = \"big.obj\"\n"}, {"mesh", "big.obj", std::string(2 << 20, 'v')}}, boundary);
+  EXPECT_ERROR(c.post("/v1/scans", huge, "multipart/form-data; boundary=" + boundary), 413, "mesh_too_large", "max_mesh_bytes");
+  EXPECT_ERROR(c.post("/v1/scans", std::string(2 << 20, ' '), "application/toml"), 413, "body_too_large", "max_body_bytes, 65536 bytes");
+}
+
+// A control byte a client sent is quoted visibly, never cutting the message where it stands.
+TEST(Api, ControlBytesInWhatAClientSentAreQuotedVisibly) {
+  Harness h;
+  Client c(h.tcp());
+  EXPECT_ERROR(c.post("/v1/scans", std::string("[object]\nmesh = \"duck\\u0000.obj\"\n"), "application/toml"), 400, "bad_spec",
+               "'duck\\0.obj' holds a control character");
+  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turn\u0000table\u001b[31m", "degrees": 1})"), 400, "bad_request",
+               "axis: 'turn\\0table\\x1b[31m' holds a control character");
+  EXPECT_ERROR(c.get("/v1/scans/scan%00x"), 404, "no_scan", "scan\\0x");
+  EXPECT_ERROR(c.get("/v1/scans/scan%0ax"), 404, "no_route", "/v1/scans/scan\\nx");
+}
+
 }  // namespace
 }  // namespace gonio::api::test

@@ -20,10 +20,12 @@
 
 #include <httplib.h>
 
+#include "connections.h"
 #include "gonio_dashboard.h"
 
 #include "gonio/daemon/input.h"
 #include "gonio/daemon/log.h"
+#include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/camera.h"
 #include "gonio/drivers/light.h"
 #include "gonio/drivers/modbus_axis.h"
@@ -49,7 +51,8 @@ constexpr auto kKeepAlive = std::chrono::seconds(10);  // a comment on a quiet e
 struct HttpError : std::runtime_error {
   int status;
   std::string code;
-  HttpError(int s, std::string c, const std::string& message) : std::runtime_error(message), status(s), code(std::move(c)) {}
+  HttpError(int s, std::string c, const std::string& message)
+      : std::runtime_error(gd::visible(message)), status(s), code(std::move(c)) {}
 };
 
 void send_error(httplib::Response& res, int status, const std::string& code, const std::string& message,
@@ -121,7 +124,9 @@ class Fields {
       return {};
     }
     if (!v->is_string()) throw HttpError(400, "bad_request", key + ": must be a string, not " + v->dump());
-    return v->get<std::string>();
+    const std::string s = v->get<std::string>();
+    if (s != gd::visible(s)) throw HttpError(400, "bad_request", key + ": '" + s + "' holds a control character");
+    return s;
   }
   bool flag(const std::string& key, bool fallback) {
     const json* v = find(key);
@@ -215,7 +220,18 @@ struct ApiServer::Impl {
   std::atomic<int> streams{0};
 
   struct Listener {
-    httplib::Server http;
+    explicit Listener(const daemon::ApiConfig& c)
+        : http({.workers = c.threads,
+                .max_connections = c.max_connections,
+                .max_per_client = c.max_client_connections,
+                .header_timeout_s = c.header_timeout_s,
+                .min_body_rate = c.min_body_rate,
+                .timeout_s = c.timeout_s,
+                .keep_alive_s = c.timeout_s,
+                .keep_alive_max = 100,
+                .large_body_bytes = c.max_body_bytes,
+                .max_large_bodies = c.max_uploads}) {}
+    GuardedServer http;
     std::thread thread;
     bool tcp = false;
   };
@@ -243,14 +259,11 @@ struct ApiServer::Impl {
 
   void configure(httplib::Server& http, bool tcp) {
     const auto& c = options.config;
-    http.new_task_queue = [n = c.threads] { return new httplib::ThreadPool(static_cast<std::size_t>(n)); };
     // An upload carries a mesh; every other body is held to max_body_bytes in serve().
     http.set_payload_max_length(c.max_body_bytes + (options.uploads.empty() ? 0 : c.max_mesh_bytes));
     const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(c.timeout_s));
     http.set_read_timeout(t);
     http.set_write_timeout(t);
-    http.set_keep_alive_timeout(static_cast<time_t>(std::ceil(c.timeout_s)));
-    http.set_keep_alive_max_count(100);
     http.set_tcp_nodelay(true);  // else Nagle and delayed ACKs hold each small reply ~40 ms
     const httplib::Server::Handler dispatch = [this, tcp](const httplib::Request& req, httplib::Response& res) {
       serve(req, res, tcp);
@@ -258,11 +271,17 @@ struct ApiServer::Impl {
     http.Get(".*", dispatch).Post(".*", dispatch).Put(".*", dispatch).Patch(".*", dispatch);
     http.Delete(".*", dispatch).Options(".*", dispatch);
     // What httplib refuses itself (a huge body 413, a bad request line 400) gets the JSON form.
-    http.set_error_handler([](const httplib::Request&, httplib::Response& res) {
+    http.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty()) return;
+      if (res.status == 404)  // a path httplib's routes cannot match at all (a line break in it)
+        return send_error(res, 404, "no_route", "no route " + req.method + " " + gd::visible(req.path));
       const bool large = res.status == 413, long_uri = res.status == 414;
-      send_error(res, res.status, large ? "body_too_large" : long_uri ? "uri_too_long" : "bad_http",
-                 large      ? "the request body is over the size limit ([api] max_body_bytes)"
+      // httplib refuses a body over max_body_bytes + max_mesh_bytes: for an upload, that is its mesh's limit.
+      const bool upload = req.get_header_value("Content-Type").rfind("multipart/form-data", 0) == 0 && !options.uploads.empty();
+      send_error(res, res.status, large ? (upload ? "mesh_too_large" : "body_too_large") : long_uri ? "uri_too_long" : "bad_http",
+                 large      ? (upload ? "the upload is over the size limit ([api] max_mesh_bytes for the mesh, " + std::to_string(options.config.max_mesh_bytes) +
+                                            " bytes, with max_body_bytes for the spec)"
+                                      : "the request body is over the size limit ([api] max_body_bytes, " + std::to_string(options.config.max_body_bytes) + " bytes)")
                  : long_uri ? "the request's path is too long"
                             : "the request is not one HTTP/1.1 request goniod can read (status " + std::to_string(res.status) + ")");
     });
@@ -327,7 +346,8 @@ struct ApiServer::Impl {
       }
       if (tcp && found->mutating) authorise(req, res);
       if (req.body.size() > options.config.max_body_bytes && !(req.is_multipart_form_data() && found->handler == &Impl::create))
-        throw HttpError(413, "body_too_large", "the request body is over the size limit ([api] max_body_bytes)");
+        throw HttpError(413, "body_too_large", "the request body is over the size limit ([api] max_body_bytes, " +
+                                                   std::to_string(options.config.max_body_bytes) + " bytes)");
       Call call{req, res, params};
       (this->*found->handler)(call);
     } catch (const HttpError& e) {
@@ -400,6 +420,8 @@ struct ApiServer::Impl {
     } catch (const std::exception& e) {  // the rig does not answer
       rig = {{"available", false}, {"message", e.what()}};
     }
+    const std::string fault = engine.storage_fault();
+    const json storage = fault.empty() ? json{{"ok", true}} : json{{"ok", false}, {"message", fault}};
     json active = nullptr, queued = json::array();
     for (const auto& s : engine.scans()) {
       if (s.state == gdm::ScanState::running) active = to_json(s);
@@ -411,6 +433,7 @@ struct ApiServer::Impl {
                         {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()},
                         {"last_event_id", bus.last_id()}}},
                       {"rig", rig},
+                      {"storage", storage},
                       {"active", active},
                       {"queued", queued}});
   }
@@ -509,7 +532,8 @@ struct ApiServer::Impl {
         throw HttpError(400, "bad_request", "part '" + name + "': unknown (a scan upload has the parts 'spec' and 'mesh')");
     if (c.req.files.count("spec") != 1 || c.req.files.count("mesh") != 1)
       throw HttpError(400, "bad_request", "a scan upload needs one part 'spec' (the TOML) and one part 'mesh' (the file)");
-    const httplib::MultipartFormData spec_part = c.req.get_file_value("spec"), mesh_part = c.req.get_file_value("mesh");
+    const httplib::MultipartFormData& spec_part = c.req.files.find("spec")->second;  // not copied: a mesh may be large
+    const httplib::MultipartFormData& mesh_part = c.req.files.find("mesh")->second;
     if (spec_part.content.size() > options.config.max_body_bytes)
       throw HttpError(413, "body_too_large", "the spec is over the size limit ([api] max_body_bytes)");
     if (mesh_part.content.size() > options.config.max_mesh_bytes)
@@ -593,8 +617,44 @@ struct ApiServer::Impl {
   void remove(Call& c) {
     no_body(c);
     scan(c.params[0]);
+    const auto row = engine.journal().scan(c.params[0]);
+    const fs::path upload = row ? upload_folder(row->spec) : fs::path();
     engine.remove(c.params[0]);
+    if (!upload.empty()) {
+      std::error_code ec;
+      fs::remove_all(upload, ec);
+      if (ec) log->error("scan {}: cannot remove its uploaded mesh's folder {}: {}", c.params[0], upload.string(), ec.message());
+    }
     send_json(c.res, {{"deleted", c.params[0]}});
+  }
+
+  // The folder under options.uploads that a scan's mesh was uploaded to, or empty.
+  fs::path upload_folder(const std::string& spec_text) const {
+    if (options.uploads.empty()) return {};
+    try {
+      const fs::path mesh = gdm::ScanSpec::parse(spec_text, "journal").object.mesh;
+      if (!inside(mesh, options.uploads)) return {};
+      const fs::path root = fs::weakly_canonical(options.uploads);
+      return root / fs::weakly_canonical(mesh).lexically_relative(root).begin()->string();
+    } catch (const std::exception&) {  // a spec that no longer parses names no upload goniod can tell
+      return {};
+    }
+  }
+
+  // Removes the upload folders no journalled scan refers to (a scan deleted while goniod was
+  // stopped, an upload cut short by a crash).
+  void remove_orphaned_uploads() {
+    std::error_code ec;
+    if (options.uploads.empty() || !fs::is_directory(options.uploads, ec)) return;
+    std::set<fs::path> kept;
+    for (const auto& r : engine.journal().scans()) kept.insert(upload_folder(r.spec));
+    for (const auto& e : fs::directory_iterator(options.uploads, ec)) {
+      const fs::path d = fs::weakly_canonical(e.path(), ec);
+      if (kept.count(d)) continue;
+      fs::remove_all(d, ec);
+      if (ec) log->error("cannot remove the orphaned upload {}: {}", d.string(), ec.message());
+      else log->info("removed the orphaned upload {}", d.string());
+    }
   }
   void views(Call& c) {
     scan(c.params[0]);
@@ -809,9 +869,10 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
     : impl_(std::make_unique<Impl>(engine, bus, std::move(options))) {
   Impl& m = *impl_;
   const auto& c = m.options.config;
+  m.remove_orphaned_uploads();
   if (m.options.tcp) {
     if (m.options.token.empty()) throw ApiError("the API over TCP needs a token");
-    auto l = std::make_unique<Impl::Listener>();
+    auto l = std::make_unique<Impl::Listener>(c);
     l->tcp = true;
     m.configure(l->http, true);
     if (c.port == 0) {
@@ -827,7 +888,7 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
   }
   if (!m.options.socket.empty()) {
     claim_socket(m.options.socket);
-    auto l = std::make_unique<Impl::Listener>();
+    auto l = std::make_unique<Impl::Listener>(c);
     m.configure(l->http, false);
     l->http.set_address_family(AF_UNIX);
     if (!l->http.bind_to_port(m.options.socket.string(), 80))

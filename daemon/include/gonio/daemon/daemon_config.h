@@ -18,9 +18,16 @@ struct ApiConfig {
   std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
   std::size_t max_body_bytes = 1 << 20;
   std::size_t max_mesh_bytes = 64 << 20;  // a mesh uploaded with POST /v1/scans
+  int max_uploads = 2;              // bodies over max_body_bytes read at once (each is held in memory)
   int threads = 32;                 // requests served at once (an event stream holds one)
   int max_event_clients = 24;       // event streams at once, fewer than threads
-  double timeout_s = 5.0;           // reading a request, writing a reply
+  double timeout_s = 5.0;           // one read or write waiting; a kept-alive connection waiting for its next request
+  // Slow clients: a request's head must be whole within header_timeout_s of its connection (or,
+  // kept alive, of its first byte), and its body average min_body_rate once that long has passed.
+  double header_timeout_s = 2.0;
+  double min_body_rate = 4096;      // bytes per second
+  int max_connections = 256;        // connections open at once on each listener; more: 503
+  int max_client_connections = 128; // of those, from one address (the Unix socket is one)
   int event_window = 4096;          // events kept for clients that reconnect with Last-Event-ID
 };
 

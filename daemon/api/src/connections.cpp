@@ -1,0 +1,366 @@
+#include "connections.h"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <cerrno>
+#include <condition_variable>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+namespace gonio::api {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr std::size_t kMaxHead = 64 << 10;  // a request line and headers past this are refused (431)
+
+int millis_until(Clock::time_point t) {
+  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(t - Clock::now()).count();
+  return static_cast<int>(std::clamp<long long>(ms, 0, 1 << 30));
+}
+
+int millis(double seconds) { return static_cast<int>(std::max(0.0, seconds) * 1000.0); }
+
+bool wait_for(int fd, short events, int timeout_ms) {
+  pollfd p{fd, events, 0};
+  for (;;) {
+    const int r = ::poll(&p, 1, timeout_ms);
+    if (r < 0 && errno == EINTR) continue;
+    return r > 0;
+  }
+}
+
+// The peer has closed its side or reset the connection, whatever it sent before.
+bool peer_gone(int fd) {
+  pollfd p{fd, POLLRDHUP, 0};
+  return ::poll(&p, 1, 0) > 0 && (p.revents & (POLLRDHUP | POLLHUP | POLLERR));
+}
+
+// An address and port from a socket address; "" and 0 for a Unix socket.
+void address_of(const sockaddr_storage& a, std::string& ip, int& port) {
+  char text[INET6_ADDRSTRLEN] = "";
+  ip.clear();
+  port = 0;
+  if (a.ss_family == AF_INET) {
+    const auto& v4 = reinterpret_cast<const sockaddr_in&>(a);
+    if (inet_ntop(AF_INET, &v4.sin_addr, text, sizeof text)) ip = text;
+    port = ntohs(v4.sin_port);
+  } else if (a.ss_family == AF_INET6) {
+    const auto& v6 = reinterpret_cast<const sockaddr_in6&>(a);
+    if (inet_ntop(AF_INET6, &v6.sin6_addr, text, sizeof text)) ip = text;
+    port = ntohs(v6.sin6_port);
+  }
+}
+
+// A whole reply on a connection goniod will not serve, sent without waiting.
+void refuse(int fd, int status, const char* reason, const std::string& code, const std::string& message) {
+  const std::string body = R"({"error": {"code": ")" + code + R"(", "message": ")" + message + R"("}})";
+  const std::string reply = "HTTP/1.1 " + std::to_string(status) + " " + reason +
+                            "\r\nContent-Type: application/json\r\nConnection: close\r\nContent-Length: " +
+                            std::to_string(body.size()) + "\r\n\r\n" + body;
+  [[maybe_unused]] const ssize_t sent = ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
+}
+
+// A connection's bytes for httplib: first what the gate read ahead (the head, perhaps more),
+// then the socket, each wait bounded, a body held to the minimum rate.
+class ConnectionStream final : public httplib::Stream {
+ public:
+  ConnectionStream(int fd, const ConnectionLimits& l) : fd_(fd), limits_(l) {}
+
+  enum class Head { complete, closed, timed_out, too_large };
+
+  // Reads until the buffer holds a whole request head, by `deadline`. Leading blank lines are
+  // dropped (RFC 9112 §2.2).
+  Head read_head(Clock::time_point deadline) {
+    buf_.erase(0, pos_);
+    pos_ = 0;
+    for (;;) {
+      buf_.erase(0, std::min(buf_.find_first_not_of("\r\n"), buf_.size()));
+      if (const std::size_t end = head_end(); end != std::string::npos) {
+        head_ = end;
+        return Head::complete;
+      }
+      if (buf_.size() > kMaxHead) return Head::too_large;
+      const int wait = millis_until(deadline);
+      if (wait <= 0 || !wait_for(fd_, POLLIN, wait)) return Head::timed_out;
+      char chunk[4096];
+      const ssize_t r = ::recv(fd_, chunk, sizeof chunk, 0);
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0) return Head::closed;
+      buf_.append(chunk, static_cast<std::size_t>(r));
+    }
+  }
+  std::string_view head() const { return std::string_view(buf_).substr(0, head_); }
+
+  // A request without Content-Length or Transfer-Encoding has no body (RFC 9112 §6.3): said so
+  // in so many words, since httplib would otherwise read a POST's body until the connection ends.
+  void declare_empty_body() {
+    const std::size_t blank = buf_[head_ - 2] == '\r' ? head_ - 2 : head_ - 1;
+    static const std::string line = "Content-Length: 0\r\n";
+    buf_.insert(blank, line);
+    head_ += line.size();
+  }
+
+  void begin_body() {
+    body_started_ = Clock::now();
+    body_bytes_ = 0;
+    slow_ = false;
+  }
+  bool slow() const { return slow_; }
+  bool wait_request(double seconds) const { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(seconds)); }
+
+  bool is_readable() const override { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(limits_.timeout_s)); }
+  bool is_writable() const override { return wait_for(fd_, POLLOUT, millis(limits_.timeout_s)) && !peer_gone(fd_); }
+  ssize_t read(char* ptr, size_t size) override {
+    if (pos_ < buf_.size()) {
+      const std::size_t n = std::min(size, buf_.size() - pos_);
+      std::memcpy(ptr, buf_.data() + pos_, n);
+      pos_ += n;
+      return static_cast<ssize_t>(n);
+    }
+    const double elapsed = std::chrono::duration<double>(Clock::now() - body_started_).count();
+    if (elapsed > limits_.header_timeout_s && static_cast<double>(body_bytes_) < limits_.min_body_rate * elapsed) {
+      slow_ = true;
+      return -1;
+    }
+    if (!wait_for(fd_, POLLIN, millis(limits_.timeout_s))) return -1;
+    ssize_t r;
+    do r = ::recv(fd_, ptr, size, 0);
+    while (r < 0 && errno == EINTR);
+    if (r > 0) body_bytes_ += static_cast<std::size_t>(r);
+    return r;
+  }
+  ssize_t write(const char* ptr, size_t size) override {
+    if (!wait_for(fd_, POLLOUT, millis(limits_.timeout_s))) return -1;
+    ssize_t r;
+    do r = ::send(fd_, ptr, size, MSG_NOSIGNAL);
+    while (r < 0 && errno == EINTR);
+    return r;
+  }
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    sockaddr_storage a{};
+    socklen_t n = sizeof a;
+    if (::getpeername(fd_, reinterpret_cast<sockaddr*>(&a), &n) == 0) address_of(a, ip, port);
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    sockaddr_storage a{};
+    socklen_t n = sizeof a;
+    if (::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &n) == 0) address_of(a, ip, port);
+  }
+  socket_t socket() const override { return fd_; }
+
+ private:
+  // One past the blank line that ends the head in buf_, or npos.
+  std::size_t head_end() const {
+    for (std::size_t i = buf_.find('\n'); i != std::string::npos; i = buf_.find('\n', i + 1)) {
+      if (i + 1 < buf_.size() && buf_[i + 1] == '\n') return i + 2;
+      if (i + 2 < buf_.size() && buf_[i + 1] == '\r' && buf_[i + 2] == '\n') return i + 3;
+    }
+    return std::string::npos;
+  }
+
+  int fd_;
+  const ConnectionLimits& limits_;
+  std::string buf_;
+  std::size_t pos_ = 0;   // what httplib has read of buf_
+  std::size_t head_ = 0;  // the head's length in buf_
+  Clock::time_point body_started_ = Clock::now();
+  std::size_t body_bytes_ = 0;
+  bool slow_ = false;
+};
+
+}  // namespace
+
+std::optional<RequestHead> parse_request_head(std::string_view head) {
+  const std::size_t eol = head.find('\n');
+  std::string_view line = head.substr(0, eol);
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  const std::size_t sp1 = line.find(' '), sp2 = line.rfind(' ');
+  if (sp1 == std::string_view::npos || sp2 == sp1 || sp1 == 0) return std::nullopt;
+  RequestHead h;
+  h.method = line.substr(0, sp1);
+  const std::string_view target = line.substr(sp1 + 1, sp2 - sp1 - 1);
+  h.path = target.substr(0, target.find('?'));
+  for (std::size_t at = eol; at != std::string_view::npos && at + 1 < head.size(); at = head.find('\n', at + 1)) {
+    std::string_view field = head.substr(at + 1, head.find(':', at + 1) - at - 1);
+    std::string name(field);
+    for (auto& ch : name) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    if (name == "transfer-encoding") h.has_length = h.chunked = true;
+    if (name == "content-length") {
+      h.has_length = true;
+      const std::size_t value = at + 1 + field.size() + 1;
+      h.content_length = std::strtoull(std::string(head.substr(value, head.find('\n', value) - value)).c_str(), nullptr, 10);
+    }
+  }
+  return h;
+}
+
+bool is_estop(const RequestHead& h) { return h.method == "POST" && h.path == "/v1/rig/estop"; }
+
+struct GuardedServer::Gate {
+  ConnectionLimits limits;
+  std::mutex mutex;  // guards what follows
+  std::condition_variable changed;
+  std::set<int> open;                     // connections' sockets, shut down at stop
+  std::map<std::string, int> per_client;  // open connections by address
+  int busy = 0;                           // workers serving a request
+  int large = 0;                          // of those, reading a large body
+  int threads = 0;                        // connection threads alive
+  bool stopping = false;
+  std::atomic<long> refused{0}, head_timeouts{0}, slow_bodies{0}, abandoned{0};
+
+  explicit Gate(ConnectionLimits l) : limits(l) {}
+
+  bool admit(int fd, const std::string& client) {
+    std::lock_guard lock(mutex);
+    if (stopping || static_cast<int>(open.size()) >= limits.max_connections || per_client[client] >= limits.max_per_client) {
+      if (per_client[client] == 0) per_client.erase(client);
+      return false;
+    }
+    open.insert(fd);
+    ++per_client[client];
+    return true;
+  }
+  void leave(int fd, const std::string& client) {
+    std::lock_guard lock(mutex);
+    open.erase(fd);
+    if (--per_client[client] == 0) per_client.erase(client);
+  }
+
+  // A worker for one request, waited for while the client is there; false: stopping, or the
+  // client left before one was free (what it asked is then never done).
+  bool acquire(int fd, bool large_body) {
+    std::unique_lock lock(mutex);
+    bool waited = false;
+    auto full = [&] { return busy >= limits.workers || (large_body && large >= limits.max_large_bodies); };
+    // The client's leaving wakes nobody: it is looked for every 100 ms, and once more at the end.
+    while (!stopping && full() && !(waited && peer_gone(fd))) {
+      waited = true;
+      changed.wait_for(lock, std::chrono::milliseconds(100));
+    }
+    if (stopping) return false;
+    if (waited && peer_gone(fd)) {
+      ++abandoned;
+      return false;
+    }
+    ++busy;
+    large += large_body;
+    return true;
+  }
+  void release(bool large_body) {
+    {
+      std::lock_guard lock(mutex);
+      --busy;
+      large -= large_body;
+    }
+    changed.notify_all();
+  }
+};
+
+namespace {
+
+// A thread per connection, from accept; shutdown() wakes every connection and waits for them.
+class ConnectionThreads final : public httplib::TaskQueue {
+ public:
+  explicit ConnectionThreads(std::shared_ptr<GuardedServer::Gate> g) : gate_(std::move(g)) {}
+
+  void enqueue(std::function<void()> fn) override {
+    {
+      std::lock_guard lock(gate_->mutex);
+      ++gate_->threads;
+    }
+    auto run = [g = gate_, fn = std::move(fn)] {
+      fn();
+      {
+        std::lock_guard lock(g->mutex);
+        --g->threads;
+      }
+      g->changed.notify_all();
+    };
+    try {
+      std::thread(run).detach();
+    } catch (const std::system_error&) {  // no thread to be had: served on the accepting one
+      run();
+    }
+  }
+  void shutdown() override {
+    std::unique_lock lock(gate_->mutex);
+    gate_->stopping = true;
+    for (int fd : gate_->open) ::shutdown(fd, SHUT_RDWR);
+    gate_->changed.notify_all();
+    gate_->changed.wait(lock, [&] { return gate_->threads == 0; });
+  }
+
+ private:
+  std::shared_ptr<GuardedServer::Gate> gate_;
+};
+
+}  // namespace
+
+GuardedServer::GuardedServer(ConnectionLimits limits) : gate_(std::make_shared<Gate>(limits)) {
+  new_task_queue = [g = gate_] { return new ConnectionThreads(g); };
+}
+
+GuardedServer::~GuardedServer() = default;
+
+GuardedServer::Counts GuardedServer::counts() const {
+  return {gate_->refused, gate_->head_timeouts, gate_->slow_bodies, gate_->abandoned};
+}
+
+bool GuardedServer::process_and_close_socket(socket_t sock) {
+  Gate& g = *gate_;
+  const ConnectionLimits& l = g.limits;
+  const Clock::time_point accepted = Clock::now();
+  ConnectionStream stream(sock, l);
+  std::string client;
+  int port = 0;
+  stream.get_remote_ip_and_port(client, port);
+  if (client.empty()) client = "local";
+  bool ret = false;
+  if (!g.admit(sock, client)) {
+    ++g.refused;
+    refuse(sock, 503, "Service Unavailable", "too_many_connections",
+           "goniod has as many connections open as it takes ([api] max_connections, max_client_connections)");
+  } else {
+    for (int n = 0; n < l.keep_alive_max && svr_sock_ != INVALID_SOCKET; ++n) {
+      Clock::time_point deadline = accepted + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
+      if (n > 0) {
+        if (!stream.wait_request(l.keep_alive_s)) break;
+        deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
+      }
+      const ConnectionStream::Head got = stream.read_head(deadline);
+      if (got == ConnectionStream::Head::timed_out) ++g.head_timeouts;
+      if (got == ConnectionStream::Head::too_large)
+        refuse(sock, 431, "Request Header Fields Too Large", "head_too_large", "the request's line and headers are over 64 KiB");
+      if (got != ConnectionStream::Head::complete) break;
+      const std::optional<RequestHead> head = parse_request_head(stream.head());
+      if (head && !head->has_length) stream.declare_empty_body();
+      const bool worker = !(head && is_estop(*head));
+      const bool large = head && (head->chunked || head->content_length > l.large_body_bytes);
+      if (worker && !g.acquire(sock, large)) break;
+      stream.begin_body();
+      bool closed = false;
+      ret = process_request(stream, n + 1 == l.keep_alive_max, closed, nullptr);
+      if (worker) g.release(large);
+      if (stream.slow()) ++g.slow_bodies;
+      if (!ret || closed) break;
+    }
+    g.leave(sock, client);
+  }
+  ::shutdown(sock, SHUT_RDWR);
+  ::close(sock);
+  return ret;
+}
+
+}  // namespace gonio::api

@@ -1,0 +1,73 @@
+#pragma once
+// How goniod's listeners take connections, under cpp-httplib's request handling: a thread per
+// connection from accept, a request head that must arrive whole within a deadline, a body that
+// must keep a minimum rate, and then one of the listener's workers — except for the e-stop,
+// which never waits for a worker. So slow clients and event streams, however many, cannot keep
+// an e-stop from being read and served (daemon/README.md, "What the e-stop is guaranteed").
+//
+// Private to gonio::api: it includes httplib.h.
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include <httplib.h>
+
+namespace gonio::api {
+
+struct ConnectionLimits {
+  int workers = 32;              // requests served at once ([api] threads); an event stream holds one
+  int max_connections = 256;     // connections open at once; more are answered 503 and closed
+  int max_per_client = 128;      // connections open at once from one address (the socket is one client)
+  double header_timeout_s = 2.0; // from accept, or from a kept-alive request's first byte, to its head's end
+  double min_body_rate = 16384;  // bytes/s a body must average once header_timeout_s of it has passed
+  double timeout_s = 5.0;        // one read or write waiting
+  double keep_alive_s = 5.0;     // a kept-alive connection waiting for its next request
+  int keep_alive_max = 100;      // requests on one connection
+  // Bodies over large_body_bytes (mesh uploads; chunked bodies, whose size is unknown) are read
+  // max_large_bodies at a time: each is held in memory whole while it is read and parsed.
+  std::size_t large_body_bytes = 1 << 20;
+  int max_large_bodies = 2;
+};
+
+// The request line of a head, as far as the gate needs it.
+struct RequestHead {
+  std::string method;
+  std::string path;  // without the query
+  bool has_length = false;  // Content-Length or Transfer-Encoding given
+  bool chunked = false;     // Transfer-Encoding given
+  std::size_t content_length = 0;
+};
+
+// Parses the request line and the header names of `head` (up to and including its blank line);
+// nullopt where the request line is not "METHOD TARGET VERSION".
+std::optional<RequestHead> parse_request_head(std::string_view head);
+
+// Whether a request is the e-stop, which no worker limit holds back.
+bool is_estop(const RequestHead& h);
+
+class GuardedServer : public httplib::Server {
+ public:
+  explicit GuardedServer(ConnectionLimits limits);
+  ~GuardedServer() override;
+  GuardedServer(const GuardedServer&) = delete;
+  GuardedServer& operator=(const GuardedServer&) = delete;
+
+  // Counts since start: connections refused at the limits, heads that missed their deadline,
+  // bodies under the minimum rate, requests dropped because their client left while waiting
+  // for a worker.
+  struct Counts {
+    long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0;
+  };
+  Counts counts() const;
+
+  struct Gate;  // shared with the connection threads, which may outlive a stop() by a moment
+
+ private:
+  bool process_and_close_socket(socket_t sock) override;
+  std::shared_ptr<Gate> gate_;
+};
+
+}  // namespace gonio::api
