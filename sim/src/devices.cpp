@@ -1,6 +1,7 @@
 #include "gonio/sim/devices.h"
 
 #include <cmath>
+#include <utility>
 
 #include "gonio/drivers/gantry.h"
 #include "gonio/sim/scene.h"
@@ -10,22 +11,58 @@
 namespace gonio::sim {
 
 PoseRenderer::PoseRenderer(const drivers::RigConfig& rig, SimConfig sim) : sim_(std::move(sim)), kinematics_(rig) {}
-PoseRenderer::~PoseRenderer() = default;
+
+PoseRenderer::~PoseRenderer() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void PoseRenderer::serve() {
+  std::unique_lock lock(mutex_);
+  for (;;) {
+    changed_.wait(lock, [&] { return stop_ || request_; });
+    if (!request_) break;
+    auto request = std::move(request_);
+    request_ = nullptr;
+    lock.unlock();
+    std::exception_ptr failure;
+    try {
+      request();
+    } catch (...) {
+      failure = std::current_exception();
+    }
+    lock.lock();
+    failure_ = failure;
+    done_ = true;
+    changed_.notify_all();
+  }
+  scene_.reset();  // on the thread its context is current on
+}
 
 const std::vector<float>& PoseRenderer::radiance(const drivers::Joints& joints, double lamp, int width, int height) {
-  if (!scene_ || scene_thread_ != std::this_thread::get_id()) {
-    scene_.reset();  // its GL context goes before the next one is made
-    scene_ = std::make_unique<Scene>(sim_);
-    scene_thread_ = std::this_thread::get_id();
-    rendered_lamp_ = -1;
+  if (joints == rendered_at_ && lamp == rendered_lamp_ && width == width_ && height == height_) return radiance_;
+  std::unique_lock lock(mutex_);
+  if (!thread_.joinable()) thread_ = std::thread([this] { serve(); });
+  const drivers::RigPose pose = kinematics_.forward(joints);
+  request_ = [&, pose] {
+    if (!scene_) scene_ = std::make_unique<Scene>(sim_);
+    radiance_ = scene_->radiance(pose, lamp, width, height);
+  };
+  done_ = false;
+  changed_.notify_all();
+  changed_.wait(lock, [&] { return done_; });
+  if (failure_) {
+    rendered_lamp_ = -1;  // nothing cached: the next call renders again
+    std::rethrow_exception(std::exchange(failure_, nullptr));
   }
-  if (joints != rendered_at_ || lamp != rendered_lamp_ || width != width_ || height != height_) {
-    radiance_ = scene_->radiance(kinematics_.forward(joints), lamp, width, height);
-    rendered_at_ = joints;
-    rendered_lamp_ = lamp;
-    width_ = width;
-    height_ = height;
-  }
+  rendered_at_ = joints;
+  rendered_lamp_ = lamp;
+  width_ = width;
+  height_ = height;
   return radiance_;
 }
 
