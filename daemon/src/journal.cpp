@@ -114,7 +114,9 @@ std::string Journal::create_scan(const std::string& spec_text) {
   std::lock_guard lock(mutex_);
   int next = 1;
   {
-    Statement q(db_, "SELECT COALESCE(MAX(seq), 0) + 1 FROM scans");
+    // AUTOINCREMENT's counter, not the largest row's: a deleted scan's id is never given again
+    // (a client holding it, an event naming it, must not meet another scan under it).
+    Statement q(db_, "SELECT COALESCE((SELECT seq FROM sqlite_sequence WHERE name = 'scans'), 0) + 1");
     if (q.step()) next = q.integer(0);
   }
   char id[32];

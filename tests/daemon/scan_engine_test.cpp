@@ -585,6 +585,10 @@ TEST(ScanEngine, PauseResumeAbort) {
   EXPECT_FALSE(fs::exists(e.journal().scan_dir(b)));
   EXPECT_THROW(e.info(b), ScanError);
   EXPECT_EQ(e.info(a).views_done, kViews);  // the other scan untouched
+  // The deleted scan, the newest, leaves its id behind: the next scan gets one of its own.
+  const std::string c = e.create(planned_spec(2), "c.toml");
+  EXPECT_NE(c, b);
+  EXPECT_NE(c, a);
 }
 
 // --- 3 -------------------------------------------------------------------------------------
