@@ -65,8 +65,8 @@ class UnixHTTPConnection(http.client.HTTPConnection):
 class Goniod:
     """goniod --sim as a process: started, killed, started again on the same state."""
 
-    def __init__(self, binary, state, log):
-        self.binary, self.state, self.log = binary, state, log
+    def __init__(self, binary, state, log, extra=()):
+        self.binary, self.state, self.log, self.extra = binary, state, log, list(extra)
         self.proc = None
         self.port = self.modbus = None
         self.token = None
@@ -75,7 +75,7 @@ class Goniod:
     def start(self):
         self.proc = subprocess.Popen(
             [self.binary, "--sim", "--state-dir", self.state, "--api-port", "0", "--fit-atlas", "0",
-             "--time-scale", "40", "--log-level", "info"],
+             "--time-scale", "40", "--log-level", "info"] + self.extra,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
         deadline = time.monotonic() + 60
         for line in self.proc.stdout:
