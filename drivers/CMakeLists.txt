@@ -5,6 +5,7 @@ gonio_add_module(NAME drivers
     src/aravis_camera.cpp
     src/calibration.cpp
     src/colour.cpp
+    src/device_error.cpp
     src/devices.cpp
     src/gantry.cpp
     src/hdr.cpp

@@ -180,18 +180,9 @@ int run_rig(const RigCommand& c) {
     } else {
       throw std::invalid_argument("unknown rig action '" + c.action + "' (status, home, move, jog, capture, response, estop, clear)");
     }
-  } catch (const gd::AxisFault& e) {
-    std::cerr << "gonio: fault: " << e.what() << "\n";
-    print_status(g);
-    return 1;
-  } catch (const gd::LinkError& e) {
-    std::cerr << "gonio: no answer from the rig: " << e.what() << "\n";
-    return 1;
-  } catch (const gd::CameraError& e) {
-    std::cerr << "gonio: camera fault: " << e.what() << "\n";
-    return 1;
-  } catch (const gd::LightError& e) {
-    std::cerr << "gonio: light fault: " << e.what() << "\n";
+  } catch (const gd::DeviceError& e) {
+    std::cerr << "gonio: fault: " << e.device() << ": " << e.what() << "\n";
+    if (e.kind() == gd::DeviceKind::motion) print_status(g);
     return 1;
   } catch (const gd::ConfigError& e) {
     std::cerr << "gonio: error: " << e.what() << "\n";

@@ -617,16 +617,9 @@ struct ScanEngine::Impl {
           stage(id, c.planned, total, ViewStage::captured);
           if (!to_process.push(std::move(c))) break;
         }
-      } catch (const gd::AxisFault& e) {
-        stop_with({ScanState::paused, std::string("fault: motion: ") + e.what()});
-      } catch (const gd::LinkError& e) {
-        stop_with({ScanState::paused, std::string("fault: no answer from the rig: ") + e.what()});
-      } catch (const gd::CameraError& e) {
-        rig->close_devices();  // opened afresh on resume
-        stop_with({ScanState::paused, std::string("fault: camera: ") + e.what()});
-      } catch (const gd::LightError& e) {
-        rig->close_devices();
-        stop_with({ScanState::paused, std::string("fault: light: ") + e.what()});
+      } catch (const gd::DeviceError& e) {
+        if (e.reopen()) rig->close_devices();  // opened afresh on resume
+        stop_with({ScanState::paused, std::string("fault: ") + e.device() + ": " + e.what()});
       } catch (const std::exception& e) {
         stop_with({ScanState::paused, std::string("fault: ") + e.what()});
       }

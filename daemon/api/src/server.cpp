@@ -356,15 +356,16 @@ struct ApiServer::Impl {
       send_error(res, 409, "conflict", e.what());
     } catch (const gd::ConfigError& e) {
       send_error(res, 400, "bad_spec", e.what());
-    } catch (const gd::AxisFault& e) {
-      bus.publish("fault", {{"source", "rig"}, {"message", e.what()}});
-      send_error(res, 422, "axis_fault", e.what());
-    } catch (const gd::LinkError& e) {
-      send_error(res, 503, "rig_unreachable", e.what());
-    } catch (const gd::CameraError& e) {
-      send_error(res, 503, "camera_fault", e.what());
-    } catch (const gd::LightError& e) {
-      send_error(res, 503, "light_fault", e.what());
+    } catch (const gd::DeviceError& e) {
+      switch (e.kind()) {
+        case gd::DeviceKind::motion:  // an axis refused or faulted: the request was wrong, or the rig needs a person
+          bus.publish("fault", {{"source", "rig"}, {"message", e.what()}});
+          send_error(res, 422, "axis_fault", e.what());
+          break;
+        case gd::DeviceKind::link: send_error(res, 503, "rig_unreachable", e.what()); break;
+        case gd::DeviceKind::camera: send_error(res, 503, "camera_fault", e.what()); break;
+        case gd::DeviceKind::light: send_error(res, 503, "light_fault", e.what()); break;
+      }
     } catch (const planner::MeshError& e) {
       send_error(res, 400, "bad_mesh", e.what());
     } catch (const std::invalid_argument& e) {

@@ -12,11 +12,13 @@
 #include <string_view>
 #include <vector>
 
+#include "gonio/drivers/device_error.h"
+
 namespace gonio::drivers {
 
-class CameraError : public std::runtime_error {
+class CameraError : public DeviceError {
  public:
-  using std::runtime_error::runtime_error;
+  explicit CameraError(const std::string& what) : DeviceError(DeviceKind::camera, what) {}
 };
 
 // Raw layouts: grey; a Bayer mosaic, named (as GenICam does) by the colours of the top-left 2 x 2

@@ -9,11 +9,13 @@
 #include <string>
 #include <vector>
 
+#include "gonio/drivers/device_error.h"
+
 namespace gonio::drivers {
 
-class LightError : public std::runtime_error {
+class LightError : public DeviceError {
  public:
-  using std::runtime_error::runtime_error;
+  explicit LightError(const std::string& what) : DeviceError(DeviceKind::light, what) {}
 };
 
 enum class LightState { off, on, fault };

@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gonio/drivers/device_error.h"
 #include "gonio/drivers/modbus_link.h"
 #include "gonio/drivers/rig_config.h"
 
@@ -18,9 +19,9 @@ namespace gonio::drivers {
 enum class AxisState { configured, homing, ready, moving, fault, estopped };
 const char* to_string(AxisState s);
 
-class AxisFault : public std::runtime_error {
+class AxisFault : public DeviceError {
  public:
-  using std::runtime_error::runtime_error;
+  explicit AxisFault(const std::string& what) : DeviceError(DeviceKind::motion, what) {}
 };
 
 struct AxisReading {

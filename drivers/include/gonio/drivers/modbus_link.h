@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gonio/drivers/device_error.h"
 #include "gonio/drivers/rig_config.h"
 
 typedef struct _modbus modbus_t;
@@ -15,9 +16,9 @@ typedef struct _modbus modbus_t;
 namespace gonio::drivers {
 
 // A request that failed: no answer in time, a lost connection, an exception from the device.
-class LinkError : public std::runtime_error {
+class LinkError : public DeviceError {
  public:
-  using std::runtime_error::runtime_error;
+  explicit LinkError(const std::string& what) : DeviceError(DeviceKind::link, what) {}
 };
 // A request that had no answer in time.
 class LinkTimeout : public LinkError {
