@@ -115,13 +115,19 @@ struct Siege {
     }
     for (int k = 0; k < c.max_event_clients; ++k) {
       streams.push_back(std::make_unique<Follower>(socket ? h.unix_socket() : h.tcp()));
-      EXPECT_TRUE(streams.back()->wait([](const auto& evs) { return !evs.empty(); }));  // its snapshot: it holds a worker
+      EXPECT_TRUE(streams.back()->wait([](const auto& evs) { return !evs.empty(); }))  // its snapshot: it holds a worker
+          << "stream " << k << ": " << streams.back()->failure;
     }
     for (int k = 0; k < c.threads - c.max_event_clients; ++k) {
       held.push_back(open());
       held.back().send("POST /v1/rig/jog HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
                        "\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{\"axis\": ");
     }
+    // Every worker taken before the test goes on (a bounded poll: the server's threads take them).
+    const auto give_up = Clock::now() + kDeadline;
+    while (h.server->load(!socket).busy_workers < c.threads && Clock::now() < give_up)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    EXPECT_EQ(h.server->load(!socket).busy_workers, c.threads);
   }
 };
 
@@ -241,6 +247,26 @@ TEST(ApiConnections, SlowHeadsSlowBodiesAndTooManyConnectionsAreCutOff) {
   EXPECT_TRUE(Contains(why, "too_many_connections")) << why;
   four.clear();
   Client c(h.tcp());
+  EXPECT_EQ(c.get("/v1/status").status, 200);
+}
+
+// A burst of socket clients, faster than the accepting thread: every connect succeeds (a Unix
+// socket refuses connections beyond its listen backlog at once, where TCP would retry).
+TEST(ApiConnections, ABurstOfSocketClientsIsTakenWhole) {
+  Harness h;
+  std::vector<int> fds;
+  int refused = 0;
+  for (int k = 0; k < 100; ++k) {
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::strncpy(a.sun_path, h.server->socket().c_str(), sizeof a.sun_path - 1);
+    refused += ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0;
+    fds.push_back(fd);
+  }
+  for (int fd : fds) ::close(fd);
+  EXPECT_EQ(refused, 0);
+  Client c(h.unix_socket());
   EXPECT_EQ(c.get("/v1/status").status, 200);
 }
 

@@ -314,8 +314,12 @@ GuardedServer::GuardedServer(ConnectionLimits limits) : gate_(std::make_shared<G
 
 GuardedServer::~GuardedServer() = default;
 
+bool GuardedServer::widen_backlog() { return ::listen(svr_sock_, SOMAXCONN) == 0; }
+
 GuardedServer::Counts GuardedServer::counts() const {
-  return {gate_->refused, gate_->head_timeouts, gate_->slow_bodies, gate_->abandoned};
+  std::lock_guard lock(gate_->mutex);
+  return {static_cast<int>(gate_->open.size()), gate_->busy, gate_->refused, gate_->head_timeouts, gate_->slow_bodies,
+          gate_->abandoned};
 }
 
 bool GuardedServer::process_and_close_socket(socket_t sock) {

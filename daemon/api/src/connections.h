@@ -55,10 +55,15 @@ class GuardedServer : public httplib::Server {
   GuardedServer(const GuardedServer&) = delete;
   GuardedServer& operator=(const GuardedServer&) = delete;
 
-  // Counts since start: connections refused at the limits, heads that missed their deadline,
-  // bodies under the minimum rate, requests dropped because their client left while waiting
-  // for a worker.
+  // httplib listens with a backlog of 5: a burst of clients beyond it, while the accepting
+  // thread is slow, finds a Unix socket refusing them (TCP's retries hide it). After binding.
+  bool widen_backlog();
+
+  // Now: connections open, workers serving. Since start: connections refused at the limits,
+  // heads that missed their deadline, bodies under the minimum rate, requests dropped because
+  // their client left while they waited for a worker.
   struct Counts {
+    int open = 0, busy = 0;
     long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0;
   };
   Counts counts() const;

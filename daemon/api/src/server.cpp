@@ -885,6 +885,7 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
                        " (another goniod? set [api] port)");
       m.port = c.port;
     }
+    l->http.widen_backlog();
     m.listeners.push_back(std::move(l));
   }
   if (!m.options.socket.empty()) {
@@ -894,6 +895,7 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
     l->http.set_address_family(AF_UNIX);
     if (!l->http.bind_to_port(m.options.socket.string(), 80))
       throw ApiError("cannot listen on the socket '" + m.options.socket.string() + "': " + std::strerror(errno));
+    l->http.widen_backlog();
     // Before anything listens on it: no connection is taken under a wider mode.
     if (::chmod(m.options.socket.c_str(), 0660) != 0)
       throw ApiError("cannot set the mode of '" + m.options.socket.string() + "': " + std::strerror(errno));
@@ -922,6 +924,15 @@ void ApiServer::stop() {
 }
 
 int ApiServer::port() const { return impl_->port; }
+
+ApiServer::Load ApiServer::load(bool tcp) const {
+  for (const auto& l : impl_->listeners)
+    if (l->tcp == tcp) {
+      const GuardedServer::Counts c = l->http.counts();
+      return {c.open, c.busy, c.refused, c.head_timeouts, c.slow_bodies, c.abandoned};
+    }
+  return {};
+}
 const fs::path& ApiServer::socket() const { return impl_->options.socket; }
 
 const std::vector<ApiServer::Route>& ApiServer::routes() {
