@@ -2,7 +2,7 @@
 // that broken HTTP reaches it too: bad and deep JSON, huge and lying bodies, wrong types, extreme
 // numbers, traversal in mesh and file paths, unknown routes and methods, missing and wrong
 // tokens, clients that stall or go away mid-request. Seeded; GONIO_API_HOSTILE_REQUESTS sets
-// how many (default 3000; the figure is 100000, README "The API and gonioctl");
+// how many (default 3000; docs/api.md runs 100000);
 // GONIO_API_HOSTILE_SLOW=1 prints each request that took over 0.2 s.
 //
 // Afterwards goniod answers a well-behaved client, every reply was a status the API gives with

@@ -1,4 +1,4 @@
-// goniod's API under load, in process on the simulated rig (README, "Measured"):
+// goniod's API under load, in process on the simulated rig (docs/benchmarks.md, "The API"):
 //   BM_Status       GET /v1/status on one kept-alive connection (each reads the four axes over
 //                   Modbus from gonio-sim);
 //   BM_ScanList     GET /v1/scans (the journal only);

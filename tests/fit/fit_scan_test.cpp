@@ -256,8 +256,8 @@ bool have_gl() {
   }
 }
 
-// A material and the held-out re-render error its 12-view scan is held to: as measured (README,
-// "The fit"), with a margin, to catch regressions. Every material is also held to the fit's
+// A material and the held-out re-render error its 12-view scan is held to: as measured (docs/fit.md),
+// with a margin, to catch regressions. Every material is also held to the fit's
 // aim: within 2 % away from material boundaries, and within 2 % of what its true parameters
 // re-render in the fit's atlas (the random patches' borders run across its texels).
 struct Case {
@@ -310,7 +310,7 @@ TEST(FitScanLoop, FeedbackPlansForTheMeasuredMaterial) {
 
 // Planned against fixed patterns of the same size: the held-out error after k views, and how
 // many views each pattern needs to reach the planner's error at 12 (the paper's claim, end to
-// end). Slow (some twenty scans): run with GONIO_FIT_BASELINES=1 (README, "The fit").
+// end). Slow (some twenty scans): run with GONIO_FIT_BASELINES=1 (docs/fit.md).
 TEST(FitScanLoop, PlannedAgainstBaselines) {
   if (!getenv("GONIO_FIT_BASELINES")) GTEST_SKIP() << "set GONIO_FIT_BASELINES=1";
   if (!have_gl()) GTEST_SKIP() << "no GL context";

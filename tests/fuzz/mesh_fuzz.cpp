@@ -1,7 +1,7 @@
 // Fuzz target of the mesh loader (libFuzzer): the first byte picks the format (OFF, PLY, OBJ,
 // STL), the rest is the file. Every input must load or be refused with MeshError, in time and
 // memory bounded by its size; anything else (a crash, a sanitizer report, a hang, another
-// exception) is a finding. Build and run (README, "Fuzzing"):
+// exception) is a finding. Build and run (docs/tool.md, "Fuzzing"):
 //   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DGONIO_FUZZ=ON && cmake --build build-fuzz --target mesh_fuzz
 //   build-fuzz/tests/mesh_fuzz -runs=1000000 -max_len=4096 tests/fuzz/corpus/mesh
 // tests/planner/mesh_corpus_test.cpp replays the committed corpus in every test run.

@@ -2,7 +2,7 @@
 // of one client connection to a fresh simulator of config/sim.toml, answered as a socket's would
 // be (SimServer::exchange: MBAP framing, every function code, the simulated drives). Every input
 // must be answered, or end in a closed connection; anything else (a crash, a sanitizer report,
-// a hang, an exception) is a finding. Build and run (README, "Fuzzing"):
+// a hang, an exception) is a finding. Build and run (docs/tool.md, "Fuzzing"):
 //   build-fuzz/tests/sim_modbus_fuzz -runs=1000000 -max_len=1024 tests/fuzz/corpus/sim_modbus
 // tests/fuzz/corpus_test.cpp replays the committed corpus in every test run.
 

@@ -1,7 +1,7 @@
 // Fuzz target of JSON view files (libFuzzer): the input is a views file, read as `gonio replay`
 // and `gonio pixel --replay` read theirs (parse_views, then each view's vectors). Every input
 // must be accepted or refused with std::invalid_argument; anything else (a crash, a sanitizer
-// report, a hang, another exception) is a finding. Build and run (README, "Fuzzing"):
+// report, a hang, another exception) is a finding. Build and run (docs/tool.md, "Fuzzing"):
 //   build-fuzz/tests/views_fuzz -runs=1000000 -max_len=4096 -dict=tests/fuzz/json.dict tests/fuzz/corpus/views
 // tests/fuzz/corpus_test.cpp replays the committed corpus in every test run.
 

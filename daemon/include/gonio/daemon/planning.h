@@ -41,7 +41,7 @@ struct LoadedObject {
 // Throws MeshError for a mesh that cannot be read, std::invalid_argument for a bad spec.
 LoadedObject load_object(const ObjectSpec& spec);
 
-// Every option of the method with its default (README, "The method and its defaults").
+// Every option of the method with its default (docs/method.md).
 struct PlanningOptions {
   int atlas = 128;
   std::string uv = "auto";
@@ -63,7 +63,7 @@ struct PlanningOptions {
   double stop_gain = 0.0;
   int views = 10;
   // Choose by gain per second of motion and capture from where the rig stands (with a rig's
-  // motion times; README, "Motion cost"), instead of by gain alone.
+  // motion times; docs/benchmarks.md, "Motion cost"), instead of by gain alone.
   bool motion_cost = false;
 
   // A problem with one option: its key (as in a scan file's [planner] table) and what is wrong.

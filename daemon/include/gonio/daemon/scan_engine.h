@@ -1,6 +1,6 @@
 #pragma once
 // The scan engine of goniod. One rig, one active scan, a queue behind it. A running scan is three
-// threads joined by bounded queues (../README.md, "goniod"):
+// threads joined by bounded queues (daemon/README.md, "A run of a scan"):
 //   planner     — owns the planning session (and its GL context): plans view v+1 from the state
 //                 after view v, committed as planned (H does not depend on pixel values);
 //   acquisition — owns the rig: joint targets, the move, the light, the HDR bracket;

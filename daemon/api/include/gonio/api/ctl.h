@@ -1,7 +1,7 @@
 #pragma once
 // What gonioctl does, for its thin main: each command one API call (or the event stream),
 // printed for people or, with json, as goniod's own JSON for scripts; an exit code that says
-// how it went (README, "gonioctl").
+// how it went (docs/api.md).
 
 #include <iosfwd>
 #include <string>
