@@ -13,7 +13,7 @@ endif()
 option(GONIO_WERROR "Treat compiler warnings as errors" OFF)
 option(GONIO_BUILD_TESTS "Build the tests and benchmarks" ON)
 # Fuzz targets (tests/fuzz/): clang's libFuzzer with AddressSanitizer and UBSan over the code
-# they reach. A build of its own (README, "Fuzzing"); not for the test suite.
+# they reach. A build of its own (docs/tool.md, "Fuzzing"); not for the test suite.
 option(GONIO_FUZZ "Build the fuzz targets (clang)" OFF)
 if(GONIO_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -23,13 +23,18 @@ if(GONIO_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# AddressSanitizer and UndefinedBehaviorSanitizer over every target, tests included (README,
-# "Sanitizers"): a build of its own, with the compiler the build uses (gcc or clang).
-option(GONIO_SANITIZE "Build everything with AddressSanitizer and UBSan (address,undefined)" OFF)
-if(GONIO_SANITIZE)
-  if(GONIO_FUZZ)
-    message(FATAL_ERROR "GONIO_FUZZ already builds with the sanitizers: leave GONIO_SANITIZE off")
-  endif()
+# Sanitizers over every target, tests included (docs/tool.md, "Sanitizers"), each a build of its
+# own, with the compiler the build uses (gcc or clang): ON or address for AddressSanitizer and
+# UBSan, thread for ThreadSanitizer (tests/tsan.supp names the uninstrumented libraries' own races).
+set(GONIO_SANITIZE OFF CACHE STRING "OFF; ON or address: ASan + UBSan; thread: TSan")
+set_property(CACHE GONIO_SANITIZE PROPERTY STRINGS OFF ON address thread)
+if(GONIO_SANITIZE AND GONIO_FUZZ)
+  message(FATAL_ERROR "GONIO_FUZZ already builds with the sanitizers: leave GONIO_SANITIZE off")
+endif()
+if(GONIO_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+elseif(GONIO_SANITIZE STREQUAL "address" OR GONIO_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()

@@ -135,7 +135,7 @@ add_test(NAME UsbLight.UnderUmockdev
                  -i /dev/bus/usb/001/002=${CMAKE_CURRENT_SOURCE_DIR}/drivers/usb_lamp.ioctl
                  -- $<TARGET_FILE:usb_umockdev_tests>)
 set_tests_properties(UsbLight.UnderUmockdev PROPERTIES LABELS imaging TIMEOUT 60)
-if(GONIO_SANITIZE)
+if(GONIO_SANITIZE AND NOT GONIO_SANITIZE STREQUAL "thread")
   # umockdev-run preloads its library ahead of ASan's runtime, which ASan would refuse.
   set_tests_properties(UsbLight.UnderUmockdev PROPERTIES ENVIRONMENT ASAN_OPTIONS=verify_asan_link_order=0)
 endif()

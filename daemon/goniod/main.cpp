@@ -4,6 +4,7 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <mutex>
 #include <thread>
 
 #include <pthread.h>
@@ -111,8 +112,10 @@ int main(int argc, char** argv) {
       fit.atlas = fit_atlas;
       options.processor = gdm::make_fit_processor(dir, fit);
     }
-    std::string watched;  // the --run scan
+    std::string watched;       // the --run scan: written here, below, once the engine may already run it
+    std::mutex watched_mutex;  // so on_view, on the engine's processing thread, reads it under this
     options.on_view = [&](const gdm::ViewReport& r) {
+      std::lock_guard lock(watched_mutex);
       if (r.scan == watched) print_view(r);
     };
     gonio::api::EventBus bus(static_cast<std::size_t>(config.api.event_window));  // outlives the engine that feeds it
@@ -147,7 +150,11 @@ int main(int argc, char** argv) {
     if (spec) {
       // The same scan left unfinished here (goniod stopped or killed) goes on; otherwise a new one.
       const auto earlier = engine.unfinished(spec->text);
-      watched = earlier ? *earlier : engine.create(spec->text, run_path);
+      {
+        const std::string id = earlier ? *earlier : engine.create(spec->text, run_path);
+        std::lock_guard lock(watched_mutex);
+        watched = id;
+      }
       const gdm::ScanInfo found = engine.info(watched);
       if (found.state == gdm::ScanState::created || found.state == gdm::ScanState::validated) {
         const gdm::Validation v = engine.validate(watched);

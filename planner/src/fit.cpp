@@ -1,6 +1,7 @@
 #include "gonio/planner/fit.h"
 
 #include <algorithm>
+#include <mutex>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -91,11 +92,12 @@ T lobe_of(const T* lobe, const double* wi, const double* wo) {
 }
 
 // Ceres reports through glog; its warnings (a rank-deficient covariance, which the split
-// handles; a refused trial step) are not a daemon's news. Errors still print.
-[[maybe_unused]] const bool quiet_ceres = [] {
-  FLAGS_minloglevel = std::max(FLAGS_minloglevel, 2);
-  return true;
-}();
+// handles; a refused trial step) are not a daemon's news. Errors still print. Set once, when a
+// fit is first made, not when the library is loaded.
+void quiet_ceres() {
+  static std::once_flag once;
+  std::call_once(once, [] { FLAGS_minloglevel = std::max(FLAGS_minloglevel, 2); });
+}
 
 struct SampleTerm {
   double wi[3], wo[3];
@@ -485,6 +487,7 @@ std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std:
 
 SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int channels, const FitOptions& options,
                      const SvbrdfFit* warm) {
+  quiet_ceres();
   if (auto why = options.validate(); !why.empty()) throw std::invalid_argument("fit options: " + why);
   if (channels != 1 && channels != 3) throw std::invalid_argument("the fit takes 1 or 3 channels");
   for (const Sample& s : samples) {
