@@ -52,8 +52,8 @@ auto option(const std::string& flag, Parse parse, const std::string& text) {
 
 gp::UncertaintyOptions uncertainty_options(const std::string& norm, const std::string& continuation) {
   gp::UncertaintyOptions u;
-  u.norm = option("--norm", gp::parse_covariance_norm, norm);
-  u.continuation = option("--continuation", gp::parse_rank_continuation, continuation);
+  u.norm = option("--norm", gp::parse_enum<gp::CovarianceNorm>, norm);
+  u.continuation = option("--continuation", gp::parse_enum<gp::RankContinuation>, continuation);
   return u;
 }
 
@@ -202,7 +202,7 @@ int run_render(const RenderCommand& c) {
 
   gp::AtlasOptions atlas_options;
   atlas_options.resolution = c.atlas;
-  atlas_options.uv = option("--uv", gp::parse_uv_source, c.uv);
+  atlas_options.uv = option("--uv", gp::parse_enum<gp::UvSource>, c.uv);
   gp::Mesh mesh = gp::load_mesh_or_builtin(c.mesh);
   gp::normalise_to_unit_sphere(mesh);
   const gp::SurfaceAtlas atlas = gp::build_atlas(mesh, atlas_options);
@@ -302,7 +302,7 @@ int run_pixel(const PixelCommand& c) {
     gp::SearchOptions so;
     so.distance = 2.0;  // any: the one point sits at the origin
     so.sphere_points = c.sphere_points;
-    so.refinement = option("--refine", gp::parse_refinement, c.refine);
+    so.refinement = option("--refine", gp::parse_enum<gp::Refinement>, c.refine);
     so.refine_evaluations = c.refine_evaluations;
     so.views = c.views;
     so.seed = c.seed;

@@ -37,7 +37,7 @@ std::string refusal(Parse parse, const std::string& text) {
 std::optional<std::pair<std::string, std::string>> ObjectSpec::validate() const {
   if (mesh.empty()) return std::pair<std::string, std::string>{"mesh", "is required"};
   if (metres_per_unit(units) == 0.0) return std::pair<std::string, std::string>{"units", "must be mm, cm, m or in, not '" + units + "'"};
-  if (auto why = refusal(gp::parse_up_axis, up); !why.empty()) return std::pair<std::string, std::string>{"up", why};
+  if (auto why = refusal(gp::parse_enum<gp::UpAxis>, up); !why.empty()) return std::pair<std::string, std::string>{"up", why};
   if (!std::isfinite(turn)) return std::pair<std::string, std::string>{"turn_deg", "must be a finite number"};
   if (!(radius >= 0.0 && radius < 10.0)) return std::pair<std::string, std::string>{"radius_mm", "must lie in (0, 10000) mm"};
   return std::nullopt;
@@ -47,7 +47,7 @@ LoadedObject load_object(const ObjectSpec& spec) {
   if (auto p = spec.validate()) throw std::invalid_argument(p->first + " " + p->second);
   LoadedObject o;
   o.mesh = gp::load_mesh_or_builtin(spec.mesh);
-  gp::orient_mesh(o.mesh, gp::parse_up_axis(spec.up), spec.turn);
+  gp::orient_mesh(o.mesh, gp::parse_enum<gp::UpAxis>(spec.up), spec.turn);
   if (spec.radius > 0) {
     o.radius = spec.radius;
   } else if (!builtin(spec.mesh)) {
@@ -60,10 +60,10 @@ LoadedObject load_object(const ObjectSpec& spec) {
 std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
   auto problem = [](std::string key, std::string message) { return std::optional<Problem>(Problem{std::move(key), std::move(message)}); };
   if (atlas < 8 || atlas > 4096) return problem("atlas", "must lie in [8, 4096] texels per side");
-  for (auto [key, why] : {std::pair{"uv", refusal(gp::parse_uv_source, uv)}, {"norm", refusal(gp::parse_covariance_norm, norm)},
-                          {"continuation", refusal(gp::parse_rank_continuation, continuation)},
-                          {"objective", refusal(gp::parse_objective, objective)},
-                          {"refine", refusal(gp::parse_refinement, refine)}})
+  for (auto [key, why] : {std::pair{"uv", refusal(gp::parse_enum<gp::UvSource>, uv)}, {"norm", refusal(gp::parse_enum<gp::CovarianceNorm>, norm)},
+                          {"continuation", refusal(gp::parse_enum<gp::RankContinuation>, continuation)},
+                          {"objective", refusal(gp::parse_enum<gp::Objective>, objective)},
+                          {"refine", refusal(gp::parse_enum<gp::Refinement>, refine)}})
     if (!why.empty()) return problem(key, why);
   if (auto why = gp::LafortuneModel().check(beta); !why.empty()) return problem("beta", why);
   if (!(distance > 1.0) || !std::isfinite(distance)) return problem("distance", "must be more than 1 (bounding-sphere radii)");
@@ -88,9 +88,9 @@ PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::s
     : options_(o), reach_(std::move(reach)), motion_(std::move(motion)) {
   if (auto p = o.validate()) throw std::invalid_argument(p->key + " " + p->message);
   gp::EvaluatorOptions eo;
-  eo.uncertainty.norm = gp::parse_covariance_norm(o.norm);
-  eo.uncertainty.continuation = gp::parse_rank_continuation(o.continuation);
-  eo.objective = gp::parse_objective(o.objective);
+  eo.uncertainty.norm = gp::parse_enum<gp::CovarianceNorm>(o.norm);
+  eo.uncertainty.continuation = gp::parse_enum<gp::RankContinuation>(o.continuation);
+  eo.objective = gp::parse_enum<gp::Objective>(o.objective);
   eo.camera_fov = o.fov;
   eo.min_separation = o.min_separation;
   eo.threads = o.threads;
@@ -98,7 +98,7 @@ PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::s
   if (!reach_) reach_ = std::make_shared<gp::ElevationLimits>(o.min_elevation, o.max_elevation, o.min_separation);
   gp::AtlasOptions atlas;
   atlas.resolution = o.atlas;
-  atlas.uv = gp::parse_uv_source(o.uv);
+  atlas.uv = gp::parse_enum<gp::UvSource>(o.uv);
   object_ = gp::prepare_object(std::move(mesh), atlas, std::make_shared<gp::LafortuneModel>(), o.beta);
   evaluator_ = gonio::gpu::make_evaluator(o.evaluator, object_.surface, eo, &evaluator_note_);
 }
@@ -108,7 +108,7 @@ std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp:
   gp::SearchOptions so;
   so.distance = options_.distance;
   so.sphere_points = options_.sphere_points;
-  so.refinement = gp::parse_refinement(options_.refine);
+  so.refinement = gp::parse_enum<gp::Refinement>(options_.refine);
   so.refine_evaluations = options_.refine_evaluations;
   so.stop_gain = options_.stop_gain;
   so.views = options_.views;

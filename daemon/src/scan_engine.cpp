@@ -26,7 +26,6 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr auto kStorageRetry = std::chrono::seconds(1);  // a state the journal could not take, written again
 constexpr const char* kStages[] = {"planned", "moving", "captured"};
-constexpr const char* kStates[] = {"created", "validated", "queued", "running", "paused", "completed", "aborted", "failed"};
 
 double seconds_between(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -186,14 +185,8 @@ struct Outcome {
 
 }  // namespace
 
-const char* to_string(ScanState s) { return kStates[static_cast<int>(s)]; }
+const char* to_string(ScanState s) { return planner::enum_name(s).data(); }  // each name a literal
 const char* to_string(ViewStage s) { return kStages[static_cast<int>(s)]; }
-
-ScanState parse_scan_state(std::string_view name) {
-  for (int i = 0; i < 8; ++i)
-    if (name == kStates[i]) return static_cast<ScanState>(i);
-  throw std::invalid_argument("unknown scan state '" + std::string(name) + "'");
-}
 
 struct ScanEngine::Impl {
   enum class Request { none, pause, abort };
@@ -232,7 +225,7 @@ struct ScanEngine::Impl {
       : rig(std::move(r)), options(std::move(o)), journal(std::make_unique<Journal>(options.state_dir)),
         reach(std::make_shared<RigReachability>(rig->config())) {
     for (const auto& s : journal->scans()) {
-      const ScanState st = parse_scan_state(s.state);
+      const ScanState st = planner::parse_enum<ScanState>(s.state);
       if (st == ScanState::running || st == ScanState::queued) {
         log->info("scan {} was {} when goniod stopped: resuming it", s.id, s.state);
         record_state(s.id, ScanState::queued, s.state == "running" ? "resumed after a restart" : "");
@@ -263,7 +256,7 @@ struct ScanEngine::Impl {
   ScanInfo info(const ScanRow& r) const {
     ScanInfo i;
     i.id = r.id;
-    i.state = parse_scan_state(r.state);
+    i.state = planner::parse_enum<ScanState>(r.state);
     i.message = r.message;
     {
       std::lock_guard lock(mutex);
@@ -723,7 +716,7 @@ struct ScanEngine::Impl {
 
   // created | validated -> validated where the scan is valid; its problems in its message otherwise.
   Validation validate_scan(const std::string& id) {
-    const ScanState s = parse_scan_state(row(id).state);
+    const ScanState s = planner::parse_enum<ScanState>(row(id).state);
     if (s != ScanState::created && s != ScanState::validated)
       throw ScanError("scan " + id + " is " + to_string(s) + ": only a created scan is validated");
     Validation v = validate(id);
@@ -867,7 +860,7 @@ ScanInfo ScanEngine::info(const std::string& id) const { return impl_->info(impl
 std::optional<std::string> ScanEngine::unfinished(const std::string& spec_text) const {
   std::optional<std::string> found;
   for (const auto& r : impl_->journal->scans()) {
-    const ScanState s = parse_scan_state(r.state);
+    const ScanState s = planner::parse_enum<ScanState>(r.state);
     if (r.spec == spec_text && s != ScanState::completed && s != ScanState::aborted && s != ScanState::failed) found = r.id;
   }
   return found;

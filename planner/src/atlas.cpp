@@ -11,13 +11,6 @@
 
 namespace gonio::planner {
 
-UvSource parse_uv_source(std::string_view name) {
-  if (name == "auto") return UvSource::automatic;
-  if (name == "mesh") return UvSource::mesh;
-  if (name == "generated") return UvSource::generated;
-  throw std::invalid_argument("must be auto, mesh or generated, not '" + std::string(name) + "'");
-}
-
 
 namespace {
 

@@ -22,12 +22,6 @@ double separation(const View& view) {
   return std::acos(std::clamp(c, -1.0, 1.0));
 }
 
-Objective parse_objective(std::string_view name) {
-  if (name == "spatially-varying") return Objective::spatially_varying;
-  if (name == "homogeneous") return Objective::homogeneous;
-  throw std::invalid_argument("must be spatially-varying or homogeneous, not '" + std::string(name) + "'");
-}
-
 std::string EvaluatorOptions::validate() const {
   if (auto why = uncertainty.validate(); !why.empty()) return why;
   if (!(camera_fov >= 0.0 && camera_fov < std::numbers::pi))

@@ -1282,12 +1282,6 @@ Mesh load_mesh_or_builtin(std::string_view name) {
   return load_mesh(std::filesystem::path(name));
 }
 
-UpAxis parse_up_axis(std::string_view name) {
-  if (name == "z") return UpAxis::z;
-  if (name == "y") return UpAxis::y;
-  throw std::invalid_argument("must be z or y, not '" + std::string(name) + "'");
-}
-
 void orient_mesh(Mesh& mesh, UpAxis up, double turn) {
   // y up to z up is a quarter turn about x: (x, y, z) -> (x, -z, y), which keeps the winding.
   Eigen::Matrix3d R = Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitZ()).toRotationMatrix();

@@ -275,13 +275,6 @@ std::optional<PlannedView> ViewStrategy::next(Evaluator& evaluator) {
   return p;
 }
 
-Refinement parse_refinement(std::string_view name) {
-  if (name == "nelder-mead") return Refinement::nelder_mead;
-  if (name == "powell") return Refinement::powell;
-  if (name == "none") return Refinement::none;
-  throw std::invalid_argument("must be nelder-mead, powell or none, not '" + std::string(name) + "'");
-}
-
 namespace {
 class ListedViews final : public ViewStrategy {
  public:

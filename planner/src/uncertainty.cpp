@@ -7,18 +7,6 @@
 
 namespace gonio::planner {
 
-CovarianceNorm parse_covariance_norm(std::string_view name) {
-  if (name == "2") return CovarianceNorm::two;
-  if (name == "frob") return CovarianceNorm::frobenius;
-  throw std::invalid_argument("must be 2 or frob, not '" + std::string(name) + "'");
-}
-
-RankContinuation parse_rank_continuation(std::string_view name) {
-  if (name == "exponential") return RankContinuation::exponential;
-  if (name == "linear") return RankContinuation::linear;
-  throw std::invalid_argument("must be exponential or linear, not '" + std::string(name) + "'");
-}
-
 
 namespace {
 

@@ -15,7 +15,7 @@ Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   impl_->sim = sim;
   const SceneConfig& scene = sim.scene;
   planner::Mesh mesh = planner::load_mesh_or_builtin(scene.mesh);
-  planner::orient_mesh(mesh, planner::parse_up_axis(scene.up), scene.turn);
+  planner::orient_mesh(mesh, planner::parse_enum<planner::UpAxis>(scene.up), scene.turn);
   planner::normalise_to_unit_sphere(mesh);
   const auto atlas = planner::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);

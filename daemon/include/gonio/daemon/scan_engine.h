@@ -26,12 +26,25 @@
 #include "gonio/daemon/rig.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/daemon/surface_uncertainty.h"
+#include "gonio/planner/names.h"
 
 namespace gonio::daemon {
 
 enum class ScanState { created, validated, queued, running, paused, completed, aborted, failed };
 const char* to_string(ScanState s);
-ScanState parse_scan_state(std::string_view name);  // throws std::invalid_argument
+
+}  // namespace gonio::daemon
+
+template <>
+struct gonio::planner::EnumNames<gonio::daemon::ScanState> {
+  using S = gonio::daemon::ScanState;
+  static constexpr std::pair<S, std::string_view> all[] = {{S::created, "created"},     {S::validated, "validated"},
+                                                           {S::queued, "queued"},       {S::running, "running"},
+                                                           {S::paused, "paused"},       {S::completed, "completed"},
+                                                           {S::aborted, "aborted"},     {S::failed, "failed"}};
+};
+
+namespace gonio::daemon {
 
 // A request the engine refuses (an unknown scan, a transition its state does not allow, manual
 // control while a scan runs); what() says why.

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "gonio/planner/mesh.h"
+#include "gonio/planner/names.h"
 
 namespace gonio::planner {
 
@@ -27,8 +28,11 @@ enum class UvSource {
   mesh,       // the mesh's UVs even where uneven; an error where they overlap or tile
   generated,  // always generated
 };
-// "auto", "mesh" or "generated"; throws std::invalid_argument naming the choices.
-UvSource parse_uv_source(std::string_view name);
+template <>
+struct EnumNames<UvSource> {
+  static constexpr std::pair<UvSource, std::string_view> all[] = {
+      {UvSource::automatic, "auto"}, {UvSource::mesh, "mesh"}, {UvSource::generated, "generated"}};
+};
 
 struct AtlasOptions {
   int resolution = 128;

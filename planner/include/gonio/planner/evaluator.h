@@ -14,6 +14,7 @@
 
 #include "gonio/planner/atlas.h"
 #include "gonio/planner/brdf.h"
+#include "gonio/planner/names.h"
 #include "gonio/planner/uncertainty.h"
 #include "gonio/planner/visibility.h"
 
@@ -33,8 +34,11 @@ enum class Objective {
   spatially_varying,  // sum over points of U(H_i) - U(H_i + dH_i)     (Eq. 5, default)
   homogeneous,        // U(sum_i H_i) - U(sum_i (H_i + dH_i))           (one BRDF for all)
 };
-// "spatially-varying" or "homogeneous"; throws std::invalid_argument naming the choices.
-Objective parse_objective(std::string_view name);
+template <>
+struct EnumNames<Objective> {
+  static constexpr std::pair<Objective, std::string_view> all[] = {{Objective::spatially_varying, "spatially-varying"},
+                                                                   {Objective::homogeneous, "homogeneous"}};
+};
 
 struct EvaluatorOptions {
   UncertaintyOptions uncertainty;

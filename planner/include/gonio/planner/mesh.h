@@ -13,6 +13,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>  // cross products of Vector3d
 
+#include "gonio/planner/names.h"
+
 namespace gonio::planner {
 
 struct Mesh {
@@ -62,8 +64,10 @@ void compute_corner_normals(Mesh& mesh, double crease_angle);
 // The axis a mesh file calls up. gonio's object frame has z up, along the turntable's axis;
 // OBJ and glTF files usually have y up.
 enum class UpAxis { z, y };
-// "z" or "y"; throws std::invalid_argument naming the choices.
-UpAxis parse_up_axis(std::string_view name);
+template <>
+struct EnumNames<UpAxis> {
+  static constexpr std::pair<UpAxis, std::string_view> all[] = {{UpAxis::z, "z"}, {UpAxis::y, "y"}};
+};
 // Turns a mesh whose file has `up` as its up axis so that z is up, then by `turn` radians about
 // z (where the object's +x faces at turntable angle 0).
 void orient_mesh(Mesh& mesh, UpAxis up, double turn);

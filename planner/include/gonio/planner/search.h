@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "gonio/planner/evaluator.h"
+#include "gonio/planner/names.h"
 
 namespace gonio::planner {
 
@@ -58,8 +59,11 @@ class MotionTime {
 };
 
 enum class Refinement { none, nelder_mead, powell };
-// "nelder-mead", "powell" or "none"; throws std::invalid_argument naming the choices.
-Refinement parse_refinement(std::string_view name);
+template <>
+struct EnumNames<Refinement> {
+  static constexpr std::pair<Refinement, std::string_view> all[] = {
+      {Refinement::nelder_mead, "nelder-mead"}, {Refinement::powell, "powell"}, {Refinement::none, "none"}};
+};
 
 struct SearchOptions {
   double distance = 3.0;  // of camera and light from the centre, in bounding-sphere radii

@@ -12,11 +12,15 @@
 #include <string>
 #include <vector>
 
+#include "gonio/planner/names.h"
+
 namespace gonio::planner {
 
 enum class CovarianceNorm { two, frobenius };
-// "2" or "frob"; throws std::invalid_argument naming the choices.
-CovarianceNorm parse_covariance_norm(std::string_view name);
+template <>
+struct EnumNames<CovarianceNorm> {
+  static constexpr std::pair<CovarianceNorm, std::string_view> all[] = {{CovarianceNorm::two, "2"}, {CovarianceNorm::frobenius, "frob"}};
+};
 
 // How the uncertainty continues while rank k < L (Inf = options.inf):
 //   exponential (default): U = Inf * sum_{j=k+1..L} 10^(L-j) + 10^(L-k) ||H^+||
@@ -24,8 +28,11 @@ CovarianceNorm parse_covariance_norm(std::string_view name);
 // A view that raises the rank from k-1 to k then gains about 10^(L-k) (Inf - ||H^+||), resp.
 // Inf - ||H^+||: the paper's F(k <= L).
 enum class RankContinuation { exponential, linear };
-// "exponential" or "linear"; throws std::invalid_argument naming the choices.
-RankContinuation parse_rank_continuation(std::string_view name);
+template <>
+struct EnumNames<RankContinuation> {
+  static constexpr std::pair<RankContinuation, std::string_view> all[] = {{RankContinuation::exponential, "exponential"},
+                                                                          {RankContinuation::linear, "linear"}};
+};
 
 struct UncertaintyOptions {
   // Eigenvalues of H at or below 1/inf do not count towards its rank and are cut from H^+.
