@@ -78,10 +78,10 @@ std::string triple(const Eigen::Vector3d& v) {
 daemon::PlanningOptions planning_options(const ObjectCommand& c) {
   daemon::PlanningOptions o;
   o.atlas = c.atlas;
-  o.uv = c.uv;
-  o.norm = c.norm;
-  o.continuation = c.continuation;
-  o.objective = c.objective;
+  o.uv = option("--uv", gp::parse_enum<gp::UvSource>, c.uv);
+  o.norm = option("--norm", gp::parse_enum<gp::CovarianceNorm>, c.norm);
+  o.continuation = option("--continuation", gp::parse_enum<gp::RankContinuation>, c.continuation);
+  o.objective = option("--objective", gp::parse_enum<gp::Objective>, c.objective);
   o.beta = parse_numbers(c.beta, "--beta");
   o.distance = c.distance;
   o.fov = c.fov_degrees * kDegree;
@@ -169,7 +169,7 @@ int run_plan(const PlanCommand& c) {
   o.strategy = c.strategy;
   o.seed = c.seed;
   o.sphere_points = c.sphere_points;
-  o.refine = c.refine;
+  o.refine = option("--refine", gp::parse_enum<gp::Refinement>, c.refine);
   o.refine_evaluations = c.refine_evaluations;
   o.stop_gain = c.stop_gain;
   if (o.strategy == "views") throw std::invalid_argument("--strategy views is gonio replay");

@@ -60,11 +60,6 @@ LoadedObject load_object(const ObjectSpec& spec) {
 std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
   auto problem = [](std::string key, std::string message) { return std::optional<Problem>(Problem{std::move(key), std::move(message)}); };
   if (atlas < 8 || atlas > 4096) return problem("atlas", "must lie in [8, 4096] texels per side");
-  for (auto [key, why] : {std::pair{"uv", refusal(gp::parse_enum<gp::UvSource>, uv)}, {"norm", refusal(gp::parse_enum<gp::CovarianceNorm>, norm)},
-                          {"continuation", refusal(gp::parse_enum<gp::RankContinuation>, continuation)},
-                          {"objective", refusal(gp::parse_enum<gp::Objective>, objective)},
-                          {"refine", refusal(gp::parse_enum<gp::Refinement>, refine)}})
-    if (!why.empty()) return problem(key, why);
   if (auto why = gp::LafortuneModel().check(beta); !why.empty()) return problem("beta", why);
   if (!(distance > 1.0) || !std::isfinite(distance)) return problem("distance", "must be more than 1 (bounding-sphere radii)");
   if (!(fov >= 0.0 && fov < std::numbers::pi)) return problem("fov", "must lie in (0, 180) degrees");
@@ -88,9 +83,9 @@ PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::s
     : options_(o), reach_(std::move(reach)), motion_(std::move(motion)) {
   if (auto p = o.validate()) throw std::invalid_argument(p->key + " " + p->message);
   gp::EvaluatorOptions eo;
-  eo.uncertainty.norm = gp::parse_enum<gp::CovarianceNorm>(o.norm);
-  eo.uncertainty.continuation = gp::parse_enum<gp::RankContinuation>(o.continuation);
-  eo.objective = gp::parse_enum<gp::Objective>(o.objective);
+  eo.uncertainty.norm = o.norm;
+  eo.uncertainty.continuation = o.continuation;
+  eo.objective = o.objective;
   eo.camera_fov = o.fov;
   eo.min_separation = o.min_separation;
   eo.threads = o.threads;
@@ -98,7 +93,7 @@ PlanningSession::PlanningSession(gp::Mesh mesh, const PlanningOptions& o, std::s
   if (!reach_) reach_ = std::make_shared<gp::ElevationLimits>(o.min_elevation, o.max_elevation, o.min_separation);
   gp::AtlasOptions atlas;
   atlas.resolution = o.atlas;
-  atlas.uv = gp::parse_enum<gp::UvSource>(o.uv);
+  atlas.uv = o.uv;
   object_ = gp::prepare_object(std::move(mesh), atlas, std::make_shared<gp::LafortuneModel>(), o.beta);
   evaluator_ = gonio::gpu::make_evaluator(o.evaluator, object_.surface, eo, &evaluator_note_);
 }
@@ -108,7 +103,7 @@ std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp:
   gp::SearchOptions so;
   so.distance = options_.distance;
   so.sphere_points = options_.sphere_points;
-  so.refinement = gp::parse_enum<gp::Refinement>(options_.refine);
+  so.refinement = options_.refine;
   so.refine_evaluations = options_.refine_evaluations;
   so.stop_gain = options_.stop_gain;
   so.views = options_.views;

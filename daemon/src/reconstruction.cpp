@@ -252,7 +252,7 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
     LoadedObject loaded = load_object(spec.object);
     m.radius_m = loaded.radius;
     const std::vector<double> beta = spec.planner.beta;
-    m.object = gp::prepare_object(std::move(loaded.mesh), {.resolution = options.atlas, .uv = gp::parse_enum<gp::UvSource>(spec.planner.uv), .charts = options.charts},
+    m.object = gp::prepare_object(std::move(loaded.mesh), {.resolution = options.atlas, .uv = spec.planner.uv, .charts = options.charts},
                                   std::make_shared<gp::LafortuneModel>(), beta);
   } catch (const std::exception& e) {
     throw ReconstructionError("the scan's object: " + std::string(e.what()));

@@ -23,6 +23,17 @@ Table subtable(Table& top, const std::string& key, const std::string& file) {
   return Table(*n->as_table(), key, file);
 }
 
+// An enum by its name at `key` (planner/names.h); a name it does not have is refused there.
+template <class E>
+E choice(Table& t, const std::string& key, E fallback) {
+  const std::string name = t.text(key, std::string(planner::enum_name(fallback)));
+  try {
+    return planner::parse_enum<E>(name);
+  } catch (const std::invalid_argument& e) {
+    t.fail(t.find(key), key, e.what());
+  }
+}
+
 Eigen::Vector3d direction(Table& t, const std::string& key) {
   const toml::node* n = t.find(key);
   const auto v = t.numbers(key, {}, -1e6, 1e6);
@@ -66,16 +77,16 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     o.strategy = t.text("strategy", o.strategy);
     o.seed = static_cast<std::uint64_t>(t.number("seed", 1, 0, 9.007199254740992e15));
     o.atlas = t.integer("atlas", o.atlas, 8, 4096);
-    o.uv = t.text("uv", o.uv);
-    o.norm = t.text("norm", o.norm);
-    o.continuation = t.text("continuation", o.continuation);
-    o.objective = t.text("objective", o.objective);
+    o.uv = choice(t, "uv", o.uv);
+    o.norm = choice(t, "norm", o.norm);
+    o.continuation = choice(t, "continuation", o.continuation);
+    o.objective = choice(t, "objective", o.objective);
     o.beta = t.numbers("beta", o.beta, -1e6, 1e6);
     o.min_separation = t.number("min_separation_deg", 5, 0, 179) * kDeg;
     o.evaluator = t.text("evaluator", o.evaluator);
     o.threads = t.integer("threads", 0, 0, 1024);
     o.sphere_points = t.integer("sphere_points", o.sphere_points, 4, 2000);
-    o.refine = t.text("refine", o.refine);
+    o.refine = choice(t, "refine", o.refine);
     o.refine_evaluations = t.integer("refine_evaluations", o.refine_evaluations, 0, 100000);
     o.stop_gain = t.number("stop_gain", 0, -1e300, 1e300);
     o.motion_cost = t.flag("motion_cost", o.motion_cost);

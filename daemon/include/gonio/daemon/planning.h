@@ -44,10 +44,10 @@ LoadedObject load_object(const ObjectSpec& spec);
 // Every option of the method with its default (docs/method.md).
 struct PlanningOptions {
   int atlas = 128;
-  std::string uv = "auto";
-  std::string norm = "2";
-  std::string continuation = "exponential";
-  std::string objective = "spatially-varying";
+  planner::UvSource uv = planner::UvSource::automatic;
+  planner::CovarianceNorm norm = planner::CovarianceNorm::two;
+  planner::RankContinuation continuation = planner::RankContinuation::exponential;
+  planner::Objective objective = planner::Objective::spatially_varying;
   std::vector<double> beta = {0.3, -0.8, 0.8, 10};
   double distance = 3.0;         // camera and light, bounding-sphere radii (a rig sets its own)
   double fov = 0.0;              // radians; 0 frames the bounding sphere
@@ -58,7 +58,7 @@ struct PlanningOptions {
   std::string strategy = "planner";  // planner | random | uniform | front | views (listed)
   std::uint64_t seed = 1;
   int sphere_points = 48;
-  std::string refine = "nelder-mead";
+  planner::Refinement refine = planner::Refinement::nelder_mead;
   int refine_evaluations = 100;
   double stop_gain = 0.0;
   int views = 10;
