@@ -103,10 +103,12 @@ struct Harness {
   std::unique_ptr<gdm::ScanEngine> engine;
   std::unique_ptr<ApiServer> server;
 
-  explicit Harness(gdm::ApiConfig config = small_config(), std::size_t window = 4096)
+  // state: the state directory; empty: dir/state.
+  explicit Harness(gdm::ApiConfig config = small_config(), std::size_t window = 4096, fs::path state = {})
       : sim(GONIO_SOURCE_DIR "/config/sim.toml", kTimeScale), bus(window) {
+    if (state.empty()) state = dir.path / "state";
     gdm::EngineOptions o;
-    o.state_dir = dir.path / "state";
+    o.state_dir = state;
     o.on_view = [this](const gdm::ViewReport& r) { gate.on_view(r); };
     publish_engine_events(bus, o);
     gdm::ReconstructionOptions fit;  // goniod's fit after each view, on a small atlas
@@ -119,7 +121,7 @@ struct Harness {
     s.token = kToken;
     s.socket = dir.path / "goniod.sock";
     s.fit_atlas = kFitAtlas;
-    s.uploads = dir.path / "state" / "uploads";
+    s.uploads = state / "uploads";
     server = std::make_unique<ApiServer>(*engine, bus, s);
   }
   ~Harness() {

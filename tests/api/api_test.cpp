@@ -9,6 +9,7 @@
 #include <numbers>
 #include <set>
 
+#include "../small_disk.h"
 #include "api_harness.h"
 #include "gonio/drivers/rig_config.h"
 
@@ -508,6 +509,41 @@ TEST(Api, EachViewIsPlannedMovedCapturedAndCommittedAndItsUncertaintyPaintedOnTh
   EXPECT_GT(rank_sum / T, 0.5) << "four views raise the rank";
   EXPECT_NEAR(rank_sum / T, texels_mean_rank, 0.3);
   EXPECT_NEAR(static_cast<double>(full) / T, texels_full, 0.1);
+}
+
+// A full disk mid-scan (the journal's own file system): the scan pauses naming it, goniod goes on
+// answering, /v1/status says what the journal could not take and a resume is refused; once space
+// returns the held pause is journalled, and a resume completes the scan with every view once.
+TEST(Api, AFullDiskPausesTheScanWhileGoniodGoesOnServing) {
+  REQUIRE_GL();
+  gonio::test::SmallJournalDisk disk;
+  REQUIRE_SMALL_DISK(disk);
+  Harness h(Harness::small_config(), 4096, disk.state.at);
+  Client c(h.tcp());
+  Follower events(h.tcp());
+  const std::string id = c.post("/v1/scans", planned_spec(4), "application/toml").json()["id"];
+  h.gate.arm(1);
+  ASSERT_EQ(c.post("/v1/scans/" + id + "/start").status, 200);
+  ASSERT_TRUE(h.gate.wait_held());
+  disk.fill();
+  h.gate.release();
+  ASSERT_TRUE(events.wait([&](const auto& evs) { return has_state(evs, id, "paused"); }));
+  const nlohmann::json scan = c.get("/v1/scans/" + id).json();
+  EXPECT_TRUE(Contains(scan["message"].get<std::string>(), "fault: storage: journalling view 2 failed")) << scan;
+  const nlohmann::json status = c.get("/v1/status").json();
+  EXPECT_EQ(status["storage"]["ok"], false) << status;
+  EXPECT_TRUE(Contains(status["storage"].value("message", ""), "database or disk is full")) << status;
+  EXPECT_ERROR(c.post("/v1/scans/" + id + "/resume"), 500, "storage", "database or disk is full");
+
+  disk.free();
+  const auto give_up = std::chrono::steady_clock::now() + kDeadline;
+  while (c.get("/v1/status").json()["storage"]["ok"] != true && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // the held state is written again every second
+  ASSERT_EQ(c.post("/v1/scans/" + id + "/resume").status, 200);
+  ASSERT_TRUE(events.wait([&](const auto& evs) { return has_state(evs, id, "completed"); }));
+  const nlohmann::json views = c.get("/v1/scans/" + id + "/views").json()["views"];
+  ASSERT_EQ(views.size(), 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(views[k]["index"], k);
 }
 
 }  // namespace

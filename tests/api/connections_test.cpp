@@ -270,5 +270,28 @@ TEST(ApiConnections, ABurstOfSocketClientsIsTakenWhole) {
   EXPECT_EQ(c.get("/v1/status").status, 200);
 }
 
+// Bodies over max_body_bytes (uploads) are read max_uploads at a time: with one, a second
+// upload waits, unread, while the first is read, and is served once the first is done.
+TEST(ApiConnections, LargeBodiesAreReadMaxUploadsAtATime) {
+  gdm::ApiConfig config = patient_config();
+  config.max_uploads = 1;
+  Harness h(config);
+  const std::string body(200 * 1024, 'x');  // over max_body_bytes (64 KiB)
+  const std::string head = "POST /v1/scans HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
+                           "\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: " + std::to_string(body.size()) +
+                           "\r\n\r\n";
+  Connection first(connect_tcp(h.server->port()));
+  first.send(head + body.substr(0, 1000));
+  const auto give_up = Clock::now() + kDeadline;
+  while (h.server->load(true).busy_workers < 1 && Clock::now() < give_up) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  Connection second(connect_tcp(h.server->port()));
+  second.send(head + body);
+  EXPECT_EQ(second.status(std::chrono::milliseconds(300)), 0) << "a second upload was read beside the first";
+  EXPECT_EQ(h.server->load(true).busy_workers, 1);
+  first.send(body.substr(1000));
+  EXPECT_GT(first.status(std::chrono::seconds(10)), 0);  // refused (no parts), but read whole
+  EXPECT_GT(second.status(std::chrono::seconds(10)), 0);
+}
+
 }  // namespace
 }  // namespace gonio::api::test

@@ -45,6 +45,7 @@
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"
+#include "../small_disk.h"
 #include "../temp_dir.h"
 
 namespace gonio::daemon {
@@ -1060,54 +1061,6 @@ TEST(ScanEngine, ManualControlWhileIdle) {
 
 // --- a full disk ----------------------------------------------------------------------------
 
-// A tmpfs of `size` on `at` (made) for its scope. Needs CAP_SYS_ADMIN (CI runs as root).
-struct Tmpfs {
-  fs::path at;
-  bool mounted = false;
-  std::string why;
-  Tmpfs(fs::path p, const std::string& size) : at(std::move(p)) {
-    fs::create_directories(at);
-    mounted = ::mount("tmpfs", at.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, ("size=" + size).c_str()) == 0;
-    if (!mounted) why = std::string("cannot mount a tmpfs to fill: ") + std::strerror(errno);
-  }
-  ~Tmpfs() {
-    if (mounted) ::umount2(at.c_str(), MNT_DETACH);
-  }
-  Tmpfs(const Tmpfs&) = delete;
-  Tmpfs& operator=(const Tmpfs&) = delete;
-};
-
-// The journal's file system, small, under a roomy one for the frames (state/scans): filling the
-// first fails every journal write and no frame file.
-struct SmallJournalDisk {
-  gonio::test::TempDir root{"scan_engine_disk"};
-  Tmpfs state{root.path / "state", "8m"};
-  std::optional<Tmpfs> scans;
-  SmallJournalDisk() {
-    if (state.mounted) scans.emplace(state.at / "scans", "512m");
-  }
-  bool ok() const { return state.mounted && scans && scans->mounted; }
-  std::string why() const { return state.mounted ? scans->why : state.why; }
-
-  // Writes a file until the journal's file system has no byte left.
-  void fill() {
-    const int fd = ::open(ballast().c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-    ASSERT_GE(fd, 0) << std::strerror(errno);
-    std::vector<char> chunk(1 << 20, 'x');
-    for (std::size_t n = chunk.size(); n >= 512; n /= 2)
-      while (::write(fd, chunk.data(), n) == static_cast<ssize_t>(n)) {
-      }
-    EXPECT_EQ(errno, ENOSPC);
-    ::close(fd);
-  }
-  void free() { fs::remove(ballast()); }
-  fs::path ballast() const { return state.at / "ballast"; }
-};
-
-#define REQUIRE_SMALL_DISK(d)               \
-  do {                                      \
-    if (!(d).ok()) GTEST_SKIP() << (d).why(); \
-  } while (0)
 
 // The disk fills while view 1 is being committed: view 2's row cannot be journalled, nor the
 // pause that follows. The scan is paused (held in memory, said by storage_fault()), the engine
@@ -1115,7 +1068,7 @@ struct SmallJournalDisk {
 // exactly once.
 TEST(ScanEngineFaults, AFullDiskAtAViewsRowPausesTheScanAndLosesNothing) {
   REQUIRE_GL();
-  SmallJournalDisk disk;
+  gonio::test::SmallJournalDisk disk;
   REQUIRE_SMALL_DISK(disk);
   Harness h(kTimeScale, disk.state.at);
   ScanEngine& e = *h.engine;
@@ -1155,7 +1108,7 @@ TEST(ScanEngineFaults, AFullDiskAtAViewsRowPausesTheScanAndLosesNothing) {
 // run to its end.
 TEST(ScanEngineFaults, AFullDiskAtAnOutcomeAndAStartHoldsBothStatesUntilARestart) {
   REQUIRE_GL();
-  SmallJournalDisk disk;
+  gonio::test::SmallJournalDisk disk;
   REQUIRE_SMALL_DISK(disk);
   Harness h(kTimeScale, disk.state.at);
   const std::string first = h.engine->create(listed_spec(listed_views()), "first.toml");
