@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <cstring>
+#include <mutex>
 
 #include "api_harness.h"
 #include "gonio/api/service.h"
@@ -134,6 +135,32 @@ TEST(GoniodService, WatchdogPingsStopWhileAScanIsStuck) {
   EXPECT_EQ(m, "WATCHDOG=1\nSTATUS=ready") << "the pings did not come back once the scan went on";
   std::printf("pings before the stall was seen: %d\n", pings);
   c.post("/v1/scans/" + id + "/abort");
+  service.stopping();
+}
+
+// A journal that takes no writes (ScanEngine::storage_fault) is said in STATUS= while the pings
+// go on: a restart would not free the disk. Once it is gone, STATUS=ready again.
+TEST(GoniodService, AStorageFaultIsSaidWhileThePingsGoOn) {
+  NotifySocket sock;
+  AsService service_env(sock.path, "100000");
+  std::mutex m;
+  std::string fault = "journal: database or disk is full (the state of scan scan-0001 is held in memory)";
+  gonio::api::ServiceNotifier service([] { return std::string(); }, [&] {
+    std::lock_guard lock(m);
+    return fault;
+  });
+  service.ready_when([] { return std::string(); }, std::chrono::milliseconds(10));
+  EXPECT_EQ(sock.next(), "READY=1\nSTATUS=ready");
+  std::string said = sock.next();
+  EXPECT_EQ(said, "WATCHDOG=1\nSTATUS=degraded: journal: database or disk is full (the state of scan scan-0001 is held in memory)");
+  {
+    std::lock_guard lock(m);
+    fault.clear();
+  }
+  do said = sock.next();
+  while (Contains(said, "STATUS=degraded"));
+  EXPECT_EQ(said, "WATCHDOG=1\nSTATUS=ready");
+  EXPECT_EQ(sock.next(), "WATCHDOG=1");
   service.stopping();
 }
 
