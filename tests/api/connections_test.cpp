@@ -234,7 +234,10 @@ TEST(ApiConnections, SlowHeadsSlowBodiesAndTooManyConnectionsAreCutOff) {
   EXPECT_TRUE(Contains(text, "bad_http")) << text;
   slow_body.close();
   EXPECT_EQ(h.engine->rig_status(), before);
-  // Four connections from one address are taken; a fifth is answered 503 and closed.
+  // Four connections from one address are taken; a fifth is answered 503 and closed. (First
+  // goniod's side of the two above has closed: a bounded poll.)
+  const auto give_up = Clock::now() + kDeadline;
+  while (h.server->load(true).connections > 0 && Clock::now() < give_up) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   std::vector<Connection> four;
   for (int k = 0; k < 4; ++k) {  // each answered once, so taken before the fifth comes, and kept alive
     four.emplace_back(connect_tcp(h.server->port()));

@@ -17,6 +17,7 @@
 #include <mutex>
 #include <set>
 #include <thread>
+#include <vector>
 
 namespace gonio::api {
 
@@ -216,7 +217,6 @@ struct GuardedServer::Gate {
   std::map<std::string, int> per_client;  // open connections by address
   int busy = 0;                           // workers serving a request
   int large = 0;                          // of those, reading a large body
-  int threads = 0;                        // connection threads alive
   bool stopping = false;
   std::atomic<long> refused{0}, head_timeouts{0}, slow_bodies{0}, abandoned{0};
 
@@ -270,40 +270,54 @@ struct GuardedServer::Gate {
 
 namespace {
 
-// A thread per connection, from accept; shutdown() wakes every connection and waits for them.
+// A thread per connection, from accept; shutdown() wakes every connection and joins them. Only
+// the accepting thread calls either, so the list needs no lock. Joined, not detached: a thread's
+// end happens before anything that reuses what it had (its stack, its socket's number).
 class ConnectionThreads final : public httplib::TaskQueue {
  public:
   explicit ConnectionThreads(std::shared_ptr<GuardedServer::Gate> g) : gate_(std::move(g)) {}
 
   void enqueue(std::function<void()> fn) override {
-    {
-      std::lock_guard lock(gate_->mutex);
-      ++gate_->threads;
-    }
-    auto run = [g = gate_, fn = std::move(fn)] {
+    reap();
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    auto run = [fn = std::move(fn), done] {
       fn();
-      {
-        std::lock_guard lock(g->mutex);
-        --g->threads;
-      }
-      g->changed.notify_all();
+      *done = true;
     };
     try {
-      std::thread(run).detach();
+      running_.push_back({std::thread(run), done});
     } catch (const std::system_error&) {  // no thread to be had: served on the accepting one
       run();
     }
   }
+  void on_idle() override { reap(); }
   void shutdown() override {
-    std::unique_lock lock(gate_->mutex);
-    gate_->stopping = true;
-    for (int fd : gate_->open) ::shutdown(fd, SHUT_RDWR);
+    {
+      std::lock_guard lock(gate_->mutex);
+      gate_->stopping = true;
+      for (int fd : gate_->open) ::shutdown(fd, SHUT_RDWR);
+    }
     gate_->changed.notify_all();
-    gate_->changed.wait(lock, [&] { return gate_->threads == 0; });
+    for (auto& r : running_) r.thread.join();
+    running_.clear();
   }
 
  private:
+  struct Running {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  // Joins the connections that have ended.
+  void reap() {
+    std::erase_if(running_, [](Running& r) {
+      if (!*r.done) return false;
+      r.thread.join();
+      return true;
+    });
+  }
+
   std::shared_ptr<GuardedServer::Gate> gate_;
+  std::vector<Running> running_;
 };
 
 }  // namespace

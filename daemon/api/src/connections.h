@@ -68,7 +68,7 @@ class GuardedServer : public httplib::Server {
   };
   Counts counts() const;
 
-  struct Gate;  // shared with the connection threads, which may outlive a stop() by a moment
+  struct Gate;  // what the connection threads share
 
  private:
   bool process_and_close_socket(socket_t sock) override;
