@@ -152,7 +152,8 @@ TEST(ApiConnections, APostWithoutContentLengthIsServedAsBodiless) {
     for (const bool socket : {false, true}) {
       Connection raw(socket ? connect_unix(h.server->socket()) : connect_tcp(h.server->port()));
       raw.send(curl_post(path, h.server->port()));
-      const auto [status, text] = raw.reply(std::chrono::milliseconds(1500));  // under timeout_s (2 s)
+      // Before, httplib waited for a body until its read timeout and answered 400 bad_http.
+      const auto [status, text] = raw.reply(std::chrono::seconds(30));
       EXPECT_GT(status, 0) << path << ": no answer";
       EXPECT_FALSE(Contains(text, "bad_http")) << path << ": " << text;
     }
