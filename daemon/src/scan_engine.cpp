@@ -294,9 +294,9 @@ struct ScanEngine::Impl {
   // Journals a scan's new state; throws JournalError where the journal cannot take it (the
   // lifecycle calls: the caller hears of it, and nothing changed).
   void set_state(const std::string& id, ScanState s, const std::string& message = {}) {
-    journal->set_state(id, to_string(s), message);
     {
-      std::lock_guard lock(mutex);
+      std::lock_guard lock(mutex);  // with the held states: flush_held() never writes over this one
+      journal->set_state(id, to_string(s), message);
       held.erase(id);
       if (held.empty()) storage_fault.clear();
     }
@@ -325,26 +325,18 @@ struct ScanEngine::Impl {
 
   // Writes the held states again; true when none is left.
   bool flush_held() {
-    std::map<std::string, Held> pending;
-    {
-      std::lock_guard lock(mutex);
-      pending = held;
-    }
-    for (const auto& [id, h] : pending) {
+    std::lock_guard lock(mutex);
+    for (auto it = held.begin(); it != held.end(); it = held.erase(it)) {
       try {
-        journal->set_state(id, to_string(h.state), h.message);
+        journal->set_state(it->first, to_string(it->second.state), it->second.message);
       } catch (const std::exception& e) {
-        std::lock_guard lock(mutex);
         storage_fault = e.what();
         return false;
       }
-      log->info("scan {}: its state {} is journalled now", id, to_string(h.state));
-      std::lock_guard lock(mutex);
-      if (auto it = held.find(id); it != held.end() && it->second.state == h.state && it->second.message == h.message) held.erase(it);
+      log->info("scan {}: its state {} is journalled now", it->first, to_string(it->second.state));
     }
-    std::lock_guard lock(mutex);
-    if (held.empty()) storage_fault.clear();
-    return held.empty();
+    storage_fault.clear();
+    return true;
   }
 
   void announce(const std::string& id, ScanState s, const std::string& message) {
