@@ -297,5 +297,35 @@ TEST(ApiConnections, LargeBodiesAreReadMaxUploadsAtATime) {
   EXPECT_GT(second.status(std::chrono::seconds(10)), 0);
 }
 
+// A head goniod and httplib would end in different places (a bare LF blank line) or one that never
+// ends, and a chunked body without end: each is cut off at its limit, nothing it asked is done,
+// and goniod goes on answering.
+TEST(ApiConnections, HeadsAndBodiesPastTheirLimitsAreCutOff) {
+  Harness h;  // max_body_bytes 64 KiB, max_mesh_bytes 1 MiB
+  {
+    Connection c(connect_tcp(h.server->port()));
+    std::string head = "POST /v1/rig/estop HTTP/1.1\r\nAuthorization: Bearer " + kToken + "\r\n\n";
+    for (int k = 0; k < 12000; ++k) head += "X-Padding: aaaa\r\n";  // 200 KiB of header lines, no blank CRLF line
+    ::send(c.fd, head.data(), head.size(), MSG_NOSIGNAL);
+    EXPECT_EQ(c.status(std::chrono::seconds(10)), 431);
+  }
+  EXPECT_FALSE(estopped(*h.engine)) << "an e-stop whose head never ended acted";
+  {
+    Connection c(connect_tcp(h.server->port()));
+    c.send("POST /v1/rig/jog HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
+           "\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n");
+    const std::string chunk = "10000\r\n" + std::string(0x10000, ' ') + "\r\n";  // 64 KiB a chunk
+    std::size_t sent = 0;
+    for (int k = 0; k < 256; ++k) {  // 16 MiB, past max_body_bytes + max_mesh_bytes and any socket buffer
+      const ssize_t n = ::send(c.fd, chunk.data(), chunk.size(), MSG_NOSIGNAL);
+      if (n <= 0) break;
+      sent += static_cast<std::size_t>(n);
+    }
+    EXPECT_LT(sent, 256 * chunk.size()) << "goniod read a chunked body past every limit";
+  }
+  Client c(h.tcp());
+  EXPECT_EQ(c.get("/v1/status").status, 200);
+}
+
 }  // namespace
 }  // namespace gonio::api::test

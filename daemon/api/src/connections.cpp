@@ -1,5 +1,7 @@
 #include "connections.h"
 
+#include "gonio/daemon/log.h"
+
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -107,27 +109,37 @@ class ConnectionStream final : public httplib::Stream {
   // A request without Content-Length or Transfer-Encoding has no body (RFC 9112 §6.3): said so
   // in so many words, since httplib would otherwise read a POST's body until the connection ends.
   void declare_empty_body() {
-    const std::size_t blank = buf_[head_ - 2] == '\r' ? head_ - 2 : head_ - 1;
+    const std::size_t blank = head_ - 2;  // the CRLF line that ends the head
     static const std::string line = "Content-Length: 0\r\n";
     buf_.insert(blank, line);
     head_ += line.size();
   }
 
-  void begin_body() {
+  // `cap`: the bytes one request may bring, head included (httplib bounds no chunked body).
+  void begin_body(std::size_t cap) {
     body_started_ = Clock::now();
     body_bytes_ = 0;
-    slow_ = false;
+    taken_ = 0;
+    cap_ = cap;
+    slow_ = over_ = false;
   }
   bool slow() const { return slow_; }
+  bool over() const { return over_; }
   bool wait_request(double seconds) const { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(seconds)); }
 
   bool is_readable() const override { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(limits_.timeout_s)); }
   bool is_writable() const override { return wait_for(fd_, POLLOUT, millis(limits_.timeout_s)) && !peer_gone(fd_); }
   ssize_t read(char* ptr, size_t size) override {
+    if (taken_ >= cap_) {
+      over_ = true;
+      return -1;
+    }
+    size = std::min(size, cap_ - taken_);
     if (pos_ < buf_.size()) {
       const std::size_t n = std::min(size, buf_.size() - pos_);
       std::memcpy(ptr, buf_.data() + pos_, n);
       pos_ += n;
+      taken_ += n;
       return static_cast<ssize_t>(n);
     }
     const double elapsed = std::chrono::duration<double>(Clock::now() - body_started_).count();
@@ -139,7 +151,10 @@ class ConnectionStream final : public httplib::Stream {
     ssize_t r;
     do r = ::recv(fd_, ptr, size, 0);
     while (r < 0 && errno == EINTR);
-    if (r > 0) body_bytes_ += static_cast<std::size_t>(r);
+    if (r > 0) {
+      body_bytes_ += static_cast<std::size_t>(r);
+      taken_ += static_cast<std::size_t>(r);
+    }
     return r;
   }
   ssize_t write(const char* ptr, size_t size) override {
@@ -162,13 +177,11 @@ class ConnectionStream final : public httplib::Stream {
   socket_t socket() const override { return fd_; }
 
  private:
-  // One past the blank line that ends the head in buf_, or npos.
+  // One past the line that ends the head in buf_ (a line that is CRLF alone, where httplib ends
+  // it too: a bare LF line it skips, and so does this), or npos.
   std::size_t head_end() const {
-    for (std::size_t i = buf_.find('\n'); i != std::string::npos; i = buf_.find('\n', i + 1)) {
-      if (i + 1 < buf_.size() && buf_[i + 1] == '\n') return i + 2;
-      if (i + 2 < buf_.size() && buf_[i + 1] == '\r' && buf_[i + 2] == '\n') return i + 3;
-    }
-    return std::string::npos;
+    const std::size_t at = buf_.find("\n\r\n");
+    return at == std::string::npos ? at : at + 3;
   }
 
   int fd_;
@@ -177,8 +190,9 @@ class ConnectionStream final : public httplib::Stream {
   std::size_t pos_ = 0;   // what httplib has read of buf_
   std::size_t head_ = 0;  // the head's length in buf_
   Clock::time_point body_started_ = Clock::now();
-  std::size_t body_bytes_ = 0;
-  bool slow_ = false;
+  std::size_t body_bytes_ = 0;   // from the socket since begin_body
+  std::size_t taken_ = 0, cap_ = 0;  // handed to httplib since begin_body, and the most it may have
+  bool slow_ = false, over_ = false;
 };
 
 }  // namespace
@@ -194,14 +208,17 @@ std::optional<RequestHead> parse_request_head(std::string_view head) {
   const std::string_view target = line.substr(sp1 + 1, sp2 - sp1 - 1);
   h.path = target.substr(0, target.find('?'));
   for (std::size_t at = eol; at != std::string_view::npos && at + 1 < head.size(); at = head.find('\n', at + 1)) {
-    std::string_view field = head.substr(at + 1, head.find(':', at + 1) - at - 1);
+    const std::string_view line_at = head.substr(at + 1, head.find('\n', at + 1) - at - 1);
+    const std::size_t colon = line_at.find(':');
+    if (colon == std::string_view::npos) continue;  // not a field
+    std::string_view field = line_at.substr(0, colon);
     std::string name(field);
     for (auto& ch : name) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
     if (name == "transfer-encoding") h.has_length = h.chunked = true;
     if (name == "content-length") {
       h.has_length = true;
-      const std::size_t value = at + 1 + field.size() + 1;
-      h.content_length = std::strtoull(std::string(head.substr(value, head.find('\n', value) - value)).c_str(), nullptr, 10);
+      // The largest given: a body two lengths disagree on is taken at its largest.
+      h.content_length = std::max<std::size_t>(h.content_length, std::strtoull(std::string(line_at.substr(colon + 1)).c_str(), nullptr, 10));
     }
   }
   return h;
@@ -281,7 +298,11 @@ class ConnectionThreads final : public httplib::TaskQueue {
     reap();
     auto done = std::make_shared<std::atomic<bool>>(false);
     auto run = [fn = std::move(fn), done] {
-      fn();
+      try {
+        fn();
+      } catch (const std::exception& e) {  // httplib reading a request (out of memory, a bad length): the connection ends
+        daemon::logger("api")->error("a connection ended on an error: {}", e.what());
+      }
       *done = true;
     };
     try {
@@ -345,12 +366,25 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
   int port = 0;
   stream.get_remote_ip_and_port(client, port);
   if (client.empty()) client = "local";
+  struct Close {  // last, whatever httplib throws: after the gate has let the socket go
+    int fd;
+    ~Close() {
+      ::shutdown(fd, SHUT_RDWR);
+      ::close(fd);
+    }
+  } close_at_end{sock};
   bool ret = false;
   if (!g.admit(sock, client)) {
     ++g.refused;
     refuse(sock, 503, "Service Unavailable", "too_many_connections",
            "goniod has as many connections open as it takes ([api] max_connections, max_client_connections)");
   } else {
+    struct Leave {
+      Gate& g;
+      int fd;
+      const std::string& client;
+      ~Leave() { g.leave(fd, client); }
+    } leave{g, sock, client};
     for (int n = 0; n < l.keep_alive_max && svr_sock_ != INVALID_SOCKET; ++n) {
       Clock::time_point deadline = accepted + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
       if (n > 0) {
@@ -364,20 +398,24 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
       if (got != ConnectionStream::Head::complete) break;
       const std::optional<RequestHead> head = parse_request_head(stream.head());
       if (head && !head->has_length) stream.declare_empty_body();
-      const bool worker = !(head && is_estop(*head));
       const bool large = head && (head->chunked || head->content_length > l.large_body_bytes);
+      const bool worker = !(head && is_estop(*head) && !large);  // an e-stop brings no body worth a wait
       if (worker && !g.acquire(sock, large)) break;
-      stream.begin_body();
+      struct Release {  // the worker goes back whatever httplib throws
+        Gate& g;
+        bool worker, large;
+        ~Release() {
+          if (worker) g.release(large);
+        }
+      } release{g, worker, large};
+      stream.begin_body(stream.head().size() + l.max_request_body);
       bool closed = false;
       ret = process_request(stream, n + 1 == l.keep_alive_max, closed, nullptr);
-      if (worker) g.release(large);
       if (stream.slow()) ++g.slow_bodies;
+      if (stream.over()) break;
       if (!ret || closed) break;
     }
-    g.leave(sock, client);
   }
-  ::shutdown(sock, SHUT_RDWR);
-  ::close(sock);
   return ret;
 }
 

@@ -30,6 +30,8 @@ struct ConnectionLimits {
   // max_large_bodies at a time: each is held in memory whole while it is read and parsed.
   std::size_t large_body_bytes = 1 << 20;
   int max_large_bodies = 2;
+  // The most one request's body may bring, chunked or not (httplib bounds only a stated length).
+  std::size_t max_request_body = (65 << 20) + (64 << 10);
 };
 
 // The request line of a head, as far as the gate needs it.

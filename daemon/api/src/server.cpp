@@ -230,7 +230,8 @@ struct ApiServer::Impl {
                 .keep_alive_s = c.timeout_s,
                 .keep_alive_max = 100,
                 .large_body_bytes = c.max_body_bytes,
-                .max_large_bodies = c.max_uploads}) {}
+                .max_large_bodies = c.max_uploads,
+                .max_request_body = c.max_body_bytes + c.max_mesh_bytes + (64 << 10)}) {}  // with multipart's framing
     GuardedServer http;
     std::thread thread;
     bool tcp = false;
@@ -619,7 +620,7 @@ struct ApiServer::Impl {
     no_body(c);
     scan(c.params[0]);
     const auto row = engine.journal().scan(c.params[0]);
-    const fs::path upload = row ? upload_folder(row->spec) : fs::path();
+    const fs::path upload = row ? upload_folder(row->spec).value_or(fs::path()) : fs::path();
     engine.remove(c.params[0]);
     if (!upload.empty()) {
       std::error_code ec;
@@ -629,17 +630,19 @@ struct ApiServer::Impl {
     send_json(c.res, {{"deleted", c.params[0]}});
   }
 
-  // The folder under options.uploads that a scan's mesh was uploaded to, or empty.
-  fs::path upload_folder(const std::string& spec_text) const {
-    if (options.uploads.empty()) return {};
+  // The folder under options.uploads that a scan's mesh was uploaded to; empty where it was not
+  // uploaded; nullopt where the spec no longer parses (so which it is cannot be told).
+  std::optional<fs::path> upload_folder(const std::string& spec_text) const {
+    if (options.uploads.empty()) return fs::path();
+    fs::path mesh;
     try {
-      const fs::path mesh = gdm::ScanSpec::parse(spec_text, "journal").object.mesh;
-      if (!inside(mesh, options.uploads)) return {};
-      const fs::path root = fs::weakly_canonical(options.uploads);
-      return root / fs::weakly_canonical(mesh).lexically_relative(root).begin()->string();
-    } catch (const std::exception&) {  // a spec that no longer parses names no upload goniod can tell
-      return {};
+      mesh = gdm::ScanSpec::parse(spec_text, "journal").object.mesh;
+    } catch (const std::exception&) {
+      return std::nullopt;
     }
+    if (!inside(mesh, options.uploads)) return fs::path();
+    const fs::path root = fs::weakly_canonical(options.uploads);
+    return root / fs::weakly_canonical(mesh).lexically_relative(root).begin()->string();
   }
 
   // Removes the upload folders no journalled scan refers to (a scan deleted while goniod was
@@ -648,9 +651,18 @@ struct ApiServer::Impl {
     std::error_code ec;
     if (options.uploads.empty() || !fs::is_directory(options.uploads, ec)) return;
     std::set<fs::path> kept;
-    for (const auto& r : engine.journal().scans()) kept.insert(upload_folder(r.spec));
+    for (const auto& r : engine.journal().scans()) {
+      const auto folder = upload_folder(r.spec);
+      if (!folder) {  // a spec this goniod cannot read: nothing is taken for an orphan
+        log->warn("scan {}: its spec does not parse here, so no upload is removed as orphaned", r.id);
+        return;
+      }
+      kept.insert(*folder);
+    }
+    const fs::path root = fs::weakly_canonical(options.uploads, ec);
     for (const auto& e : fs::directory_iterator(options.uploads, ec)) {
-      const fs::path d = fs::weakly_canonical(e.path(), ec);
+      if (e.is_symlink(ec)) continue;  // goniod makes none: not its to remove
+      const fs::path d = root / e.path().filename();
       if (kept.count(d)) continue;
       fs::remove_all(d, ec);
       if (ec) log->error("cannot remove the orphaned upload {}: {}", d.string(), ec.message());
