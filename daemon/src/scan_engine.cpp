@@ -245,6 +245,13 @@ struct ScanEngine::Impl {
     }
     changed.notify_all();
     if (supervisor.joinable()) supervisor.join();
+    // Last: what the journal never took is lost with the process; the next start goes by the
+    // journal (a scan held as aborted there still running, say), so it is named here.
+    if (flush_held()) return;
+    std::lock_guard lock(mutex);
+    for (const auto& [id, h] : held)
+      log->error("scan {}: its state {} ({}) could not be journalled before goniod stopped: the journal says otherwise", id,
+                 to_string(h.state), h.message);
   }
 
   ScanRow row(const std::string& id) const {
@@ -306,9 +313,10 @@ struct ScanEngine::Impl {
   // The supervisor's set_state: a state the journal cannot take is held in memory, reported as
   // the scan's, and written by flush_held() once the journal takes writes again. A running scan
   // whose state cannot be journalled does not run: it is held paused, the fault named.
-  void record_state(const std::string& id, ScanState s, const std::string& message = {}) {
+  ScanState record_state(const std::string& id, ScanState s, const std::string& message = {}) {
     try {
       set_state(id, s, message);
+      return s;
     } catch (const std::exception& e) {
       Held h{s, message};
       if (s == ScanState::running) h = {ScanState::paused, std::string("fault: storage: ") + e.what()};
@@ -320,6 +328,22 @@ struct ScanEngine::Impl {
         storage_fault = e.what();
       }
       announce(id, h.state, h.message);
+      return h.state;
+    }
+  }
+
+  // set_state for a scan just taken from the queue at `at`: where the journal cannot take the
+  // new state, the scan goes back where it was, and nothing has changed.
+  void set_state_or_requeue(const std::string& id, ScanState s, const std::string& message, std::optional<std::size_t> at) {
+    try {
+      set_state(id, s, message);
+    } catch (...) {
+      if (at) {
+        std::lock_guard lock(mutex);
+        queue.insert(queue.begin() + static_cast<std::ptrdiff_t>(std::min(*at, queue.size())), id);
+      }
+      changed.notify_all();
+      throw;
     }
   }
 
@@ -366,6 +390,7 @@ struct ScanEngine::Impl {
 
   void supervise() {
     for (;;) {
+      flush_held();  // a held state goes to the journal before the next run, if it can
       std::string id;
       {
         std::unique_lock lock(mutex);
@@ -384,8 +409,7 @@ struct ScanEngine::Impl {
         progressed();  // the run begins: its clock starts now
         request = Request::none;
       }
-      record_state(id, ScanState::running);
-      if (state_of(id) != ScanState::running) {  // held paused: the journal took no "running"
+      if (record_state(id, ScanState::running) != ScanState::running) {  // held paused: the journal took no "running"
         std::lock_guard lock(mutex);
         active.clear();
         changed.notify_all();
@@ -809,9 +833,10 @@ void ScanEngine::pause(const std::string& id) {
     lock.unlock();
     throw ScanError("scan " + id + " is " + to_string(info(id).state) + ": only a running or queued scan pauses");
   }
+  const std::size_t at = static_cast<std::size_t>(it - impl_->queue.begin());
   impl_->queue.erase(it);
   lock.unlock();
-  impl_->set_state(id, ScanState::paused, "paused");
+  impl_->set_state_or_requeue(id, ScanState::paused, "paused", at);
 }
 
 void ScanEngine::resume(const std::string& id) {
@@ -829,12 +854,16 @@ void ScanEngine::abort(const std::string& id) {
     return;
   }
   auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
-  if (it != impl_->queue.end()) impl_->queue.erase(it);
+  std::optional<std::size_t> at;
+  if (it != impl_->queue.end()) {
+    at = static_cast<std::size_t>(it - impl_->queue.begin());
+    impl_->queue.erase(it);
+  }
   lock.unlock();
   const ScanState s = impl_->state_of(id);
   if (s == ScanState::completed || s == ScanState::aborted || s == ScanState::failed)
     throw ScanError("scan " + id + " is " + to_string(s) + " already");
-  impl_->set_state(id, ScanState::aborted, "aborted");
+  impl_->set_state_or_requeue(id, ScanState::aborted, "aborted", at);
 }
 
 void ScanEngine::remove(const std::string& id) {
