@@ -10,7 +10,7 @@ namespace gonio::sim {
 
 struct SimulatedCamera::Impl {
   SimServer& server;
-  // Renders on the thread Aravis fills frames on, which its GL context is bound to.
+  // Asked from the thread Aravis fills frames on; renders on a thread of its own.
   PoseRenderer renderer;
   std::unique_ptr<VirtualCamera> sensor;
   std::unique_ptr<VirtualGigECamera> gige;
