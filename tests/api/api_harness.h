@@ -16,6 +16,7 @@
 #include <mutex>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -38,6 +39,18 @@ constexpr auto kDeadline = std::chrono::seconds(60);
 inline const std::string kToken = "test-token-0123456789abcdef0123456789abcdef";
 
 inline bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+// Looks at `done` every `every` until it holds or kDeadline passes; whether it holds. For what
+// no event announces (a server thread taking a worker, a state written again on a timer).
+template <class Predicate>
+bool poll_until(Predicate done, std::chrono::milliseconds every = std::chrono::milliseconds(1)) {
+  const auto give_up = std::chrono::steady_clock::now() + kDeadline;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > give_up) return false;
+    std::this_thread::sleep_for(every);
+  }
+  return true;
+}
 
 inline bool have_gl(std::string& why) {
   try {

@@ -536,9 +536,8 @@ TEST(Api, AFullDiskPausesTheScanWhileGoniodGoesOnServing) {
   EXPECT_ERROR(c.post("/v1/scans/" + id + "/resume"), 500, "storage", "database or disk is full");
 
   disk.free();
-  const auto give_up = std::chrono::steady_clock::now() + kDeadline;
-  while (c.get("/v1/status").json()["storage"]["ok"] != true && std::chrono::steady_clock::now() < give_up)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // the held state is written again every second
+  // The held state is written again every second.
+  ASSERT_TRUE(poll_until([&] { return c.get("/v1/status").json()["storage"]["ok"] == true; }, std::chrono::milliseconds(20)));
   ASSERT_EQ(c.post("/v1/scans/" + id + "/resume").status, 200);
   ASSERT_TRUE(events.wait([&](const auto& evs) { return has_state(evs, id, "completed"); }));
   const nlohmann::json views = c.get("/v1/scans/" + id + "/views").json()["views"];

@@ -124,10 +124,7 @@ struct Siege {
                        "\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{\"axis\": ");
     }
     // Every worker taken before the test goes on (a bounded poll: the server's threads take them).
-    const auto give_up = Clock::now() + kDeadline;
-    while (h.server->load(!socket).busy_workers < c.threads && Clock::now() < give_up)
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    EXPECT_EQ(h.server->load(!socket).busy_workers, c.threads);
+    EXPECT_TRUE(poll_until([&] { return h.server->load(!socket).busy_workers == c.threads; }));
   }
 };
 
@@ -237,8 +234,7 @@ TEST(ApiConnections, SlowHeadsSlowBodiesAndTooManyConnectionsAreCutOff) {
   EXPECT_EQ(h.engine->rig_status(), before);
   // Four connections from one address are taken; a fifth is answered 503 and closed. (First
   // goniod's side of the two above has closed: a bounded poll.)
-  const auto give_up = Clock::now() + kDeadline;
-  while (h.server->load(true).connections > 0 && Clock::now() < give_up) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_TRUE(poll_until([&] { return h.server->load(true).connections == 0; }));
   std::vector<Connection> four;
   for (int k = 0; k < 4; ++k) {  // each answered once, so taken before the fifth comes, and kept alive
     four.emplace_back(connect_tcp(h.server->port()));
@@ -286,8 +282,7 @@ TEST(ApiConnections, LargeBodiesAreReadMaxUploadsAtATime) {
                            "\r\n\r\n";
   Connection first(connect_tcp(h.server->port()));
   first.send(head + body.substr(0, 1000));
-  const auto give_up = Clock::now() + kDeadline;
-  while (h.server->load(true).busy_workers < 1 && Clock::now() < give_up) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_TRUE(poll_until([&] { return h.server->load(true).busy_workers == 1; }));
   Connection second(connect_tcp(h.server->port()));
   second.send(head + body);
   EXPECT_EQ(second.status(std::chrono::milliseconds(300)), 0) << "a second upload was read beside the first";
