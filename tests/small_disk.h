@@ -68,7 +68,7 @@ struct SmallJournalDisk {
 
 }  // namespace gonio::test
 
-#define REQUIRE_SMALL_DISK(d)                   \
-  do {                                          \
-    if (!(d).ok()) GTEST_SKIP() << (d).why();   \
+#define REQUIRE_SMALL_DISK(d)                 \
+  do {                                        \
+    if (!(d).ok()) GTEST_SKIP() << (d).why(); \
   } while (0)

@@ -74,7 +74,8 @@ int run_capture(daemon::Rig& rig, const CaptureOptions& c) {
 }
 
 int run_response(daemon::Rig& rig, const std::string& out, double exposure) {
-  if (out.size() < 5 || out.substr(out.size() - 5) != ".json") throw std::invalid_argument("--out must name a .json file");
+  if (out.size() < 5 || out.substr(out.size() - 5) != ".json")
+    throw std::invalid_argument("--out must name a .json file");
   daemon::save_response(rig, out, exposure > 0 ? exposure : rig.config().camera.exposure);
   std::cout << "wrote " << out << "\n";
   return 0;

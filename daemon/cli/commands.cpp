@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
-#include <iterator>
 #include <iostream>
+#include <iterator>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
@@ -16,27 +16,27 @@
 
 #include <nlohmann/json.hpp>
 
+#include "gonio/daemon/image_files.h"
+#include "gonio/daemon/input.h"
+#include "gonio/daemon/planning.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/rig_reachability.h"
+#include "gonio/daemon/uncertainty_png.h"
 #include "gonio/gpu/gpu_evaluator.h"
 #include "gonio/gpu/renderer.h"
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/scan.h"
 #include "gonio/planner/search.h"
-#include "gonio/daemon/image_files.h"
-#include "gonio/daemon/input.h"
-#include "gonio/daemon/planning.h"
-#include "gonio/daemon/uncertainty_png.h"
 
 namespace gonio::cli {
 
 namespace {
 
-using nlohmann::json;
 using daemon::read_json_file;
 using daemon::read_vec;
 using daemon::read_views_file;
 using daemon::write_json_file;
+using nlohmann::json;
 namespace gp = gonio::planner;
 constexpr double kDegree = std::numbers::pi / 180.0;
 
@@ -104,7 +104,8 @@ void check(const daemon::PlanningOptions& o) {
 std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, daemon::PlanningOptions o) {
   if (c.mesh.empty()) throw std::invalid_argument("--mesh is required");
   daemon::ObjectSpec spec{c.mesh, c.units, c.up, 0.0, c.radius_mm / 1000.0};
-  if (auto p = spec.validate()) throw std::invalid_argument("--" + (p->first == "radius_mm" ? "radius-mm" : p->first) + " " + p->second);
+  if (auto p = spec.validate())
+    throw std::invalid_argument("--" + (p->first == "radius_mm" ? "radius-mm" : p->first) + " " + p->second);
   check(o);
   daemon::LoadedObject object = daemon::load_object(spec);
   std::shared_ptr<const gp::Reachability> reach;
@@ -123,10 +124,9 @@ std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, dae
 }
 
 void print_header(const ObjectCommand& c, const daemon::PlanningSession& s, const std::string& what) {
-  std::cout << "gonio " << what << ": " << c.mesh << " (" << s.object().mesh.triangles.size()
-            << " triangles), atlas " << c.atlas << "x" << c.atlas << " from " << s.object().atlas.source
-            << ", " << s.object().atlas.texels.size() << " surface points; evaluator "
-            << s.evaluator_note() << "\n";
+  std::cout << "gonio " << what << ": " << c.mesh << " (" << s.object().mesh.triangles.size() << " triangles), atlas "
+            << c.atlas << "x" << c.atlas << " from " << s.object().atlas.source << ", "
+            << s.object().atlas.texels.size() << " surface points; evaluator " << s.evaluator_note() << "\n";
   if (const auto note = s.object().mesh.load_note(); !note.empty()) std::cout << "mesh: " << note << "\n";
   std::cout << "view  camera                 light                  gain        "
                "rank 0/1/2/3/4 %               seen %  med log10 U  evals  plan s\n";
@@ -140,8 +140,8 @@ void print_row(std::size_t index, const gp::ViewRecord& r) {
     ranks += buf;
   }
   std::printf("%4zu  %s  %s  %10s  %s  %6.2f  %11.3f  %5zu  %6.3f\n", index, triple(r.view.camera).c_str(),
-              triple(r.view.light).c_str(), sci(r.gain).c_str(), ranks.c_str(),
-              100.0 * r.metrics.seen_fraction, r.metrics.median_log10_cov, r.evaluations, r.plan_seconds);
+              triple(r.view.light).c_str(), sci(r.gain).c_str(), ranks.c_str(), 100.0 * r.metrics.seen_fraction,
+              r.metrics.median_log10_cov, r.evaluations, r.plan_seconds);
   std::fflush(stdout);
 }
 
@@ -177,11 +177,10 @@ int run_plan(const PlanCommand& c) {
   auto strategy = s->make_strategy();
   print_header(c, *s, "plan (" + c.strategy + ")");
   std::size_t index = 0;
-  const auto records = gp::plan_views(s->evaluator(), *strategy, c.views,
-                                      [&](const gp::ViewRecord& r) { print_row(++index, r); });
+  const auto records =
+      gp::plan_views(s->evaluator(), *strategy, c.views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
   if (records.size() < static_cast<std::size_t>(c.views))
-    std::cout << "stopped after " << records.size() << " views: no view gains more than "
-              << c.stop_gain << "\n";
+    std::cout << "stopped after " << records.size() << " views: no view gains more than " << c.stop_gain << "\n";
   finish_object(c, *s, records, {{"strategy", c.strategy}, {"seed", c.seed}});
   return 0;
 }
@@ -235,7 +234,8 @@ int run_render(const RenderCommand& c) {
     shadow[i] = img.shadow[i];
   }
   if (ext == ".exr") {
-    daemon::write_exr(c.out, img.width, img.height, {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
+    daemon::write_exr(c.out, img.width, img.height,
+                      {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
     std::cout << "wrote " << c.out << ": linear radiance (Y, W/(m^2 sr) for the light's intensity) and masks";
   } else {
     // Linear 16-bit, the brightest pixel at full scale; masks beside it as 8-bit images.
@@ -314,9 +314,10 @@ int run_pixel(const PixelCommand& c) {
   // Replay state step by step to report the covariance after each view.
   auto replay = gp::make_cpu_evaluator(gp::one_pixel_surface(model, beta), eo);
   json out = {{"beta", beta}, {"views", json::array()}};
-  std::cout << "gonio pixel: beta = " << c.beta << "\n"
-            << "view  wi (light)              wo (camera)             rank  CoV singular values (ascending)              "
-               "||CoV||2    ||CoV||F\n";
+  std::cout
+      << "gonio pixel: beta = " << c.beta << "\n"
+      << "view  wi (light)              wo (camera)             rank  CoV singular values (ascending)              "
+         "||CoV||2    ||CoV||F\n";
   for (std::size_t k = 0; k < records.size(); ++k) {
     replay->commit(records[k].view);
     const auto& f = replay->field();
@@ -352,8 +353,10 @@ int run_fit(const FitCommand& c) {
   std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",
               r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
   for (const auto& k : fit.clusters)
-    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.1f\n", k.texels, k.diffuse[0], k.lobe.c_xy, k.lobe.c_z, k.lobe.n);
-  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, uncertainty.png, rank.png, report.json}\n", r.fit_dir().c_str());
+    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.1f\n", k.texels, k.diffuse[0], k.lobe.c_xy,
+                k.lobe.c_z, k.lobe.n);
+  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, uncertainty.png, rank.png, report.json}\n",
+              r.fit_dir().c_str());
   return 0;
 }
 

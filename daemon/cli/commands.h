@@ -92,14 +92,14 @@ struct RigCommand {
   std::string camera, light;
   std::string axis;
   std::string delta;  // the jog's degrees, as given (parsed strictly by parse_number)
-  std::string out;  // capture
+  std::string out;    // capture
   bool hdr = false, dark = false;
   double exposure_ms = 0.0;
   // calibrate: chessboard or ChArUco photographs (taken with `rig capture` at poses that tilt the board)
   std::vector<std::string> images;
   std::string board = "9x6";  // inner corners, columns x rows (ChArUco: squares)
   double square_mm = 25.0;
-  double marker_mm = 0.0;     // > 0: a ChArUco board with markers of this side
+  double marker_mm = 0.0;  // > 0: a ChArUco board with markers of this side
   std::string dictionary = "4x4_50";
   bool fix_aspect = false;
   // placement: the scan whose [object] is measured, and how many views

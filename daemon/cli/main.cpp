@@ -14,20 +14,26 @@ void add_object_options(CLI::App* app, gonio::cli::ObjectCommand& c) {
   app->add_option("--mesh", c.mesh, "object mesh (OBJ, PLY, OFF, STL) or built-in 'sphere' / 'torus'")->required();
   app->add_option("--units", c.units, "the mesh file's length unit: mm, cm, m or in")->capture_default_str();
   app->add_option("--up", c.up, "the mesh file's up axis: z or y (OBJ, glTF)")->capture_default_str();
-  app->add_option("--radius-mm", c.radius_mm, "the object's bounding-sphere radius (default: from the mesh and --units)");
+  app->add_option("--radius-mm", c.radius_mm,
+                  "the object's bounding-sphere radius (default: from the mesh and --units)");
   app->add_option("--atlas", c.atlas, "atlas resolution (texels per side)")->capture_default_str();
   app->add_option("--uv", c.uv, "atlas layout: auto, mesh (its UVs) or generated")->capture_default_str();
   app->add_option("--norm", c.norm, "covariance norm: 2 or frob")->capture_default_str();
   app->add_option("--continuation", c.continuation, "below full rank: exponential or linear")->capture_default_str();
   app->add_option("--objective", c.objective, "spatially-varying or homogeneous")->capture_default_str();
   app->add_option("--beta", c.beta, "Lafortune parameters rho_d,c_xy,c_z,N of every point")->capture_default_str();
-  app->add_option("--distance", c.distance, "camera and light distance in bounding-sphere radii")->capture_default_str();
+  app->add_option("--distance", c.distance, "camera and light distance in bounding-sphere radii")
+      ->capture_default_str();
   app->add_option("--fov", c.fov_degrees, "camera field of view in degrees (default: frames the object)");
-  app->add_option("--min-separation", c.min_separation_degrees, "least camera-light angle, degrees")->capture_default_str();
-  app->add_option("--min-elevation", c.min_elevation_degrees, "lowest reachable elevation, degrees")->capture_default_str();
-  app->add_option("--max-elevation", c.max_elevation_degrees, "highest reachable elevation, degrees")->capture_default_str();
+  app->add_option("--min-separation", c.min_separation_degrees, "least camera-light angle, degrees")
+      ->capture_default_str();
+  app->add_option("--min-elevation", c.min_elevation_degrees, "lowest reachable elevation, degrees")
+      ->capture_default_str();
+  app->add_option("--max-elevation", c.max_elevation_degrees, "highest reachable elevation, degrees")
+      ->capture_default_str();
   app->add_option("--threads", c.threads, "worker threads of the CPU evaluator (0: all cores)")->capture_default_str();
-  app->add_option("--evaluator", c.evaluator, "cpu, gpu or auto (a graphics card if there is one)")->capture_default_str();
+  app->add_option("--evaluator", c.evaluator, "cpu, gpu or auto (a graphics card if there is one)")
+      ->capture_default_str();
   app->add_option("--rig", c.rig, "rig configuration: plan only what its gantry can reach, at its distance");
   app->add_option("--json", c.json_path, "write the per-view results as JSON");
   app->add_option("--uncertainty-png", c.png_path, "write the atlas coloured by log ||CoV||");
@@ -37,7 +43,8 @@ void add_search_options(CLI::App* app, auto& c) {
   app->add_option("--seed", c.seed, "seed of every random choice")->capture_default_str();
   app->add_option("--sphere-points", c.sphere_points, "positions of the discrete search")->capture_default_str();
   app->add_option("--refine", c.refine, "local refinement: nelder-mead, powell or none")->capture_default_str();
-  app->add_option("--refine-evaluations", c.refine_evaluations, "candidates the refinement may evaluate")->capture_default_str();
+  app->add_option("--refine-evaluations", c.refine_evaluations, "candidates the refinement may evaluate")
+      ->capture_default_str();
 }
 
 }  // namespace
@@ -57,7 +64,8 @@ int main(int argc, char** argv) {
   gonio::cli::ReplayCommand replay;
   auto* replay_cmd = app.add_subcommand("replay", "measure a given list of views the same way");
   add_object_options(replay_cmd, replay);
-  replay_cmd->add_option("--views-file", replay.views_file, "JSON {\"views\":[{\"camera\":[x,y,z],\"light\":[x,y,z]}]}")->required();
+  replay_cmd->add_option("--views-file", replay.views_file, "JSON {\"views\":[{\"camera\":[x,y,z],\"light\":[x,y,z]}]}")
+      ->required();
 
   gonio::cli::PixelCommand pixel;
   auto* pixel_cmd = app.add_subcommand("pixel", "the one-pixel object of the paper's section 5");
@@ -66,15 +74,19 @@ int main(int argc, char** argv) {
   pixel_cmd->add_option("--beta", pixel.beta, "Lafortune parameters rho_d,c_xy,c_z,N")->capture_default_str();
   pixel_cmd->add_option("--replay", pixel.replay_path, "JSON {\"views\":[{\"wi\":[x,y,z],\"wo\":[x,y,z]}]}");
   pixel_cmd->add_option("--norm", pixel.norm, "covariance norm: 2 or frob")->capture_default_str();
-  pixel_cmd->add_option("--continuation", pixel.continuation, "below full rank: exponential or linear")->capture_default_str();
+  pixel_cmd->add_option("--continuation", pixel.continuation, "below full rank: exponential or linear")
+      ->capture_default_str();
   pixel_cmd->add_option("--json", pixel.json_path, "write the per-view results as JSON");
 
   gonio::cli::RenderCommand render;
   auto* render_cmd = app.add_subcommand("render", "render the object as a camera sees it under a point light");
   render_cmd->add_option("--mesh", render.mesh, "object mesh or built-in 'sphere' / 'torus'")->required();
-  render_cmd->add_option("--camera", render.camera, "camera position x,y,z (bounding-sphere radii), looking at the centre")->required();
+  render_cmd
+      ->add_option("--camera", render.camera, "camera position x,y,z (bounding-sphere radii), looking at the centre")
+      ->required();
   render_cmd->add_option("--light", render.light, "point light position x,y,z (bounding-sphere radii)")->required();
-  render_cmd->add_option("--material", render.material, "Lafortune parameters rho_d,c_xy,c_z,N of the whole object")->capture_default_str();
+  render_cmd->add_option("--material", render.material, "Lafortune parameters rho_d,c_xy,c_z,N of the whole object")
+      ->capture_default_str();
   render_cmd->add_option("--intensity", render.intensity, "light intensity, W/sr")->capture_default_str();
   render_cmd->add_option("--width", render.width, "image width, pixels")->capture_default_str();
   render_cmd->add_option("--height", render.height, "image height, pixels")->capture_default_str();
@@ -82,7 +94,8 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--intrinsics", render.intrinsics, "fx,fy,cx,cy in pixels (instead of --fov)");
   render_cmd->add_option("--atlas", render.atlas, "resolution of the parameter atlas")->capture_default_str();
   render_cmd->add_option("--uv", render.uv, "atlas layout: auto, mesh or generated")->capture_default_str();
-  render_cmd->add_option("--out", render.out, "F.png (16-bit linear, plus F.object.png, F.shadow.png) or F.exr")->required();
+  render_cmd->add_option("--out", render.out, "F.png (16-bit linear, plus F.object.png, F.shadow.png) or F.exr")
+      ->required();
 
   gonio::cli::FitCommand fit;
   auto* fit_cmd = app.add_subcommand("fit", "fit the SVBRDF of a journalled scan (STATE_DIR/scans/ID)");
@@ -95,7 +108,9 @@ int main(int argc, char** argv) {
   rig_cmd->add_option("--config", rig.config, "rig configuration (TOML)")->capture_default_str();
   rig_cmd->add_option("--port", rig.port, "Modbus TCP port, overriding the configuration's");
   rig_cmd->require_subcommand(1);
-  rig_cmd->add_subcommand("status", "each axis's state and position, and the pose")->callback([&] { rig.action = "status"; });
+  rig_cmd->add_subcommand("status", "each axis's state and position, and the pose")->callback([&] {
+    rig.action = "status";
+  });
   rig_cmd->add_subcommand("home", "home every axis")->callback([&] { rig.action = "home"; });
   auto* move = rig_cmd->add_subcommand("move", "move camera and light along directions from the object's centre");
   move->add_option("--camera", rig.camera, "camera direction x,y,z")->required();
@@ -119,35 +134,50 @@ int main(int argc, char** argv) {
     }
     if (!extras.empty()) throw CLI::ExtrasError(jog->get_name(), extras);
   });
-  auto* capture = rig_cmd->add_subcommand("capture", "a frame (or --hdr radiance) with the configured camera and light");
+  auto* capture =
+      rig_cmd->add_subcommand("capture", "a frame (or --hdr radiance) with the configured camera and light");
   capture->add_option("--out", rig.out, "F.png (raw frame) or, with --hdr, F.exr; metadata in F.json")->required();
   capture->add_flag("--hdr", rig.hdr, "a bracket of 5 exposures merged to radiance, dark frames subtracted");
   capture->add_flag("--dark", rig.dark, "with the light off");
   capture->add_option("--exposure-ms", rig.exposure_ms, "exposure (default: the configuration's)");
   capture->callback([&] { rig.action = "capture"; });
-  auto* response = rig_cmd->add_subcommand("response", "recover an 8-bit camera's response curve, for [camera] response");
+  auto* response =
+      rig_cmd->add_subcommand("response", "recover an 8-bit camera's response curve, for [camera] response");
   response->add_option("--out", rig.out, "F.json")->required();
-  response->add_option("--exposure-ms", rig.exposure_ms, "the middle of 7 exposures x1/8 ... x8 (default: the configuration's)");
+  response->add_option("--exposure-ms", rig.exposure_ms,
+                       "the middle of 7 exposures x1/8 ... x8 (default: the configuration's)");
   response->callback([&] { rig.action = "response"; });
-  auto* calibrate = rig_cmd->add_subcommand("calibrate", "the camera's intrinsics from chessboard or ChArUco photographs, for [camera] calibration");
+  auto* calibrate = rig_cmd->add_subcommand(
+      "calibrate", "the camera's intrinsics from chessboard or ChArUco photographs, for [camera] calibration");
   calibrate->add_option("images", rig.images, "photographs of the board, tilted differently")->required();
-  calibrate->add_option("--board", rig.board, "inner corners, COLUMNSxROWS (a ChArUco board: its squares)")->capture_default_str();
+  calibrate->add_option("--board", rig.board, "inner corners, COLUMNSxROWS (a ChArUco board: its squares)")
+      ->capture_default_str();
   calibrate->add_option("--square-mm", rig.square_mm, "corner spacing")->capture_default_str();
   calibrate->add_option("--marker-mm", rig.marker_mm, "a ChArUco board: its markers' side");
-  calibrate->add_option("--dictionary", rig.dictionary, "a ChArUco board: its ArUco dictionary (4x4_50 ... 7x7_1000)")->capture_default_str();
+  calibrate->add_option("--dictionary", rig.dictionary, "a ChArUco board: its ArUco dictionary (4x4_50 ... 7x7_1000)")
+      ->capture_default_str();
   calibrate->add_flag("--fix-aspect", rig.fix_aspect, "fx = fy");
   calibrate->add_option("--out", rig.out, "the calibration file (JSON)")->required();
   calibrate->callback([&] { rig.action = "calibrate"; });
-  auto* placement = rig_cmd->add_subcommand("placement", "where the scan's object stands on the turntable, for its [object] offset_mm and turn_deg");
+  auto* placement = rig_cmd->add_subcommand(
+      "placement", "where the scan's object stands on the turntable, for its [object] offset_mm and turn_deg");
   placement->add_option("scan", rig.scan, "the scan file (TOML) whose [object] is on the turntable")->required();
-  placement->add_option("--views", rig.views, "photographs around the object, the light beside the camera")->capture_default_str();
+  placement->add_option("--views", rig.views, "photographs around the object, the light beside the camera")
+      ->capture_default_str();
   placement->add_option("--out", rig.out, "also write the two lines to this file");
   placement->callback([&] { rig.action = "placement"; });
-  auto* radiometry = rig_cmd->add_subcommand("radiometry", "the camera's counts_per_radiance from a diffuse reference of known albedo, for [camera] calibration");
-  radiometry->add_option("scan", rig.scan, "a scan file (TOML) whose [object] is the reference, where it stands")->required();
-  radiometry->add_option("--albedo", rig.albedo, "the reference's diffuse reflectance, 0 to 1 (a white standard's certificate)")->required();
+  auto* radiometry = rig_cmd->add_subcommand(
+      "radiometry",
+      "the camera's counts_per_radiance from a diffuse reference of known albedo, for [camera] calibration");
+  radiometry->add_option("scan", rig.scan, "a scan file (TOML) whose [object] is the reference, where it stands")
+      ->required();
+  radiometry
+      ->add_option("--albedo", rig.albedo,
+                   "the reference's diffuse reflectance, 0 to 1 (a white standard's certificate)")
+      ->required();
   radiometry->add_option("--views", rig.radiometry_views, "photographs around the reference")->capture_default_str();
-  radiometry->add_option("--out", rig.out, "the calibration (JSON): the camera's, with counts_per_radiance set")->required();
+  radiometry->add_option("--out", rig.out, "the calibration (JSON): the camera's, with counts_per_radiance set")
+      ->required();
   radiometry->callback([&] { rig.action = "radiometry"; });
   rig_cmd->add_subcommand("estop", "stop every axis and latch")->callback([&] { rig.action = "estop"; });
   rig_cmd->add_subcommand("clear", "clear faults and the e-stop latch")->callback([&] { rig.action = "clear"; });

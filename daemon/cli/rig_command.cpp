@@ -53,8 +53,8 @@ int print_status(gd::Gantry& g) {
   }
   const auto pose = g.kinematics().forward(j);
   std::printf("camera at (%.4f %.4f %.4f) m, light at (%.4f %.4f %.4f) m in the object frame\n",
-              pose.camera_in_object.x(), pose.camera_in_object.y(), pose.camera_in_object.z(),
-              pose.light_in_object.x(), pose.light_in_object.y(), pose.light_in_object.z());
+              pose.camera_in_object.x(), pose.camera_in_object.y(), pose.camera_in_object.z(), pose.light_in_object.x(),
+              pose.light_in_object.y(), pose.light_in_object.z());
   return bad;
 }
 
@@ -68,11 +68,13 @@ int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComma
   const daemon::PlacementCalibration r = daemon::calibrate_placement(rig, spec.object, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
   const auto& p = r.placement;
-  std::printf("%zu views: %.2f %% of the silhouettes' pixels disagree with the mesh's (each view:", r.views.size(), 100 * p.disagreement);
+  std::printf("%zu views: %.2f %% of the silhouettes' pixels disagree with the mesh's (each view:", r.views.size(),
+              100 * p.disagreement);
   for (double d : p.per_view) std::printf(" %.2f", 100 * d);
   std::printf(")\n");
   if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
-  if (!p.turn_determined) std::printf("the silhouettes are the same at any turn (a shape symmetric about the axis): turn_deg kept\n");
+  if (!p.turn_determined)
+    std::printf("the silhouettes are the same at any turn (a shape symmetric about the axis): turn_deg kept\n");
   const std::string lines = daemon::placement_toml(p);
   std::printf("[object]\n%s", lines.c_str());
   if (!c.out.empty()) {
@@ -91,10 +93,12 @@ int run_radiometry(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComm
   o.views.views = c.radiometry_views;
   const daemon::RadiometryCalibration r = daemon::calibrate_radiometry(rig, spec.object, c.albedo, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
-  std::printf("%zu views, %zu samples: counts_per_radiance %.6g (each view:", r.per_view.size(), r.samples, r.counts_per_radiance);
+  std::printf("%zu views, %zu samples: counts_per_radiance %.6g (each view:", r.per_view.size(), r.samples,
+              r.counts_per_radiance);
   for (double v : r.per_view) std::printf(" %.6g", v);
   std::printf(")\n");
-  if (r.per_channel.size() > 1) std::printf("per channel: %.6g %.6g %.6g\n", r.per_channel[0], r.per_channel[1], r.per_channel[2]);
+  if (r.per_channel.size() > 1)
+    std::printf("per channel: %.6g %.6g %.6g\n", r.per_channel[0], r.per_channel[1], r.per_channel[2]);
   if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
   gd::CameraCalibration calibration = *rig.calibration();  // calibrate_radiometry needed one
   calibration.counts_per_radiance = r.counts_per_radiance;
@@ -112,16 +116,18 @@ int run_calibrate(const RigCommand& c) {
   o.dictionary = c.dictionary;
   const auto x = c.board.find('x');
   if (x == std::string::npos)
-    throw std::invalid_argument(std::string("--board takes COLUMNSxROWS ") + (o.charuco ? "squares" : "inner corners") + ", e.g. 9x6, not '" + c.board + "'");
+    throw std::invalid_argument(std::string("--board takes COLUMNSxROWS ") + (o.charuco ? "squares" : "inner corners") +
+                                ", e.g. 9x6, not '" + c.board + "'");
   o.columns = static_cast<int>(parse_number(c.board.substr(0, x), "--board columns"));
   o.rows = static_cast<int>(parse_number(c.board.substr(x + 1), "--board rows"));
   o.square = c.square_mm / 1000.0;
   o.fix_aspect_ratio = c.fix_aspect;
   const gd::IntrinsicsResult r = gd::calibrate_intrinsics(c.images, o);
   for (const auto& why : r.rejected) std::printf("skipped %s\n", why.c_str());
-  std::printf("%d images: fx %.2f fy %.2f cx %.2f cy %.2f (pixel centres at +0.5), k1 %.4f k2 %.4f p1 %.5f p2 %.5f k3 %.4f\n", r.used,
-              r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.distortion[0], r.camera.distortion[1], r.camera.distortion[2],
-              r.camera.distortion[3], r.camera.distortion[4]);
+  std::printf(
+      "%d images: fx %.2f fy %.2f cx %.2f cy %.2f (pixel centres at +0.5), k1 %.4f k2 %.4f p1 %.5f p2 %.5f k3 %.4f\n",
+      r.used, r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.distortion[0], r.camera.distortion[1],
+      r.camera.distortion[2], r.camera.distortion[3], r.camera.distortion[4]);
   std::printf("reprojection error: RMS %.4f px\n", r.rms);
   daemon::write_json_file(c.out, daemon::calibration_to_json(r.camera));
   std::printf("wrote %s (counts_per_radiance 0: gonio rig radiometry measures it)\n", c.out.c_str());
@@ -142,8 +148,8 @@ int run_rig(const RigCommand& c) {
   std::optional<daemon::ScanSpec> spec;
   if (c.action == "placement" || c.action == "radiometry") spec = daemon::ScanSpec::load(c.scan);
   // `response` makes the curve the rig file names; every other action needs it there.
-  gd::RigConfig config =
-      gd::RigConfig::load(c.config, c.action == "response" ? gd::RigConfig::Files::may_be_made : gd::RigConfig::Files::must_exist);
+  gd::RigConfig config = gd::RigConfig::load(
+      c.config, c.action == "response" ? gd::RigConfig::Files::may_be_made : gd::RigConfig::Files::must_exist);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
   sim::register_devices(sim::SimConfig::load(c.config));
@@ -178,7 +184,8 @@ int run_rig(const RigCommand& c) {
     } else if (c.action == "clear") {
       g.clear();
     } else {
-      throw std::invalid_argument("unknown rig action '" + c.action + "' (status, home, move, jog, capture, response, estop, clear)");
+      throw std::invalid_argument("unknown rig action '" + c.action +
+                                  "' (status, home, move, jog, capture, response, estop, clear)");
     }
   } catch (const gd::DeviceError& e) {
     std::cerr << "gonio: fault: " << e.device() << ": " << e.what() << "\n";

@@ -17,8 +17,9 @@ namespace ga = gonio::api;
 
 int main(int argc, char** argv) {
   CLI::App app{"gonioctl: controls goniod over its API (exit codes: gonioctl --help, README)"};
-  app.footer("Exit codes: 0 done (--follow: the scan completed), 1 refused by goniod, 2 usage, 3 goniod unreachable,\n"
-             "4 unauthorized, 5 not found, 6 goniod failed (5xx), 7 --follow: the scan ended paused, aborted or failed.");
+  app.footer(
+      "Exit codes: 0 done (--follow: the scan completed), 1 refused by goniod, 2 usage, 3 goniod unreachable,\n"
+      "4 unauthorized, 5 not found, 6 goniod failed (5xx), 7 --follow: the scan ended paused, aborted or failed.");
   app.require_subcommand(1);
   ga::Endpoint e;
   std::string socket, token_file;
@@ -113,7 +114,8 @@ int main(int argc, char** argv) {
     if (*move) {
       json body;
       try {
-        body = {{"camera", gonio::daemon::parse_numbers(camera, "--camera")}, {"light", gonio::daemon::parse_numbers(light, "--light")}};
+        body = {{"camera", gonio::daemon::parse_numbers(camera, "--camera")},
+                {"light", gonio::daemon::parse_numbers(light, "--light")}};
       } catch (const std::invalid_argument& err) {
         std::cerr << "gonioctl: " << err.what() << "\n";
         return ga::kUsage;
@@ -121,8 +123,10 @@ int main(int argc, char** argv) {
       return ctl.call("POST", "/v1/rig/move", body.dump());
     }
     if (*capture)
-      return ctl.call("POST", "/v1/rig/capture",
-                      json{{"exposure_ms", exposure_ms}, {"hdr_frames", frames}, {"hdr_step", step}, {"dark_frames", !no_darks}}.dump());
+      return ctl.call(
+          "POST", "/v1/rig/capture",
+          json{{"exposure_ms", exposure_ms}, {"hdr_frames", frames}, {"hdr_step", step}, {"dark_frames", !no_darks}}
+              .dump());
     if (*list) return ctl.call("GET", "/v1/scans");
     if (*create) return ctl.create(file, id);
     if (*start) return ctl.start(id, follow, isatty(STDOUT_FILENO) && !json_output);

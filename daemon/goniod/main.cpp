@@ -31,10 +31,10 @@ void print_view(const gdm::ViewReport& r) {
     std::snprintf(b, sizeof b, "%5.1f ", 100.0 * f);
     ranks += b;
   }
-  std::printf("%4d/%-3d (%5.2f %5.2f %5.2f)  (%5.2f %5.2f %5.2f)  %6.2f  %6.2f  %7.2f  %6.2f  %s %6.1f  %7.0f\n", r.index + 1,
-              r.total, r.view.camera.x(), r.view.camera.y(), r.view.camera.z(), r.view.light.x(), r.view.light.y(),
-              r.view.light.z(), r.plan_seconds, r.move_seconds, r.capture_seconds, r.planner_wait_seconds, ranks.c_str(),
-              100.0 * r.metrics.seen_fraction, r.eta_seconds);
+  std::printf("%4d/%-3d (%5.2f %5.2f %5.2f)  (%5.2f %5.2f %5.2f)  %6.2f  %6.2f  %7.2f  %6.2f  %s %6.1f  %7.0f\n",
+              r.index + 1, r.total, r.view.camera.x(), r.view.camera.y(), r.view.camera.z(), r.view.light.x(),
+              r.view.light.y(), r.view.light.z(), r.plan_seconds, r.move_seconds, r.capture_seconds,
+              r.planner_wait_seconds, ranks.c_str(), 100.0 * r.metrics.seen_fraction, r.eta_seconds);
   std::fflush(stdout);
 }
 
@@ -50,13 +50,15 @@ int main(int argc, char** argv) {
   app.add_flag("--sim", sim, "the simulated gantry, lamp and camera in process (gonio-sim's, on loopback)");
   app.add_option("--rig", rig_path, "rig configuration, overriding the daemon configuration's");
   int fit_atlas = 512;
-  app.add_option("--fit-atlas", fit_atlas, "reconstruction atlas of the fit after each view (0: no fit)")->capture_default_str();
+  app.add_option("--fit-atlas", fit_atlas, "reconstruction atlas of the fit after each view (0: no fit)")
+      ->capture_default_str();
   app.add_option("--state-dir", state_dir, "state directory (journal, frames); default: the user's state dir");
   app.add_option("--run", run_path, "run this scan (TOML) to its end, print each view, and exit");
   app.add_flag("--once", once, "exit once no scan is queued or running");
   app.add_option("--time-scale", time_scale, "--sim: simulated seconds per second (default: the rig file's)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical or off");
-  app.add_option("--api-port", api_port, "serve the API over TCP on this port, overriding [api] port (0: any free port; with --run too)")
+  app.add_option("--api-port", api_port,
+                 "serve the API over TCP on this port, overriding [api] port (0: any free port; with --run too)")
       ->check(CLI::Range(0, 65535));
   try {
     app.parse(argc, argv);
@@ -80,7 +82,8 @@ int main(int argc, char** argv) {
     auto log = gdm::logger("goniod");
     if (!rig_path.empty()) config.rig = rig_path;
     if (config.rig.empty()) {
-      if (!sim) throw std::invalid_argument("no rig file: give --rig or rig = \"...\" in the daemon configuration (or --sim)");
+      if (!sim)
+        throw std::invalid_argument("no rig file: give --rig or rig = \"...\" in the daemon configuration (or --sim)");
       config.rig = GONIO_DEFAULT_SIM_RIG;
     }
     gonio::drivers::RigConfig rig = gonio::drivers::RigConfig::load(config.rig);
@@ -97,7 +100,8 @@ int main(int argc, char** argv) {
         simulator.scene.offset = spec->object.offset;
         if (const double r = gdm::load_object(spec->object).radius; r > 0) simulator.scene.radius = r;
       }
-      simulated = std::make_unique<gonio::sim::InProcessSim>(rig, simulator, time_scale > 0 ? time_scale : config.sim_time_scale);
+      simulated = std::make_unique<gonio::sim::InProcessSim>(rig, simulator,
+                                                             time_scale > 0 ? time_scale : config.sim_time_scale);
       rig = simulated->rig();
       log->info("simulated gantry on 127.0.0.1:{}", rig.connection.port);
     }
@@ -144,7 +148,8 @@ int main(int argc, char** argv) {
     // 2 s until it answers); the watchdog pings while the journal answers and a running scan
     // makes progress.
     const std::chrono::duration<double> stall(config.watchdog_stall_s);
-    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); }, [&] { return engine.storage_fault(); });
+    gonio::api::ServiceNotifier service([&] { return engine.why_unhealthy(stall); },
+                                        [&] { return engine.storage_fault(); });
     service.ready_when([&] { return engine.why_rig_unknown(); }, std::chrono::seconds(2));
 
     if (spec) {
@@ -163,8 +168,8 @@ int main(int argc, char** argv) {
           return 2;
         }
         std::printf("goniod: scan %s of %s (%d views), predicted %.0f s (motion %.0f s, exposures %.1f s)\n",
-                    watched.c_str(), spec->object.mesh.c_str(), spec->budget.views, v.predicted_seconds, v.motion_seconds,
-                    v.exposure_seconds);
+                    watched.c_str(), spec->object.mesh.c_str(), spec->budget.views, v.predicted_seconds,
+                    v.motion_seconds, v.exposure_seconds);
         engine.start(watched);
       } else {
         std::printf("goniod: scan %s of %s goes on after %d of %d views (%s%s%s)\n", watched.c_str(),
@@ -172,8 +177,9 @@ int main(int argc, char** argv) {
                     found.message.empty() ? "" : ": ", found.message.c_str());
         if (found.state == gdm::ScanState::paused) engine.resume(watched);
       }
-      std::printf("view     camera               light                  plan s  move s  capture  wait s  "
-                  "rank 0/1/2/3/4 %%                seen %%   ETA s\n");
+      std::printf(
+          "view     camera               light                  plan s  move s  capture  wait s  "
+          "rank 0/1/2/3/4 %%                seen %%   ETA s\n");
       std::fflush(stdout);
       once = true;
     }

@@ -16,7 +16,8 @@ namespace {
 
 using drivers::config::Table;
 
-void parse_api(Table& top, ApiConfig& a, const std::string& file, const std::function<std::filesystem::path(const std::filesystem::path&)>& resolve) {
+void parse_api(Table& top, ApiConfig& a, const std::string& file,
+               const std::function<std::filesystem::path(const std::filesystem::path&)>& resolve) {
   const toml::node* n = top.find("api");
   if (!n) return;
   if (!n->is_table()) top.fail(n, "api", "must be a table");
@@ -36,8 +37,10 @@ void parse_api(Table& top, ApiConfig& a, const std::string& file, const std::fun
       a.mesh_dirs.push_back(resolve(*d.value<std::string>()));
     }
   }
-  a.max_body_bytes = static_cast<std::size_t>(t.number("max_body_bytes", static_cast<double>(a.max_body_bytes), 1024, 1 << 30));
-  a.max_mesh_bytes = static_cast<std::size_t>(t.number("max_mesh_bytes", static_cast<double>(a.max_mesh_bytes), 1024, 1 << 30));
+  a.max_body_bytes =
+      static_cast<std::size_t>(t.number("max_body_bytes", static_cast<double>(a.max_body_bytes), 1024, 1 << 30));
+  a.max_mesh_bytes =
+      static_cast<std::size_t>(t.number("max_mesh_bytes", static_cast<double>(a.max_mesh_bytes), 1024, 1 << 30));
   a.max_uploads = t.integer("max_uploads", a.max_uploads, 1, 64);
   a.threads = t.integer("threads", a.threads, 2, 1024);
   a.max_event_clients = t.integer("max_event_clients", a.max_event_clients, 0, 1023);

@@ -70,12 +70,16 @@ ExrImage read_exr(const std::string& path) {
     out.width = box.max.x - box.min.x + 1;
     out.height = box.max.y - box.min.y + 1;
     if (out.width < 1 || out.height < 1 || out.width > 65536 || out.height > 65536)
-      throw std::runtime_error("an image of " + std::to_string(out.width) + " x " + std::to_string(out.height) + " pixels");
+      throw std::runtime_error("an image of " + std::to_string(out.width) + " x " + std::to_string(out.height) +
+                               " pixels");
     Imf::FrameBuffer frame;
     const std::size_t n = static_cast<std::size_t>(out.width) * out.height;
-    for (auto it = in.header().channels().begin(); it != in.header().channels().end(); ++it) out.channels.emplace_back(it.name(), std::vector<float>(n));
+    for (auto it = in.header().channels().begin(); it != in.header().channels().end(); ++it)
+      out.channels.emplace_back(it.name(), std::vector<float>(n));
     for (auto& [name, data] : out.channels) {
-      char* origin = reinterpret_cast<char*>(data.data()) - (static_cast<std::ptrdiff_t>(box.min.y) * out.width + box.min.x) * static_cast<std::ptrdiff_t>(sizeof(float));
+      char* origin =
+          reinterpret_cast<char*>(data.data()) -
+          (static_cast<std::ptrdiff_t>(box.min.y) * out.width + box.min.x) * static_cast<std::ptrdiff_t>(sizeof(float));
       frame.insert(name, Imf::Slice(Imf::FLOAT, origin, sizeof(float), sizeof(float) * out.width));
     }
     in.setFrameBuffer(frame);

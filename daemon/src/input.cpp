@@ -57,8 +57,7 @@ Eigen::Vector3d unit_direction(const Eigen::Vector3d& v, const std::string& what
 }
 
 Eigen::Vector3d read_vec(const json& j, const std::string& where) {
-  if (!j.is_array() || j.size() != 3)
-    throw std::invalid_argument(where + " must be an array of 3 numbers");
+  if (!j.is_array() || j.size() != 3) throw std::invalid_argument(where + " must be an array of 3 numbers");
   Eigen::Vector3d v;
   for (int i = 0; i < 3; ++i) {
     if (!j[i].is_number()) throw std::invalid_argument(where + " must be an array of 3 numbers");
@@ -130,7 +129,8 @@ json read_json_file(const std::string& path, const std::function<std::string(con
   return parse_json(read_text(path), path, describe);
 }
 
-json parse_json(const std::string& text, const std::string& path, const std::function<std::string(const JsonPath&)>& describe) {
+json parse_json(const std::string& text, const std::string& path,
+                const std::function<std::string(const JsonPath&)>& describe) {
   try {
     return json::parse(text);
   } catch (const json::out_of_range& e) {

@@ -85,13 +85,17 @@ Journal::Journal(fs::path state_dir) : dir_(std::move(state_dir)) {
   sqlite3_busy_timeout(db_, 5000);
   exec("PRAGMA journal_mode=WAL");
   exec("PRAGMA synchronous=FULL");
-  exec("CREATE TABLE IF NOT EXISTS scans (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL, "
-       "state TEXT NOT NULL, message TEXT NOT NULL DEFAULT '', spec TEXT NOT NULL, created REAL, updated REAL)");
-  exec("CREATE TABLE IF NOT EXISTS views (scan TEXT NOT NULL, n INTEGER NOT NULL, record TEXT NOT NULL, "
-       "committed REAL, PRIMARY KEY (scan, n))");
+  exec(
+      "CREATE TABLE IF NOT EXISTS scans (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL, "
+      "state TEXT NOT NULL, message TEXT NOT NULL DEFAULT '', spec TEXT NOT NULL, created REAL, updated REAL)");
+  exec(
+      "CREATE TABLE IF NOT EXISTS views (scan TEXT NOT NULL, n INTEGER NOT NULL, record TEXT NOT NULL, "
+      "committed REAL, PRIMARY KEY (scan, n))");
 }
 
-Journal::~Journal() { sqlite3_close(db_); }
+Journal::~Journal() {
+  sqlite3_close(db_);
+}
 
 void Journal::exec(const std::string& sql) const {
   char* err = nullptr;
@@ -102,7 +106,9 @@ void Journal::exec(const std::string& sql) const {
   }
 }
 
-fs::path Journal::scan_dir(const std::string& id) const { return dir_ / "scans" / id; }
+fs::path Journal::scan_dir(const std::string& id) const {
+  return dir_ / "scans" / id;
+}
 
 fs::path Journal::view_dir(const std::string& id, int index) const {
   char name[16];

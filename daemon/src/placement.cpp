@@ -21,7 +21,8 @@ gp::MeshAtTurn mesh_at_turn(const ObjectSpec& object) {
   ObjectSpec upright = object;
   upright.turn = 0.0;
   const LoadedObject loaded = load_object(upright);
-  if (!(loaded.radius > 0)) throw std::invalid_argument("the object's size is unknown: give radius_mm in [object] for a built-in shape");
+  if (!(loaded.radius > 0))
+    throw std::invalid_argument("the object's size is unknown: give radius_mm in [object] for a built-in shape");
   const bool sized = object.radius > 0;
   // Metres per unit of the mesh file: its radius in metres over its radius in its own units.
   const double unit_length = sized ? 0.0 : loaded.radius / [&] {
@@ -59,7 +60,8 @@ std::vector<std::uint8_t> silhouette_mask(const gd::HdrImage& image) {
 }
 
 PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, const AroundOptions& o) {
-  if (o.views < 3) throw std::invalid_argument("views must be 3 or more: the placement needs silhouettes from three sides");
+  if (o.views < 3)
+    throw std::invalid_argument("views must be 3 or more: the placement needs silhouettes from three sides");
   auto log = logger("placement");
   const gp::MeshAtTurn mesh = mesh_at_turn(object);
   PlacementCalibration out;
@@ -82,22 +84,26 @@ PlacementCalibration calibrate_placement(Rig& rig, const ObjectSpec& object, con
   out.placement = gp::estimate_placement(mesh, out.views, po);
   if (out.placement.disagreement > kPlacementDisagreementWarning) {
     char text[200];
-    std::snprintf(text, sizeof text, "%.1f %% of the silhouettes' pixels disagree with the mesh's at its best placement: check the mesh, its size (radius_mm, units) and up axis",
+    std::snprintf(text, sizeof text,
+                  "%.1f %% of the silhouettes' pixels disagree with the mesh's at its best placement: check the mesh, "
+                  "its size (radius_mm, units) and up axis",
                   100 * out.placement.disagreement);
     out.warning = text;
     log->warn("placement: {}", out.warning);
   }
-  log->info("placement: offset ({:.2f}, {:.2f}, {:.2f}) mm, turn {:.2f} deg{}, {:.2f} % of the silhouettes disagree ({} views, {} evaluations)",
-            out.placement.offset.x() * 1e3, out.placement.offset.y() * 1e3, out.placement.offset.z() * 1e3,
-            out.placement.turn / kDeg, out.placement.turn_determined ? "" : " (kept: the shape is symmetric about the axis)",
-            100.0 * out.placement.disagreement, out.views.size(), out.placement.evaluations);
+  log->info(
+      "placement: offset ({:.2f}, {:.2f}, {:.2f}) mm, turn {:.2f} deg{}, {:.2f} % of the silhouettes disagree ({} "
+      "views, {} evaluations)",
+      out.placement.offset.x() * 1e3, out.placement.offset.y() * 1e3, out.placement.offset.z() * 1e3,
+      out.placement.turn / kDeg, out.placement.turn_determined ? "" : " (kept: the shape is symmetric about the axis)",
+      100.0 * out.placement.disagreement, out.views.size(), out.placement.evaluations);
   return out;
 }
 
 std::string placement_toml(const gp::Placement& p) {
   char text[160];
-  std::snprintf(text, sizeof text, "offset_mm = [%.2f, %.2f, %.2f]\nturn_deg = %.2f\n", p.offset.x() * 1e3, p.offset.y() * 1e3,
-                p.offset.z() * 1e3, p.turn / kDeg);
+  std::snprintf(text, sizeof text, "offset_mm = [%.2f, %.2f, %.2f]\nturn_deg = %.2f\n", p.offset.x() * 1e3,
+                p.offset.y() * 1e3, p.offset.z() * 1e3, p.turn / kDeg);
   return text;
 }
 

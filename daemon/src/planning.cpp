@@ -20,7 +20,9 @@ double metres_per_unit(const std::string& units) {
   return 0.0;
 }
 
-bool builtin(const std::string& mesh) { return mesh == "sphere" || mesh == "torus"; }
+bool builtin(const std::string& mesh) {
+  return mesh == "sphere" || mesh == "torus";
+}
 
 // The message of a parser's std::invalid_argument, or empty where it accepts `text`.
 template <class Parse>
@@ -36,10 +38,13 @@ std::string refusal(Parse parse, const std::string& text) {
 
 std::optional<std::pair<std::string, std::string>> ObjectSpec::validate() const {
   if (mesh.empty()) return std::pair<std::string, std::string>{"mesh", "is required"};
-  if (metres_per_unit(units) == 0.0) return std::pair<std::string, std::string>{"units", "must be mm, cm, m or in, not '" + units + "'"};
-  if (auto why = refusal(gp::parse_enum<gp::UpAxis>, up); !why.empty()) return std::pair<std::string, std::string>{"up", why};
+  if (metres_per_unit(units) == 0.0)
+    return std::pair<std::string, std::string>{"units", "must be mm, cm, m or in, not '" + units + "'"};
+  if (auto why = refusal(gp::parse_enum<gp::UpAxis>, up); !why.empty())
+    return std::pair<std::string, std::string>{"up", why};
   if (!std::isfinite(turn)) return std::pair<std::string, std::string>{"turn_deg", "must be a finite number"};
-  if (!(radius >= 0.0 && radius < 10.0)) return std::pair<std::string, std::string>{"radius_mm", "must lie in (0, 10000) mm"};
+  if (!(radius >= 0.0 && radius < 10.0))
+    return std::pair<std::string, std::string>{"radius_mm", "must lie in (0, 10000) mm"};
   return std::nullopt;
 }
 
@@ -58,18 +63,24 @@ LoadedObject load_object(const ObjectSpec& spec) {
 }
 
 std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
-  auto problem = [](std::string key, std::string message) { return std::optional<Problem>(Problem{std::move(key), std::move(message)}); };
+  auto problem = [](std::string key, std::string message) {
+    return std::optional<Problem>(Problem{std::move(key), std::move(message)});
+  };
   if (atlas < 8 || atlas > 4096) return problem("atlas", "must lie in [8, 4096] texels per side");
   if (auto why = gp::LafortuneModel().check(beta); !why.empty()) return problem("beta", why);
-  if (!(distance > 1.0) || !std::isfinite(distance)) return problem("distance", "must be more than 1 (bounding-sphere radii)");
+  if (!(distance > 1.0) || !std::isfinite(distance))
+    return problem("distance", "must be more than 1 (bounding-sphere radii)");
   if (!(fov >= 0.0 && fov < std::numbers::pi)) return problem("fov", "must lie in (0, 180) degrees");
-  if (!(min_separation >= 0.0 && min_separation < std::numbers::pi)) return problem("min_separation", "must lie in [0, 180) degrees");
-  if (!(min_elevation >= -std::numbers::pi / 2 && max_elevation <= std::numbers::pi / 2 && min_elevation < max_elevation))
+  if (!(min_separation >= 0.0 && min_separation < std::numbers::pi))
+    return problem("min_separation", "must lie in [0, 180) degrees");
+  if (!(min_elevation >= -std::numbers::pi / 2 && max_elevation <= std::numbers::pi / 2 &&
+        min_elevation < max_elevation))
     return problem("min_elevation", "the elevations must satisfy -90 <= min < max <= 90 degrees");
   if (threads < 0) return problem("threads", "must be 0 (all cores) or more");
   if (evaluator != "auto" && evaluator != "cpu" && evaluator != "gpu")
     return problem("evaluator", "must be cpu, gpu or auto, not '" + evaluator + "'");
-  if (strategy != "planner" && strategy != "random" && strategy != "uniform" && strategy != "front" && strategy != "views")
+  if (strategy != "planner" && strategy != "random" && strategy != "uniform" && strategy != "front" &&
+      strategy != "views")
     return problem("strategy", "must be planner, random, uniform, front or views, not '" + strategy + "'");
   if (sphere_points < 4 || sphere_points > 2000) return problem("sphere_points", "must lie in [4, 2000]");
   if (refine_evaluations < 0) return problem("refine_evaluations", "must be 0 or more");
@@ -111,7 +122,9 @@ std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp:
   return gp::make_strategy(options_.strategy, so, reach_, options_.motion_cost ? motion_ : nullptr);
 }
 
-nlohmann::json to_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }
+nlohmann::json to_json(const Eigen::Vector3d& v) {
+  return nlohmann::json::array({v.x(), v.y(), v.z()});
+}
 
 nlohmann::json to_json(const gp::ViewRecord& r) {
   return {{"camera", to_json(r.view.camera)},

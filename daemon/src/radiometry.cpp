@@ -36,7 +36,8 @@ std::string RadiometryOptions::validate() const {
   return views.validate();
 }
 
-RadiometryCalibration radiometric_scale(const std::vector<std::vector<gp::Sample>>& views, int channels, double albedo) {
+RadiometryCalibration radiometric_scale(const std::vector<std::vector<gp::Sample>>& views, int channels,
+                                        double albedo) {
   if (!(albedo > 0 && albedo <= 1)) throw std::invalid_argument("the reference's albedo must lie in (0, 1]");
   if (channels < 1 || channels > 3) throw std::invalid_argument("a view has 1 or 3 channels");
   const double brdf = albedo / std::numbers::pi;
@@ -63,29 +64,34 @@ RadiometryCalibration radiometric_scale(const std::vector<std::vector<gp::Sample
   const auto [lo, hi] = std::minmax_element(out.per_view.begin(), out.per_view.end());
   if (*hi / *lo - 1 > kRadiometrySpreadWarning) {
     char text[220];
-    std::snprintf(text, sizeof text,
-                  "the views disagree by %.1f %% (%.4g to %.4g): is the reference diffuse, and where its [object] says?",
-                  100 * (*hi / *lo - 1), *lo, *hi);
+    std::snprintf(
+        text, sizeof text,
+        "the views disagree by %.1f %% (%.4g to %.4g): is the reference diffuse, and where its [object] says?",
+        100 * (*hi / *lo - 1), *lo, *hi);
     out.warning = text;
   }
   return out;
 }
 
-RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference, double albedo, const RadiometryOptions& o) {
+RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference, double albedo,
+                                           const RadiometryOptions& o) {
   if (auto why = o.validate(); !why.empty()) throw std::invalid_argument(why);
   if (!(albedo > 0 && albedo <= 1)) throw std::invalid_argument("the reference's albedo must lie in (0, 1]");
   auto log = logger("radiometry");
   LoadedObject loaded = load_object(reference);
-  if (!(loaded.radius > 0)) throw std::invalid_argument("the reference's size is unknown: give radius_mm in [object] for a built-in shape");
+  if (!(loaded.radius > 0))
+    throw std::invalid_argument("the reference's size is unknown: give radius_mm in [object] for a built-in shape");
   const double R = loaded.radius;
   // Its atlas and visibility, as a scan's reconstruction makes them (the lobe plays no part).
-  const gp::PreparedObject object = gp::prepare_object(std::move(loaded.mesh), {.resolution = o.atlas},
-                                                        std::make_shared<gp::LafortuneModel>(),
-                                                        std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
+  const gp::PreparedObject object =
+      gp::prepare_object(std::move(loaded.mesh), {.resolution = o.atlas}, std::make_shared<gp::LafortuneModel>(),
+                         std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
   const gp::ObjectFrame frame{R, reference.offset};
   if (!rig.gantry().link().connected()) rig.gantry().connect();  // a light on the gantry's bus answers through it
   rig.open_devices();
-  if (!(rig.light_intensity() > 0)) throw std::invalid_argument("the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
+  if (!(rig.light_intensity() > 0))
+    throw std::invalid_argument(
+        "the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
   const gp::PinholeCamera intrinsics = calibrated_intrinsics(rig);
   std::vector<std::vector<gp::Sample>> views;
   std::vector<std::string> empty;
@@ -113,11 +119,13 @@ RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference
     views.push_back(std::move(samples));
   });
   skipped.insert(skipped.end(), empty.begin(), empty.end());
-  if (views.empty()) throw std::invalid_argument("no view has a sample of the reference" + (skipped.empty() ? "" : ": " + skipped.front()));
+  if (views.empty())
+    throw std::invalid_argument("no view has a sample of the reference" +
+                                (skipped.empty() ? "" : ": " + skipped.front()));
   RadiometryCalibration out = radiometric_scale(views, channels, albedo);
   out.skipped = std::move(skipped);
-  log->info("radiometry: {:.6g} counts per radiance from {} samples in {} views{}", out.counts_per_radiance, out.samples,
-            out.per_view.size(), out.warning.empty() ? "" : "; " + out.warning);
+  log->info("radiometry: {:.6g} counts per radiance from {} samples in {} views{}", out.counts_per_radiance,
+            out.samples, out.per_view.size(), out.warning.empty() ? "" : "; " + out.warning);
   return out;
 }
 

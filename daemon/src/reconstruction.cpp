@@ -135,7 +135,8 @@ struct Reconstruction::Impl {
     }
     for (int k = 0; k < C + 3; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
     dilate(png, R, 3, object.atlas.texel_at);
-    std::vector<std::string> names = C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
+    std::vector<std::string> names =
+        C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
     for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
     std::vector<std::pair<std::string, const float*>> channels;
     for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
@@ -155,22 +156,26 @@ struct Reconstruction::Impl {
       model.gradient(&beta[4 * smp.texel], wi, wo, g);
       field.add_sample(smp.texel, g, smp.weight);
     }
-    replace_file(dir / "uncertainty.png", [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
+    replace_file(dir / "uncertainty.png",
+                 [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
     std::vector<std::uint8_t> rank(n, 255);
     std::array<std::size_t, 5> at_rank{};
     for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
       const gp::Texel& t = object.atlas.texels[i];
       const int k = field.rank(i);
-      rank[static_cast<std::size_t>(t.y) * R + t.x] = static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
+      rank[static_cast<std::size_t>(t.y) * R + t.x] =
+          static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
       ++at_rank[static_cast<std::size_t>(k)];
     }
     replace_file(dir / "rank.png", [&](const fs::path& p) { write_png(p.string(), R, R, 1, 8, rank.data()); });
     std::vector<double> rank_fraction;
-    for (auto c : at_rank) rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
+    for (auto c : at_rank)
+      rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
 
     nlohmann::json clusters = nlohmann::json::array();
     for (const auto& c : f.clusters)
-      clusters.push_back({{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+      clusters.push_back(
+          {{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
     // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
     // fitted texels), and what the planner expected of the surface after it (its view.json).
     nlohmann::json per_view = nlohmann::json::array();
@@ -181,7 +186,9 @@ struct Reconstruction::Impl {
       std::size_t terms = 0;
       for (const gp::Sample& smp : samples.of_view(k)) {
         if (!f.is_fitted(smp.texel)) continue;
-        const double lobe = f.scale[smp.texel] * gp::lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
+        const double lobe =
+            f.scale[smp.texel] *
+            gp::lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
         for (int c = 0; c < C; ++c) {
           se += std::pow(f.rho(smp.texel, c) + lobe - smp.value[c], 2);
           sum += smp.value[c];
@@ -195,13 +202,15 @@ struct Reconstruction::Impl {
       per_view.push_back(entry);
       const PlannedMetrics& planned = planned_metrics(samples.views[k]);
       median_log_cov.push_back(planned.median_log10_cov);
-      for (std::size_t q = 0; q < 5; ++q) rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
+      for (std::size_t q = 0; q < 5; ++q)
+        rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
     }
     const double nan = std::nan("");
     replace_file(dir / "report.png", [&](const fs::path& p) {
-      write_report_png(p.string(), {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
-                                    {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
-                                    {"fit residual of each view's samples (RMS / mean)", {residual}, nan, nan}});
+      write_report_png(
+          p.string(), {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
+                       {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
+                       {"fit residual of each view's samples (RMS / mean)", {residual}, nan, nan}});
     });
     const nlohmann::json report = {{"atlas", R},
                                    {"texels", object.atlas.texels.size()},
@@ -223,13 +232,15 @@ struct Reconstruction::Impl {
     const double scale = object.radius;  // back to the mesh file's units
     replace_file(dir / "object.mtl", [&](const fs::path& p) {
       std::ofstream out(p);
-      out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 0 0\nmap_Kd diffuse.png\n";
+      out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 "
+             "0 0\nmap_Kd diffuse.png\n";
       if (!out) throw ReconstructionError("cannot write " + p.string());
     });
     replace_file(dir / "object.obj", [&](const fs::path& p) {
       std::ofstream out(p);
       out << "# gonio: the scanned object with its reconstruction atlas\nmtllib object.mtl\nusemtl gonio_fit\n";
-      for (const auto& v : m.positions) out << "v " << v.x() * scale << ' ' << v.y() * scale << ' ' << v.z() * scale << '\n';
+      for (const auto& v : m.positions)
+        out << "v " << v.x() * scale << ' ' << v.y() * scale << ' ' << v.z() * scale << '\n';
       for (const auto& uv : object.atlas.corner_uv) out << "vt " << uv.x() << ' ' << 1.0f - uv.y() << '\n';
       for (std::size_t t = 0; t < m.triangles.size(); ++t) {
         out << 'f';
@@ -241,7 +252,8 @@ struct Reconstruction::Impl {
   }
 };
 
-Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, ReconstructionOptions options) : impl_(std::make_unique<Impl>()) {
+Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, ReconstructionOptions options)
+    : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
   if (auto why = options.validate(); !why.empty()) throw ReconstructionError("fit options: " + why);
   m.spec = spec;
@@ -252,7 +264,8 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
     LoadedObject loaded = load_object(spec.object);
     m.radius_m = loaded.radius;
     const std::vector<double> beta = spec.planner.beta;
-    m.object = gp::prepare_object(std::move(loaded.mesh), {.resolution = options.atlas, .uv = spec.planner.uv, .charts = options.charts},
+    m.object = gp::prepare_object(std::move(loaded.mesh),
+                                  {.resolution = options.atlas, .uv = spec.planner.uv, .charts = options.charts},
                                   std::make_shared<gp::LafortuneModel>(), beta);
   } catch (const std::exception& e) {
     throw ReconstructionError("the scan's object: " + std::string(e.what()));
@@ -266,20 +279,29 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
   // options, has them made again from the frames.
   const fs::path made_for = m.dir / "samples.json";
   const gp::ResampleOptions& ro = options.resample;
-  const nlohmann::json key = {
-      {"object", {{"mesh", spec.object.mesh}, {"units", spec.object.units}, {"up", spec.object.up}, {"turn_rad", spec.object.turn},
-                  {"radius_m", spec.object.radius}, {"offset_m", to_json(spec.object.offset)}}},
-      {"resample", {{"max_angle_rad", ro.max_angle}, {"edge_margin", ro.edge_margin}, {"cubic", ro.cubic},
-                    {"lookup_tolerance", ro.lookup_tolerance}, {"noise_floor", ro.noise_floor}}}};
+  const nlohmann::json key = {{"object",
+                               {{"mesh", spec.object.mesh},
+                                {"units", spec.object.units},
+                                {"up", spec.object.up},
+                                {"turn_rad", spec.object.turn},
+                                {"radius_m", spec.object.radius},
+                                {"offset_m", to_json(spec.object.offset)}}},
+                              {"resample",
+                               {{"max_angle_rad", ro.max_angle},
+                                {"edge_margin", ro.edge_margin},
+                                {"cubic", ro.cubic},
+                                {"lookup_tolerance", ro.lookup_tolerance},
+                                {"noise_floor", ro.noise_floor}}}};
   bool same = false;
   try {
-    same = fs::exists(made_for) && read_json_file(made_for.string(), [](const JsonPath&) { return std::string("a key"); }) == key;
+    same = fs::exists(made_for) &&
+           read_json_file(made_for.string(), [](const JsonPath&) { return std::string("a key"); }) == key;
   } catch (const std::exception& e) {
     m.log->warn("{}: {}", made_for.string(), e.what());
   }
   if (fs::exists(m.samples_file()) && !same) {
-    m.log->info("{}: samples made for another object or resampling ({} says which); resampling", m.samples_file().string(),
-                made_for.string());
+    m.log->info("{}: samples made for another object or resampling ({} says which); resampling",
+                m.samples_file().string(), made_for.string());
     fs::remove(m.samples_file());
   }
   try {
@@ -310,13 +332,19 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
 
 Reconstruction::~Reconstruction() = default;
 
-std::vector<int> Reconstruction::sampled_views() const { return impl_->samples.views; }
+std::vector<int> Reconstruction::sampled_views() const {
+  return impl_->samples.views;
+}
 const gp::SvbrdfFit& Reconstruction::fit() const {
   if (!impl_->fit) throw ReconstructionError("nothing has been fitted yet");
   return *impl_->fit;
 }
-const gp::PreparedObject& Reconstruction::object() const { return impl_->object; }
-const fs::path& Reconstruction::fit_dir() const { return impl_->dir; }
+const gp::PreparedObject& Reconstruction::object() const {
+  return impl_->object;
+}
+const fs::path& Reconstruction::fit_dir() const {
+  return impl_->dir;
+}
 
 gp::ResampleStats Reconstruction::add_view(int index) {
   Impl& m = *impl_;
@@ -344,8 +372,10 @@ gp::ResampleStats Reconstruction::add_view(int index) {
   } catch (const std::exception& e) {
     m.fail(index, "view.json: " + std::string(e.what()));
   }
-  if (!(g.intensity > 0)) m.fail(index, "the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
-  if (!(cal.counts_per_radiance > 0)) m.fail(index, "the camera's radiometric scale is not calibrated (counts_per_radiance)");
+  if (!(g.intensity > 0))
+    m.fail(index, "the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
+  if (!(cal.counts_per_radiance > 0))
+    m.fail(index, "the camera's radiometric scale is not calibrated (counts_per_radiance)");
   g.metres_per_unit = m.radius_m;
 
   ExrImage exr;
@@ -359,11 +389,15 @@ gp::ResampleStats Reconstruction::add_view(int index) {
   img.height = exr.height;
   const std::vector<float>* valid = exr.find("valid");
   std::vector<const std::vector<float>*> planes;
-  if (auto* y = exr.find("Y")) planes = {y};
-  else if (exr.find("R") && exr.find("G") && exr.find("B")) planes = {exr.find("R"), exr.find("G"), exr.find("B")};
+  if (auto* y = exr.find("Y"))
+    planes = {y};
+  else if (exr.find("R") && exr.find("G") && exr.find("B"))
+    planes = {exr.find("R"), exr.find("G"), exr.find("B")};
   if (planes.empty() || !valid) m.fail(index, "radiance.exr has neither Y nor R, G, B with valid");
   img.channels = static_cast<int>(planes.size());
-  if (m.channels && m.channels != img.channels) m.fail(index, "its frame has " + std::to_string(img.channels) + " channels, the scan's " + std::to_string(m.channels));
+  if (m.channels && m.channels != img.channels)
+    m.fail(index,
+           "its frame has " + std::to_string(img.channels) + " channels, the scan's " + std::to_string(m.channels));
   const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
   img.values.resize(n * img.channels);
   img.valid.resize(n);
@@ -392,7 +426,9 @@ gp::ResampleStats Reconstruction::add_view(int index) {
   m.samples.views.push_back(index);
   m.samples.samples.insert(m.samples.samples.end(), s.begin(), s.end());
   m.samples.view_begin.push_back(m.samples.samples.size());
-  if (s.empty()) m.log->warn("view {}: no valid sample ({} texels seen and lit, {} on invalid pixels, {} dark)", index, stats.seen_and_lit, stats.invalid, stats.dark);
+  if (s.empty())
+    m.log->warn("view {}: no valid sample ({} texels seen and lit, {} on invalid pixels, {} dark)", index,
+                stats.seen_and_lit, stats.invalid, stats.dark);
   return stats;
 }
 
@@ -417,11 +453,13 @@ const gp::SvbrdfFit& Reconstruction::refit() {
   Impl& m = *impl_;
   if (m.samples.samples.empty()) throw ReconstructionError("no samples to fit in " + m.scan_dir.string());
   const auto t = std::chrono::steady_clock::now();
-  gp::SvbrdfFit next = gp::fit_svbrdf(m.samples.samples, m.object.atlas.texels.size(), m.channels, m.options.fit, m.fit ? &*m.fit : nullptr);
+  gp::SvbrdfFit next = gp::fit_svbrdf(m.samples.samples, m.object.atlas.texels.size(), m.channels, m.options.fit,
+                                      m.fit ? &*m.fit : nullptr);
   m.fit = std::move(next);
   m.write_results();
-  m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(), m.object.atlas.texels.size(),
-              m.fit->clusters.size(), m.samples.samples.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
+  m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(),
+              m.object.atlas.texels.size(), m.fit->clusters.size(), m.samples.samples.size(),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
   return *m.fit;
 }
 
@@ -440,7 +478,8 @@ namespace {
 
 class FitProcessor final : public ViewProcessor {
  public:
-  FitProcessor(fs::path state_dir, ReconstructionOptions options) : state_dir_(std::move(state_dir)), options_(std::move(options)) {}
+  FitProcessor(fs::path state_dir, ReconstructionOptions options)
+      : state_dir_(std::move(state_dir)), options_(std::move(options)) {}
   // A view that cannot be fitted (no calibration, a broken file) stops this scan's fit, said
   // once; the scan goes on capturing, and `gonio fit` can fit it later.
   void process(const std::string& scan, int index, const HdrCapture&, const fs::path&) override {

@@ -18,7 +18,8 @@ namespace {
 constexpr int kWidth = 640, kTitle = 22, kPanel = kTitle + 300;  // 300: the least height Plot2d draws
 
 // Distinct line colours (BGR), the first for a series of one line.
-const cv::Scalar kColours[] = {{40, 40, 40}, {200, 80, 30}, {40, 160, 40}, {30, 110, 220}, {170, 50, 170}, {0, 180, 200}};
+const cv::Scalar kColours[] = {{40, 40, 40},   {200, 80, 30},  {40, 160, 40},
+                               {30, 110, 220}, {170, 50, 170}, {0, 180, 200}};
 
 cv::Mat panel(const ReportSeries& s) {
   double lo = s.y_min, hi = s.y_max;

@@ -47,11 +47,19 @@ std::optional<gd::CameraCalibration> Rig::calibration() {
   return load_calibration(config().camera.calibration);
 }
 
-double Rig::light_intensity() { return config().light.intensity_w_sr * light().intensity(); }
+double Rig::light_intensity() {
+  return config().light.intensity_w_sr * light().intensity();
+}
 
 nlohmann::json calibration_to_json(const gd::CameraCalibration& c) {
-  return {{"width", c.width}, {"height", c.height}, {"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy},
-          {"distortion", c.distortion}, {"counts_per_radiance", c.counts_per_radiance}};
+  return {{"width", c.width},
+          {"height", c.height},
+          {"fx", c.fx},
+          {"fy", c.fy},
+          {"cx", c.cx},
+          {"cy", c.cy},
+          {"distortion", c.distortion},
+          {"counts_per_radiance", c.counts_per_radiance}};
 }
 
 gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
@@ -61,7 +69,8 @@ gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
     const auto it = j.find(key);
     if (it == j.end() || !it->is_number()) throw std::invalid_argument(std::string(key) + ": missing or not a number");
     const double v = it->get<double>();
-    if (!std::isfinite(v) || v < lo) throw std::invalid_argument(std::string(key) + ": must be a finite number >= " + std::to_string(lo));
+    if (!std::isfinite(v) || v < lo)
+      throw std::invalid_argument(std::string(key) + ": must be a finite number >= " + std::to_string(lo));
     return v;
   };
   c.width = static_cast<int>(number("width", 1));
@@ -72,9 +81,11 @@ gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
   c.cy = number("cy", -1e9);
   c.counts_per_radiance = number("counts_per_radiance", 0);
   if (const auto it = j.find("distortion"); it != j.end()) {
-    if (!it->is_array() || it->size() != 5) throw std::invalid_argument("distortion: takes five numbers, k1 k2 p1 p2 k3");
+    if (!it->is_array() || it->size() != 5)
+      throw std::invalid_argument("distortion: takes five numbers, k1 k2 p1 p2 k3");
     for (int k = 0; k < 5; ++k) {
-      if (!(*it)[k].is_number() || !std::isfinite((*it)[k].get<double>())) throw std::invalid_argument("distortion: takes five finite numbers");
+      if (!(*it)[k].is_number() || !std::isfinite((*it)[k].get<double>()))
+        throw std::invalid_argument("distortion: takes five finite numbers");
       c.distortion[k] = (*it)[k].get<double>();
     }
   }
@@ -137,7 +148,8 @@ HdrCapture capture_hdr(Rig& rig, const HdrSettings& s) {
   options.response = s.response;
   c.image = gd::merge_bracket(c.bracket, c.darks, options);
   auto saturated = [&] {
-    return std::any_of(c.image.flags.begin(), c.image.flags.end(), [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
+    return std::any_of(c.image.flags.begin(), c.image.flags.end(),
+                       [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
   };
   for (int k = 0; k < s.extend && saturated(); ++k) {
     const double shortest = *std::min_element(c.exposures.begin(), c.exposures.end());
@@ -180,12 +192,13 @@ std::vector<float> load_response(const std::string& path, gd::PixelFormat format
                                 gd::to_string(format));
   std::vector<float> curve;
   for (const auto& v : j["response"]) {
-    if (!v.is_number()) throw std::invalid_argument("the response curve '" + path + "' holds a value that is not a number");
+    if (!v.is_number())
+      throw std::invalid_argument("the response curve '" + path + "' holds a value that is not a number");
     curve.push_back(v.get<float>());
   }
   if (curve.size() != 256u * gd::channels(format))
-    throw std::invalid_argument("the response curve '" + path + "' has " + std::to_string(curve.size()) + " values, not " +
-                                std::to_string(256 * gd::channels(format)));
+    throw std::invalid_argument("the response curve '" + path + "' has " + std::to_string(curve.size()) +
+                                " values, not " + std::to_string(256 * gd::channels(format)));
   return curve;
 }
 
@@ -242,7 +255,8 @@ nlohmann::json joints_to_json(const gd::Joints& j) {
 
 gd::Joints joints_from_json(const nlohmann::json& degrees) {
   constexpr double kDeg = std::numbers::pi / 180.0;
-  if (!degrees.is_array() || degrees.size() != 4) throw nlohmann::json::other_error::create(501, "joints take 4 numbers", &degrees);
+  if (!degrees.is_array() || degrees.size() != 4)
+    throw nlohmann::json::other_error::create(501, "joints take 4 numbers", &degrees);
   gd::Joints j;
   j.turntable = degrees.at(0).get<double>() * kDeg;
   j.camera_elevation = degrees.at(1).get<double>() * kDeg;

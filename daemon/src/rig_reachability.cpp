@@ -30,7 +30,8 @@ std::string RigReachability::why_unreachable(const planner::View& v) const {
   return {};
 }
 
-std::variant<drivers::Joints, std::string> RigReachability::solve(const planner::View& v, const drivers::Joints& near) const {
+std::variant<drivers::Joints, std::string> RigReachability::solve(const planner::View& v,
+                                                                  const drivers::Joints& near) const {
   if (!v.camera.allFinite() || !v.light.allFinite() || !(v.camera.norm() > 0) || !(v.light.norm() > 0))
     return std::string("a position is not a finite, non-zero direction");
   const auto j = kinematics_.inverse(kinematics_.camera_along(v.camera), kinematics_.light_along(v.light), near);
@@ -40,7 +41,8 @@ std::variant<drivers::Joints, std::string> RigReachability::solve(const planner:
   return joints;
 }
 
-RigMotionTime::RigMotionTime(std::shared_ptr<const RigReachability> reach, drivers::Joints start, double capture_seconds)
+RigMotionTime::RigMotionTime(std::shared_ptr<const RigReachability> reach, drivers::Joints start,
+                             double capture_seconds)
     : reach_(std::move(reach)), start_(start), capture_(capture_seconds) {}
 
 double RigMotionTime::seconds(const planner::View* from, const planner::View& to) const {

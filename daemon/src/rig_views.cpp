@@ -19,7 +19,8 @@ std::string AroundOptions::validate() const {
   if (elevations.empty()) return "at least one elevation is needed";
   for (double e : elevations)
     if (!(std::abs(e) < std::numbers::pi / 2)) return "each elevation must lie in (-90, 90) degrees";
-  if (!(light_apart >= 0.0 && light_apart < std::numbers::pi / 2)) return "the light's angle from the camera must lie in [0, 90) degrees";
+  if (!(light_apart >= 0.0 && light_apart < std::numbers::pi / 2))
+    return "the light's angle from the camera must lie in [0, 90) degrees";
   return hdr.validate();
 }
 
@@ -43,11 +44,13 @@ gp::PinholeCamera pinhole(const gd::CameraCalibration& calibration) {
 
 gp::PinholeCamera calibrated_intrinsics(Rig& rig) {
   const auto calibration = rig.calibration();
-  if (!calibration) throw std::invalid_argument("the camera is not calibrated (give [camera] calibration in the rig file)");
+  if (!calibration)
+    throw std::invalid_argument("the camera is not calibrated (give [camera] calibration in the rig file)");
   return pinhole(*calibration);
 }
 
-std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o, const std::function<void(AroundView&)>& take) {
+std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o,
+                                        const std::function<void(AroundView&)>& take) {
   if (auto why = o.validate(); !why.empty()) throw std::invalid_argument(why);
   auto log = logger("rig");
   gd::Gantry& gantry = rig.gantry();
@@ -59,7 +62,9 @@ std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o, const 
   HdrSettings hdr = o.hdr;
   if (!(hdr.exposure > 0)) hdr.exposure = rc.camera.exposure;
   if (!rc.camera.response.empty()) hdr.response = load_response(rc.camera.response, rc.camera.format);
-  auto along = [](double a, double e) { return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)); };
+  auto along = [](double a, double e) {
+    return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e));
+  };
 
   std::vector<std::string> skipped;
   for (int k = 0; k < o.views; ++k) {
@@ -76,8 +81,9 @@ std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o, const 
     const Eigen::Vector3d light = gantry.kinematics().light_along(along(azimuth + apart, elevation));
     // A view the rig may not take is skipped; a fault while moving ends it all.
     const auto joints = gantry.kinematics().inverse(camera, light, gantry.position());
-    const std::string why = std::holds_alternative<std::string>(joints) ? "unreachable: " + std::get<std::string>(joints)
-                                                                        : gantry.why_unsafe(std::get<gd::Joints>(joints));
+    const std::string why = std::holds_alternative<std::string>(joints)
+                                ? "unreachable: " + std::get<std::string>(joints)
+                                : gantry.why_unsafe(std::get<gd::Joints>(joints));
     if (!why.empty()) {
       skipped.push_back(v.name + ": " + why);
       log->warn("{} not taken: {}", v.name, why);
@@ -119,7 +125,8 @@ gp::RadianceImage radiance_image(const gd::HdrImage& image, double counts_per_ra
   for (std::size_t i = 0; i < n; ++i)
     for (int c = 0; c < out.channels; ++c) {
       const float v = values[i * out.channels + c];
-      if (valid[i * out.channels + c] != 1.0f || !std::isfinite(v)) out.valid[i] = 0;  // a mean of ones is one only if all are
+      if (valid[i * out.channels + c] != 1.0f || !std::isfinite(v))
+        out.valid[i] = 0;  // a mean of ones is one only if all are
       out.values[i * out.channels + c] = static_cast<float>(v / counts_per_radiance);
     }
   return out;

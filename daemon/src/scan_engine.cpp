@@ -5,8 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
-#include <map>
 #include <fstream>
+#include <map>
 #include <numbers>
 #include <random>
 #include <sstream>
@@ -30,7 +30,9 @@ constexpr const char* kStages[] = {"planned", "moving", "captured"};
 double seconds_between(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
-double seconds_since(std::chrono::steady_clock::time_point t) { return seconds_between(t, std::chrono::steady_clock::now()); }
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return seconds_between(t, std::chrono::steady_clock::now());
+}
 
 gd::Joints home_joints(const gd::RigConfig& rig) {
   gd::Joints j;
@@ -38,7 +40,9 @@ gd::Joints home_joints(const gd::RigConfig& rig) {
   return j;
 }
 
-Eigen::Vector3d vec_of(const nlohmann::json& v) { return {v.at(0).get<double>(), v.at(1).get<double>(), v.at(2).get<double>()}; }
+Eigen::Vector3d vec_of(const nlohmann::json& v) {
+  return {v.at(0).get<double>(), v.at(1).get<double>(), v.at(2).get<double>()};
+}
 
 nlohmann::json metrics_json(const gp::ViewMetrics& m) {
   return {{"rank_fraction", m.rank_fraction},
@@ -117,9 +121,11 @@ class Feedback {
       const gp::SvbrdfFit fit = fit_->fit_through(through);
       const auto t2 = std::chrono::steady_clock::now();
       ev.rebase(fit.planner_beta(prior_), planned);
-      log_->info("planning for the fit of views 1-{}: {} of {} points fitted, {} clusters (resample {:.2f} s, fit {:.2f} s, rebase {:.2f} s)",
-                 through + 1, fit.fitted(), fit.texels(), fit.clusters.size(), seconds_between(t0, t1), seconds_between(t1, t2),
-                 seconds_since(t2));
+      log_->info(
+          "planning for the fit of views 1-{}: {} of {} points fitted, {} clusters (resample {:.2f} s, fit {:.2f} s, "
+          "rebase {:.2f} s)",
+          through + 1, fit.fitted(), fit.texels(), fit.clusters.size(), seconds_between(t0, t1),
+          seconds_between(t1, t2), seconds_since(t2));
     } catch (const ReconstructionError& e) {
       off(e.what());
     }
@@ -185,8 +191,12 @@ struct Outcome {
 
 }  // namespace
 
-const char* to_string(ScanState s) { return planner::enum_name(s).data(); }  // each name a literal
-const char* to_string(ViewStage s) { return kStages[static_cast<int>(s)]; }
+const char* to_string(ScanState s) {
+  return planner::enum_name(s).data();
+}  // each name a literal
+const char* to_string(ViewStage s) {
+  return kStages[static_cast<int>(s)];
+}
 
 struct ScanEngine::Impl {
   enum class Request { none, pause, abort };
@@ -200,7 +210,7 @@ struct ScanEngine::Impl {
   mutable std::mutex mutex;  // guards what follows
   std::condition_variable changed;
   std::deque<std::string> queue;
-  std::string active;  // the running scan
+  std::string active;                                                         // the running scan
   std::map<std::string, std::shared_ptr<const SurfaceUncertainty>> surfaces;  // per scan, the newest
   // When the running scan last made progress (steady clock): the watchdog's health check.
   std::atomic<std::chrono::steady_clock::rep> progressed_at{0};
@@ -222,7 +232,9 @@ struct ScanEngine::Impl {
   std::mutex control_mutex;
 
   Impl(std::unique_ptr<Rig> r, EngineOptions o)
-      : rig(std::move(r)), options(std::move(o)), journal(std::make_unique<Journal>(options.state_dir)),
+      : rig(std::move(r)),
+        options(std::move(o)),
+        journal(std::make_unique<Journal>(options.state_dir)),
         reach(std::make_shared<RigReachability>(rig->config())) {
     for (const auto& s : journal->scans()) {
       const ScanState st = planner::parse_enum<ScanState>(s.state);
@@ -250,8 +262,8 @@ struct ScanEngine::Impl {
     if (flush_held()) return;
     std::lock_guard lock(mutex);
     for (const auto& [id, h] : held)
-      log->error("scan {}: its state {} ({}) could not be journalled before goniod stopped: the journal says otherwise", id,
-                 to_string(h.state), h.message);
+      log->error("scan {}: its state {} ({}) could not be journalled before goniod stopped: the journal says otherwise",
+                 id, to_string(h.state), h.message);
   }
 
   ScanRow row(const std::string& id) const {
@@ -334,7 +346,8 @@ struct ScanEngine::Impl {
 
   // set_state for a scan just taken from the queue at `at`: where the journal cannot take the
   // new state, the scan goes back where it was, and nothing has changed.
-  void set_state_or_requeue(const std::string& id, ScanState s, const std::string& message, std::optional<std::size_t> at) {
+  void set_state_or_requeue(const std::string& id, ScanState s, const std::string& message,
+                            std::optional<std::size_t> at) {
     try {
       set_state(id, s, message);
     } catch (...) {
@@ -499,7 +512,8 @@ struct ScanEngine::Impl {
       return {ScanState::paused, std::string("fault: ") + e.what()};
     }
     double earlier = 0.0;  // seconds the scan ran before this run
-    for (const auto& v : done) earlier += v.record.value("wait_s", 0.0) + v.record.value("move_s", 0.0) + v.record.value("capture_s", 0.0);
+    for (const auto& v : done)
+      earlier += v.record.value("wait_s", 0.0) + v.record.value("move_s", 0.0) + v.record.value("capture_s", 0.0);
 
     BoundedQueue<Planned> to_acquire(1);
     BoundedQueue<Captured> to_process(1);  // the gantry runs at most one view ahead of the disk
@@ -532,7 +546,8 @@ struct ScanEngine::Impl {
         // standing off it saw them (its candidates' gains are taken at the planned positions).
         const Eigen::Vector3d shift = spec.object.offset / object.radius;
         auto as_seen = [shift](const gp::View& v) { return gp::View{v.camera - shift, v.light - shift}; };
-        auto motion = std::make_shared<RigMotionTime>(reach, home_joints(rig->config()), exposure_seconds_per_view(spec));
+        auto motion =
+            std::make_shared<RigMotionTime>(reach, home_joints(rig->config()), exposure_seconds_per_view(spec));
         PlanningSession session(std::move(object.mesh), po, reach, std::move(motion));
         std::vector<gp::View> listed;
         for (const auto& v : spec.views) listed.push_back({po.distance * v.camera, po.distance * v.light});
@@ -541,14 +556,15 @@ struct ScanEngine::Impl {
         gd::Joints near = home_joints(rig->config());
         std::vector<gp::View> so_far;  // every view planned, in order, as the object saw it
         std::optional<gp::View> last;  // the last one, as planned
-        for (const auto& v : done) {  // the state after the committed views, as planned
+        for (const auto& v : done) {   // the state after the committed views, as planned
           last = gp::View{vec_of(v.record.at("camera")), vec_of(v.record.at("light"))};
           so_far.push_back(as_seen(*last));
           ev.commit(so_far.back());
           near = joints_from_json(v.record.at("joints_deg"));
         }
         const SurfacePainter painter(session.object());
-        if (!done.empty()) keep_surface(std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, done.back().index)));
+        if (!done.empty())
+          keep_surface(std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, done.back().index)));
         Feedback feedback(spec, journal->scan_dir(id), session, log);
         strategy->seek(first);
         strategy->arms_at(last ? &*last : nullptr);
@@ -571,13 +587,15 @@ struct ScanEngine::Impl {
           ev.commit(so_far.back());
           Planned item{k, p->view, {}, p->gain, 0.0, p->evaluations, gp::summarise(ev.field()), nullptr};
           const auto joints = reach->joints(p->view, near);
-          if (!joints) throw std::logic_error("planned view " + std::to_string(k) + " is unreachable: " + reach->why_unreachable(p->view));
+          if (!joints)
+            throw std::logic_error("planned view " + std::to_string(k) +
+                                   " is unreachable: " + reach->why_unreachable(p->view));
           item.joints = near = *joints;
           item.plan_seconds = seconds_since(t0);
           item.surface = std::make_shared<const SurfaceUncertainty>(painter.paint(ev.field(), id, k));
           stage(id, item, total, ViewStage::planned);
-          const bool full_rank = spec.budget.full_rank_fraction > 0 &&
-                                 item.metrics.rank_fraction.back() >= spec.budget.full_rank_fraction;
+          const bool full_rank =
+              spec.budget.full_rank_fraction > 0 && item.metrics.rank_fraction.back() >= spec.budget.full_rank_fraction;
           const bool certain = spec.budget.p90_log10_u && p90_log10_u(ev.field()) < *spec.budget.p90_log10_u;
           if (!to_acquire.push(std::move(item))) return;
           planned = k + 1;
@@ -641,30 +659,29 @@ struct ScanEngine::Impl {
     std::thread processing_thread([&] {
       while (auto c = to_process.pop()) {
         const Planned& p = c->planned;
-        nlohmann::json record = {
-            {"index", p.index},
-            {"camera", to_json(p.view.camera)},
-            {"light", to_json(p.view.light)},
-            {"joints_deg", joints_to_json(p.joints)},
-            {"reached_joints_deg", joints_to_json(c->reached)},
-            {"camera_in_object_m", to_json(c->pose.camera_in_object)},
-            {"light_in_object_m", to_json(c->pose.light_in_object)},
-            {"gain", p.gain},
-            {"evaluations", p.evaluations},
-            {"metrics", metrics_json(p.metrics)},
-            {"plan_s", p.plan_seconds},
-            {"wait_s", c->wait_seconds},
-            {"move_s", c->move_seconds},
-            {"capture_s", c->capture_seconds},
-            {"exposures_s", c->capture.exposures},
-            {"hdr_frames", hdr.frames},
-            {"dark_frames", !c->capture.darks.empty()},
-            {"format", gd::to_string(c->capture.image.format)},
-            {"width", c->capture.image.width},
-            {"height", c->capture.image.height},
-            {"valid_fraction", c->capture.valid_fraction},
-            {"camera_device", rig->camera_name()},
-            {"light_w_sr", c->light_w_sr}};
+        nlohmann::json record = {{"index", p.index},
+                                 {"camera", to_json(p.view.camera)},
+                                 {"light", to_json(p.view.light)},
+                                 {"joints_deg", joints_to_json(p.joints)},
+                                 {"reached_joints_deg", joints_to_json(c->reached)},
+                                 {"camera_in_object_m", to_json(c->pose.camera_in_object)},
+                                 {"light_in_object_m", to_json(c->pose.light_in_object)},
+                                 {"gain", p.gain},
+                                 {"evaluations", p.evaluations},
+                                 {"metrics", metrics_json(p.metrics)},
+                                 {"plan_s", p.plan_seconds},
+                                 {"wait_s", c->wait_seconds},
+                                 {"move_s", c->move_seconds},
+                                 {"capture_s", c->capture_seconds},
+                                 {"exposures_s", c->capture.exposures},
+                                 {"hdr_frames", hdr.frames},
+                                 {"dark_frames", !c->capture.darks.empty()},
+                                 {"format", gd::to_string(c->capture.image.format)},
+                                 {"width", c->capture.image.width},
+                                 {"height", c->capture.image.height},
+                                 {"valid_fraction", c->capture.valid_fraction},
+                                 {"camera_device", rig->camera_name()},
+                                 {"light_w_sr", c->light_w_sr}};
         if (c->calibration) record["calibration"] = calibration_to_json(*c->calibration);
         try {
           journal->commit_view(id, p.index, record, [&](const std::filesystem::path& dir) {
@@ -726,7 +743,8 @@ struct ScanEngine::Impl {
     if (asked == Request::abort) return {ScanState::aborted, "aborted after " + std::to_string(committed) + " views"};
     if (committed >= total) return {ScanState::completed, ""};
     if (!planner_note.empty() && committed >= planned) return {ScanState::completed, planner_note};
-    if (time_spent) return {ScanState::completed, "the time budget is spent after " + std::to_string(committed) + " views"};
+    if (time_spent)
+      return {ScanState::completed, "the time budget is spent after " + std::to_string(committed) + " views"};
     return {ScanState::paused, "paused"};
   }
 
@@ -817,7 +835,8 @@ void ScanEngine::start(const std::string& id) {
     if (!v.ok()) throw ScanError("scan " + id + " is not valid: " + impl_->row(id).message);
     s = ScanState::validated;
   }
-  if (s != ScanState::validated) throw ScanError("scan " + id + " is " + to_string(s) + ": only a validated scan starts");
+  if (s != ScanState::validated)
+    throw ScanError("scan " + id + " is " + to_string(s) + ": only a validated scan starts");
   impl_->enqueue(id);
 }
 
@@ -876,13 +895,16 @@ void ScanEngine::remove(const std::string& id) {
   impl_->surfaces.erase(id);
 }
 
-ScanInfo ScanEngine::info(const std::string& id) const { return impl_->info(impl_->row(id)); }
+ScanInfo ScanEngine::info(const std::string& id) const {
+  return impl_->info(impl_->row(id));
+}
 
 std::optional<std::string> ScanEngine::unfinished(const std::string& spec_text) const {
   std::optional<std::string> found;
   for (const auto& r : impl_->journal->scans()) {
     const ScanState s = planner::parse_enum<ScanState>(r.state);
-    if (r.spec == spec_text && s != ScanState::completed && s != ScanState::aborted && s != ScanState::failed) found = r.id;
+    if (r.spec == spec_text && s != ScanState::completed && s != ScanState::aborted && s != ScanState::failed)
+      found = r.id;
   }
   return found;
 }
@@ -905,14 +927,18 @@ std::shared_ptr<const SurfaceUncertainty> ScanEngine::surface(const std::string&
   return it == impl_->surfaces.end() ? nullptr : it->second;
 }
 
-Journal& ScanEngine::journal() { return *impl_->journal; }
+Journal& ScanEngine::journal() {
+  return *impl_->journal;
+}
 
 void ScanEngine::wait_idle() {
   std::unique_lock lock(impl_->mutex);
   impl_->changed.wait(lock, [&] { return impl_->shutdown || (impl_->queue.empty() && impl_->active.empty()); });
 }
 
-void ScanEngine::stop() { impl_->stop(); }
+void ScanEngine::stop() {
+  impl_->stop();
+}
 
 namespace {
 // The rig for a manual call, or ScanError while a scan holds it.
@@ -962,7 +988,9 @@ HdrCapture ScanEngine::capture(HdrSettings settings) {
   return capture_hdr(*impl_->rig, settings);
 }
 
-void ScanEngine::estop() { impl_->rig->gantry().estop(); }
+void ScanEngine::estop() {
+  impl_->rig->gantry().estop();
+}
 
 void ScanEngine::clear() {
   auto lock = manual(impl_->rig_mutex);
@@ -996,8 +1024,9 @@ std::string ScanEngine::why_unhealthy(std::chrono::duration<double> stall) const
     active = impl_->active;
   }
   if (active.empty()) return {};
-  const auto since = std::chrono::steady_clock::now() -
-                     std::chrono::steady_clock::time_point(std::chrono::steady_clock::duration(impl_->progressed_at.load()));
+  const auto since =
+      std::chrono::steady_clock::now() -
+      std::chrono::steady_clock::time_point(std::chrono::steady_clock::duration(impl_->progressed_at.load()));
   if (since <= stall) return {};
   std::ostringstream s;
   s << "scan " << active << " has made no progress for " << std::chrono::duration<double>(since).count()

@@ -111,7 +111,8 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     s.capture.exposure = t.number("exposure_ms", 0, 0, 1e6) / 1000.0;
     s.capture.frames = t.integer("hdr_frames", s.capture.frames, 1, 15);
     s.capture.step = t.number("hdr_step", s.capture.step, 1.001, 16);
-    s.capture.extend = t.integer("hdr_extend", std::min(s.capture.extend, 15 - s.capture.frames), 0, 15 - s.capture.frames);
+    s.capture.extend =
+        t.integer("hdr_extend", std::min(s.capture.extend, 15 - s.capture.frames), 0, 15 - s.capture.frames);
     s.capture.dark_frames = t.flag("dark_frames", s.capture.dark_frames);
     t.no_unknown_keys();
   }
@@ -128,7 +129,8 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
   }
   if (s.planner.strategy == "views") {
     if (s.views.empty()) top.fail(nullptr, "view", "strategy \"views\" needs [[view]] entries");
-    if (static_cast<int>(s.views.size()) < s.budget.views) s.budget.views = s.planner.views = static_cast<int>(s.views.size());
+    if (static_cast<int>(s.views.size()) < s.budget.views)
+      s.budget.views = s.planner.views = static_cast<int>(s.views.size());
   }
   top.no_unknown_keys();
   if (resolved) {

@@ -32,7 +32,8 @@ SurfacePainter::SurfacePainter(const planner::PreparedObject& object) {
   mesh_ = std::move(mesh);
 }
 
-SurfaceUncertainty SurfacePainter::paint(const planner::UncertaintyField& field, const std::string& scan, int index) const {
+SurfaceUncertainty SurfacePainter::paint(const planner::UncertaintyField& field, const std::string& scan,
+                                         int index) const {
   const std::size_t T = mesh_->triangles.size();
   const int L = field.parameters();
   SurfaceUncertainty s;
@@ -81,7 +82,7 @@ SurfaceUncertainty SurfacePainter::paint(const planner::UncertaintyField& field,
   for (std::size_t t = 0; t < T; ++t) {
     if (s.rank[t] == kNone) s.rank[t] = 0;  // beyond every filled ring: unknown, shown unseen
     s.log10_cov[t] = s.rank[t] == L && count[t] > 0 ? static_cast<float>(sum[t] / count[t])
-                                                     : std::numeric_limits<float>::quiet_NaN();
+                                                    : std::numeric_limits<float>::quiet_NaN();
   }
   return s;
 }

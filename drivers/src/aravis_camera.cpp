@@ -29,7 +29,8 @@ class AravisCamera final : public Camera {
   std::string id() const override { return id_; }
 
   void set_exposure(double seconds) override {
-    if (!(seconds > 0) || !std::isfinite(seconds)) throw CameraError("the exposure must be a positive number of seconds");
+    if (!(seconds > 0) || !std::isfinite(seconds))
+      throw CameraError("the exposure must be a positive number of seconds");
     GError* e = nullptr;
     arv_camera_set_exposure_time(camera_, seconds * 1e6, &e);
     check(e, "setting the exposure of " + id_);
@@ -149,7 +150,8 @@ class AravisCamera final : public Camera {
       const char* usable = nullptr;
       for (const char* name : {"Mono16", "Mono8", "BayerRG8", "BayerGR8", "BayerGB8", "BayerBG8", "RGB8"})
         if (!usable && std::find(offered.begin(), offered.end(), name) != offered.end()) usable = name;
-      if (!usable) throw CameraError(id_ + " offers no pixel format gonio reads (it is in " + (current ? current : "?") + ")");
+      if (!usable)
+        throw CameraError(id_ + " offers no pixel format gonio reads (it is in " + (current ? current : "?") + ")");
       arv_camera_set_pixel_format_from_string(camera_, usable, &e);
       check(e, std::string("setting pixel format ") + usable + " on " + id_);
       format_ = *pixel_format_named(usable);
@@ -203,6 +205,8 @@ class AravisCamera final : public Camera {
 
 }  // namespace
 
-std::unique_ptr<Camera> open_aravis_camera(const std::string& id) { return std::make_unique<AravisCamera>(id); }
+std::unique_ptr<Camera> open_aravis_camera(const std::string& id) {
+  return std::make_unique<AravisCamera>(id);
+}
 
 }  // namespace gonio::drivers

@@ -18,12 +18,14 @@ namespace {
 // OpenCV's predefined ArUco dictionaries by their names without DICT_: 4x4_50 ... 7x7_1000.
 int dictionary_id(const std::string& name) {
   static const std::pair<const char*, int> names[] = {
-      {"4x4_50", cv::aruco::DICT_4X4_50},     {"4x4_100", cv::aruco::DICT_4X4_100},   {"4x4_250", cv::aruco::DICT_4X4_250},
-      {"4x4_1000", cv::aruco::DICT_4X4_1000}, {"5x5_50", cv::aruco::DICT_5X5_50},     {"5x5_100", cv::aruco::DICT_5X5_100},
-      {"5x5_250", cv::aruco::DICT_5X5_250},   {"5x5_1000", cv::aruco::DICT_5X5_1000}, {"6x6_50", cv::aruco::DICT_6X6_50},
-      {"6x6_100", cv::aruco::DICT_6X6_100},   {"6x6_250", cv::aruco::DICT_6X6_250},   {"6x6_1000", cv::aruco::DICT_6X6_1000},
-      {"7x7_50", cv::aruco::DICT_7X7_50},     {"7x7_100", cv::aruco::DICT_7X7_100},   {"7x7_250", cv::aruco::DICT_7X7_250},
-      {"7x7_1000", cv::aruco::DICT_7X7_1000}};
+      {"4x4_50", cv::aruco::DICT_4X4_50},   {"4x4_100", cv::aruco::DICT_4X4_100},
+      {"4x4_250", cv::aruco::DICT_4X4_250}, {"4x4_1000", cv::aruco::DICT_4X4_1000},
+      {"5x5_50", cv::aruco::DICT_5X5_50},   {"5x5_100", cv::aruco::DICT_5X5_100},
+      {"5x5_250", cv::aruco::DICT_5X5_250}, {"5x5_1000", cv::aruco::DICT_5X5_1000},
+      {"6x6_50", cv::aruco::DICT_6X6_50},   {"6x6_100", cv::aruco::DICT_6X6_100},
+      {"6x6_250", cv::aruco::DICT_6X6_250}, {"6x6_1000", cv::aruco::DICT_6X6_1000},
+      {"7x7_50", cv::aruco::DICT_7X7_50},   {"7x7_100", cv::aruco::DICT_7X7_100},
+      {"7x7_250", cv::aruco::DICT_7X7_250}, {"7x7_1000", cv::aruco::DICT_7X7_1000}};
   for (const auto& [n, id] : names)
     if (name == n) return id;
   return -1;
@@ -33,15 +35,18 @@ int dictionary_id(const std::string& name) {
 
 std::string ChessboardOptions::validate() const {
   if (columns < 2 || rows < 2 || columns > 100 || rows > 100)
-    return charuco ? "a ChArUco board has 2 to 100 squares each way" : "a chessboard has 2 to 100 inner corners each way";
-  if (!charuco && columns == rows) return "a square chessboard's orientation is ambiguous: give one with columns != rows";
+    return charuco ? "a ChArUco board has 2 to 100 squares each way"
+                   : "a chessboard has 2 to 100 inner corners each way";
+  if (!charuco && columns == rows)
+    return "a square chessboard's orientation is ambiguous: give one with columns != rows";
   if (!(square > 0) || !std::isfinite(square)) return "the square size must be a positive length";
   if (charuco) {
     if (!(marker > 0 && marker < square)) return "a ChArUco board's markers must be smaller than its squares";
     const int id = dictionary_id(dictionary);
     if (id < 0) return "no ArUco dictionary '" + dictionary + "' (4x4_50 ... 7x7_1000)";
     if (cv::aruco::getPredefinedDictionary(id)->bytesList.rows < columns * rows / 2)
-      return "the dictionary " + dictionary + " holds fewer markers than a " + std::to_string(columns) + "x" + std::to_string(rows) + " board needs";
+      return "the dictionary " + dictionary + " holds fewer markers than a " + std::to_string(columns) + "x" +
+             std::to_string(rows) + " board needs";
   }
   return {};
 }
@@ -72,22 +77,25 @@ cv::Mat grey8(const Frame& f) {
 void same_size(const cv::Mat& g, cv::Size& size, const std::string& name) {
   if (size.area() == 0) size = g.size();
   if (g.size() != size)
-    throw CameraError(name + " is " + std::to_string(g.cols) + "x" + std::to_string(g.rows) + ", the others " + std::to_string(size.width) +
-                      "x" + std::to_string(size.height));
+    throw CameraError(name + " is " + std::to_string(g.cols) + "x" + std::to_string(g.rows) + ", the others " +
+                      std::to_string(size.width) + "x" + std::to_string(size.height));
 }
 
 // The intrinsics from each view's board points and where they were found (a ChArUco board's
 // found corners are a chessboard's, so one solver serves both), with per-view errors, in
 // gonio's convention.
 IntrinsicsResult solve(IntrinsicsResult r, const std::vector<std::vector<cv::Point3f>>& object_points,
-                       const std::vector<std::vector<cv::Point2f>>& image_points, cv::Size size, const ChessboardOptions& o,
-                       const std::string& board) {
+                       const std::vector<std::vector<cv::Point2f>>& image_points, cv::Size size,
+                       const ChessboardOptions& o, const std::string& board) {
   r.used = static_cast<int>(image_points.size());
-  if (r.used < 3) throw CameraError("a calibration needs three images with the " + board + " found, " + std::to_string(r.used) + " had it");
+  if (r.used < 3)
+    throw CameraError("a calibration needs three images with the " + board + " found, " + std::to_string(r.used) +
+                      " had it");
   cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
   std::vector<cv::Mat> rvecs, tvecs;
   try {
-    r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs, o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0);
+    r.rms = cv::calibrateCamera(object_points, image_points, size, K, dist, rvecs, tvecs,
+                                o.fix_aspect_ratio ? cv::CALIB_FIX_ASPECT_RATIO : 0);
   } catch (const cv::Exception& e) {
     throw CameraError("the " + board + " calibration failed: " + e.msg);
   }
@@ -108,7 +116,8 @@ IntrinsicsResult solve(IntrinsicsResult r, const std::vector<std::vector<cv::Poi
 }
 
 // A ChArUco calibration: markers found, the chessboard corners between them interpolated.
-IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span<const std::string> names, const ChessboardOptions& o) {
+IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span<const std::string> names,
+                                   const ChessboardOptions& o) {
   IntrinsicsResult r;
   const cv::Ptr<cv::aruco::CharucoBoard> board = charuco_board(o);
   std::vector<std::vector<cv::Point3f>> object_points;
@@ -121,10 +130,11 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
     std::vector<int> marker_ids;
     cv::aruco::detectMarkers(g, board->dictionary, markers, marker_ids);
     cv::Mat c, i;
-    const int found = marker_ids.empty() ? 0 : cv::aruco::interpolateCornersCharuco(markers, marker_ids, g, board, c, i);
+    const int found =
+        marker_ids.empty() ? 0 : cv::aruco::interpolateCornersCharuco(markers, marker_ids, g, board, c, i);
     if (found < 6) {
-      r.rejected.push_back(names[k] + ": " + std::to_string(marker_ids.size()) + " ArUco markers (" + o.dictionary + ") and " +
-                           std::to_string(found) + " ChArUco corners found, fewer than 6");
+      r.rejected.push_back(names[k] + ": " + std::to_string(marker_ids.size()) + " ArUco markers (" + o.dictionary +
+                           ") and " + std::to_string(found) + " ChArUco corners found, fewer than 6");
       continue;
     }
     // Corners all on one line of the board give no homography: the view says nothing of the lens.
@@ -134,7 +144,8 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
       columns.insert(i.at<int>(j) % (o.columns - 1));
     }
     if (rows.size() < 2 || columns.size() < 2) {
-      r.rejected.push_back(names[k] + ": its " + std::to_string(found) + " ChArUco corners lie on one line of the board");
+      r.rejected.push_back(names[k] + ": its " + std::to_string(found) +
+                           " ChArUco corners lie on one line of the board");
       continue;
     }
     std::vector<cv::Point3f> obj;
@@ -149,14 +160,17 @@ IntrinsicsResult calibrate_charuco(const std::vector<cv::Mat>& images, std::span
   return solve(std::move(r), object_points, image_points, size, o, "ChArUco board");
 }
 
-IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const std::string> names, const ChessboardOptions& o) {
-  if (auto why = o.validate(); !why.empty()) throw CameraError(std::string(o.charuco ? "ChArUco board: " : "chessboard: ") + why);
+IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const std::string> names,
+                           const ChessboardOptions& o) {
+  if (auto why = o.validate(); !why.empty())
+    throw CameraError(std::string(o.charuco ? "ChArUco board: " : "chessboard: ") + why);
   if (o.charuco) return calibrate_charuco(images, names, o);
   IntrinsicsResult r;
   const cv::Size board(o.columns, o.rows);
   std::vector<cv::Point3f> object;
   for (int j = 0; j < o.rows; ++j)
-    for (int i = 0; i < o.columns; ++i) object.emplace_back(static_cast<float>(i * o.square), static_cast<float>(j * o.square), 0.0f);
+    for (int i = 0; i < o.columns; ++i)
+      object.emplace_back(static_cast<float>(i * o.square), static_cast<float>(j * o.square), 0.0f);
   std::vector<std::vector<cv::Point2f>> image_points;
   std::vector<std::vector<cv::Point3f>> object_points;
   cv::Size size;
@@ -165,7 +179,8 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
     same_size(g, size, names[k]);
     std::vector<cv::Point2f> corners;
     if (!cv::findChessboardCorners(g, board, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
-      r.rejected.push_back(names[k] + ": no " + std::to_string(o.columns) + "x" + std::to_string(o.rows) + " chessboard found");
+      r.rejected.push_back(names[k] + ": no " + std::to_string(o.columns) + "x" + std::to_string(o.rows) +
+                           " chessboard found");
       continue;
     }
     // The refinement's window stays within its own square: a board that is small or seen
@@ -174,11 +189,14 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
     for (int j = 0; j < o.rows; ++j)
       for (int i = 0; i < o.columns; ++i) {
         const cv::Point2f p = corners[static_cast<std::size_t>(j * o.columns + i)];
-        if (i + 1 < o.columns) nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>(j * o.columns + i + 1)] - p));
-        if (j + 1 < o.rows) nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>((j + 1) * o.columns + i)] - p));
+        if (i + 1 < o.columns)
+          nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>(j * o.columns + i + 1)] - p));
+        if (j + 1 < o.rows)
+          nearest = std::min(nearest, cv::norm(corners[static_cast<std::size_t>((j + 1) * o.columns + i)] - p));
       }
     const int half = std::clamp(static_cast<int>(0.5 * nearest) - 1, 2, 11);
-    cv::cornerSubPix(g, corners, cv::Size(half, half), cv::Size(-1, -1), cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+    cv::cornerSubPix(g, corners, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
     image_points.push_back(corners);
     object_points.push_back(object);
   }
@@ -187,7 +205,8 @@ IntrinsicsResult calibrate(const std::vector<cv::Mat>& images, std::span<const s
 
 }  // namespace
 
-IntrinsicsResult calibrate_intrinsics(std::span<const Frame> frames, std::span<const std::string> names, const ChessboardOptions& o) {
+IntrinsicsResult calibrate_intrinsics(std::span<const Frame> frames, std::span<const std::string> names,
+                                      const ChessboardOptions& o) {
   if (names.size() != frames.size()) throw CameraError("one name per frame");
   std::vector<cv::Mat> images;
   for (const Frame& f : frames) images.push_back(grey8(f));

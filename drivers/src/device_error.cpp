@@ -4,10 +4,14 @@ namespace gonio::drivers {
 
 const char* DeviceError::device() const {
   switch (kind_) {
-    case DeviceKind::motion: return "motion";
-    case DeviceKind::link: return "no answer from the rig";
-    case DeviceKind::camera: return "camera";
-    case DeviceKind::light: return "light";
+    case DeviceKind::motion:
+      return "motion";
+    case DeviceKind::link:
+      return "no answer from the rig";
+    case DeviceKind::camera:
+      return "camera";
+    case DeviceKind::light:
+      return "light";
   }
   return "device";
 }

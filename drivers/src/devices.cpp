@@ -22,38 +22,36 @@ std::unique_ptr<Camera> with_region(std::unique_ptr<Camera> camera, const Camera
 }
 
 Table<CameraFactory>& cameras() {
-  static Table<CameraFactory> t{{},
-                                {{"aravis", [](const DeviceContext& d) {
-                                    return with_region(open_aravis_camera(d.rig.camera.id), d.rig.camera);
-                                  }},
-                                 {"v4l2", [](const DeviceContext& d) {
-                                    return with_region(open_v4l2_camera(d.rig.camera.id), d.rig.camera);
-                                  }}}};
+  static Table<CameraFactory> t{
+      {},
+      {{"aravis",
+        [](const DeviceContext& d) { return with_region(open_aravis_camera(d.rig.camera.id), d.rig.camera); }},
+       {"v4l2", [](const DeviceContext& d) { return with_region(open_v4l2_camera(d.rig.camera.id), d.rig.camera); }}}};
   return t;
 }
 
 Table<LightFactory>& lights() {
-  static Table<LightFactory> t{
-      {},
-      {{"fixed", [](const DeviceContext&) { return make_fixed_light(); }},
-       {"usb",
-        [](const DeviceContext& d) {
-          const LightConfig& l = d.rig.light;
-          UsbLightConfig u;
-          u.vendor = l.vendor;
-          u.product = l.product;
-          u.interface = l.interface;
-          u.endpoint = static_cast<std::uint8_t>(l.endpoint);
-          u.on_command = l.on_command;
-          u.off_command = l.off_command;
-          u.intensity_prefix = l.intensity_prefix;
-          return make_usb_light(u);
-        }},
-       {"modbus", [](const DeviceContext& d) {
-          const LightConfig& l = d.rig.light;
-          return make_modbus_light(d.gantry.shared_link(),
-                                   {l.unit, l.switch_register, l.intensity_register, l.intensity_full_scale});
-        }}}};
+  static Table<LightFactory> t{{},
+                               {{"fixed", [](const DeviceContext&) { return make_fixed_light(); }},
+                                {"usb",
+                                 [](const DeviceContext& d) {
+                                   const LightConfig& l = d.rig.light;
+                                   UsbLightConfig u;
+                                   u.vendor = l.vendor;
+                                   u.product = l.product;
+                                   u.interface = l.interface;
+                                   u.endpoint = static_cast<std::uint8_t>(l.endpoint);
+                                   u.on_command = l.on_command;
+                                   u.off_command = l.off_command;
+                                   u.intensity_prefix = l.intensity_prefix;
+                                   return make_usb_light(u);
+                                 }},
+                                {"modbus", [](const DeviceContext& d) {
+                                   const LightConfig& l = d.rig.light;
+                                   return make_modbus_light(
+                                       d.gantry.shared_link(),
+                                       {l.unit, l.switch_register, l.intensity_register, l.intensity_full_scale});
+                                 }}}};
   return t;
 }
 
@@ -89,8 +87,12 @@ void register_light_driver(const std::string& name, LightFactory factory) {
   lights().factories[name] = std::move(factory);
 }
 
-std::vector<std::string> camera_drivers() { return names(cameras()); }
-std::vector<std::string> light_drivers() { return names(lights()); }
+std::vector<std::string> camera_drivers() {
+  return names(cameras());
+}
+std::vector<std::string> light_drivers() {
+  return names(lights());
+}
 
 std::unique_ptr<Camera> open_camera(const DeviceContext& d) {
   auto camera = find(cameras(), "camera", d.rig.camera.driver)(d);
@@ -99,6 +101,8 @@ std::unique_ptr<Camera> open_camera(const DeviceContext& d) {
   return camera;
 }
 
-std::unique_ptr<Light> open_light(const DeviceContext& d) { return find(lights(), "light", d.rig.light.driver)(d); }
+std::unique_ptr<Light> open_light(const DeviceContext& d) {
+  return find(lights(), "light", d.rig.light.driver)(d);
+}
 
 }  // namespace gonio::drivers

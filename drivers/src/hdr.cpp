@@ -41,10 +41,12 @@ HdrImage merge_bracket(std::span<const Frame> bracket, std::span<const Frame> da
 
   const int ch = channels(first.format);
   if (!o.response.empty() && (bits_per_value(first.format) != 8 || o.response.size() != 256u * ch))
-    throw CameraError("HDR: a response curve is for 8-bit frames, 256 values per channel (" +
-                      std::to_string(256 * ch) + " for " + to_string(first.format) + ")");
+    throw CameraError("HDR: a response curve is for 8-bit frames, 256 values per channel (" + std::to_string(256 * ch) +
+                      " for " + to_string(first.format) + ")");
   // The linear value of a raw value of channel c.
-  auto linear = [&](std::uint16_t raw, int c) { return o.response.empty() ? double(raw) : double(o.response[raw * ch + c]); };
+  auto linear = [&](std::uint16_t raw, int c) {
+    return o.response.empty() ? double(raw) : double(o.response[raw * ch + c]);
+  };
   const std::size_t n = first.pixels.size();
   const double clip = o.saturation * full_scale(first);
   const double hot = o.hot * full_scale(first);
@@ -58,7 +60,8 @@ HdrImage merge_bracket(std::span<const Frame> bracket, std::span<const Frame> da
   std::vector<const Frame*> dark_of(bracket.size(), nullptr);
   for (std::size_t k = 0; k < bracket.size(); ++k)
     for (const auto& d : darks)
-      if (!dark_of[k] || std::abs(d.exposure - bracket[k].exposure) < std::abs(dark_of[k]->exposure - bracket[k].exposure))
+      if (!dark_of[k] ||
+          std::abs(d.exposure - bracket[k].exposure) < std::abs(dark_of[k]->exposure - bracket[k].exposure))
         dark_of[k] = &d;
 
   for (std::size_t i = 0; i < n; ++i) {
@@ -111,7 +114,8 @@ std::vector<double> choose_exposures(double darkest, double brightest, int full,
     throw CameraError(s.str());
   }
   std::vector<double> e;
-  for (int k = 0; k < count; ++k) e.push_back(count == 1 ? longest : shortest * std::pow(longest / shortest, double(k) / (count - 1)));
+  for (int k = 0; k < count; ++k)
+    e.push_back(count == 1 ? longest : shortest * std::pow(longest / shortest, double(k) / (count - 1)));
   return e;
 }
 

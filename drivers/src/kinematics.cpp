@@ -13,7 +13,9 @@ namespace {
 
 constexpr double kPi = std::numbers::pi;
 
-Eigen::Matrix3d rz(double a) { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix(); }
+Eigen::Matrix3d rz(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
 
 // The angle equivalent to `a` (modulo a full turn) nearest `near` among those within the axis's
 // soft limits, or nearest `near` outright where none is (the safety check then refuses it).
@@ -76,14 +78,20 @@ double RigPose::separation() const {
 
 double& Joints::operator[](AxisRole r) {
   switch (r) {
-    case AxisRole::turntable: return turntable;
-    case AxisRole::camera_elevation: return camera_elevation;
-    case AxisRole::light_azimuth: return light_azimuth;
-    case AxisRole::light_elevation: return light_elevation;
+    case AxisRole::turntable:
+      return turntable;
+    case AxisRole::camera_elevation:
+      return camera_elevation;
+    case AxisRole::light_azimuth:
+      return light_azimuth;
+    case AxisRole::light_elevation:
+      return light_elevation;
   }
   return turntable;
 }
-double Joints::operator[](AxisRole r) const { return const_cast<Joints&>(*this)[r]; }
+double Joints::operator[](AxisRole r) const {
+  return const_cast<Joints&>(*this)[r];
+}
 
 GantryKinematics::GantryKinematics(const RigConfig& rig)
     : camera_{rig.camera_radius, rig.camera_pivot_height, rig.camera_side_offset},
@@ -117,16 +125,18 @@ std::variant<Joints, std::string> GantryKinematics::inverse(const Eigen::Vector3
   const auto cam = arm_angles("camera", camera, camera_.pivot_height, camera_.radius, camera_.side_offset);
   if (auto* why = std::get_if<std::string>(&cam)) return *why;
   const bool cam_on_axis = std::hypot(camera.x(), camera.y()) <= 1e-12;  // any turn will do
-  j.turntable = cam_on_axis ? near.turntable
-                            : nearest_turn(-std::get<ArmAngles>(cam).turn, near.turntable, turntable_.min, turntable_.max);
+  j.turntable = cam_on_axis
+                    ? near.turntable
+                    : nearest_turn(-std::get<ArmAngles>(cam).turn, near.turntable, turntable_.min, turntable_.max);
   j.camera_elevation = std::get<ArmAngles>(cam).tilt;
   const Eigen::Vector3d light_world = rz(j.turntable) * light;
   const auto lamp = arm_angles("light", light_world, light_.pivot_height, light_.radius, light_.side_offset);
   if (auto* why = std::get_if<std::string>(&lamp)) return *why;
   j.light_elevation = std::get<ArmAngles>(lamp).tilt;
-  j.light_azimuth = std::hypot(light_world.x(), light_world.y()) <= 1e-12
-                        ? near.light_azimuth
-                        : nearest_turn(std::get<ArmAngles>(lamp).turn, near.light_azimuth, light_azimuth_.min, light_azimuth_.max);
+  j.light_azimuth =
+      std::hypot(light_world.x(), light_world.y()) <= 1e-12
+          ? near.light_azimuth
+          : nearest_turn(std::get<ArmAngles>(lamp).turn, near.light_azimuth, light_azimuth_.min, light_azimuth_.max);
   return j;
 }
 

@@ -9,9 +9,12 @@ namespace gonio::drivers {
 
 const char* to_string(LightState s) {
   switch (s) {
-    case LightState::off: return "off";
-    case LightState::on: return "on";
-    case LightState::fault: return "fault";
+    case LightState::off:
+      return "off";
+    case LightState::on:
+      return "on";
+    case LightState::fault:
+      return "fault";
   }
   return "?";
 }
@@ -141,8 +144,12 @@ class LibusbTransport final : public UsbTransport {
 
 }  // namespace
 
-std::unique_ptr<Light> make_fixed_light() { return std::make_unique<FixedLight>(); }
-std::unique_ptr<UsbTransport> make_libusb_transport() { return std::make_unique<LibusbTransport>(); }
+std::unique_ptr<Light> make_fixed_light() {
+  return std::make_unique<FixedLight>();
+}
+std::unique_ptr<UsbTransport> make_libusb_transport() {
+  return std::make_unique<LibusbTransport>();
+}
 std::unique_ptr<Light> make_usb_light(const UsbLightConfig& config, std::unique_ptr<UsbTransport> transport) {
   return std::make_unique<UsbLight>(config, std::move(transport));
 }

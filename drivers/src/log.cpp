@@ -26,7 +26,8 @@ std::shared_ptr<spdlog::logger> logger(const std::string& module) {
 void set_log_level(const std::string& level) {
   const auto l = spdlog::level::from_str(level);
   if (l == spdlog::level::off && level != "off")
-    throw std::invalid_argument("the log level must be trace, debug, info, warn, error, critical or off, not '" + level + "'");
+    throw std::invalid_argument("the log level must be trace, debug, info, warn, error, critical or off, not '" +
+                                level + "'");
   std::lock_guard lock(g_mutex);
   g_level = l;
   spdlog::apply_all([&](const std::shared_ptr<spdlog::logger>& lg) {

@@ -27,12 +27,18 @@ std::string deg(double r) {
 
 const char* to_string(AxisState s) {
   switch (s) {
-    case AxisState::configured: return "configured";
-    case AxisState::homing: return "homing";
-    case AxisState::ready: return "ready";
-    case AxisState::moving: return "moving";
-    case AxisState::fault: return "fault";
-    case AxisState::estopped: return "estopped";
+    case AxisState::configured:
+      return "configured";
+    case AxisState::homing:
+      return "homing";
+    case AxisState::ready:
+      return "ready";
+    case AxisState::moving:
+      return "moving";
+    case AxisState::fault:
+      return "fault";
+    case AxisState::estopped:
+      return "estopped";
   }
   return "?";
 }
@@ -47,8 +53,12 @@ double trapezoid_time(double distance, double v, double a) {
 ModbusAxis::ModbusAxis(AxisConfig config, std::shared_ptr<ModbusLink> link)
     : c_(std::move(config)), link_(std::move(link)) {}
 
-std::int64_t ModbusAxis::counts(double r) const { return std::llround(r * c_.counts_per_radian); }
-double ModbusAxis::radians(std::int64_t n) const { return static_cast<double>(n) / c_.counts_per_radian; }
+std::int64_t ModbusAxis::counts(double r) const {
+  return std::llround(r * c_.counts_per_radian);
+}
+double ModbusAxis::radians(std::int64_t n) const {
+  return static_cast<double>(n) / c_.counts_per_radian;
+}
 
 void ModbusAxis::fault(const std::string& why) {
   state_ = AxisState::fault;
@@ -80,7 +90,8 @@ AxisReading ModbusAxis::read(Retry retry) {
       get(p.fault_code, 1, &code);
     }
   } catch (const LinkError& e) {
-    if (state_ == AxisState::moving || state_ == AxisState::homing) fault(std::string("link lost during motion: ") + e.what());
+    if (state_ == AxisState::moving || state_ == AxisState::homing)
+      fault(std::string("link lost during motion: ") + e.what());
     throw;
   }
   AxisReading r;
@@ -145,8 +156,8 @@ std::string ModbusAxis::why_towards_switch(double position) const {
   const bool high = limit_high_ && position > position_, low = limit_low_ && position < position_;
   if (!high && !low) return {};
   return "axis '" + c_.name + "': the " + (high ? "high" : "low") + " limit switch is pressed: " + deg(position) +
-         " is towards it from " + deg(position_) + "; only motion away from it (" + (high ? "below" : "above") +
-         " " + deg(position_) + ") is allowed until the switch is released";
+         " is towards it from " + deg(position_) + "; only motion away from it (" + (high ? "below" : "above") + " " +
+         deg(position_) + ") is allowed until the switch is released";
 }
 
 std::string ModbusAxis::why_not_ready() const {
@@ -236,7 +247,8 @@ void ModbusAxis::stop() {
     control(p.enable | p.quick_stop);
     control(p.enable);
   }
-  if (state_ == AxisState::moving || state_ == AxisState::homing) state_ = homed_ ? AxisState::ready : AxisState::configured;
+  if (state_ == AxisState::moving || state_ == AxisState::homing)
+    state_ = homed_ ? AxisState::ready : AxisState::configured;
 }
 
 void ModbusAxis::quick_stop() {

@@ -10,7 +10,8 @@ namespace {
 class ModbusLight final : public Light {
  public:
   ModbusLight(std::shared_ptr<ModbusLink> link, ModbusLightConfig c) : link_(std::move(link)), c_(c) {
-    if (c_.full_scale < 1 || c_.full_scale > 65535) throw LightError("the Modbus lamp's full scale must lie in [1, 65535]");
+    if (c_.full_scale < 1 || c_.full_scale > 65535)
+      throw LightError("the Modbus lamp's full scale must lie in [1, 65535]");
     std::uint16_t on = 0, level = 0;
     try {
       link_->read(c_.unit, c_.switch_register, 1, &on);

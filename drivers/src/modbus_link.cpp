@@ -80,7 +80,9 @@ void ModbusLink::fail_locked(const std::string& what) {
 namespace {
 // The peer closed the connection (it restarted, something between dropped it): worth one more
 // try on a fresh connection. A timeout is not: a peer that hangs must become a fault quickly.
-bool connection_lost(int err) { return err == ECONNRESET || err == EPIPE || err == ENOTCONN || err == EBADF; }
+bool connection_lost(int err) {
+  return err == ECONNRESET || err == EPIPE || err == ENOTCONN || err == EBADF;
+}
 }  // namespace
 
 template <class Request>
@@ -99,7 +101,8 @@ void ModbusLink::request_locked(std::unique_lock<std::mutex>& lock, int retries,
 void ModbusLink::read(int unit, int address, int count, std::uint16_t* out) {
   std::unique_lock lock(mutex_);
   request_locked(lock, c_.reconnect_attempts,
-                 "reading " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit),
+                 "reading " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " +
+                     std::to_string(unit),
                  [&] {
                    modbus_set_slave(ctx_, unit);
                    return modbus_read_registers(ctx_, address, count, out) == count;
@@ -118,7 +121,8 @@ void ModbusLink::write_locked(std::unique_lock<std::mutex>& lock, int retries, i
                               const std::uint16_t* values) {
   // Holding registers take the same values twice without harm, so a write may be repeated.
   request_locked(lock, retries,
-                 "writing " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " + std::to_string(unit),
+                 "writing " + std::to_string(count) + " registers at " + std::to_string(address) + " of unit " +
+                     std::to_string(unit),
                  [&] {
                    modbus_set_slave(ctx_, unit);
                    return modbus_write_registers(ctx_, address, count, values) == count;

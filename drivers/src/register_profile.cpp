@@ -36,14 +36,16 @@ std::int64_t RegisterProfile::decode(const std::uint16_t* regs, int bits) const 
 std::string RegisterProfile::validate() const {
   for (int w : {width, velocity_width, acceleration_width})
     if (w != 16 && w != 32) return "widths must be 16 or 32";
-  if (!(velocity_unit > 0) || !(acceleration_unit > 0) || !std::isfinite(velocity_unit) || !std::isfinite(acceleration_unit))
+  if (!(velocity_unit > 0) || !(acceleration_unit > 0) || !std::isfinite(velocity_unit) ||
+      !std::isfinite(acceleration_unit))
     return "velocity and acceleration units must be positive";
   for (int a : {target_position, actual_position, velocity, acceleration, control, status, fault_code})
     if (a < 0 || a > 65535) return "register addresses must lie in [0, 65535]";
   if (position_band < -1 || position_band > 65535) return "register addresses must lie in [0, 65535]";
   auto single = [](std::uint16_t b) { return b != 0 && (b & (b - 1)) == 0; };
   for (std::uint16_t b : {enable, home, quick_stop, fault_reset, enabled, homed, in_position, fault})
-    if (!single(b)) return "enable, home, quick stop and fault reset, and enabled, homed, in-position and fault, need one bit each";
+    if (!single(b))
+      return "enable, home, quick stop and fault reset, and enabled, homed, in-position and fault, need one bit each";
   for (std::uint16_t b : {start, stop, moving, limit_low, limit_high, quick_stopped})
     if (b != 0 && !single(b)) return "each control and status bit must be a single bit";
   const std::uint16_t commands[] = {enable, start, home, stop, quick_stop, fault_reset};

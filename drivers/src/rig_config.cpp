@@ -15,8 +15,8 @@ namespace gonio::drivers {
 
 namespace {
 
-using config::Table;
 using config::describe;
+using config::Table;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kQuarterTurn = std::numbers::pi / 2 + 1e-12;  // 90°, and what rounding adds to it
@@ -86,8 +86,8 @@ void check_layout(Table& t, const toml::table& table, const RegisterProfile& p) 
   for (const Range& r : ranges)
     if (r.first + r.words - 1 > 65535)
       t.fail(table.get(r.key), r.key,
-             "register " + std::to_string(r.first) + " holds a " + std::to_string(16 * r.words) +
-                 "-bit value in " + span(r) + ", past the last register (65535)");
+             "register " + std::to_string(r.first) + " holds a " + std::to_string(16 * r.words) + "-bit value in " +
+                 span(r) + ", past the last register (65535)");
   for (std::size_t i = 0; i < ranges.size(); ++i)
     for (std::size_t j = i + 1; j < ranges.size(); ++j) {
       const Range &a = ranges[i], &b = ranges[j];
@@ -102,17 +102,25 @@ void check_layout(Table& t, const toml::table& table, const RegisterProfile& p) 
 }
 
 // The largest magnitude a signed register of `bits` holds, each way.
-std::int64_t register_max(int bits) { return bits == 16 ? 32767 : 2147483647; }
-std::int64_t register_min(int bits) { return bits == 16 ? -32768 : -2147483648LL; }
+std::int64_t register_max(int bits) {
+  return bits == 16 ? 32767 : 2147483647;
+}
+std::int64_t register_min(int bits) {
+  return bits == 16 ? -32768 : -2147483648LL;
+}
 
 }  // namespace
 
 const char* to_string(AxisRole role) {
   switch (role) {
-    case AxisRole::turntable: return "turntable";
-    case AxisRole::camera_elevation: return "camera_elevation";
-    case AxisRole::light_azimuth: return "light_azimuth";
-    case AxisRole::light_elevation: return "light_elevation";
+    case AxisRole::turntable:
+      return "turntable";
+    case AxisRole::camera_elevation:
+      return "camera_elevation";
+    case AxisRole::light_azimuth:
+      return "light_azimuth";
+    case AxisRole::light_elevation:
+      return "light_elevation";
   }
   return "?";
 }
@@ -132,10 +140,18 @@ std::string visible(std::string_view text) {
       continue;
     }
     switch (c) {
-      case 0: out += "\\0"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
+      case 0:
+        out += "\\0";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default: {
         static const char* hex = "0123456789abcdef";
         out += "\\x";
@@ -200,12 +216,15 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
     c.light_side_offset = t.number("light_side_offset_mm", 0, -1e5, 1e5) / 1000.0;
     c.min_separation = t.number("min_separation_deg", 5, 0, 179) * kDeg;
     if (!(c.min_separation > 0))
-      t.fail(t.find("min_separation_deg"), "min_separation_deg", "must be above 0: the light arm would be let into the camera");
+      t.fail(t.find("min_separation_deg"), "min_separation_deg",
+             "must be above 0: the light arm would be let into the camera");
     // An arm's pivot above or below the object's centre by more than its radius never points at it.
     if (std::abs(c.camera_pivot_height) >= c.camera_radius)
-      t.fail(t.find("camera_pivot_height_mm"), "camera_pivot_height_mm", "must be within the camera arm's reach (camera_radius_mm)");
+      t.fail(t.find("camera_pivot_height_mm"), "camera_pivot_height_mm",
+             "must be within the camera arm's reach (camera_radius_mm)");
     if (std::abs(c.light_pivot_height) >= c.light_radius)
-      t.fail(t.find("light_pivot_height_mm"), "light_pivot_height_mm", "must be within the light arm's reach (light_radius_mm)");
+      t.fail(t.find("light_pivot_height_mm"), "light_pivot_height_mm",
+             "must be within the light arm's reach (light_radius_mm)");
     t.no_unknown_keys();
   } else {
     top.fail(nullptr, "geometry", "missing");
@@ -221,17 +240,25 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
     Table t(*node.as_table(), where, file);
     AxisConfig a;
     a.name = t.text("name", "", true);
-    if (a.name.empty() || std::any_of(a.name.begin(), a.name.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7f; }))
+    if (a.name.empty() ||
+        std::any_of(a.name.begin(), a.name.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7f; }))
       t.fail(t.find("name"), "name", "must be a name (not empty, no control characters)");
     if (!names.insert(a.name).second) t.fail(t.find("name"), "name", "'" + a.name + "' is used twice");
     const std::string role = t.text("role", "", true);
-    if (role == "turntable") a.role = AxisRole::turntable;
-    else if (role == "camera_elevation") a.role = AxisRole::camera_elevation;
-    else if (role == "light_azimuth") a.role = AxisRole::light_azimuth;
-    else if (role == "light_elevation") a.role = AxisRole::light_elevation;
-    else t.fail(t.find("role"), "role", "'" + role + "' is not turntable, camera_elevation, light_azimuth or light_elevation");
+    if (role == "turntable")
+      a.role = AxisRole::turntable;
+    else if (role == "camera_elevation")
+      a.role = AxisRole::camera_elevation;
+    else if (role == "light_azimuth")
+      a.role = AxisRole::light_azimuth;
+    else if (role == "light_elevation")
+      a.role = AxisRole::light_elevation;
+    else
+      t.fail(t.find("role"), "role",
+             "'" + role + "' is not turntable, camera_elevation, light_azimuth or light_elevation");
     a.unit = t.integer("unit", 1, 1, 247);
-    if (!units.insert(a.unit).second) t.fail(t.find("unit"), "unit", "unit " + std::to_string(a.unit) + " is used twice");
+    if (!units.insert(a.unit).second)
+      t.fail(t.find("unit"), "unit", "unit " + std::to_string(a.unit) + " is used twice");
     a.counts_per_radian = t.number("counts_per_degree", 0, 1e-3, 1e9, true) / kDeg;
     a.soft_min = t.number("soft_min_deg", 0, -3600, 3600, true) * kDeg;
     a.soft_max = t.number("soft_max_deg", 0, -3600, 3600, true) * kDeg;
@@ -239,8 +266,10 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
     // An elevation is measured from the horizon: past ±90° the arm would be over the zenith,
     // which the kinematics cannot mean.
     if (a.role == AxisRole::camera_elevation || a.role == AxisRole::light_elevation) {
-      if (a.soft_min < -kQuarterTurn) t.fail(t.find("soft_min_deg"), "soft_min_deg", "an elevation arm's limit must lie within ±90°");
-      if (a.soft_max > kQuarterTurn) t.fail(t.find("soft_max_deg"), "soft_max_deg", "an elevation arm's limit must lie within ±90°");
+      if (a.soft_min < -kQuarterTurn)
+        t.fail(t.find("soft_min_deg"), "soft_min_deg", "an elevation arm's limit must lie within ±90°");
+      if (a.soft_max > kQuarterTurn)
+        t.fail(t.find("soft_max_deg"), "soft_max_deg", "an elevation arm's limit must lie within ±90°");
     }
     a.max_velocity = t.number("max_velocity_deg_s", 0, 1e-3, 1e5, true) * kDeg;
     a.max_acceleration = t.number("max_acceleration_deg_s2", 0, 1e-3, 1e6, true) * kDeg;
@@ -261,7 +290,8 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
       std::ostringstream s;
       s.precision(10);
       s << "is " << n << " " << what << " at " << a.counts_per_radian * kDeg << " counts/deg, beyond the " << bits
-        << "-bit register of profile '" << profile << "' (" << register_min(bits) << " to " << register_max(bits) << ")";
+        << "-bit register of profile '" << profile << "' (" << register_min(bits) << " to " << register_max(bits)
+        << ")";
       t.fail(t.find(key), key, s.str());
     };
     const int pw = a.profile.width;
@@ -275,20 +305,24 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
          a.profile.acceleration_width, "acceleration steps");
     // Commands are rounded down to whole register steps, never above the maxima; a maximum
     // below one step could not be commanded at all.
-    const double v_step = a.profile.velocity_unit / a.counts_per_radian, a_step = a.profile.acceleration_unit / a.counts_per_radian;
+    const double v_step = a.profile.velocity_unit / a.counts_per_radian,
+                 a_step = a.profile.acceleration_unit / a.counts_per_radian;
     if (a.max_velocity < v_step)
       t.fail(t.find("max_velocity_deg_s"), "max_velocity_deg_s",
              "is below one velocity step of profile '" + profile + "' (" + std::to_string(v_step / kDeg) + " deg/s)");
     if (a.max_acceleration < a_step)
       t.fail(t.find("max_acceleration_deg_s2"), "max_acceleration_deg_s2",
-             "is below one acceleration step of profile '" + profile + "' (" + std::to_string(a_step / kDeg) + " deg/s^2)");
+             "is below one acceleration step of profile '" + profile + "' (" + std::to_string(a_step / kDeg) +
+                 " deg/s^2)");
     t.no_unknown_keys();
     c.axes.push_back(a);
   }
-  for (AxisRole r : {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation}) {
+  for (AxisRole r :
+       {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation}) {
     int n = 0;
     for (const auto& a : c.axes) n += a.role == r;
-    if (n != 1) top.fail(axes, "axis", std::string("needs exactly one ") + to_string(r) + " axis, has " + std::to_string(n));
+    if (n != 1)
+      top.fail(axes, "axis", std::string("needs exactly one ") + to_string(r) + " axis, has " + std::to_string(n));
   }
   if (const auto* n = top.find("camera")) {
     if (!n->is_table()) top.fail(n, "camera", "must be a table");
@@ -303,8 +337,10 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
     const std::string format = t.text("format", "Mono16");
     const auto pf = pixel_format_named(format);
     if (!pf)
-      t.fail(t.find("format"), "format",
-             "'" + format + "' is not Mono8, Mono16, BayerRG8, BayerGR8, BayerGB8, BayerBG8 (or their 16-bit forms), RGB8 or RGB16");
+      t.fail(
+          t.find("format"), "format",
+          "'" + format +
+              "' is not Mono8, Mono16, BayerRG8, BayerGR8, BayerGB8, BayerBG8 (or their 16-bit forms), RGB8 or RGB16");
     c.camera.format = *pf;
     c.camera.width = t.integer("width", 640, 1, 16384);
     c.camera.height = t.integer("height", 480, 1, 16384);
@@ -331,7 +367,8 @@ RigConfig RigConfig::parse(const std::string& text, const std::string& file, Fil
     if (!n->is_table()) top.fail(n, "light", "must be a table");
     Table t(*n->as_table(), "light", file);
     c.light.driver = t.text("driver", "virtual");
-    if (c.light.driver != "virtual" && c.light.driver != "fixed" && c.light.driver != "usb" && c.light.driver != "modbus")
+    if (c.light.driver != "virtual" && c.light.driver != "fixed" && c.light.driver != "usb" &&
+        c.light.driver != "modbus")
       t.fail(t.find("driver"), "driver", "'" + c.light.driver + "' is not virtual, fixed, usb or modbus");
     c.light.vendor = static_cast<std::uint16_t>(t.integer("vendor", 0, 0, 65535));
     c.light.product = static_cast<std::uint16_t>(t.integer("product", 0, 0, 65535));

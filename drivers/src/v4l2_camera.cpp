@@ -49,18 +49,30 @@ std::string fourcc(std::uint32_t f) {
 // The V4L2 format that carries a pixel format (0: none does).
 std::uint32_t fourcc_of(PixelFormat f) {
   switch (f) {
-    case PixelFormat::mono8: return V4L2_PIX_FMT_GREY;
-    case PixelFormat::mono16: return V4L2_PIX_FMT_Y16;
-    case PixelFormat::bayer_rg8: return V4L2_PIX_FMT_SRGGB8;
-    case PixelFormat::bayer_gr8: return V4L2_PIX_FMT_SGRBG8;
-    case PixelFormat::bayer_gb8: return V4L2_PIX_FMT_SGBRG8;
-    case PixelFormat::bayer_bg8: return V4L2_PIX_FMT_SBGGR8;
-    case PixelFormat::bayer_rg16: return V4L2_PIX_FMT_SRGGB16;
-    case PixelFormat::bayer_gr16: return V4L2_PIX_FMT_SGRBG16;
-    case PixelFormat::bayer_gb16: return V4L2_PIX_FMT_SGBRG16;
-    case PixelFormat::bayer_bg16: return V4L2_PIX_FMT_SBGGR16;
-    case PixelFormat::rgb8: return V4L2_PIX_FMT_RGB24;
-    case PixelFormat::rgb16: return 0;
+    case PixelFormat::mono8:
+      return V4L2_PIX_FMT_GREY;
+    case PixelFormat::mono16:
+      return V4L2_PIX_FMT_Y16;
+    case PixelFormat::bayer_rg8:
+      return V4L2_PIX_FMT_SRGGB8;
+    case PixelFormat::bayer_gr8:
+      return V4L2_PIX_FMT_SGRBG8;
+    case PixelFormat::bayer_gb8:
+      return V4L2_PIX_FMT_SGBRG8;
+    case PixelFormat::bayer_bg8:
+      return V4L2_PIX_FMT_SBGGR8;
+    case PixelFormat::bayer_rg16:
+      return V4L2_PIX_FMT_SRGGB16;
+    case PixelFormat::bayer_gr16:
+      return V4L2_PIX_FMT_SGRBG16;
+    case PixelFormat::bayer_gb16:
+      return V4L2_PIX_FMT_SGBRG16;
+    case PixelFormat::bayer_bg16:
+      return V4L2_PIX_FMT_SBGGR16;
+    case PixelFormat::rgb8:
+      return V4L2_PIX_FMT_RGB24;
+    case PixelFormat::rgb16:
+      return 0;
   }
   return 0;
 }
@@ -73,7 +85,8 @@ class V4l2Camera final : public Camera {
   std::string id() const override { return path_; }
 
   void set_exposure(double seconds) override {
-    if (!(seconds > 0) || !std::isfinite(seconds)) throw CameraError("the exposure must be a positive number of seconds");
+    if (!(seconds > 0) || !std::isfinite(seconds))
+      throw CameraError("the exposure must be a positive number of seconds");
     control(V4L2_CID_EXPOSURE_AUTO, V4L2_EXPOSURE_MANUAL, "turning auto-exposure off");
     // V4L2's absolute exposure counts 100 microseconds.
     control(V4L2_CID_EXPOSURE_ABSOLUTE, std::max(1l, std::lround(seconds * 1e4)), "setting the exposure");
@@ -269,7 +282,9 @@ class V4l2Camera final : public Camera {
 
 }  // namespace
 
-std::shared_ptr<V4l2Io> system_v4l2_io() { return std::make_shared<SystemIo>(); }
+std::shared_ptr<V4l2Io> system_v4l2_io() {
+  return std::make_shared<SystemIo>();
+}
 
 std::unique_ptr<Camera> open_v4l2_camera(const std::string& path, std::shared_ptr<V4l2Io> io) {
   return std::make_unique<V4l2Camera>(path, std::move(io));

@@ -7,8 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <stdexcept>
 #include <sstream>
+#include <stdexcept>
 #include <vector>
 
 #include <glm/gtc/type_ptr.hpp>
@@ -53,9 +53,9 @@ EGLContext make_context(EGLDisplay display, std::string& why) {
     eglTerminate(display);
     return EGL_NO_CONTEXT;
   }
-  const EGLint attributes[] = {EGL_CONTEXT_MAJOR_VERSION, 4, EGL_CONTEXT_MINOR_VERSION, 3,
-                               EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
-                               EGL_NONE};
+  const EGLint attributes[] = {
+      EGL_CONTEXT_MAJOR_VERSION,           4,       EGL_CONTEXT_MINOR_VERSION, 3, EGL_CONTEXT_OPENGL_PROFILE_MASK,
+      EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
   EGLContext context = eglCreateContext(display, EGL_NO_CONFIG_KHR, EGL_NO_CONTEXT, attributes);
   if (context == EGL_NO_CONTEXT) {
     why = egl_error("eglCreateContext(OpenGL 4.3 core)");
@@ -94,8 +94,7 @@ GlContext::~GlContext() {
 }
 
 void GlContext::make_current() const {
-  if (!eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, context_))
-    throw GpuError(egl_error("eglMakeCurrent"));
+  if (!eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, context_)) throw GpuError(egl_error("eglMakeCurrent"));
 }
 
 std::unique_ptr<GlContext> GlContext::create() {
@@ -110,7 +109,8 @@ std::unique_ptr<GlContext> GlContext::create() {
     EGLint count = 0;
     if (query_devices(16, devices, &count) && count > 0) {
       // Graphics cards before software devices (Mesa lists llvmpipe as one).
-      auto query_string = reinterpret_cast<PFNEGLQUERYDEVICESTRINGEXTPROC>(eglGetProcAddress("eglQueryDeviceStringEXT"));
+      auto query_string =
+          reinterpret_cast<PFNEGLQUERYDEVICESTRINGEXTPROC>(eglGetProcAddress("eglQueryDeviceStringEXT"));
       std::vector<EGLDeviceEXT> hardware, software;
       for (EGLint i = 0; i < count; ++i) {
         const char* ext = query_string ? query_string(devices[i], EGL_EXTENSIONS) : nullptr;
@@ -155,8 +155,8 @@ std::unique_ptr<GlContext> GlContext::create() {
       continue;
     }
     const std::string renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
-    const bool software = renderer.find("llvmpipe") != std::string::npos ||
-                          renderer.find("softpipe") != std::string::npos;
+    const bool software =
+        renderer.find("llvmpipe") != std::string::npos || renderer.find("softpipe") != std::string::npos;
     return std::unique_ptr<GlContext>(new GlContext(display, context, d.str(), software));
   }
   std::string all = "no headless OpenGL 4.3 context";
@@ -205,7 +205,9 @@ Program make_program(std::initializer_list<std::pair<GLenum, const char*>> stage
   return program;
 }
 
-GLint uniform(const Program& p, const char* name) { return glGetUniformLocation(p.get(), name); }
+GLint uniform(const Program& p, const char* name) {
+  return glGetUniformLocation(p.get(), name);
+}
 
 void set_matrix(const Program& program, const char* name, const glm::dmat4& m) {
   const glm::mat4 f(m);
@@ -222,7 +224,8 @@ void aim_depth_program(const Program& depth, const Eigen::Vector3d& eye) {
   // The image frames the unit sphere: a half-angle whose tangent is 1 / sqrt(d^2 - 1), over NDC's [-1, 1].
   const double focal = std::sqrt(d * d - 1.0);
   set_matrix(depth, "clip_from_object",
-             clip_from_view(focal, focal, 1.0, 1.0, 2, 2, std::max(1e-3, d - 1.001), d + 1.001) * view_from_object(rows, -rows * eye));
+             clip_from_view(focal, focal, 1.0, 1.0, 2, 2, std::max(1e-3, d - 1.001), d + 1.001) *
+                 view_from_object(rows, -rows * eye));
 }
 
 }  // namespace gonio::gpu

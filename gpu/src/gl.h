@@ -46,12 +46,24 @@ class GlName {
 };
 
 namespace detail {
-inline void delete_buffer(GLuint id) { glDeleteBuffers(1, &id); }
-inline void delete_texture(GLuint id) { glDeleteTextures(1, &id); }
-inline void delete_framebuffer(GLuint id) { glDeleteFramebuffers(1, &id); }
-inline void delete_renderbuffer(GLuint id) { glDeleteRenderbuffers(1, &id); }
-inline void delete_vertex_array(GLuint id) { glDeleteVertexArrays(1, &id); }
-inline void delete_program(GLuint id) { glDeleteProgram(id); }
+inline void delete_buffer(GLuint id) {
+  glDeleteBuffers(1, &id);
+}
+inline void delete_texture(GLuint id) {
+  glDeleteTextures(1, &id);
+}
+inline void delete_framebuffer(GLuint id) {
+  glDeleteFramebuffers(1, &id);
+}
+inline void delete_renderbuffer(GLuint id) {
+  glDeleteRenderbuffers(1, &id);
+}
+inline void delete_vertex_array(GLuint id) {
+  glDeleteVertexArrays(1, &id);
+}
+inline void delete_program(GLuint id) {
+  glDeleteProgram(id);
+}
 }  // namespace detail
 
 using Buffer = GlName<detail::delete_buffer>;

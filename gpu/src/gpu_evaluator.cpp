@@ -32,7 +32,9 @@ constexpr std::size_t kPartialsBudgetBytes = std::size_t(64) << 20;
 
 using Key = gp::PositionKey;
 using KeyHash = gp::PositionKeyHash;
-Key key_of(const Eigen::Vector3d& p) { return Key(p); }
+Key key_of(const Eigen::Vector3d& p) {
+  return Key(p);
+}
 
 class GpuEvaluator final : public gp::Evaluator {
  public:
@@ -46,8 +48,7 @@ class GpuEvaluator final : public gp::Evaluator {
         words_(static_cast<int>(2 * words64_)),
         groups_((texels_ + kGainGroup - 1) / kGainGroup),
         depth_resolution_(s_.depth.resolution) {
-    if (s_.model->parameter_count() != 4)
-      throw GpuError("the GPU evaluator supports 4-parameter BRDF models");
+    if (s_.model->parameter_count() != 4) throw GpuError("the GPU evaluator supports 4-parameter BRDF models");
     if (o_.objective != gp::Objective::spatially_varying)
       throw GpuError("the GPU evaluator computes the spatially varying objective only");
     if (auto why = o_.validate(); !why.empty()) throw std::invalid_argument(why);
@@ -99,7 +100,8 @@ class GpuEvaluator final : public gp::Evaluator {
   void rebase(std::span<const double> beta, std::span<const gp::View> committed) override {
     gp::check_parameters(*s_.model, s_.texels.size(), beta);
     s_.beta.assign(beta.begin(), beta.end());
-    glNamedBufferSubData(beta_buffer_.get(), 0, static_cast<GLsizeiptr>(s_.beta.size() * sizeof(double)), s_.beta.data());
+    glNamedBufferSubData(beta_buffer_.get(), 0, static_cast<GLsizeiptr>(s_.beta.size() * sizeof(double)),
+                         s_.beta.data());
     check_gl("uploading new parameters");
     field_ = gp::UncertaintyField(s_.texels.size(), s_.model->parameter_count(), o_.uncertainty);
     for (const gp::View& v : committed) commit(v);
@@ -137,7 +139,8 @@ class GpuEvaluator final : public gp::Evaluator {
       t[i].position[3] = t[i].normal[3] = t[i].tangent[3] = t[i].bitangent[3] = 0.0;
     }
     texel_buffer_ = make_buffer(static_cast<GLsizeiptr>(t.size() * sizeof(GpuTexel)), t.data(), GL_STATIC_DRAW);
-    beta_buffer_ = make_buffer(static_cast<GLsizeiptr>(s_.beta.size() * sizeof(double)), s_.beta.data(), GL_STATIC_DRAW);
+    beta_buffer_ =
+        make_buffer(static_cast<GLsizeiptr>(s_.beta.size() * sizeof(double)), s_.beta.data(), GL_STATIC_DRAW);
 
     // The occluding mesh, or a lone triangle far behind everything where nothing occludes.
     std::vector<float> vertices;
@@ -152,8 +155,10 @@ class GpuEvaluator final : public gp::Evaluator {
     GLuint vao = 0;
     glCreateVertexArrays(1, &vao);
     vao_ = VertexArray(vao);
-    vertex_buffer_ = make_buffer(static_cast<GLsizeiptr>(vertices.size() * sizeof(float)), vertices.data(), GL_STATIC_DRAW);
-    index_buffer_ = make_buffer(static_cast<GLsizeiptr>(indices.size() * sizeof(std::uint32_t)), indices.data(), GL_STATIC_DRAW);
+    vertex_buffer_ =
+        make_buffer(static_cast<GLsizeiptr>(vertices.size() * sizeof(float)), vertices.data(), GL_STATIC_DRAW);
+    index_buffer_ =
+        make_buffer(static_cast<GLsizeiptr>(indices.size() * sizeof(std::uint32_t)), indices.data(), GL_STATIC_DRAW);
     glVertexArrayVertexBuffer(vao, 0, vertex_buffer_.get(), 0, 3 * sizeof(float));
     glVertexArrayElementBuffer(vao, index_buffer_.get());
     glEnableVertexArrayAttrib(vao, 0);

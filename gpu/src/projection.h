@@ -10,7 +10,8 @@
 namespace gonio::gpu {
 
 // A pinhole of focal lengths fx, fy and principal point cx, cy (pixels) on a width x height image.
-inline glm::dmat4 clip_from_view(double fx, double fy, double cx, double cy, int width, int height, double near, double far) {
+inline glm::dmat4 clip_from_view(double fx, double fy, double cx, double cy, int width, int height, double near,
+                                 double far) {
   glm::dmat4 p(0.0);  // GLM is column-major: p[column][row]
   p[0][0] = 2.0 * fx / width;
   p[2][0] = 2.0 * cx / width - 1.0;

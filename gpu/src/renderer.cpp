@@ -63,8 +63,10 @@ Renderer::Renderer(const planner::Mesh& mesh, const planner::SurfaceAtlas& atlas
   if (atlas.corner_uv.size() != 3 * mesh.triangles.size())
     throw std::invalid_argument("the atlas was not made for this mesh");
   m.context = GlContext::create();
-  m.depth = make_program({{GL_VERTEX_SHADER, shaders::kDepthVert}, {GL_FRAGMENT_SHADER, shaders::kDepthFrag}}, "depth shaders");
-  m.shade = make_program({{GL_VERTEX_SHADER, shaders::kRenderVert}, {GL_FRAGMENT_SHADER, shaders::kRenderFrag}}, "render shaders");
+  m.depth = make_program({{GL_VERTEX_SHADER, shaders::kDepthVert}, {GL_FRAGMENT_SHADER, shaders::kDepthFrag}},
+                         "depth shaders");
+  m.shade = make_program({{GL_VERTEX_SHADER, shaders::kRenderVert}, {GL_FRAGMENT_SHADER, shaders::kRenderFrag}},
+                         "render shaders");
 
   // Per corner: position, shading normal, atlas uv.
   std::vector<float> v;
@@ -74,7 +76,8 @@ Renderer::Renderer(const planner::Mesh& mesh, const planner::SurfaceAtlas& atlas
       const auto& p = mesh.positions[mesh.triangles[t][c]];
       const auto& n = mesh.corner_normals[3 * t + c];
       const auto& uv = atlas.corner_uv[3 * t + c];
-      v.insert(v.end(), {float(p.x()), float(p.y()), float(p.z()), float(n.x()), float(n.y()), float(n.z()), uv.x(), uv.y()});
+      v.insert(v.end(),
+               {float(p.x()), float(p.y()), float(p.z()), float(n.x()), float(n.y()), float(n.z()), uv.x(), uv.y()});
     }
   m.vertex_count = static_cast<GLsizei>(v.size() / 8);
   m.vertices = make_buffer(static_cast<GLsizeiptr>(v.size() * sizeof(float)), v.data(), GL_STATIC_DRAW);
@@ -224,8 +227,10 @@ RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& li
   out.radiance.resize(n);
   std::vector<std::uint8_t> masks(2 * n);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
-  glGetTextureImage(m.image_color.get(), 0, GL_RED, GL_FLOAT, static_cast<GLsizei>(n * sizeof(float)), out.radiance.data());
-  glGetTextureImage(m.image_masks.get(), 0, GL_RG_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(masks.size()), masks.data());
+  glGetTextureImage(m.image_color.get(), 0, GL_RED, GL_FLOAT, static_cast<GLsizei>(n * sizeof(float)),
+                    out.radiance.data());
+  glGetTextureImage(m.image_masks.get(), 0, GL_RG_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(masks.size()),
+                    masks.data());
   check_gl("reading the image back");
   out.object.resize(n);
   out.shadow.resize(n);

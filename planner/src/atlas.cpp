@@ -11,7 +11,6 @@
 
 namespace gonio::planner {
 
-
 namespace {
 
 Eigen::Vector3d any_perpendicular(const Eigen::Vector3d& n) {
@@ -64,8 +63,9 @@ Texel make_texel(const Mesh& mesh, std::size_t t, double l0, double l1, double l
   const auto& tri = mesh.triangles[t];
   Texel tx;
   tx.position = l0 * mesh.positions[tri[0]] + l1 * mesh.positions[tri[1]] + l2 * mesh.positions[tri[2]];
-  tx.normal = (l0 * mesh.corner_normals[3 * t] + l1 * mesh.corner_normals[3 * t + 1] +
-               l2 * mesh.corner_normals[3 * t + 2]).normalized();
+  tx.normal =
+      (l0 * mesh.corner_normals[3 * t] + l1 * mesh.corner_normals[3 * t + 1] + l2 * mesh.corner_normals[3 * t + 2])
+          .normalized();
   tx.tangent = any_perpendicular(tx.normal);
   tx.bitangent = tx.normal.cross(tx.tangent);
   tx.x = x;
@@ -77,7 +77,8 @@ Texel make_texel(const Mesh& mesh, std::size_t t, double l0, double l1, double l
 double triangle_area(const Mesh& mesh, std::size_t t) {
   const auto& tri = mesh.triangles[t];
   return 0.5 * (mesh.positions[tri[1]] - mesh.positions[tri[0]])
-                   .cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]).norm();
+                   .cross(mesh.positions[tri[2]] - mesh.positions[tri[0]])
+                   .norm();
 }
 
 // Lays every triangle onto the atlas (uv: 3 atlas-pixel corners per triangle) and fills the
@@ -114,8 +115,8 @@ double fill(const Mesh& mesh, const std::vector<Eigen::Vector2d>& uv, SurfaceAtl
 // One square cell per pair of triangles, its side proportional to the square root of their
 // area, packed on shelves. A cell of side c holds the lower triangle (texel centres with
 // i + j <= c - 2) and the upper one (i + j >= c); the diagonal between them stays empty.
-bool pack_cells(const std::vector<double>& areas, double scale, int R,
-                std::vector<Eigen::Vector2d>* uv, const std::vector<int>& order) {
+bool pack_cells(const std::vector<double>& areas, double scale, int R, std::vector<Eigen::Vector2d>* uv,
+                const std::vector<int>& order) {
   if (uv) uv->assign(3 * areas.size(), Eigen::Vector2d::Zero());
   int x = 0, y = 0, shelf = 0;
   for (std::size_t k = 0; k < order.size(); k += 2) {
@@ -194,17 +195,16 @@ void sampled_layout(const Mesh& mesh, SurfaceAtlas& atlas) {
       atlas.texels.push_back(make_texel(mesh, t, 1.0 - r1 - r2, r1, r2, x, y));
       atlas.texels.back().area = total / double(n);
       if (j == 0)
-        for (int c = 0; c < 3; ++c)
-          atlas.corner_uv[3 * t + c] = Eigen::Vector2f((x + 0.5f) / R, (y + 0.5f) / R);
+        for (int c = 0; c < 3; ++c) atlas.corner_uv[3 * t + c] = Eigen::Vector2f((x + 0.5f) / R, (y + 0.5f) / R);
     }
   }
 }
 
 // How well an atlas made from the mesh's UVs samples the surface.
 struct UvQuality {
-  double overlap = 0.0;     // fraction of covered texels claimed twice
-  double unsampled = 0.0;   // fraction of the surface area in triangles without a texel
-  double spread = 1.0;      // 90th / 10th percentile of the area a texel stands for
+  double overlap = 0.0;    // fraction of covered texels claimed twice
+  double unsampled = 0.0;  // fraction of the surface area in triangles without a texel
+  double spread = 1.0;     // 90th / 10th percentile of the area a texel stands for
 };
 
 UvQuality measure(const Mesh& mesh, const SurfaceAtlas& atlas, double overlap) {
@@ -252,8 +252,9 @@ void order_spatially(SurfaceAtlas& atlas) {
   std::vector<std::pair<std::uint32_t, std::size_t>> keys(atlas.texels.size());
   for (std::size_t i = 0; i < keys.size(); ++i) {
     const Eigen::Vector3d q = (atlas.texels[i].position - lo).cwiseQuotient(span) * 1023.0;
-    keys[i] = {morton(static_cast<std::uint32_t>(q.x()), static_cast<std::uint32_t>(q.y()),
-                      static_cast<std::uint32_t>(q.z())), i};
+    keys[i] = {
+        morton(static_cast<std::uint32_t>(q.x()), static_cast<std::uint32_t>(q.y()), static_cast<std::uint32_t>(q.z())),
+        i};
   }
   std::stable_sort(keys.begin(), keys.end());
   std::vector<Texel> sorted;
@@ -261,7 +262,8 @@ void order_spatially(SurfaceAtlas& atlas) {
   for (const auto& [key, i] : keys) sorted.push_back(atlas.texels[i]);
   atlas.texels = std::move(sorted);
   for (std::size_t i = 0; i < atlas.texels.size(); ++i)
-    atlas.texel_at[static_cast<std::size_t>(atlas.texels[i].y) * atlas.resolution + atlas.texels[i].x] = static_cast<int>(i);
+    atlas.texel_at[static_cast<std::size_t>(atlas.texels[i].y) * atlas.resolution + atlas.texels[i].x] =
+        static_cast<int>(i);
 }
 
 std::string percent(double f) {
@@ -322,8 +324,7 @@ SurfaceAtlas build_atlas(const Mesh& mesh, const AtlasOptions& options) {
         // Texture atlases give detail where an artist wanted it; the planner needs the surface
         // sampled evenly, so uneven UVs are used only when asked for.
         std::ostringstream uneven;
-        if (q.unsampled > options.max_unsampled_area)
-          uneven << percent(q.unsampled) << " of the surface gets no texel";
+        if (q.unsampled > options.max_unsampled_area) uneven << percent(q.unsampled) << " of the surface gets no texel";
         if (q.spread > options.max_texel_area_spread)
           uneven << (uneven.tellp() > 0 ? ", " : "") << "texel areas differ " << std::round(q.spread)
                  << "x between the 10th and 90th percentile";

@@ -9,14 +9,13 @@ std::vector<std::string> LafortuneModel::parameter_names() const {
   return {"rho_d", "c_xy", "c_z", "N"};
 }
 
-double LafortuneModel::value(const double* beta, const Eigen::Vector3d& wi,
-                             const Eigen::Vector3d& wo) const {
+double LafortuneModel::value(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const {
   const double base = beta[1] * (wi.x() * wo.x() + wi.y() * wo.y()) + beta[2] * wi.z() * wo.z();
   return beta[0] + (base > 0.0 ? std::pow(base, beta[3]) : 0.0);
 }
 
-double LafortuneModel::gradient(const double* beta, const Eigen::Vector3d& wi,
-                                const Eigen::Vector3d& wo, double* grad) const {
+double LafortuneModel::gradient(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
+                                double* grad) const {
   return lobe_gradient(beta, wi.x() * wo.x() + wi.y() * wo.y(), wi.z() * wo.z(), grad);
 }
 

@@ -32,7 +32,9 @@ PinholeCamera PinholeCamera::relative_to(const Eigen::Vector3d& origin) const {
   return c;
 }
 
-Eigen::Vector3d PinholeCamera::centre() const { return -camera_from_object.transpose() * translation; }
+Eigen::Vector3d PinholeCamera::centre() const {
+  return -camera_from_object.transpose() * translation;
+}
 
 Eigen::Vector3d PinholeCamera::ray(double u, double v) const {
   return (camera_from_object.transpose() * Eigen::Vector3d((u - cx) / fx, (v - cy) / fy, 1.0)).normalized();

@@ -32,10 +32,10 @@ const double kChartCos = std::cos(50.0 * 3.14159265358979323846 / 180.0);
 // Triangles joined across their edges, corners welded by position (a mesh's vertices may be
 // split where its normals or UVs were).
 struct Topology {
-  std::vector<int> vertex;                       // per corner
-  std::vector<std::array<int, 3>> across;        // per triangle and edge k (corner k to k+1): the neighbour, or -1
-  std::vector<Eigen::Vector3d> normal;           // per triangle
-  std::vector<double> area;                      // per triangle
+  std::vector<int> vertex;                 // per corner
+  std::vector<std::array<int, 3>> across;  // per triangle and edge k (corner k to k+1): the neighbour, or -1
+  std::vector<Eigen::Vector3d> normal;     // per triangle
+  std::vector<double> area;                // per triangle
 };
 
 Topology connect(const Mesh& mesh) {
@@ -63,7 +63,8 @@ Topology connect(const Mesh& mesh) {
       g.vertex[3 * t + k] = welded.emplace(p, static_cast<int>(welded.size())).first->second;
     }
     const auto& tri = mesh.triangles[t];
-    const Eigen::Vector3d n = (mesh.positions[tri[1]] - mesh.positions[tri[0]]).cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]);
+    const Eigen::Vector3d n =
+        (mesh.positions[tri[1]] - mesh.positions[tri[0]]).cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]);
     g.area[t] = 0.5 * n.norm();
     g.normal[t] = g.area[t] > 0 ? Eigen::Vector3d(n.normalized()) : Eigen::Vector3d::Zero();
   }
@@ -71,7 +72,8 @@ Topology connect(const Mesh& mesh) {
   std::unordered_map<std::uint64_t, std::vector<std::pair<int, int>>> edges;
   for (std::size_t t = 0; t < T; ++t)
     for (int k = 0; k < 3; ++k) {
-      const auto a = static_cast<std::uint64_t>(g.vertex[3 * t + k]), b = static_cast<std::uint64_t>(g.vertex[3 * t + (k + 1) % 3]);
+      const auto a = static_cast<std::uint64_t>(g.vertex[3 * t + k]),
+                 b = static_cast<std::uint64_t>(g.vertex[3 * t + (k + 1) % 3]);
       if (a != b) edges[std::min(a, b) << 32 | std::max(a, b)].emplace_back(static_cast<int>(t), k);
     }
   for (const auto& [key, sides] : edges)
@@ -152,7 +154,8 @@ std::vector<std::vector<int>> bisect(const Mesh& mesh, const Topology& g, const 
 
 // Whether the flattened chart's border crosses itself (the map then overlaps the chart onto
 // itself though no triangle is folded). Every pair of border edges not sharing a vertex.
-bool simple_border(const SurfaceMesh& sm, const SurfaceMesh::Property_map<SurfaceMesh::Vertex_index, Kernel::Point_2>& map) {
+bool simple_border(const SurfaceMesh& sm,
+                   const SurfaceMesh::Property_map<SurfaceMesh::Vertex_index, Kernel::Point_2>& map) {
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> edges;
   std::vector<std::pair<SurfaceMesh::Vertex_index, SurfaceMesh::Vertex_index>> ends;
   for (auto h : sm.halfedges())
@@ -186,7 +189,8 @@ bool flatten(const Mesh& mesh, const Topology& g, const std::vector<int>& tris, 
   uv.assign(3 * tris.size(), Eigen::Vector2d::Zero());
   if (tris.size() == 1) {
     const auto& tri = mesh.triangles[static_cast<std::size_t>(tris[0])];
-    const Eigen::Vector3d e1 = mesh.positions[tri[1]] - mesh.positions[tri[0]], e2 = mesh.positions[tri[2]] - mesh.positions[tri[0]];
+    const Eigen::Vector3d e1 = mesh.positions[tri[1]] - mesh.positions[tri[0]],
+                          e2 = mesh.positions[tri[2]] - mesh.positions[tri[0]];
     const Eigen::Vector3d x = e1.normalized();
     uv[1] = {e1.norm(), 0.0};
     uv[2] = {e2.dot(x), e1.cross(e2).norm() / e1.norm()};
@@ -208,7 +212,8 @@ bool flatten(const Mesh& mesh, const Topology& g, const std::vector<int>& tris, 
     }
     if (sm.add_face(corners[j][0], corners[j][1], corners[j][2]) == SurfaceMesh::null_face()) return false;
   }
-  const long euler = static_cast<long>(sm.number_of_vertices()) - static_cast<long>(sm.number_of_edges()) + static_cast<long>(sm.number_of_faces());
+  const long euler = static_cast<long>(sm.number_of_vertices()) - static_cast<long>(sm.number_of_edges()) +
+                     static_cast<long>(sm.number_of_faces());
   std::vector<SurfaceMesh::Halfedge_index> borders;
   PMP::extract_boundary_cycles(sm, std::back_inserter(borders));
   if (euler != 1 || borders.size() != 1) return false;
@@ -316,8 +321,10 @@ bool pack(const std::vector<Chart>& charts, const std::vector<std::size_t>& orde
     }
     skyline.clear();
     for (const Segment& s : next)
-      if (!skyline.empty() && skyline.back().y == s.y) skyline.back().width += s.width;
-      else skyline.push_back(s);
+      if (!skyline.empty() && skyline.back().y == s.y)
+        skyline.back().width += s.width;
+      else
+        skyline.push_back(s);
   }
   return true;
 }
@@ -342,11 +349,13 @@ ChartLayout chart_layout(const Mesh& mesh, int R, int gutter) {
   }
   std::vector<std::size_t> order(charts.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return charts[a].size.maxCoeff() > charts[b].size.maxCoeff(); });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return charts[a].size.maxCoeff() > charts[b].size.maxCoeff(); });
   // At any scale above 0 a cell is at least a texel wider than at 0: the least that can fit.
   constexpr double kLeast = 1e-9;
   if (!pack(charts, order, kLeast, R, gutter, nullptr))
-    throw MeshError("a chart atlas of " + std::to_string(charts.size()) + " charts does not fit " + std::to_string(R) + "^2 texels");
+    throw MeshError("a chart atlas of " + std::to_string(charts.size()) + " charts does not fit " + std::to_string(R) +
+                    "^2 texels");
   // The largest scale that still fits (feasibility is not quite monotone in the scale: this is a
   // scale that fits, near the largest).
   double area = 0;
@@ -368,7 +377,8 @@ ChartLayout chart_layout(const Mesh& mesh, int R, int gutter) {
         // A quarter turn (u, v) -> (height - v, u) keeps the box's corner at 0 and the winding.
         const Eigen::Vector2d& p = charts[i].uv[3 * j + k];
         const Eigen::Vector2d q = places[i].turned ? Eigen::Vector2d(charts[i].size.y() - p.y(), p.x()) : p;
-        out.uv[3 * static_cast<std::size_t>(charts[i].tris[j]) + k] = places[i].origin.cast<double>() + Eigen::Vector2d::Constant(0.5) + lo * q;
+        out.uv[3 * static_cast<std::size_t>(charts[i].tris[j]) + k] =
+            places[i].origin.cast<double>() + Eigen::Vector2d::Constant(0.5) + lo * q;
       }
   return out;
 }

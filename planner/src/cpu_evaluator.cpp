@@ -33,8 +33,7 @@ std::string EvaluatorOptions::validate() const {
 
 void PlanningSurface::set_uniform_beta(std::span<const double> b) {
   beta.resize(texels.size() * b.size());
-  for (std::size_t i = 0; i < texels.size(); ++i)
-    std::copy(b.begin(), b.end(), beta.begin() + i * b.size());
+  for (std::size_t i = 0; i < texels.size(); ++i) std::copy(b.begin(), b.end(), beta.begin() + i * b.size());
 }
 
 double Evaluator::evaluate(const View& view) {
@@ -67,8 +66,8 @@ struct PositionTile {
   std::uint64_t faces[kTileWords];
   double dir[kTileWords * 64][3];
 
-  void fill(const PlanningSurface& s, const Eigen::Vector3d& p, const TexelBits& lit, double cos_max,
-            std::size_t t0, std::size_t t1) {
+  void fill(const PlanningSurface& s, const Eigen::Vector3d& p, const TexelBits& lit, double cos_max, std::size_t t0,
+            std::size_t t1) {
     for (std::size_t w = t0; w < t1; ++w) {
       std::uint64_t bits = lit[w], facing = 0;
       while (bits) {
@@ -88,8 +87,8 @@ struct PositionTile {
 void check_parameters(const BrdfModel& model, std::size_t points, std::span<const double> beta) {
   const std::size_t L = static_cast<std::size_t>(model.parameter_count());
   if (beta.size() != points * L)
-    throw std::invalid_argument("the surface needs " + std::to_string(points) + " parameter vectors of " + std::to_string(L) + ", got " +
-                                std::to_string(beta.size()) + " values");
+    throw std::invalid_argument("the surface needs " + std::to_string(points) + " parameter vectors of " +
+                                std::to_string(L) + ", got " + std::to_string(beta.size()) + " values");
   for (std::size_t i = 0; i < points; ++i)
     if (auto why = model.check(beta.subspan(i * L, L)); !why.empty())
       throw std::invalid_argument("point " + std::to_string(i) + ": " + why);
@@ -146,9 +145,7 @@ class CpuEvaluator final : public Evaluator {
         for (int i = 0; i < L_ * L_; ++i) total_H_[i] += a.H[i];
     }
     pool_.for_each(chunks_, [&](std::size_t k) {
-      for_each_sample(view, c, l, k, [&](std::size_t i, const double* g, double w) {
-        field_.add_sample(i, g, w);
-      });
+      for_each_sample(view, c, l, k, [&](std::size_t i, const double* g, double w) { field_.add_sample(i, g, w); });
     });
   }
 
@@ -279,8 +276,7 @@ class CpuEvaluator final : public Evaluator {
 
   // Calls fn(texel, g, w) for every texel of chunk c that the view sees and lights.
   template <typename Fn>
-  void for_each_sample(const View& view, const Reach& cam, const Reach& light, std::size_t c,
-                       Fn&& fn) const {
+  void for_each_sample(const View& view, const Reach& cam, const Reach& light, std::size_t c, Fn&& fn) const {
     const std::size_t w0 = c * kChunkWords, w1 = std::min(words_, w0 + kChunkWords);
     planner::for_each_sample(s_, view, cam.seen, light.lit, cos_max_, w0, w1, fn,
                              [&](std::size_t i) { field_.prefetch(i); });
@@ -317,8 +313,7 @@ class CpuEvaluator final : public Evaluator {
   }
 
   // Adds the chunk's w g g^T to acc (the homogeneous objective).
-  void accumulate(const View& view, const Reach& cam, const Reach& light, std::size_t c,
-                  Accumulator& acc) const {
+  void accumulate(const View& view, const Reach& cam, const Reach& light, std::size_t c, Accumulator& acc) const {
     const double rho = o_.uncertainty.factor_two ? 2.0 : 1.0;
     for_each_sample(view, cam, light, c, [&](std::size_t, const double* g, double w) {
       for (int r = 0; r < L_; ++r)
@@ -335,8 +330,7 @@ class CpuEvaluator final : public Evaluator {
   }
 
   // Looks up (computing where missing, in parallel) what each view's positions reach.
-  void prepare(std::span<const View> views, std::vector<const Reach*>& cams,
-               std::vector<const Reach*>& lights) {
+  void prepare(std::span<const View> views, std::vector<const Reach*>& cams, std::vector<const Reach*>& lights) {
     std::vector<PositionKey> missing;
     auto key = [](const Eigen::Vector3d& p) { return PositionKey(p); };
     {

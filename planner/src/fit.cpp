@@ -1,18 +1,17 @@
 #include "gonio/planner/fit.h"
 
 #include <algorithm>
-#include <mutex>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <numbers>
 #include <numeric>
 #include <random>
 #include <stdexcept>
 #include <tuple>
 
-#include <Eigen/Dense>
 #include <ceres/ceres.h>
-
+#include <Eigen/Dense>
 
 namespace gonio::planner {
 
@@ -23,11 +22,14 @@ std::string FitOptions::validate() const {
   if (rounds < 0 || rounds > 20) return "rounds must lie in [0, 20]";
   if (min_samples < 1) return "min_samples must be >= 1";
   if (max_cluster_samples < 100) return "max_cluster_samples must be >= 100";
-  if (!(relative_noise >= 0) || !(absolute_noise > 0) || !std::isfinite(relative_noise) || !std::isfinite(absolute_noise))
+  if (!(relative_noise >= 0) || !(absolute_noise > 0) || !std::isfinite(relative_noise) ||
+      !std::isfinite(absolute_noise))
     return "the noise model needs relative_noise >= 0 and absolute_noise > 0";
   if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
-  if (!(min_lobe_contrast >= 0) || !std::isfinite(min_lobe_contrast)) return "min_lobe_contrast must be a finite number >= 0";
-  if (!(split_significance >= 0) || !std::isfinite(split_significance)) return "split_significance must be a finite number >= 0";
+  if (!(min_lobe_contrast >= 0) || !std::isfinite(min_lobe_contrast))
+    return "min_lobe_contrast must be a finite number >= 0";
+  if (!(split_significance >= 0) || !std::isfinite(split_significance))
+    return "split_significance must be a finite number >= 0";
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
   if (!(huber > 0) || !std::isfinite(huber)) return "huber must be > 0";
   if (!(lobe_prior >= 0) || !std::isfinite(lobe_prior)) return "lobe_prior must be a finite number >= 0";
@@ -47,10 +49,12 @@ double lobe_contrast(const Lobe& a, const Lobe& b) {
   // Log values, without the exponential's underflow or cap; a base at or below the lobe's guard
   // counts as the guard (a lobe of 0 there).
   for (double theta : {0.0, std::numbers::pi / 6, std::numbers::pi / 3}) {
-    const double s2 = std::pow(std::sin(theta), 2), c2 = std::pow(std::cos(theta), 2);  // the mirror direction: wi.xy . wo.xy = -s2
+    const double s2 = std::pow(std::sin(theta), 2),
+                 c2 = std::pow(std::cos(theta), 2);  // the mirror direction: wi.xy . wo.xy = -s2
     const double base_a = -a.c_xy * s2 + a.c_z * c2, base_b = -b.c_xy * s2 + b.c_z * c2;
     if (!(base_a > 1e-12) && !(base_b > 1e-12)) continue;  // both 0 there
-    contrast = std::max(contrast, std::abs(a.n * std::log(std::max(1e-12, base_a)) - b.n * std::log(std::max(1e-12, base_b))));
+    contrast =
+        std::max(contrast, std::abs(a.n * std::log(std::max(1e-12, base_a)) - b.n * std::log(std::max(1e-12, base_b))));
   }
   return contrast;
 }
@@ -101,7 +105,7 @@ void quiet_ceres() {
 
 struct SampleTerm {
   double wi[3], wo[3];
-  double value, inv_sigma;  // sqrt(weight) / sigma
+  double value, inv_sigma;       // sqrt(weight) / sigma
   double offset = 0, scale = 1;  // the texel's own diffuse and lobe weight (lobe-only fits)
 };
 
@@ -274,7 +278,8 @@ class Fitter {
 
   // The cluster's diffuse and lobe together; returns the robust cost. With `covariance`, also
   // the lobe's 3 x 3 covariance (false where Ceres cannot estimate it).
-  double fit_diffuse_lobe(const std::vector<std::size_t>& texels, ClusterFit& c, Eigen::Matrix3d* covariance = nullptr) const {
+  double fit_diffuse_lobe(const std::vector<std::size_t>& texels, ClusterFit& c,
+                          Eigen::Matrix3d* covariance = nullptr) const {
     const auto picked = cluster_samples(texels);
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -284,10 +289,13 @@ class Fitter {
     c.diffuse.resize(channels_);
     for (std::size_t k : picked)
       for (int ch = 0; ch < channels_; ++ch)
-        p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobeResidual, 1, 1, 3>(new DiffuseLobeResidual{term(samples_[k], ch)}),
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobeResidual, 1, 1, 3>(
+                               new DiffuseLobeResidual{term(samples_[k], ch)}),
                            &loss, &c.diffuse[ch], lobe);
     if (picked.empty()) return 0;
-    if (o_.mirror_prior > 0) p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr, lobe);
+    if (o_.mirror_prior > 0)
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr,
+                         lobe);
     for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
@@ -298,14 +306,15 @@ class Fitter {
       co.num_threads = 1;
       ceres::Covariance cov(co);
       std::vector<std::pair<const double*, const double*>> blocks = {{lobe, lobe}};
-      if (!cov.Compute(blocks, &p) || !cov.GetCovarianceBlock(lobe, lobe, covariance->data())) *covariance = Eigen::Matrix3d::Zero();
+      if (!cov.Compute(blocks, &p) || !cov.GetCovarianceBlock(lobe, lobe, covariance->data()))
+        *covariance = Eigen::Matrix3d::Zero();
     }
     return summary.final_cost;
   }
 
   // The lobe alone against each texel's own diffuse and weight.
-  void fit_lobe(const std::vector<std::size_t>& texels, const std::vector<std::vector<double>>& rho, const std::vector<double>& t,
-                Lobe& l) const {
+  void fit_lobe(const std::vector<std::size_t>& texels, const std::vector<std::vector<double>>& rho,
+                const std::vector<double>& t, Lobe& l) const {
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem p(po);
@@ -315,7 +324,8 @@ class Fitter {
     std::size_t added = 0;
     for (std::size_t k : picked) {
       const Sample& s = samples_[k];
-      const auto pos = static_cast<std::size_t>(std::lower_bound(texels.begin(), texels.end(), s.texel) - texels.begin());
+      const auto pos =
+          static_cast<std::size_t>(std::lower_bound(texels.begin(), texels.end(), s.texel) - texels.begin());
       if (!(t[pos] > 0)) continue;
       for (int ch = 0; ch < channels_; ++ch) {
         SampleTerm term_ = term(s, ch);
@@ -326,7 +336,9 @@ class Fitter {
       }
     }
     if (added < 3) return;
-    if (o_.mirror_prior > 0) p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr, lobe);
+    if (o_.mirror_prior > 0)
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr,
+                         lobe);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options(), &p, &summary);
@@ -441,7 +453,8 @@ std::vector<int> kmeans(const std::vector<std::vector<double>>& x, int k, std::u
 // where none is; renumbered from 0: as many clusters as the colours tell apart and enough texels
 // can fit a lobe to.
 template <typename Alike>
-std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std::vector<double>>& x, const Alike& alike, int least) {
+std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std::vector<double>>& x, const Alike& alike,
+                                  int least) {
   if (label.empty()) return label;
   const auto k = static_cast<std::size_t>(*std::max_element(label.begin(), label.end()) + 1);
   std::vector<std::vector<double>> mean(k, std::vector<double>(x[0].size(), 0.0));
@@ -469,7 +482,9 @@ std::vector<int> distinct_colours(std::vector<int> label, const std::vector<std:
     if (group[c] != c || size[c] >= least) continue;
     std::size_t nearest = largest;
     for (std::size_t g = 0; g < k; ++g)
-      if (group[g] == g && size[g] >= least && squared_distance(mean[c], mean[g]) < squared_distance(mean[c], mean[nearest])) nearest = g;
+      if (group[g] == g && size[g] >= least &&
+          squared_distance(mean[c], mean[g]) < squared_distance(mean[c], mean[nearest]))
+        nearest = g;
     for (std::size_t& g : group)
       if (g == c) g = nearest;
   }
@@ -491,9 +506,12 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   if (auto why = options.validate(); !why.empty()) throw std::invalid_argument("fit options: " + why);
   if (channels != 1 && channels != 3) throw std::invalid_argument("the fit takes 1 or 3 channels");
   for (const Sample& s : samples) {
-    if (s.texel >= texels) throw std::invalid_argument("a sample of texel " + std::to_string(s.texel) + " lies beyond the atlas's " + std::to_string(texels));
+    if (s.texel >= texels)
+      throw std::invalid_argument("a sample of texel " + std::to_string(s.texel) + " lies beyond the atlas's " +
+                                  std::to_string(texels));
     bool finite = std::isfinite(s.weight) && s.weight >= 0;
-    for (int c = 0; c < 3; ++c) finite = finite && std::isfinite(s.value[c]) && std::isfinite(s.wi[c]) && std::isfinite(s.wo[c]);
+    for (int c = 0; c < 3; ++c)
+      finite = finite && std::isfinite(s.value[c]) && std::isfinite(s.wi[c]) && std::isfinite(s.wo[c]);
     if (!finite) throw std::invalid_argument("a sample of texel " + std::to_string(s.texel) + " is not finite");
   }
   if (warm && (warm->texels() != texels || warm->channels != channels)) warm = nullptr;
@@ -522,7 +540,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // Colours the fit cannot tell apart: within colour_tolerance (relative) on every channel.
   auto alike = [&](const std::vector<double>& a, const std::vector<double>& b) {
     for (int c = 0; c < channels; ++c)
-      if (std::abs(a[c] - b[c]) > options.colour_tolerance * std::max(a[c], b[c]) + 10 * options.absolute_noise) return false;
+      if (std::abs(a[c] - b[c]) > options.colour_tolerance * std::max(a[c], b[c]) + 10 * options.absolute_noise)
+        return false;
     return true;
   };
   const bool cold = !warm || warm->clusters.empty();
@@ -533,7 +552,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   // Room for new clusters within max_clusters; without it, the new colours join the nearest.
   const int room = options.max_clusters - static_cast<int>(clusters.size());
   for (std::size_t j = 0; j < fitted.size() && room > 0; ++j)
-    if (std::none_of(clusters.begin(), clusters.end(), [&](const ClusterFit& k) { return alike(colour[j], k.diffuse); }))
+    if (std::none_of(clusters.begin(), clusters.end(),
+                     [&](const ClusterFit& k) { return alike(colour[j], k.diffuse); }))
       fresh.push_back(j);
   // Too few to fit a lobe to: the warm clusters take them.
   if (!cold && static_cast<int>(fresh.size()) < options.min_cluster_texels) fresh.clear();
@@ -541,8 +561,9 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   if (!fresh.empty()) {
     std::vector<std::vector<double>> x;
     for (auto j : fresh) x.push_back(colour[j]);
-    const auto l = distinct_colours(kmeans(x, std::min({options.initial_clusters, room, static_cast<int>(x.size())}), options.seed), x, alike,
-                                    options.min_cluster_texels);
+    const auto l = distinct_colours(
+        kmeans(x, std::min({options.initial_clusters, room, static_cast<int>(x.size())}), options.seed), x, alike,
+        options.min_cluster_texels);
     for (std::size_t m = 0; m < fresh.size(); ++m) label[fresh[m]] = static_cast<int>(first_fresh) + l[m];
     clusters.resize(first_fresh + static_cast<std::size_t>(*std::max_element(l.begin(), l.end()) + 1));
   }
@@ -606,14 +627,16 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     compact();
     is_fresh = kept;
   }
-  for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], is_fresh[k]);
+  for (std::size_t k = 0; k < clusters.size(); ++k)
+    fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], is_fresh[k]);
 
   // Split the worst cluster along its lobe's covariance while a split pays.
   std::vector<bool> final_(clusters.size(), false);
   while (static_cast<int>(clusters.size()) < options.max_clusters) {
     int worst = -1;
     for (std::size_t k = 0; k < clusters.size(); ++k)
-      if (!final_[k] && static_cast<int>(clusters[k].texels) >= 2 * options.min_cluster_texels && (worst < 0 || clusters[k].cost > clusters[static_cast<std::size_t>(worst)].cost))
+      if (!final_[k] && static_cast<int>(clusters[k].texels) >= 2 * options.min_cluster_texels &&
+          (worst < 0 || clusters[k].cost > clusters[static_cast<std::size_t>(worst)].cost))
         worst = static_cast<int>(k);
     if (worst < 0) break;
     const auto texels_of = members(worst);
@@ -623,14 +646,18 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     parent = clusters[static_cast<std::size_t>(worst)];
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
     Eigen::Vector3d step = eig.eigenvectors().col(2) * std::sqrt(std::max(0.0, eig.eigenvalues()[2]));
-    if (!step.allFinite() || step.norm() < 1e-9) step = Eigen::Vector3d(0.1 * parent.lobe.c_xy, 0.1 * parent.lobe.c_z, 0.3 * parent.lobe.n);
+    if (!step.allFinite() || step.norm() < 1e-9)
+      step = Eigen::Vector3d(0.1 * parent.lobe.c_xy, 0.1 * parent.lobe.c_z, 0.3 * parent.lobe.n);
     ClusterFit a = parent, b = parent;
-    a.lobe = {parent.lobe.c_xy + step[0], parent.lobe.c_z + step[1], std::clamp(parent.lobe.n + step[2], 1.0, options.max_exponent)};
-    b.lobe = {parent.lobe.c_xy - step[0], parent.lobe.c_z - step[1], std::clamp(parent.lobe.n - step[2], 1.0, options.max_exponent)};
+    a.lobe = {parent.lobe.c_xy + step[0], parent.lobe.c_z + step[1],
+              std::clamp(parent.lobe.n + step[2], 1.0, options.max_exponent)};
+    b.lobe = {parent.lobe.c_xy - step[0], parent.lobe.c_z - step[1],
+              std::clamp(parent.lobe.n - step[2], 1.0, options.max_exponent)};
     std::vector<std::size_t> in_a, in_b;
     std::vector<double> rho;
     double t;
-    for (auto i : texels_of) (fitter.texel_fit(i, a.lobe, rho, t) <= fitter.texel_fit(i, b.lobe, rho, t) ? in_a : in_b).push_back(i);
+    for (auto i : texels_of)
+      (fitter.texel_fit(i, a.lobe, rho, t) <= fitter.texel_fit(i, b.lobe, rho, t) ? in_a : in_b).push_back(i);
     if (static_cast<int>(std::min(in_a.size(), in_b.size())) < options.min_cluster_texels) {
       final_[static_cast<std::size_t>(worst)] = true;
       continue;
@@ -651,7 +678,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
       return d.dot((sa + sb).ldlt().solve(d)) >= options.split_significance * options.split_significance;
     };
-    if (!(cost < (1.0 - options.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast || !significant()) {
+    if (!(cost < (1.0 - options.split_gain) * parent.cost) ||
+        lobe_contrast(a.lobe, b.lobe) < options.min_lobe_contrast || !significant()) {
       final_[static_cast<std::size_t>(worst)] = true;
       continue;
     }
@@ -660,7 +688,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     final_.push_back(false);
     final_[static_cast<std::size_t>(worst)] = false;
     for (std::size_t j = 0; j < fitted.size(); ++j)
-      if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j])) label[j] = static_cast<int>(clusters.size() - 1);
+      if (label[j] == worst && std::binary_search(in_b.begin(), in_b.end(), fitted[j]))
+        label[j] = static_cast<int>(clusters.size() - 1);
     ++out.splits;
   }
   // Two clusters become one where a single lobe fits both within split_gain (the split's test,
@@ -693,8 +722,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
       for (std::size_t a = 0; a < n; ++a)
         for (std::size_t b = 0; b < n; ++b) {
           if (a == b) continue;
-          const bool distinct =
-              !alike(clusters[a].diffuse, clusters[b].diffuse) || !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
+          const bool distinct = !alike(clusters[a].diffuse, clusters[b].diffuse) ||
+                                !(lobe_contrast(clusters[a].lobe, clusters[b].lobe) < options.min_lobe_contrast);
           // Were each cluster's cost quadratic about its lobe, one lobe for both would cost at
           // least e f / (e + f) more than the two apart: distinct pairs beyond twice the
           // merge's margin are not refitted.
@@ -712,8 +741,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
         std::sort(both.begin(), both.end());
         ClusterFit joint = clusters[static_cast<std::size_t>(into)];
         const double cost = fitter.fit_cluster(both, joint, false);
-        if (distinct &&
-            !(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost + clusters[static_cast<std::size_t>(into)].cost)))
+        if (distinct && !(cost <= (1.0 + options.split_gain) * (clusters[static_cast<std::size_t>(from)].cost +
+                                                                clusters[static_cast<std::size_t>(into)].cost)))
           continue;
         clusters[static_cast<std::size_t>(into)] = joint;
         for (int& l : label)
@@ -729,7 +758,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   for (int round = 0; round < options.rounds; ++round) {
     reassign();
     compact();
-    for (std::size_t k = 0; k < clusters.size(); ++k) fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], false);
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      fitter.fit_cluster(members(static_cast<int>(k)), clusters[k], false);
     merge();
   }
 
@@ -746,7 +776,8 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
     for (int c = 0; c < channels; ++c) out.diffuse[i * channels + c] = static_cast<float>(rho[c]);
     out.scale[i] = static_cast<float>(t);
   }
-  for (std::size_t k = 0; k < clusters.size(); ++k) clusters[k].texels = static_cast<std::size_t>(std::count(label.begin(), label.end(), static_cast<int>(k)));
+  for (std::size_t k = 0; k < clusters.size(); ++k)
+    clusters[k].texels = static_cast<std::size_t>(std::count(label.begin(), label.end(), static_cast<int>(k)));
   out.clusters = std::move(clusters);
   out.rms = std::sqrt(cost / std::max<std::size_t>(1, terms));
   return out;

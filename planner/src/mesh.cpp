@@ -79,7 +79,9 @@ class Lines {
   std::size_t number_;
 };
 
-bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
+bool is_blank(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v';
+}
 
 void split(std::string_view line, std::vector<std::string_view>& tokens) {
   tokens.clear();
@@ -128,7 +130,8 @@ std::string coordinate_problem(double v, const std::string& shown) {
   if (std::isnan(v)) return "coordinate " + shown + " is not a number";
   if (std::isinf(v) && lower(shown).find("inf") != std::string::npos) return "coordinate " + shown + " is infinite";
   if (!(std::abs(v) <= kMaxCoordinate))
-    return "coordinate " + shown + " is out of range (a coordinate may be at most " + kMaxCoordinateText + " in magnitude)";
+    return "coordinate " + shown + " is out of range (a coordinate may be at most " + kMaxCoordinateText +
+           " in magnitude)";
   return {};
 }
 
@@ -464,7 +467,9 @@ std::size_t ply_size(PlyType t) {
   return 0;
 }
 
-bool ply_integer(PlyType t) { return t != PlyType::float32 && t != PlyType::float64; }
+bool ply_integer(PlyType t) {
+  return t != PlyType::float32 && t != PlyType::float64;
+}
 
 struct PlyProperty {
   std::string name;
@@ -1226,13 +1231,12 @@ double normalise_to_unit_sphere(Mesh& m) {
 Mesh make_sphere(int subdivisions) {
   Mesh m;
   const double g = (1.0 + std::sqrt(5.0)) / 2.0;
-  m.positions = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
-                 {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  m.positions = {{-1, g, 0},  {1, g, 0},  {-1, -g, 0}, {1, -g, 0}, {0, -1, g},  {0, 1, g},
+                 {0, -1, -g}, {0, 1, -g}, {g, 0, -1},  {g, 0, 1},  {-g, 0, -1}, {-g, 0, 1}};
   for (auto& p : m.positions) p.normalize();
-  m.triangles = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
-                 {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
-                 {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
-                 {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
+  m.triangles = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                 {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                 {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   for (int s = 0; s < subdivisions; ++s) {
     std::map<std::pair<int, int>, int> midpoint;
     auto mid = [&](int a, int b) {

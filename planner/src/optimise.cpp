@@ -9,12 +9,14 @@ namespace gonio::planner {
 
 namespace {
 
-double uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+double uniform(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 }  // namespace
 
-MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& x0, double step,
-                                    std::size_t budget, std::mt19937_64& rng) {
+MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& x0, double step, std::size_t budget,
+                                    std::mt19937_64& rng) {
   const int n = static_cast<int>(x0.size());
   MinimiseResult best{x0, 0.0, 0};
   auto eval = [&](const Eigen::VectorXd& x) {
@@ -54,9 +56,8 @@ MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& 
       v[hi] = vr;
     } else {
       const bool outside = vr < v[hi];
-      const Eigen::VectorXd contracted =
-          outside ? Eigen::VectorXd(centroid + 0.5 * (reflected - centroid))
-                  : Eigen::VectorXd(centroid + 0.5 * (p[hi] - centroid));
+      const Eigen::VectorXd contracted = outside ? Eigen::VectorXd(centroid + 0.5 * (reflected - centroid))
+                                                 : Eigen::VectorXd(centroid + 0.5 * (p[hi] - centroid));
       const double vc = eval(contracted);
       if (vc < std::min(vr, v[hi])) {
         p[hi] = contracted;
@@ -79,8 +80,7 @@ MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& 
   return best;
 }
 
-MinimiseResult minimise_powell(const Objective4& f, const Eigen::VectorXd& x0, double step,
-                               std::size_t budget) {
+MinimiseResult minimise_powell(const Objective4& f, const Eigen::VectorXd& x0, double step, std::size_t budget) {
   const int n = static_cast<int>(x0.size());
   MinimiseResult r{x0, 0.0, 0};
   auto eval = [&](const Eigen::VectorXd& x) {

@@ -58,7 +58,8 @@ std::vector<std::uint8_t> silhouette_of(const Mesh& mesh, const Eigen::Vector3d&
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(camera.width) * camera.height, 0);
   std::vector<Eigen::Vector2d> pixel(mesh.positions.size());
   std::vector<std::uint8_t> in_front(mesh.positions.size());
-  for (std::size_t i = 0; i < mesh.positions.size(); ++i) in_front[i] = camera.project(mesh.positions[i] + offset, pixel[i]);
+  for (std::size_t i = 0; i < mesh.positions.size(); ++i)
+    in_front[i] = camera.project(mesh.positions[i] + offset, pixel[i]);
   for (const auto& t : mesh.triangles)
     if (in_front[t[0]] && in_front[t[1]] && in_front[t[2]])
       fill_triangle(pixel[t[0]], pixel[t[1]], pixel[t[2]], camera.width, camera.height, mask);
@@ -78,10 +79,12 @@ Placement estimate_placement(const MeshAtTurn& mesh_at_turn, std::span<const Sil
     const auto& v = views[k];
     PinholeCamera in_radii = v.camera;  // the camera's checks are in units of the object's size
     in_radii.translation /= extent;
-    if (auto why = in_radii.validate(); !why.empty()) throw std::invalid_argument("view " + std::to_string(k) + ": " + why);
+    if (auto why = in_radii.validate(); !why.empty())
+      throw std::invalid_argument("view " + std::to_string(k) + ": " + why);
     if (v.mask.size() != static_cast<std::size_t>(v.camera.width) * v.camera.height)
       throw std::invalid_argument("view " + std::to_string(k) + ": its mask has " + std::to_string(v.mask.size()) +
-                                  " pixels, its camera " + std::to_string(v.camera.width) + " x " + std::to_string(v.camera.height));
+                                  " pixels, its camera " + std::to_string(v.camera.width) + " x " +
+                                  std::to_string(v.camera.height));
     if (std::any_of(v.mask.begin(), v.mask.end(), [](std::uint8_t m) { return m > 1; }))
       throw std::invalid_argument("view " + std::to_string(k) + ": a mask holds 0 (background) and 1 (object) only");
     const auto n = static_cast<std::size_t>(std::count(v.mask.begin(), v.mask.end(), 1));
@@ -96,7 +99,8 @@ Placement estimate_placement(const MeshAtTurn& mesh_at_turn, std::span<const Sil
     for (const auto& v : views) {
       const std::size_t w = disagreeing(silhouette_of(mesh, offset, v.camera), v.mask);
       wrong += w;
-      if (per_view) per_view->push_back(double(w) / double(std::max<std::size_t>(1, std::count(v.mask.begin(), v.mask.end(), 1))));
+      if (per_view)
+        per_view->push_back(double(w) / double(std::max<std::size_t>(1, std::count(v.mask.begin(), v.mask.end(), 1))));
     }
     return double(wrong) / double(object_pixels);
   };

@@ -76,8 +76,8 @@ RayVisibility::RayVisibility(const Mesh& mesh, const std::vector<Texel>& texels)
     Eigen::Vector3f n = t.normal.cast<float>();
     if (t.triangle >= 0 && static_cast<std::size_t>(t.triangle) < mesh.triangles.size()) {
       const auto& tri = mesh.triangles[t.triangle];
-      const Eigen::Vector3d c = (mesh.positions[tri[1]] - mesh.positions[tri[0]])
-                                    .cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]);
+      const Eigen::Vector3d c =
+          (mesh.positions[tri[1]] - mesh.positions[tri[0]]).cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]);
       if (c.norm() > 0) n = c.normalized().cast<float>();
     }
     m.plane.push_back(n);

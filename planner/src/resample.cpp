@@ -11,7 +11,8 @@ std::string RadianceImage::validate() const {
   if (width < 1 || height < 1) return "the radiance image is empty";
   if (channels != 1 && channels != 3) return "a radiance image has 1 or 3 channels, not " + std::to_string(channels);
   const std::size_t n = static_cast<std::size_t>(width) * height;
-  if (values.size() != n * channels) return "the radiance image holds " + std::to_string(values.size()) + " values, not " + std::to_string(n * channels);
+  if (values.size() != n * channels)
+    return "the radiance image holds " + std::to_string(values.size()) + " values, not " + std::to_string(n * channels);
   if (valid.size() != n) return "the radiance image's validity mask does not match its size";
   return {};
 }
@@ -20,7 +21,8 @@ std::string ResampleOptions::validate() const {
   if (!(max_angle > 0 && max_angle < std::numbers::pi / 2)) return "max_angle must lie in (0, 90) degrees";
   if (edge_margin < 0 || edge_margin > 16) return "edge_margin must lie in [0, 16] pixels";
   if (!(noise_floor >= 0) || !std::isfinite(noise_floor)) return "noise_floor must be a finite number >= 0";
-  if (!(lookup_tolerance >= 0) || !std::isfinite(lookup_tolerance)) return "lookup_tolerance must be a finite number >= 0";
+  if (!(lookup_tolerance >= 0) || !std::isfinite(lookup_tolerance))
+    return "lookup_tolerance must be a finite number >= 0";
   return {};
 }
 
@@ -49,17 +51,22 @@ double shaped(double cubic, const double v[4]) {
 
 }  // namespace
 
-std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility, const ViewGeometry& view,
-                                  const RadianceImage& image, const ResampleOptions& options, ResampleStats* stats) {
+std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility,
+                                  const ViewGeometry& view, const RadianceImage& image, const ResampleOptions& options,
+                                  ResampleStats* stats) {
   if (auto why = image.validate(); !why.empty()) throw std::invalid_argument(why);
   if (auto why = options.validate(); !why.empty()) throw std::invalid_argument(why);
   if (auto why = view.camera.validate(); !why.empty()) throw std::invalid_argument("the view's camera: " + why);
   if (view.camera.width != image.width || view.camera.height != image.height)
-    throw std::invalid_argument("the camera model is " + std::to_string(view.camera.width) + "x" + std::to_string(view.camera.height) +
-                                ", the frame " + std::to_string(image.width) + "x" + std::to_string(image.height));
-  if (!(view.intensity > 0) || !std::isfinite(view.intensity)) throw std::invalid_argument("the light's intensity must be > 0 W/sr");
-  if (!(view.metres_per_unit > 0) || !std::isfinite(view.metres_per_unit)) throw std::invalid_argument("the object's radius must be > 0 m");
-  if (!(view.light.norm() > 1.0) || !view.light.allFinite()) throw std::invalid_argument("the light must lie outside the object's bounding sphere");
+    throw std::invalid_argument("the camera model is " + std::to_string(view.camera.width) + "x" +
+                                std::to_string(view.camera.height) + ", the frame " + std::to_string(image.width) +
+                                "x" + std::to_string(image.height));
+  if (!(view.intensity > 0) || !std::isfinite(view.intensity))
+    throw std::invalid_argument("the light's intensity must be > 0 W/sr");
+  if (!(view.metres_per_unit > 0) || !std::isfinite(view.metres_per_unit))
+    throw std::invalid_argument("the object's radius must be > 0 m");
+  if (!(view.light.norm() > 1.0) || !view.light.allFinite())
+    throw std::invalid_argument("the light must lie outside the object's bounding sphere");
 
   const double cos_max = std::cos(options.max_angle);
   const Eigen::Vector3d eye = view.camera.centre();
@@ -121,13 +128,16 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
       bool dark = false;
       double spread = 0;  // the cubic's and the bilinear lookup's difference, relative
       for (int c = 0; c < C; ++c) {
-        auto v = [&](int x, int y) { return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]); };
+        auto v = [&](int x, int y) {
+          return static_cast<double>(image.values[(static_cast<std::size_t>(y) * W + x) * C + c]);
+        };
         double L = 0;
         if (options.cubic) {
           // Along each of the four rows, then down the four results, each pass kept in shape.
           double rows[4];
           for (int j = 0; j < 4; ++j) {
-            const double row[4] = {v(x0 - 1, y0 - 1 + j), v(x0, y0 - 1 + j), v(x0 + 1, y0 - 1 + j), v(x0 + 2, y0 - 1 + j)};
+            const double row[4] = {v(x0 - 1, y0 - 1 + j), v(x0, y0 - 1 + j), v(x0 + 1, y0 - 1 + j),
+                                   v(x0 + 2, y0 - 1 + j)};
             rows[j] = shaped(wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3], row);
           }
           L = shaped(wy[0] * rows[0] + wy[1] * rows[1] + wy[2] * rows[2] + wy[3] * rows[3], rows);
@@ -136,7 +146,8 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
             for (int k = 1; k < 3; ++k) L += wy[j] * wx[k] * v(x0 - 1 + k, y0 - 1 + j);
         }
         if (options.cubic) {
-          const double bilinear = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) + ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
+          const double bilinear = (1 - ay) * ((1 - ax) * v(x0, y0) + ax * v(x0 + 1, y0)) +
+                                  ay * ((1 - ax) * v(x0, y0 + 1) + ax * v(x0 + 1, y0 + 1));
           spread = std::max(spread, std::abs(L - bilinear) / std::max(L, 1e-300));
         }
         dark = dark || !(L > options.noise_floor);
@@ -146,12 +157,14 @@ std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibi
         ++s.dark;
         continue;
       }
-      const Eigen::Vector3d li(wi.dot(t.tangent), wi.dot(t.bitangent), ci), lo(wo.dot(t.tangent), wo.dot(t.bitangent), co);
+      const Eigen::Vector3d li(wi.dot(t.tangent), wi.dot(t.bitangent), ci),
+          lo(wo.dot(t.tangent), wo.dot(t.bitangent), co);
       for (int k = 0; k < 3; ++k) {
         smp.wi[k] = static_cast<float>(li[k]);
         smp.wo[k] = static_cast<float>(lo[k]);
       }
-      const double trust = options.lookup_tolerance > 0 ? 1.0 / (1.0 + std::pow(spread / options.lookup_tolerance, 2)) : 1.0;
+      const double trust =
+          options.lookup_tolerance > 0 ? 1.0 / (1.0 + std::pow(spread / options.lookup_tolerance, 2)) : 1.0;
       smp.weight = static_cast<float>(ci * co * trust);
       out.push_back(smp);
     }

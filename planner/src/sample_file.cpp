@@ -42,7 +42,8 @@ std::span<const Sample> SampleSet::of_view(std::size_t k) const {
   return std::span<const Sample>(samples).subspan(view_begin[k], view_begin[k + 1] - view_begin[k]);
 }
 
-void append_samples(const std::filesystem::path& file, std::uint64_t texels, int channels, int view, std::span<const Sample> samples) {
+void append_samples(const std::filesystem::path& file, std::uint64_t texels, int channels, int view,
+                    std::span<const Sample> samples) {
   if (channels != 1 && channels != 3) fail(file, "samples have 1 or 3 channels");
   std::error_code ec;
   const bool exists = std::filesystem::exists(file, ec);
@@ -54,7 +55,8 @@ void append_samples(const std::filesystem::path& file, std::uint64_t texels, int
     if (!have.note.empty()) {
       // Cut the torn tail away before appending, so the record lands on a clean boundary.
       std::uintmax_t good = sizeof(Header);
-      for (std::size_t k = 0; k < have.views.size(); ++k) good += sizeof(Record) + have.of_view(k).size() * sizeof(Sample);
+      for (std::size_t k = 0; k < have.views.size(); ++k)
+        good += sizeof(Record) + have.of_view(k).size() * sizeof(Sample);
       std::filesystem::resize_file(file, good, ec);
       if (ec) fail(file, "cannot cut its torn last record: " + ec.message());
     }
@@ -88,9 +90,11 @@ SampleSet read_samples(const std::filesystem::path& file) {
   const auto size = static_cast<std::uint64_t>(in.tellg());
   in.seekg(0);
   Header h{};
-  if (size < sizeof h || !in.read(reinterpret_cast<char*>(&h), sizeof h) || std::memcmp(h.magic, kMagic, sizeof kMagic) != 0)
+  if (size < sizeof h || !in.read(reinterpret_cast<char*>(&h), sizeof h) ||
+      std::memcmp(h.magic, kMagic, sizeof kMagic) != 0)
     fail(file, "is not a gonio sample file");
-  if (h.sample_bytes != sizeof(Sample)) fail(file, "holds samples of " + std::to_string(h.sample_bytes) + " bytes, not " + std::to_string(sizeof(Sample)));
+  if (h.sample_bytes != sizeof(Sample))
+    fail(file, "holds samples of " + std::to_string(h.sample_bytes) + " bytes, not " + std::to_string(sizeof(Sample)));
   if (h.channels != 1 && h.channels != 3) fail(file, "names " + std::to_string(h.channels) + " channels");
   SampleSet set;
   set.texels = h.texels;
@@ -116,10 +120,12 @@ SampleSet read_samples(const std::filesystem::path& file) {
     for (std::size_t k = first; k < set.samples.size(); ++k) {
       const Sample& s = set.samples[k];
       bool finite = std::isfinite(s.weight);
-      for (int c = 0; c < 3; ++c) finite = finite && std::isfinite(s.wi[c]) && std::isfinite(s.wo[c]) && std::isfinite(s.value[c]);
+      for (int c = 0; c < 3; ++c)
+        finite = finite && std::isfinite(s.wi[c]) && std::isfinite(s.wo[c]) && std::isfinite(s.value[c]);
       if (s.texel >= h.texels || !finite)
-        fail(file, "view " + std::to_string(r.view) + " holds a sample of texel " + std::to_string(s.texel) +
-                       (s.texel >= h.texels ? " beyond the atlas's " + std::to_string(h.texels) : " that is not finite"));
+        fail(file,
+             "view " + std::to_string(r.view) + " holds a sample of texel " + std::to_string(s.texel) +
+                 (s.texel >= h.texels ? " beyond the atlas's " + std::to_string(h.texels) : " that is not finite"));
     }
     set.views.push_back(static_cast<int>(r.view));
     set.view_begin.push_back(set.samples.size());

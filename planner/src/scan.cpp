@@ -49,8 +49,7 @@ std::vector<ViewRecord> plan_views(Evaluator& evaluator, ViewStrategy& strategy,
   return out;
 }
 
-std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View> views,
-                                     const ViewCallback& on_view) {
+std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View> views, const ViewCallback& on_view) {
   std::vector<ViewRecord> out;
   for (const View& v : views) {
     const auto start = std::chrono::steady_clock::now();

@@ -17,7 +17,9 @@ namespace {
 
 constexpr double kDegree = std::numbers::pi / 180.0;
 
-double uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+double uniform(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 // Uniformly distributed rotation (Shoemake's method).
 Eigen::Matrix3d random_rotation(std::mt19937_64& rng) {
@@ -86,10 +88,9 @@ class Planner final : public ViewStrategy {
       };
       const double step = 0.5 * std::sqrt(4.0 * std::numbers::pi / o_.sphere_points);
       const Eigen::VectorXd x0 = angles_of(best.view);
-      const MinimiseResult r =
-          o_.refinement == Refinement::nelder_mead
-              ? minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
-              : minimise_powell(f, x0, step, o_.refine_evaluations);
+      const MinimiseResult r = o_.refinement == Refinement::nelder_mead
+                                   ? minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
+                                   : minimise_powell(f, x0, step, o_.refine_evaluations);
       if (-r.value > best_score) {
         best.view = view_from(r.x, o_.distance);
         best.gain = motion_ ? ev.evaluate(best.view) : -r.value;
@@ -110,8 +111,7 @@ class Planner final : public ViewStrategy {
 // Baselines choose views without looking at the state; their gain is still measured.
 class Baseline : public ViewStrategy {
  public:
-  Baseline(const SearchOptions& o, std::shared_ptr<const Reachability> reach)
-      : o_(o), reach_(std::move(reach)) {
+  Baseline(const SearchOptions& o, std::shared_ptr<const Reachability> reach) : o_(o), reach_(std::move(reach)) {
     seed_ = o.seed;
   }
 
@@ -132,9 +132,7 @@ class Baseline : public ViewStrategy {
 
  protected:
   virtual View propose() = 0;
-  double clamp_elevation(double e) const {
-    return std::clamp(e, reach_->min_elevation(), reach_->max_elevation());
-  }
+  double clamp_elevation(double e) const { return std::clamp(e, reach_->min_elevation(), reach_->max_elevation()); }
   double uniform() { return gonio::planner::uniform(*rng_); }
   SearchOptions o_;
   std::shared_ptr<const Reachability> reach_;
@@ -204,10 +202,11 @@ class FrontViews final : public Baseline {
 }  // namespace
 
 Eigen::Vector3d direction(double azimuth, double elevation) {
-  return {std::cos(elevation) * std::cos(azimuth), std::cos(elevation) * std::sin(azimuth),
-          std::sin(elevation)};
+  return {std::cos(elevation) * std::cos(azimuth), std::cos(elevation) * std::sin(azimuth), std::sin(elevation)};
 }
-double azimuth_of(const Eigen::Vector3d& v) { return std::atan2(v.y(), v.x()); }
+double azimuth_of(const Eigen::Vector3d& v) {
+  return std::atan2(v.y(), v.x());
+}
 double elevation_of(const Eigen::Vector3d& v) {
   return std::asin(std::clamp(v.z() / v.norm(), -1.0, 1.0));
 }
@@ -234,22 +233,20 @@ std::string ElevationLimits::why_unreachable(const View& v) const {
   for (const auto& [what, p] : {std::pair{"camera", &v.camera}, std::pair{"light", &v.light}}) {
     const double e = elevation_of(*p);
     if (!std::isfinite(e) || e < min_ - 1e-12 || e > max_ + 1e-12) {
-      why << what << " elevation " << e / kDegree << " deg is outside [" << min_ / kDegree << ", "
-          << max_ / kDegree << "]";
+      why << what << " elevation " << e / kDegree << " deg is outside [" << min_ / kDegree << ", " << max_ / kDegree
+          << "]";
       return why.str();
     }
   }
   if (separation(v) < separation_) {
-    why << "camera and light are " << separation(v) / kDegree << " deg apart, less than "
-        << separation_ / kDegree;
+    why << "camera and light are " << separation(v) / kDegree << " deg apart, less than " << separation_ / kDegree;
     return why.str();
   }
   return {};
 }
 
 std::string SearchOptions::validate() const {
-  if (!(distance > 1.0 && std::isfinite(distance)))
-    return "the distance must be more than 1 bounding-sphere radius";
+  if (!(distance > 1.0 && std::isfinite(distance))) return "the distance must be more than 1 bounding-sphere radius";
   if (sphere_points < 4 || sphere_points > 2000) return "sphere points must lie in [4, 2000]";
   if (refine_evaluations < 0) return "refinement evaluations must be >= 0";
   if (views <= 0) return "the number of views must be positive";
@@ -307,8 +304,7 @@ std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchO
   if (name == "random") return std::make_unique<RandomViews>(options, std::move(reach));
   if (name == "uniform") return std::make_unique<UniformViews>(options, std::move(reach));
   if (name == "front") return std::make_unique<FrontViews>(options, std::move(reach));
-  throw std::invalid_argument("unknown strategy '" + std::string(name) +
-                              "' (planner, random, uniform, front)");
+  throw std::invalid_argument("unknown strategy '" + std::string(name) + "' (planner, random, uniform, front)");
 }
 
 }  // namespace gonio::planner

@@ -7,7 +7,6 @@
 
 namespace gonio::planner {
 
-
 namespace {
 
 constexpr int kMaxParameters = 16;
@@ -22,8 +21,8 @@ constexpr int kMaxParameters = 16;
 // other eigenvalue matters, two or three steps otherwise.
 //
 // Three or more poles (w0 > 0, d1 > 0): the iteration below.
-[[gnu::noinline]] double smallest_root_offset_iterated(const double* a, const double* y2, int m,
-                                                       double rho, double w0, double d1);
+[[gnu::noinline]] double smallest_root_offset_iterated(const double* a, const double* y2, int m, double rho, double w0,
+                                                       double d1);
 
 inline double smallest_root_offset(const double* a, const double* y2, int m, double rho) {
   const double w0 = rho * y2[0];
@@ -43,8 +42,7 @@ inline double smallest_root_offset(const double* a, const double* y2, int m, dou
   return smallest_root_offset_iterated(a, y2, m, rho, w0, d1);
 }
 
-double smallest_root_offset_iterated(const double* a, const double* y2, int m, double rho,
-                                     double w0, double d1) {
+double smallest_root_offset_iterated(const double* a, const double* y2, int m, double rho, double w0, double d1) {
   double x = 0.0;
   const double w1 = rho * y2[1];
   for (int it = 0; it < 12; ++it) {
@@ -82,8 +80,7 @@ double frobenius_of_inverse(const double* lambda, int n) {
 
 std::string UncertaintyOptions::validate() const {
   if (!(inf > 1.0) || !std::isfinite(inf)) return "inf must be a finite number > 1";
-  if (!(max_angle > 0.0 && max_angle <= std::numbers::pi / 2))
-    return "max_angle must lie in (0, 90] degrees";
+  if (!(max_angle > 0.0 && max_angle <= std::numbers::pi / 2)) return "max_angle must lie in (0, 90] degrees";
   return {};
 }
 
@@ -104,9 +101,7 @@ double pseudo_inverse_norm(const double* lambda, int L, const UncertaintyOptions
 double continuation_level(int k, int L, const UncertaintyOptions& options) {
   double level = 0.0;
   for (int j = k + 1; j <= L; ++j)
-    level += options.continuation == RankContinuation::exponential
-                 ? options.inf * std::pow(10.0, L - j)
-                 : options.inf;
+    level += options.continuation == RankContinuation::exponential ? options.inf * std::pow(10.0, L - j) : options.inf;
   return level;
 }
 
@@ -122,17 +117,14 @@ double rank_continued_uncertainty(const double* lambda, int L, const Uncertainty
 
 double rank_continued_uncertainty_of(const double* H, int L, const UncertaintyOptions& options) {
   if (L > kMaxParameters) throw std::invalid_argument("too many model parameters");
-  double lambda[kMaxParameters], v[kMaxParameters * kMaxParameters],
-      work[kMaxParameters * kMaxParameters];
+  double lambda[kMaxParameters], v[kMaxParameters * kMaxParameters], work[kMaxParameters * kMaxParameters];
   symmetric_eigen(H, L, lambda, v, work);
   return rank_continued_uncertainty(lambda, L, options);
 }
 
-UncertaintyField::UncertaintyField(std::size_t points, int parameters,
-                                   const UncertaintyOptions& options)
+UncertaintyField::UncertaintyField(std::size_t points, int parameters, const UncertaintyOptions& options)
     : points_(points), L_(parameters), options_(options) {
-  if (L_ < 1 || L_ > kMaxParameters)
-    throw std::invalid_argument("a model must have between 1 and 16 parameters");
+  if (L_ < 1 || L_ > kMaxParameters) throw std::invalid_argument("a model must have between 1 and 16 parameters");
   if (auto why = options_.validate(); !why.empty()) throw std::invalid_argument(why);
   stride_ = kHeader + L_ * L_ + L_;
   cut_ = 1.0 / options_.inf;
@@ -164,7 +156,7 @@ void UncertaintyField::add_sample(std::size_t i, const double* g, double w) {
     for (int r = 0; r < L; ++r) z[c] += V[r * L + c] * g[r];
   }
   double M[kMaxParameters * kMaxParameters] = {}, W[kMaxParameters * kMaxParameters],
-      work[kMaxParameters * kMaxParameters], mu[kMaxParameters];
+                            work[kMaxParameters * kMaxParameters], mu[kMaxParameters];
   for (int r = 0; r < L; ++r)
     for (int c = 0; c < L; ++c) M[r * L + c] = rho * z[r] * z[c] + (r == c ? lambda[r] : 0.0);
   symmetric_eigen(M, L, mu, W, work);

@@ -2,8 +2,8 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 
@@ -11,7 +11,9 @@ namespace gonio::planner {
 
 namespace {
 
-inline void set_bit(TexelBits& b, std::size_t i) { b[i >> 6] |= std::uint64_t{1} << (i & 63); }
+inline void set_bit(TexelBits& b, std::size_t i) {
+  b[i >> 6] |= std::uint64_t{1} << (i & 63);
+}
 
 }  // namespace
 
@@ -32,8 +34,7 @@ std::size_t PositionKeyHash::operator()(const PositionKey& k) const {
   return h;
 }
 
-void UnoccludedVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_max,
-                                          TexelBits& out) const {
+void UnoccludedVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_max, TexelBits& out) const {
   out.assign(texel_words(texels_.size()), 0);
   for (std::size_t i = 0; i < texels_.size(); ++i) {
     const Eigen::Vector3d d = (eye - texels_[i].position).normalized();
@@ -41,8 +42,7 @@ void UnoccludedVisibility::reachable_from(const Eigen::Vector3d& eye, double cos
   }
 }
 
-DepthMapVisibility::DepthMapVisibility(const Mesh& mesh, const std::vector<Texel>& texels,
-                                       DepthMapOptions options)
+DepthMapVisibility::DepthMapVisibility(const Mesh& mesh, const std::vector<Texel>& texels, DepthMapOptions options)
     : positions_(mesh.positions), triangles_(mesh.triangles), options_(options) {
   if (options_.resolution < 16) throw std::invalid_argument("depth map resolution must be >= 16");
   texel_position_.reserve(texels.size());
@@ -53,8 +53,7 @@ DepthMapVisibility::DepthMapVisibility(const Mesh& mesh, const std::vector<Texel
   }
 }
 
-void DepthMapVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_max,
-                                        TexelBits& out) const {
+void DepthMapVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_max, TexelBits& out) const {
   const double distance = eye.norm();
   if (!(distance > 1.0 + 1e-9))
     throw std::invalid_argument("a camera or light position lies inside the object's bounding sphere");
@@ -71,8 +70,7 @@ void DepthMapVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_m
   for (std::size_t v = 0; v < positions_.size(); ++v) {
     const Eigen::Vector3d q = positions_[v] - eye;
     const double z = std::max(q.dot(cam.forward), 1e-3 * near);
-    proj[v] = {0.5 * W + q.dot(cam.right) / z * to_pixel, 0.5 * W - q.dot(cam.up) / z * to_pixel,
-               1.0 / z};
+    proj[v] = {0.5 * W + q.dot(cam.right) / z * to_pixel, 0.5 * W - q.dot(cam.up) / z * to_pixel, 1.0 / z};
   }
   for (const auto& tri : triangles_) {
     const Eigen::Vector3d &a = proj[tri[0]], &b = proj[tri[1]], &c = proj[tri[2]];
@@ -116,8 +114,7 @@ void DepthMapVisibility::reachable_from(const Eigen::Vector3d& eye, double cos_m
   }
 }
 
-void inside_field_of_view(const std::vector<Texel>& texels, const Eigen::Vector3d& eye, double fov,
-                          TexelBits& bits) {
+void inside_field_of_view(const std::vector<Texel>& texels, const Eigen::Vector3d& eye, double fov, TexelBits& bits) {
   const LookAt cam(eye);
   const double t = std::tan(0.5 * fov);
   bits.assign(texel_words(texels.size()), 0);

@@ -72,7 +72,12 @@ namespace {
 class RigCamera final : public drivers::Camera {
  public:
   RigCamera(const drivers::DeviceContext& d, const SimConfig& sim, const SimServer* server)
-      : gantry_(d.gantry), light_(d.light), server_(server), camera_fov_(sim.camera_fov), renderer_(d.rig, sim), sensor_(sensor_model(d.rig), [this](int w, int h) {
+      : gantry_(d.gantry),
+        light_(d.light),
+        server_(server),
+        camera_fov_(sim.camera_fov),
+        renderer_(d.rig, sim),
+        sensor_(sensor_model(d.rig), [this](int w, int h) {
           const double lamp = light_ ? (light_->state() == drivers::LightState::on ? light_->intensity() : 0.0) : 1.0;
           return renderer_.radiance(gantry_.position(), lamp, w, h);
         }) {}
@@ -148,9 +153,11 @@ class VirtualLight final : public drivers::Light {
 }  // namespace
 
 void register_devices(const SimConfig& sim, const SimServer* server) {
-  drivers::register_camera_driver(
-      "virtual", [sim, server](const drivers::DeviceContext& d) { return std::make_unique<RigCamera>(d, sim, server); });
-  drivers::register_light_driver("virtual", [](const drivers::DeviceContext&) { return std::make_unique<VirtualLight>(); });
+  drivers::register_camera_driver("virtual", [sim, server](const drivers::DeviceContext& d) {
+    return std::make_unique<RigCamera>(d, sim, server);
+  });
+  drivers::register_light_driver("virtual",
+                                 [](const drivers::DeviceContext&) { return std::make_unique<VirtualLight>(); });
 }
 
 }  // namespace gonio::sim

@@ -28,8 +28,8 @@ void allow_descriptors(int max_connections) {
   if (r.rlim_cur >= want) return;
   r.rlim_cur = r.rlim_max == RLIM_INFINITY ? want : std::min(want, r.rlim_max);
   if (setrlimit(RLIMIT_NOFILE, &r) != 0 || r.rlim_cur < want)
-    std::cerr << "gonio-sim: warning: " << r.rlim_cur << " descriptors allowed, fewer than --max-connections " << max_connections
-              << " needs: connections beyond them wait until others close\n";
+    std::cerr << "gonio-sim: warning: " << r.rlim_cur << " descriptors allowed, fewer than --max-connections "
+              << max_connections << " needs: connections beyond them wait until others close\n";
 }
 }  // namespace
 
@@ -40,7 +40,8 @@ int main(int argc, char** argv) {
   double time_scale = 0;
   app.add_option("--config", config, "rig configuration (TOML)")->capture_default_str();
   app.add_option("--port", o.port, "TCP port on 127.0.0.1 (0: pick a free one)")->capture_default_str();
-  app.add_option("--time-scale", time_scale, "simulated seconds per second (default: the configuration's [sim] time_scale)");
+  app.add_option("--time-scale", time_scale,
+                 "simulated seconds per second (default: the configuration's [sim] time_scale)");
   app.add_option("--target-log", o.target_log, "append every target received to this file");
   app.add_option("--max-connections", o.max_connections, "clients served at once; more are closed on arrival")
       ->capture_default_str()

@@ -18,6 +18,8 @@ InProcessSim::InProcessSim(drivers::RigConfig rig, SimConfig sim, double time_sc
 InProcessSim::InProcessSim(const std::filesystem::path& rig_file, double time_scale)
     : InProcessSim(drivers::RigConfig::load(rig_file), SimConfig::load(rig_file), time_scale) {}
 
-InProcessSim::~InProcessSim() { register_devices(sim_); }  // no camera left asking a server that is gone
+InProcessSim::~InProcessSim() {
+  register_devices(sim_);
+}  // no camera left asking a server that is gone
 
 }  // namespace gonio::sim

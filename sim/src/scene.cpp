@@ -19,7 +19,8 @@ Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   planner::normalise_to_unit_sphere(mesh);
   const auto atlas = planner::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);
-  impl_->renderer->set_parameters(parameter_map(atlas, SceneMaterial(scene.material, scene.numbers, scene.material_seed)));
+  impl_->renderer->set_parameters(
+      parameter_map(atlas, SceneMaterial(scene.material, scene.numbers, scene.material_seed)));
 }
 
 Scene::~Scene() = default;
@@ -31,9 +32,11 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
   // inverse-square falloff is the one in metres.
   const double R = sim.scene.radius;
   const planner::ObjectFrame frame{R, sim.scene.offset};  // the camera aims at the rig's centre, not the object's
-  const auto intrinsics = gpu::PinholeCamera::looking_at(pose.camera_in_object, sim.camera_fov, width, height);  // posed below
+  const auto intrinsics =
+      gpu::PinholeCamera::looking_at(pose.camera_in_object, sim.camera_fov, width, height);  // posed below
   const auto view = frame.camera(intrinsics, pose.camera_in_object);
-  return impl_->renderer->render(view, {frame.point(pose.light_in_object), lamp * sim.lamp_intensity / (R * R)}).radiance;
+  return impl_->renderer->render(view, {frame.point(pose.light_in_object), lamp * sim.lamp_intensity / (R * R)})
+      .radiance;
 }
 
 }  // namespace gonio::sim

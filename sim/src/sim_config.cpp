@@ -1,9 +1,9 @@
 #include "gonio/sim/sim_config.h"
 
 #include <filesystem>
-#include <system_error>
 #include <numbers>
 #include <sstream>
+#include <system_error>
 
 #include "gonio/drivers/config_table.h"
 #include "gonio/sim/materials.h"
@@ -40,8 +40,8 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
       const std::filesystem::path resolved = p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p;
       std::error_code ec;
       if (!std::filesystem::is_regular_file(resolved, ec))
-        s.fail(s.find("mesh"), "mesh", "'" + c.scene.mesh + "' is neither sphere, torus nor a file (looked for " +
-                                            resolved.string() + ")");
+        s.fail(s.find("mesh"), "mesh",
+               "'" + c.scene.mesh + "' is neither sphere, torus nor a file (looked for " + resolved.string() + ")");
       c.scene.mesh = resolved.string();
     }
     if (const toml::node* m = s.find("material"); m && m->is_array()) {
@@ -57,7 +57,8 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
     } else {
       c.scene.material = s.text("material", c.scene.material);
       if (!is_scene_material(c.scene.material))
-        s.fail(m, "material", "'" + c.scene.material + "' is not clay, paint, metal, mixed, patches or [rho_d, c_xy, c_z, N]");
+        s.fail(m, "material",
+               "'" + c.scene.material + "' is not clay, paint, metal, mixed, patches or [rho_d, c_xy, c_z, N]");
     }
     c.scene.material_seed = static_cast<std::uint64_t>(s.integer("material_seed", 1, 0, 1'000'000'000));
     c.scene.radius = s.number("radius_mm", 100, 0.1, 1e5) / 1000.0;

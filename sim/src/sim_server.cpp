@@ -30,8 +30,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr int kInjection = 32;  // per-axis fault-injection registers 32-34 (sim_server.h)
 constexpr double kHardLimitMargin = 5.0 * std::numbers::pi / 180.0;  // end stops beyond the soft limits
-constexpr double kStep = 1e-3;                                     // simulated seconds per integration step
-constexpr double kMaxSteps = 10000;                                // per advance(): see there
+constexpr double kStep = 1e-3;                                       // simulated seconds per integration step
+constexpr double kMaxSteps = 10000;                                  // per advance(): see there
 
 // Modbus TCP as gonio-sim speaks it (Modbus Application Protocol 1.1b3, Messaging on TCP/IP 1.0b).
 constexpr std::size_t kHeader = 7;  // MBAP: transaction id, protocol id, length, unit id
@@ -52,12 +52,16 @@ enum Exception : std::uint8_t {
 // Answers a client leaves unread before it is closed: it is not reading, and memory is bounded.
 constexpr std::size_t kMaxUnsent = 64 * 1024;
 
-std::uint16_t be16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] << 8 | p[1]); }
+std::uint16_t be16(const std::uint8_t* p) {
+  return static_cast<std::uint16_t>(p[0] << 8 | p[1]);
+}
 void put16(std::string& s, std::uint16_t v) {
   s += static_cast<char>(v >> 8);
   s += static_cast<char>(v & 0xff);
 }
-double seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+double seconds(Clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
 
 // One client: the bytes of a request not yet complete, answers waiting for their (delayed) time,
 // answers the socket has not taken yet.
@@ -75,11 +79,11 @@ enum Fault : std::uint16_t { kNone = 0, kFollowing = 1, kDrive = 2, kLimit = 3 }
 
 struct Axis {
   drivers::AxisConfig cfg;
-  drivers::RegisterProfile p;  // the axis's own, from the configuration
+  drivers::RegisterProfile p;       // the axis's own, from the configuration
   std::vector<std::uint16_t> regs;  // its holding registers
-  double pos = 0;                // counts (actual)
-  double commanded = 0;          // the profile's position (differs from pos when stalled)
-  double target = 0;             // counts
+  double pos = 0;                   // counts (actual)
+  double commanded = 0;             // the profile's position (differs from pos when stalled)
+  double target = 0;                // counts
   bool moving = false, homing = false, homed = false;
   bool stalled = false, limit_low = false, limit_high = false, quick_stopped = false;
   std::uint16_t fault = kNone;
@@ -94,7 +98,9 @@ struct Axis {
     begin(reg(p.target_position, p.width), reg(p.velocity, p.velocity_width) * p.velocity_unit,
           reg(p.acceleration, p.acceleration_width) * p.acceleration_unit);
   }
-  bool may_start() const { return (last_control & p.enable) && !(last_control & p.quick_stop) && !quick_stopped && !fault && homed; }
+  bool may_start() const {
+    return (last_control & p.enable) && !(last_control & p.quick_stop) && !quick_stopped && !fault && homed;
+  }
 
   // The move in progress: a trapezoid from rest at `from` to `target`, t seconds in.
   double from = 0, t = 0, vmax = 1, amax = 1;
@@ -176,7 +182,7 @@ struct Axis {
       quick_stopped = false;
     }
     if (rising & p.quick_stop) quick_stopped = true;  // latches until a fault reset
-    if (quick_stopped || (w & p.quick_stop)) {          // and holds while commanded
+    if (quick_stopped || (w & p.quick_stop)) {        // and holds while commanded
       moving = homing = false;
       commanded = pos;
       target = pos;
@@ -309,10 +315,10 @@ struct SimServer::Impl {
     auto exception = [&](Exception code) { return std::string{static_cast<char>(fc | 0x80), static_cast<char>(code)}; };
     advance();
     Axis* axis = axis_by_unit(unit);
-    std::vector<std::uint16_t>* regs = axis                                                  ? &axis->regs
-                                       : unit == kControlUnit                                 ? &control_regs
+    std::vector<std::uint16_t>* regs = axis                                             ? &axis->regs
+                                       : unit == kControlUnit                           ? &control_regs
                                        : (!lamp_regs.empty() && unit == rig.light.unit) ? &lamp_regs
-                                                                                              : nullptr;
+                                                                                        : nullptr;
     if (!regs) return exception(kGatewayTarget);
     if (regs == &lamp_regs && lamp_failed) return exception(kServerFailure);
     if (axis) axis->publish();
@@ -471,7 +477,8 @@ struct SimServer::Impl {
       if (n == 0) return close_client(c, "the client closed it");
       if (n < 0) {
         if (errno == EINTR) continue;
-        if (errno != EAGAIN && errno != EWOULDBLOCK) close_client(c, std::string("cannot receive: ") + std::strerror(errno));
+        if (errno != EAGAIN && errno != EWOULDBLOCK)
+          close_client(c, std::string("cannot receive: ") + std::strerror(errno));
         return;
       }
       const std::size_t before = c.in.size();
@@ -480,7 +487,8 @@ struct SimServer::Impl {
       std::string why;
       if (!consume(c, now, why)) return close_client(c, "it sent " + why, spdlog::level::warn);
       if (c.pending_bytes > kMaxUnsent)  // delayed answers piling up behind a client that keeps asking
-        return close_client(c, std::to_string(c.pending_bytes) + " bytes of delayed answers waiting", spdlog::level::warn);
+        return close_client(c, std::to_string(c.pending_bytes) + " bytes of delayed answers waiting",
+                            spdlog::level::warn);
       // A request still incomplete began now unless its first bytes were there before.
       if (!c.in.empty() && (before == 0 || c.in.size() <= static_cast<std::size_t>(n))) c.request_began = now;
       flush(c, now);
@@ -494,7 +502,8 @@ struct SimServer::Impl {
         if (errno == EINTR || errno == ECONNABORTED) continue;
         if (errno == EAGAIN || errno == EWOULDBLOCK) return;
         // Out of descriptors or memory: those served keep being served; try again shortly.
-        log->error("cannot accept a connection ({} open): {}; trying again in 100 ms", open_count.load(), std::strerror(errno));
+        log->error("cannot accept a connection ({} open): {}; trying again in 100 ms", open_count.load(),
+                   std::strerror(errno));
         accept_paused_until = now + std::chrono::milliseconds(100);
         return;
       }
@@ -572,7 +581,8 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
   m.rig = rig;
   m.o = options;
   if (options.max_connections < 1)
-    throw std::invalid_argument("the simulator's max_connections must be at least 1, not " + std::to_string(options.max_connections));
+    throw std::invalid_argument("the simulator's max_connections must be at least 1, not " +
+                                std::to_string(options.max_connections));
   if (!(options.idle_timeout > 0) || !(options.request_timeout > 0))
     throw std::invalid_argument("the simulator's idle_timeout and request_timeout must be positive seconds");
   if (!options.target_log.empty()) {
@@ -588,10 +598,14 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     a.cfg = c;
     a.p = c.profile;
     const drivers::RegisterProfile& p = a.p;
-    const std::pair<int, int> used[] = {{p.target_position, p.words()}, {p.actual_position, p.words()},
+    const std::pair<int, int> used[] = {{p.target_position, p.words()},
+                                        {p.actual_position, p.words()},
                                         {p.velocity, drivers::RegisterProfile::words(p.velocity_width)},
                                         {p.acceleration, drivers::RegisterProfile::words(p.acceleration_width)},
-                                        {p.control, 1}, {p.status, 1}, {p.fault_code, 1}, {p.position_band, p.words()}};
+                                        {p.control, 1},
+                                        {p.status, 1},
+                                        {p.fault_code, 1},
+                                        {p.position_band, p.words()}};
     int registers = kInjection + 3;
     for (auto [address, n] : used) {
       if (address < 0) continue;
@@ -606,7 +620,8 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
     for (double end : {a.hard_min, a.hard_max}) {
       const double n = std::abs(end * c.counts_per_radian) + 1;
       if (n > (p.width == 16 ? 32767.0 : 2147483647.0))
-        throw std::runtime_error("simulated axis '" + c.name + "': its end stops (5 deg beyond the soft limits) lie beyond the " +
+        throw std::runtime_error("simulated axis '" + c.name +
+                                 "': its end stops (5 deg beyond the soft limits) lie beyond the " +
                                  std::to_string(p.width) + "-bit position register of profile '" + p.name + "'");
     }
     a.regs.assign(static_cast<std::size_t>(registers), 0);
@@ -617,12 +632,15 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
   }
   if (rig.light.driver == "modbus") {
     if (rig.light.unit == kControlUnit)
-      throw std::runtime_error("the simulated lamp's unit " + std::to_string(kControlUnit) + " is the simulator's control unit");
-    m.lamp_regs.assign(static_cast<std::size_t>(std::max(rig.light.switch_register, rig.light.intensity_register) + 1), 0);
+      throw std::runtime_error("the simulated lamp's unit " + std::to_string(kControlUnit) +
+                               " is the simulator's control unit");
+    m.lamp_regs.assign(static_cast<std::size_t>(std::max(rig.light.switch_register, rig.light.intensity_register) + 1),
+                       0);
     m.lamp_regs[rig.light.intensity_register] = static_cast<std::uint16_t>(rig.light.intensity_full_scale);
   }
   m.listen_fd = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (m.listen_fd < 0) throw std::runtime_error(std::string("the simulator cannot open a socket: ") + std::strerror(errno));
+  if (m.listen_fd < 0)
+    throw std::runtime_error(std::string("the simulator cannot open a socket: ") + std::strerror(errno));
   const int one = 1;
   ::setsockopt(m.listen_fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);  // a restarted sim takes its port at once
   sockaddr_in addr{};
@@ -630,8 +648,10 @@ SimServer::SimServer(const drivers::RigConfig& rig, SimOptions options) : impl_(
   addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   addr.sin_port = htons(static_cast<std::uint16_t>(options.port));
   socklen_t len = sizeof addr;
-  if (options.port < 0 || options.port > 65535 || ::bind(m.listen_fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 ||
-      ::listen(m.listen_fd, SOMAXCONN) != 0 || ::getsockname(m.listen_fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+  if (options.port < 0 || options.port > 65535 ||
+      ::bind(m.listen_fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 ||
+      ::listen(m.listen_fd, SOMAXCONN) != 0 ||
+      ::getsockname(m.listen_fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
     const std::string why = options.port < 0 || options.port > 65535 ? "not a TCP port" : std::strerror(errno);
     ::close(m.listen_fd);
     throw std::runtime_error("cannot listen on 127.0.0.1:" + std::to_string(options.port) + ": " + why);
@@ -647,7 +667,9 @@ SimServer::~SimServer() {
   if (m.listen_fd >= 0) ::close(m.listen_fd);
 }
 
-int SimServer::port() const { return impl_->port; }
+int SimServer::port() const {
+  return impl_->port;
+}
 void SimServer::start() {
   impl_->thread = std::thread([this] {
     try {
@@ -657,7 +679,9 @@ void SimServer::start() {
     }
   });
 }
-void SimServer::run() { impl_->serve(); }
+void SimServer::run() {
+  impl_->serve();
+}
 void SimServer::stop() {
   impl_->stopping = true;
   if (impl_->thread.joinable()) impl_->thread.join();
@@ -699,8 +723,12 @@ void SimServer::lamp_fault(bool failed) {
   std::lock_guard lock(impl_->mutex);
   impl_->lamp_failed = failed;
 }
-void SimServer::camera_fault(bool failed) { impl_->camera_failed = failed; }
-bool SimServer::camera_failed() const { return impl_->camera_failed; }
+void SimServer::camera_fault(bool failed) {
+  impl_->camera_failed = failed;
+}
+bool SimServer::camera_failed() const {
+  return impl_->camera_failed;
+}
 
 drivers::Joints SimServer::joints() {
   std::lock_guard lock(impl_->mutex);

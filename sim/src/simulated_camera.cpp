@@ -22,12 +22,14 @@ struct SimulatedCamera::Impl {
       SensorModel model;
       model.width = w;
       model.height = h;
-      sensor = std::make_unique<VirtualCamera>(
-          model, [this](int width, int height) { return renderer.radiance(server.joints(), server.lamp(), width, height); });
+      sensor = std::make_unique<VirtualCamera>(model, [this](int width, int height) {
+        return renderer.radiance(server.joints(), server.lamp(), width, height);
+      });
     }
     sensor->set_format(format);
     sensor->set_exposure(exposure);
-    sensor->set_gain(std::clamp(gain, 0.0, 48.0));  // the fake camera's gain feature, read as dB within the sensor's range
+    sensor->set_gain(
+        std::clamp(gain, 0.0, 48.0));  // the fake camera's gain feature, read as dB within the sensor's range
     const drivers::Frame f = sensor->capture(1.0);
     std::copy(f.pixels.begin(), f.pixels.end(), out);
   }
@@ -37,14 +39,16 @@ SimulatedCamera::SimulatedCamera(SimServer& server, const drivers::RigConfig& ri
                                  const std::string& serial)
     : impl_(std::make_unique<Impl>(server, rig, sim)) {
   Impl* m = impl_.get();
-  m->gige = std::make_unique<VirtualGigECamera>(
-      serial, [m](int w, int h, double e, double g, drivers::PixelFormat f, std::uint16_t* out) { m->fill(w, h, e, g, f, out); });
+  m->gige = std::make_unique<VirtualGigECamera>(serial, [m](int w, int h, double e, double g, drivers::PixelFormat f,
+                                                            std::uint16_t* out) { m->fill(w, h, e, g, f, out); });
 }
 
 SimulatedCamera::~SimulatedCamera() {
   impl_->gige.reset();  // no more frames before the scene goes
 }
 
-std::string SimulatedCamera::aravis_id() const { return impl_->gige->aravis_id(); }
+std::string SimulatedCamera::aravis_id() const {
+  return impl_->gige->aravis_id();
+}
 
 }  // namespace gonio::sim

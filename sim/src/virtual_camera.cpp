@@ -22,7 +22,8 @@ VirtualCamera::VirtualCamera(SensorModel sensor, RadianceSource source)
 }
 
 void VirtualCamera::set_exposure(double seconds) {
-  if (!(seconds > 0) || !std::isfinite(seconds)) throw drivers::CameraError("the exposure must be a positive number of seconds");
+  if (!(seconds > 0) || !std::isfinite(seconds))
+    throw drivers::CameraError("the exposure must be a positive number of seconds");
   exposure_ = seconds;
 }
 
@@ -40,9 +41,11 @@ void VirtualCamera::set_region(const drivers::Region& r) {
 }
 
 double VirtualCamera::expected_counts(double radiance, int colour) const {
-  const double gain = std::pow(10.0, gain_db_ / 20.0) * (std::pow(2.0, s_.bits) - 1) / s_.full_well;  // counts per electron
+  const double gain =
+      std::pow(10.0, gain_db_ / 20.0) * (std::pow(2.0, s_.bits) - 1) / s_.full_well;  // counts per electron
   const double filter = colour < 0 ? 1.0 : s_.colour_filters[colour];
-  const double electrons = filter * radiance * s_.electrons_per_radiance_second * exposure_ + s_.dark_current * exposure_;
+  const double electrons =
+      filter * radiance * s_.electrons_per_radiance_second * exposure_ + s_.dark_current * exposure_;
   return s_.black_level + gain * electrons;
 }
 
@@ -69,8 +72,8 @@ drivers::Frame VirtualCamera::capture(double) {
   for (int py = 0; py < 2; ++py)
     for (int px = 0; px < 2; ++px)
       for (int c = 0; c < 3; ++c)
-        filter[py][px][c] = bayer ? s_.colour_filters[drivers::bayer_colour(format_, px, py)]
-                                  : (ch == 3 ? s_.colour_filters[c] : 1.0);
+        filter[py][px][c] =
+            bayer ? s_.colour_filters[drivers::bayer_colour(format_, px, py)] : (ch == 3 ? s_.colour_filters[c] : 1.0);
   const double per_radiance = s_.electrons_per_radiance_second * exposure_, dark = s_.dark_current * exposure_;
   f.pixels.resize(static_cast<std::size_t>(f.width) * f.height * ch);
   std::uint16_t* out = f.pixels.data();

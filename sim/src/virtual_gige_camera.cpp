@@ -12,14 +12,22 @@ namespace gonio::sim {
 namespace {
 std::optional<drivers::PixelFormat> gonio_format(ArvPixelFormat f) {
   switch (f) {
-    case ARV_PIXEL_FORMAT_MONO_8: return drivers::PixelFormat::mono8;
-    case ARV_PIXEL_FORMAT_MONO_16: return drivers::PixelFormat::mono16;
-    case ARV_PIXEL_FORMAT_BAYER_RG_8: return drivers::PixelFormat::bayer_rg8;
-    case ARV_PIXEL_FORMAT_BAYER_GR_8: return drivers::PixelFormat::bayer_gr8;
-    case ARV_PIXEL_FORMAT_BAYER_GB_8: return drivers::PixelFormat::bayer_gb8;
-    case ARV_PIXEL_FORMAT_BAYER_BG_8: return drivers::PixelFormat::bayer_bg8;
-    case ARV_PIXEL_FORMAT_RGB_8_PACKED: return drivers::PixelFormat::rgb8;
-    default: return std::nullopt;
+    case ARV_PIXEL_FORMAT_MONO_8:
+      return drivers::PixelFormat::mono8;
+    case ARV_PIXEL_FORMAT_MONO_16:
+      return drivers::PixelFormat::mono16;
+    case ARV_PIXEL_FORMAT_BAYER_RG_8:
+      return drivers::PixelFormat::bayer_rg8;
+    case ARV_PIXEL_FORMAT_BAYER_GR_8:
+      return drivers::PixelFormat::bayer_gr8;
+    case ARV_PIXEL_FORMAT_BAYER_GB_8:
+      return drivers::PixelFormat::bayer_gb8;
+    case ARV_PIXEL_FORMAT_BAYER_BG_8:
+      return drivers::PixelFormat::bayer_bg8;
+    case ARV_PIXEL_FORMAT_RGB_8_PACKED:
+      return drivers::PixelFormat::rgb8;
+    default:
+      return std::nullopt;
   }
 }
 }  // namespace
@@ -69,10 +77,16 @@ VirtualGigECamera::VirtualGigECamera(std::string serial, FrameSource source) : i
   impl_->start();
 }
 
-VirtualGigECamera::~VirtualGigECamera() { impl_->stop(); }
+VirtualGigECamera::~VirtualGigECamera() {
+  impl_->stop();
+}
 
-std::string VirtualGigECamera::aravis_id() const { return "Aravis-Fake-" + impl_->serial; }
-void VirtualGigECamera::unplug() { impl_->stop(); }
+std::string VirtualGigECamera::aravis_id() const {
+  return "Aravis-Fake-" + impl_->serial;
+}
+void VirtualGigECamera::unplug() {
+  impl_->stop();
+}
 void VirtualGigECamera::plug_in() {
   if (!impl_->camera) impl_->start();
 }

@@ -20,6 +20,7 @@
 
 #include <gtest/gtest.h>
 
+#include "../temp_dir.h"
 #include "gonio/api/client.h"
 #include "gonio/api/event_bus.h"
 #include "gonio/api/server.h"
@@ -27,7 +28,6 @@
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
-#include "../temp_dir.h"
 
 namespace gonio::api::test {
 
@@ -38,7 +38,9 @@ constexpr double kTimeScale = 40.0;  // simulated seconds per wall-clock second
 constexpr auto kDeadline = std::chrono::seconds(60);
 inline const std::string kToken = "test-token-0123456789abcdef0123456789abcdef";
 
-inline bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+inline bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 // Looks at `done` every `every` until it holds or kDeadline passes; whether it holds. For what
 // no event announces (a server thread taking a worker, a state written again on a timer).
@@ -61,10 +63,10 @@ inline bool have_gl(std::string& why) {
     return false;
   }
 }
-#define REQUIRE_GL()                                     \
-  do {                                                   \
-    std::string why_no_gl;                               \
-    if (!::gonio::api::test::have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl;  \
+#define REQUIRE_GL()                                                        \
+  do {                                                                      \
+    std::string why_no_gl;                                                  \
+    if (!::gonio::api::test::have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl; \
   } while (0)
 
 // A fresh folder, removed afterwards; a short name, for the Unix socket inside.
@@ -184,12 +186,12 @@ inline std::pair<std::string, std::string> error_of(const Reply& r) {
   return {j["error"].value("code", ""), j["error"].value("message", "")};
 }
 
-#define EXPECT_ERROR(reply, status_, code_, part)                                   \
-  do {                                                                             \
-    const Reply r_ = (reply);                                                      \
-    EXPECT_EQ(r_.status, status_) << r_.body;                                      \
-    const auto [c_, m_] = error_of(r_);                                            \
-    EXPECT_EQ(c_, code_) << r_.body;                                               \
+#define EXPECT_ERROR(reply, status_, code_, part)                                 \
+  do {                                                                            \
+    const Reply r_ = (reply);                                                     \
+    EXPECT_EQ(r_.status, status_) << r_.body;                                     \
+    const auto [c_, m_] = error_of(r_);                                           \
+    EXPECT_EQ(c_, code_) << r_.body;                                              \
     EXPECT_TRUE(Contains(m_, part)) << "'" << m_ << "' lacks '" << (part) << "'"; \
   } while (0)
 
@@ -241,7 +243,9 @@ struct Follower {
   }
 };
 
-inline nlohmann::json data(const SseEvent& e) { return nlohmann::json::parse(e.data); }
+inline nlohmann::json data(const SseEvent& e) {
+  return nlohmann::json::parse(e.data);
+}
 
 // Whether the events hold a "scan" event of `id` in `state`.
 inline bool has_state(const std::vector<SseEvent>& evs, const std::string& id, const std::string& state) {

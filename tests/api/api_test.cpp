@@ -102,7 +102,8 @@ void RunScanLife(Harness& h, const Endpoint& e) {
     }
   }
   EXPECT_EQ(ids.size(), evs.size()) << "event ids repeat";
-  EXPECT_EQ(states, (std::vector<std::string>{"validated", "queued", "running", "paused", "queued", "running", "aborted"}));
+  EXPECT_EQ(states,
+            (std::vector<std::string>{"validated", "queued", "running", "paused", "queued", "running", "aborted"}));
   ASSERT_EQ(static_cast<int>(indices.size()), done);
   for (int k = 0; k < done; ++k) EXPECT_EQ(indices[k], k);
 
@@ -178,7 +179,8 @@ TEST(Api, ManualRigControl) {
   EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "camera_arm", "degrees": 200})"), 422, "axis_fault",
                "beyond the soft limits");
   EXPECT_EQ(h.sim.server().received_targets().size(), sent);
-  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "elbow", "degrees": 1})"), 409, "conflict", "the rig has no axis 'elbow'");
+  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "elbow", "degrees": 1})"), 409, "conflict",
+               "the rig has no axis 'elbow'");
   r = c.post("/v1/rig/move", R"({"camera": [1, 0, 1], "light": [0, 1, 1]})");
   EXPECT_EQ(r.status, 200) << r.body;
   r = c.post("/v1/rig/capture", R"({"hdr_frames": 3, "dark_frames": false})");
@@ -297,7 +299,8 @@ TEST(Api, MutatingCallsOverTcpNeedTheToken) {
   Reply r = none.post("/v1/rig/estop");
   EXPECT_ERROR(r, 401, "unauthorized", "needs the header 'Authorization: Bearer <token>'");
   EXPECT_EQ(r.headers.count("WWW-Authenticate"), 1u);
-  EXPECT_ERROR(wrong.post("/v1/scans", planned_spec(2), "application/toml"), 401, "unauthorized", "the bearer token is wrong");
+  EXPECT_ERROR(wrong.post("/v1/scans", planned_spec(2), "application/toml"), 401, "unauthorized",
+               "the bearer token is wrong");
   EXPECT_ERROR(wrong.del("/v1/scans/scan-0001"), 401, "unauthorized", "the bearer token is wrong");
   EXPECT_TRUE(h.engine->scans().empty()) << "a refused call created a scan";
   // GETs need none.
@@ -341,10 +344,12 @@ TEST(Api, ANonLoopbackBindWithoutATokenFileIsRefusedAtLoad) {
     gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\n", "goniod.toml");
     FAIL() << "accepted";
   } catch (const drivers::ConfigError& e) {
-    EXPECT_TRUE(Contains(e.what(), "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs token_file"))
+    EXPECT_TRUE(
+        Contains(e.what(), "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs token_file"))
         << e.what();
   }
-  const auto ok = gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\ntoken_file = \"/etc/gonio/token\"\n", "goniod.toml");
+  const auto ok =
+      gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\ntoken_file = \"/etc/gonio/token\"\n", "goniod.toml");
   EXPECT_EQ(ok.api.token_file, "/etc/gonio/token");
   EXPECT_EQ(gdm::DaemonConfig::parse("[api]\nbind = \"127.0.0.2\"\n", "g.toml").api.bind, "127.0.0.2");
   EXPECT_FALSE(gdm::is_loopback("127.evil.example"));
@@ -374,22 +379,28 @@ TEST(Api, BadInputIsRefusedNamingTheProblem) {
   config.mesh_dirs = {meshes.path};
   Harness h(config);
   Client c(h.tcp());
-  EXPECT_ERROR(c.post("/v1/rig/jog", "{\"axis\": \"turntable\", "), 400, "bad_json", "the body is not JSON goniod can read");
+  EXPECT_ERROR(c.post("/v1/rig/jog", "{\"axis\": \"turntable\", "), 400, "bad_json",
+               "the body is not JSON goniod can read");
   EXPECT_ERROR(c.post("/v1/rig/jog", "[1, 2]"), 400, "bad_json", "the body must be a JSON object");
-  EXPECT_ERROR(c.post("/v1/rig/jog", std::string(100, '[') + std::string(100, ']')), 400, "bad_json", "nested deeper than 16");
-  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": 1, "degrees": 2})"), 400, "bad_request", "axis: must be a string, not 1");
+  EXPECT_ERROR(c.post("/v1/rig/jog", std::string(100, '[') + std::string(100, ']')), 400, "bad_json",
+               "nested deeper than 16");
+  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": 1, "degrees": 2})"), 400, "bad_request",
+               "axis: must be a string, not 1");
   EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": "2"})"), 400, "bad_request",
                "degrees: must be a number, not \"2\"");
-  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": 1e400})"), 400, "bad_json", "number overflow parsing '1e400'");
+  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": 1e400})"), 400, "bad_json",
+               "number overflow parsing '1e400'");
   EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": 1e300})"), 400, "bad_request",
                "degrees: 1e+300 is out of range [-360, 360]");
   EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable"})"), 400, "bad_request", "degrees: missing");
-  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": 1, "speed": 3})"), 400, "bad_request", "speed: unknown key");
+  EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turntable", "degrees": 1, "speed": 3})"), 400, "bad_request",
+               "speed: unknown key");
   EXPECT_ERROR(c.post("/v1/rig/move", R"({"camera": [0, 0, 0], "light": [0, 1, 1]})"), 400, "bad_request",
                "camera is zero: it has no direction");
   EXPECT_ERROR(c.post("/v1/rig/move", R"({"camera": [1, 0], "light": [0, 1, 1]})"), 400, "bad_request",
                "camera must be an array of 3 numbers");
-  EXPECT_ERROR(c.post("/v1/rig/capture", R"({"hdr_frames": 99})"), 400, "bad_request", "hdr_frames: 99 is out of range [1, 15]");
+  EXPECT_ERROR(c.post("/v1/rig/capture", R"({"hdr_frames": 99})"), 400, "bad_request",
+               "hdr_frames: 99 is out of range [1, 15]");
   EXPECT_ERROR(c.post("/v1/rig/home", "{\"now\": true}"), 400, "bad_request", "this call takes no body");
   EXPECT_ERROR(c.post("/v1/scans", "[object\nmesh = 1", "application/toml"), 400, "bad_spec", "request:1:");
   EXPECT_ERROR(c.post("/v1/scans", "[object]\nmesh = 3\n", "application/toml"), 400, "bad_spec",
@@ -398,7 +409,8 @@ TEST(Api, BadInputIsRefusedNamingTheProblem) {
                "bad_spec", "request:4: budget.views: must be an integer");
   // Mesh paths: inside [api] mesh_dirs only, however they are spelled.
   const std::string traversal = "[object]\nmesh = \"../../../../etc/passwd\"\n";
-  EXPECT_ERROR(c.post("/v1/scans", traversal, "application/toml"), 403, "mesh_not_allowed", "is outside the mesh folders");
+  EXPECT_ERROR(c.post("/v1/scans", traversal, "application/toml"), 403, "mesh_not_allowed",
+               "is outside the mesh folders");
   EXPECT_ERROR(c.post("/v1/scans", "[object]\nmesh = \"/etc/passwd\"\n", "application/toml"), 403, "mesh_not_allowed",
                "'/etc/passwd' is outside the mesh folders");
   EXPECT_ERROR(c.post("/v1/scans", "[object]\nmesh = \"escape.obj\"\n", "application/toml"), 403, "mesh_not_allowed",
@@ -456,7 +468,8 @@ TEST(Api, EachViewIsPlannedMovedCapturedAndCommittedAndItsUncertaintyPaintedOnTh
     if (evs[e].type != "view") {
       EXPECT_EQ(d["stage"], evs[e].type.substr(5));
     }
-    EXPECT_EQ(static_cast<std::size_t>(s - stages.begin()), at[k].size()) << "view " << k << ": " << evs[e].type << " out of order";
+    EXPECT_EQ(static_cast<std::size_t>(s - stages.begin()), at[k].size())
+        << "view " << k << ": " << evs[e].type << " out of order";
     at[k].push_back(e);
     seen[k].push_back(d);
   }
@@ -490,7 +503,8 @@ TEST(Api, EachViewIsPlannedMovedCapturedAndCommittedAndItsUncertaintyPaintedOnTh
   std::size_t full = 0;
   double rank_sum = 0;
   const bool any_full = s["log10_cov_range"].is_array();
-  const double lo = any_full ? s["log10_cov_range"][0].get<double>() : 0.0, hi = any_full ? s["log10_cov_range"][1].get<double>() : 0.0;
+  const double lo = any_full ? s["log10_cov_range"][0].get<double>() : 0.0,
+               hi = any_full ? s["log10_cov_range"][1].get<double>() : 0.0;
   for (std::size_t t = 0; t < T; ++t) {
     const int rank = s["rank"][t];
     EXPECT_TRUE(rank >= 0 && rank <= 4);
@@ -504,8 +518,9 @@ TEST(Api, EachViewIsPlannedMovedCapturedAndCommittedAndItsUncertaintyPaintedOnTh
   EXPECT_EQ(any_full, full > 0);
   const json& metrics = seen[kViews - 1][3]["metrics"];
   const double texels_full = metrics["rank_fraction"][4], texels_mean_rank = metrics["mean_rank"];
-  std::printf("after %d views: mean rank %.2f of texels, %.2f of triangles; full rank %.1f%% of texels, %.1f%% of triangles\n",
-              kViews, texels_mean_rank, rank_sum / T, 100 * texels_full, 100.0 * full / T);
+  std::printf(
+      "after %d views: mean rank %.2f of texels, %.2f of triangles; full rank %.1f%% of texels, %.1f%% of triangles\n",
+      kViews, texels_mean_rank, rank_sum / T, 100 * texels_full, 100.0 * full / T);
   EXPECT_GT(rank_sum / T, 0.5) << "four views raise the rank";
   EXPECT_NEAR(rank_sum / T, texels_mean_rank, 0.3);
   EXPECT_NEAR(static_cast<double>(full) / T, texels_full, 0.1);
@@ -537,7 +552,8 @@ TEST(Api, AFullDiskPausesTheScanWhileGoniodGoesOnServing) {
 
   disk.free();
   // The held state is written again every second.
-  ASSERT_TRUE(poll_until([&] { return c.get("/v1/status").json()["storage"]["ok"] == true; }, std::chrono::milliseconds(20)));
+  ASSERT_TRUE(
+      poll_until([&] { return c.get("/v1/status").json()["storage"]["ok"] == true; }, std::chrono::milliseconds(20)));
   ASSERT_EQ(c.post("/v1/scans/" + id + "/resume").status, 200);
   ASSERT_TRUE(events.wait([&](const auto& evs) { return has_state(evs, id, "completed"); }));
   const nlohmann::json views = c.get("/v1/scans/" + id + "/views").json()["views"];

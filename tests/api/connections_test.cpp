@@ -24,7 +24,8 @@ int connect_tcp(int port) {
   a.sin_family = AF_INET;
   a.sin_port = htons(static_cast<std::uint16_t>(port));
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) ADD_FAILURE() << "cannot connect to " << port;
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0)
+    ADD_FAILURE() << "cannot connect to " << port;
   return fd;
 }
 
@@ -33,7 +34,8 @@ int connect_unix(const fs::path& path) {
   sockaddr_un a{};
   a.sun_family = AF_UNIX;
   std::strncpy(a.sun_path, path.c_str(), sizeof a.sun_path - 1);
-  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) ADD_FAILURE() << "cannot connect to " << path;
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0)
+    ADD_FAILURE() << "cannot connect to " << path;
   return fd;
 }
 
@@ -91,7 +93,9 @@ std::string curl_post(const std::string& path, int port, const std::string& toke
          "\r\nUser-Agent: curl/7.88.1\r\nAccept: */*\r\nAuthorization: Bearer " + token + "\r\n\r\n";
 }
 
-bool estopped(gdm::ScanEngine& engine) { return Contains(engine.rig_status(), "estopped"); }
+bool estopped(gdm::ScanEngine& engine) {
+  return Contains(engine.rig_status(), "estopped");
+}
 
 gdm::ApiConfig patient_config() {
   gdm::ApiConfig c = Harness::small_config();
@@ -115,7 +119,8 @@ struct Siege {
     }
     for (int k = 0; k < c.max_event_clients; ++k) {
       streams.push_back(std::make_unique<Follower>(socket ? h.unix_socket() : h.tcp()));
-      EXPECT_TRUE(streams.back()->wait([](const auto& evs) { return !evs.empty(); }))  // its snapshot: it holds a worker
+      EXPECT_TRUE(
+          streams.back()->wait([](const auto& evs) { return !evs.empty(); }))  // its snapshot: it holds a worker
           << "stream " << k << ": " << streams.back()->failure;
     }
     for (int k = 0; k < c.threads - c.max_event_clients; ++k) {
@@ -191,7 +196,8 @@ TEST(ApiConnections, ARequestWhoseClientLeftWhileItWaitedNeverActs) {
     Connection jog(connect_tcp(h.server->port()));
     const std::string body = R"({"axis": "turntable", "degrees": 20})";
     jog.send("POST /v1/rig/jog HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
-             "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body);
+             "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n\r\n" +
+             body);
     // An e-stop abandoned before its head was whole.
     Connection estop(connect_tcp(h.server->port()));
     estop.send("POST /v1/rig/estop HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken + "\r\n");
@@ -277,9 +283,10 @@ TEST(ApiConnections, LargeBodiesAreReadMaxUploadsAtATime) {
   config.max_uploads = 1;
   Harness h(config);
   const std::string body(200 * 1024, 'x');  // over max_body_bytes (64 KiB)
-  const std::string head = "POST /v1/scans HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
-                           "\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: " + std::to_string(body.size()) +
-                           "\r\n\r\n";
+  const std::string head =
+      "POST /v1/scans HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + kToken +
+      "\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: " + std::to_string(body.size()) +
+      "\r\n\r\n";
   Connection first(connect_tcp(h.server->port()));
   first.send(head + body.substr(0, 1000));
   ASSERT_TRUE(poll_until([&] { return h.server->load(true).busy_workers == 1; }));

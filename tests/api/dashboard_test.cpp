@@ -130,7 +130,8 @@ class Driver {
         buffer_.erase(0, nl + 1);
         return l;
       }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
       if (left.count() <= 0) return {};
       pollfd p{fd_, POLLIN, 0};
       if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) return {};
@@ -162,7 +163,9 @@ json report(const std::string& line, const std::string& word) {
 }
 
 TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking) {
-  if (!fs::exists(GONIO_CHROMIUM)) GTEST_SKIP() << "no chromium at '" GONIO_CHROMIUM "': the dashboard's browser test needs Debian's chromium (.ci/install-deps)";
+  if (!fs::exists(GONIO_CHROMIUM))
+    GTEST_SKIP() << "no chromium at '" GONIO_CHROMIUM
+                    "': the dashboard's browser test needs Debian's chromium (.ci/install-deps)";
   ASSERT_TRUE(fs::exists(GONIO_NODE)) << "no node ('" GONIO_NODE "'): run .ci/install-deps";
   ASSERT_TRUE(fs::exists(GONIO_NODE_PATH "/puppeteer-core"))
       << "no puppeteer-core under '" GONIO_NODE_PATH "': run .ci/install-deps (npm puppeteer-core)";
@@ -184,8 +187,9 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   TempDir out;
   h.gate.arm(1);  // held once the second view is committed: the page has seen exactly one
   const auto t0 = std::chrono::steady_clock::now();
-  Driver driver({GONIO_NODE, GONIO_SOURCE_DIR "/tests/api/dashboard_test.cjs", "http://127.0.0.1:" + std::to_string(h.server->port()) + "/",
-                 kToken, id, std::to_string(kViews), out.path.string()});
+  Driver driver({GONIO_NODE, GONIO_SOURCE_DIR "/tests/api/dashboard_test.cjs",
+                 "http://127.0.0.1:" + std::to_string(h.server->port()) + "/", kToken, id, std::to_string(kViews),
+                 out.path.string()});
   ASSERT_TRUE(driver.started());
 
   const json held = report(driver.line(std::chrono::seconds(120)), "held");
@@ -231,21 +235,27 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   const Counts ca = count(a_cov), cb = count(b_cov), ra = count(a_rank), rb = count(b_rank);
   const double half = static_cast<double>(a_cov.width) * a_cov.height;
   const int changed_cov = differing(a_cov, b_cov), changed_rank = differing(a_rank, b_rank);
-  std::printf("surface picture %dx%d, two rows; after view 1: object %.1f%% of the ||CoV|| row (%.1f%% of it black), %.1f%% of the "
-              "rank row; after view %d: %.1f%% (%.1f%% black), %.1f%%; changed: %.1f%% of the ||CoV|| row, %.1f%% of the rank row; "
-              "full rank on %s of the triangles; the page showed view 1 after %.1f s, all %d after %.1f s\n",
-              a.width, a.height, 100 * ca.object / half, 100.0 * ca.black / std::max(ca.object, 1), 100 * ra.object / half, kViews,
-              100 * cb.object / half, 100.0 * cb.black / std::max(cb.object, 1), 100 * rb.object / half, 100 * changed_cov / half,
-              100 * changed_rank / half, last["full_rank"].get<std::string>().c_str(), std::chrono::duration<double>(t_held - t0).count(),
-              kViews, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  for (const Counts& k : {ca, cb, ra, rb}) EXPECT_GT(k.object, half / 10) << "the object covers too little of a row: blank?";
+  std::printf(
+      "surface picture %dx%d, two rows; after view 1: object %.1f%% of the ||CoV|| row (%.1f%% of it black), %.1f%% of "
+      "the "
+      "rank row; after view %d: %.1f%% (%.1f%% black), %.1f%%; changed: %.1f%% of the ||CoV|| row, %.1f%% of the rank "
+      "row; "
+      "full rank on %s of the triangles; the page showed view 1 after %.1f s, all %d after %.1f s\n",
+      a.width, a.height, 100 * ca.object / half, 100.0 * ca.black / std::max(ca.object, 1), 100 * ra.object / half,
+      kViews, 100 * cb.object / half, 100.0 * cb.black / std::max(cb.object, 1), 100 * rb.object / half,
+      100 * changed_cov / half, 100 * changed_rank / half, last["full_rank"].get<std::string>().c_str(),
+      std::chrono::duration<double>(t_held - t0).count(), kViews,
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  for (const Counts& k : {ca, cb, ra, rb})
+    EXPECT_GT(k.object, half / 10) << "the object covers too little of a row: blank?";
   EXPECT_GT(ca.black, ca.object * 9 / 10) << "after one view every point is below full rank: black";
   EXPECT_LE(cb.black, ca.black);
   EXPECT_GT(ra.coloured, ra.object / 4) << "after one view the seen part has rank 1";
   EXPECT_GT(changed_rank, static_cast<int>(half / 10)) << "the rank picture did not change as views completed";
   EXPECT_TRUE(fs::exists(out.path / "page.png"));
   if (const char* keep = std::getenv("GONIO_DASHBOARD_SHOTS"))  // to look at them
-    for (const char* f : {"first.png", "last.png", "page.png"}) fs::copy_file(out.path / f, fs::path(keep) / f, fs::copy_options::overwrite_existing);
+    for (const char* f : {"first.png", "last.png", "page.png"})
+      fs::copy_file(out.path / f, fs::path(keep) / f, fs::copy_options::overwrite_existing);
 }
 
 }  // namespace

@@ -49,8 +49,8 @@ struct Goniod {
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
     const std::string state = (dir.path / "state").string();
-    std::vector<std::string> args = {GONIOD_BINARY, "--sim", "--state-dir", state, "--api-port", "0", "--time-scale", "40",
-                                     "--log-level", "warn"};
+    std::vector<std::string> args = {GONIOD_BINARY, "--sim",        "--state-dir", state,         "--api-port",
+                                     "0",           "--time-scale", "40",          "--log-level", "warn"};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -61,7 +61,8 @@ struct Goniod {
     char c;
     while (::read(out[0], &c, 1) == 1 && c != '\n') first_line += c;
     ::close(out[0]);  // goniod's later lines go nowhere: it prints none without --run
-    if (auto at = first_line.find("127.0.0.1:"); at != std::string::npos) port = std::atoi(first_line.c_str() + at + 10);
+    if (auto at = first_line.find("127.0.0.1:"); at != std::string::npos)
+      port = std::atoi(first_line.c_str() + at + 10);
   }
   ~Goniod() {
     if (pid > 0) {
@@ -111,7 +112,8 @@ TEST(Gonioctl, DrivesAScanOfGoniodSimAndExitsWithCodesScriptsCanTrust) {
   EXPECT_EQ(r.code, 0) << r.out;
 
   // The exit codes.
-  EXPECT_EQ(gonioctl("--port " + std::to_string(g.port) + " --token-file /dev/null rig estop").code, 2);  // no token in it
+  EXPECT_EQ(gonioctl("--port " + std::to_string(g.port) + " --token-file /dev/null rig estop").code,
+            2);  // no token in it
   r = gonioctl("--port " + std::to_string(g.port) + " scan abort " + id);
   EXPECT_EQ(r.code, 4) << r.out;  // no token: unauthorized (unless the user's own state dir has one)
   EXPECT_EQ(gonioctl(sock + " scan show scan-9999").code, 5);

@@ -93,12 +93,14 @@ class Generator {
 
   int pick(int n) { return std::uniform_int_distribution<int>(0, n - 1)(rng_); }
   template <class T>
-  const T& one(const std::vector<T>& v) { return v[static_cast<std::size_t>(pick(static_cast<int>(v.size())))]; }
+  const T& one(const std::vector<T>& v) {
+    return v[static_cast<std::size_t>(pick(static_cast<int>(v.size())))];
+  }
 
   std::string number() {
-    static const std::vector<std::string> odd = {"1e308", "-1e308", "1e400", "-0", "NaN", "Infinity", "0x10", "1.5.2",
-                                                 "99999999999999999999999", "\"5\"", "null", "true", "[]", "{}", "-360.0001",
-                                                 "360", "4.9e-324", "1e-400"};
+    static const std::vector<std::string> odd = {
+        "1e308", "-1e308", "1e400", "-0", "NaN", "Infinity",  "0x10", "1.5.2",    "99999999999999999999999",
+        "\"5\"", "null",   "true",  "[]", "{}",  "-360.0001", "360",  "4.9e-324", "1e-400"};
     if (pick(2)) return one(odd);
     return std::to_string(std::uniform_real_distribution<double>(-400, 400)(rng_));
   }
@@ -109,54 +111,92 @@ class Generator {
   }
   std::string vec() {
     switch (pick(4)) {
-      case 0: return "[" + number() + ", " + number() + ", " + number() + "]";
-      case 1: return "[" + number() + "]";
-      case 2: return number();
-      default: return "[0, 0, 0]";
+      case 0:
+        return "[" + number() + ", " + number() + ", " + number() + "]";
+      case 1:
+        return "[" + number() + "]";
+      case 2:
+        return number();
+      default:
+        return "[0, 0, 0]";
     }
   }
   std::string json_body() {
     switch (pick(9)) {
-      case 8: return R"({"axis": "turntable", "degrees": )" + std::to_string(pick(11) - 5) + "}";  // a jog that moves
-      case 0: return R"({"axis": ")" + one(std::vector<std::string>{"turntable", "camera_arm", "light_turn", "light_arm", "x", ""}) +
-                     R"(", "degrees": )" + number() + "}";
-      case 1: return R"({"camera": )" + vec() + R"(, "light": )" + vec() + "}";
-      case 2: return R"({"hdr_frames": )" + number() + R"(, "exposure_ms": )" + number() + "}";
-      case 3: return std::string(static_cast<std::size_t>(pick(200)), '[');
-      case 4: return "{\"axis\": \"turntable\", \"degrees\": 1" ;  // cut short
-      case 5: return garbage(static_cast<std::size_t>(pick(300)));
-      case 6: return R"({"axis": {"$ne": 1}, "degrees": [1]})";
-      case 7: return "{\"a\": \"\\ud800\"}";
-      default: return "";
+      case 8:
+        return R"({"axis": "turntable", "degrees": )" + std::to_string(pick(11) - 5) + "}";  // a jog that moves
+      case 0:
+        return R"({"axis": ")" +
+               one(std::vector<std::string>{"turntable", "camera_arm", "light_turn", "light_arm", "x", ""}) +
+               R"(", "degrees": )" + number() + "}";
+      case 1:
+        return R"({"camera": )" + vec() + R"(, "light": )" + vec() + "}";
+      case 2:
+        return R"({"hdr_frames": )" + number() + R"(, "exposure_ms": )" + number() + "}";
+      case 3:
+        return std::string(static_cast<std::size_t>(pick(200)), '[');
+      case 4:
+        return "{\"axis\": \"turntable\", \"degrees\": 1";  // cut short
+      case 5:
+        return garbage(static_cast<std::size_t>(pick(300)));
+      case 6:
+        return R"({"axis": {"$ne": 1}, "degrees": [1]})";
+      case 7:
+        return "{\"a\": \"\\ud800\"}";
+      default:
+        return "";
     }
   }
   std::string toml_body() {
-    static const std::vector<std::string> meshes = {"../../../../etc/passwd", "/etc/shadow", "/proc/self/mem", "..", "",
-                                                    "meshes/../../x.obj", "torus", "sphere", "C:\\\\x.obj", "\\u0000"};
+    static const std::vector<std::string> meshes = {
+        "../../../../etc/passwd", "/etc/shadow", "/proc/self/mem", "..",          "",
+        "meshes/../../x.obj",     "torus",       "sphere",         "C:\\\\x.obj", "\\u0000"};
     switch (pick(6)) {
-      case 0: return "[object]\nmesh = \"" + one(meshes) + "\"\n";
-      case 1: return "[object]\nmesh = \"torus\"\n[budget]\nviews = " + number() + "\n";
-      case 2: return "[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n[[view]]\ncamera = " + vec() + "\nlight = " + vec() + "\n";
-      case 3: return garbage(static_cast<std::size_t>(pick(400)));
-      case 4: return std::string(static_cast<std::size_t>(pick(300)), '[') + "x";
-      default: return "[object]\nmesh = \"torus\"\nradius_mm = " + number() + "\n[capture]\nhdr_frames = " + number() + "\n";
+      case 0:
+        return "[object]\nmesh = \"" + one(meshes) + "\"\n";
+      case 1:
+        return "[object]\nmesh = \"torus\"\n[budget]\nviews = " + number() + "\n";
+      case 2:
+        return "[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n[[view]]\ncamera = " + vec() +
+               "\nlight = " + vec() + "\n";
+      case 3:
+        return garbage(static_cast<std::size_t>(pick(400)));
+      case 4:
+        return std::string(static_cast<std::size_t>(pick(300)), '[') + "x";
+      default:
+        return "[object]\nmesh = \"torus\"\nradius_mm = " + number() + "\n[capture]\nhdr_frames = " + number() + "\n";
     }
   }
   std::string path() {
-    static const std::vector<std::string> ids = {"scan-0001", "scan-9999", "..", "%2e%2e", "..%2f..%2fetc", "%00", "a b",
-                                                 std::string(300, 'x'), "scan-0001%2f..%2f..", "*"};
-    static const std::vector<std::string> tails = {"", "/validate", "/start", "/pause", "/resume", "/abort", "/views",
-                                                   "/views/0/frame.png", "/views/-1/frame.exr", "/views/99999999999/frame.png",
-                                                   "/views/..%2f..%2f..%2fjournal.sqlite/frame.png", "/views/0/../../scan.toml",
+    static const std::vector<std::string> ids = {"scan-0001",           "scan-9999", "..",  "%2e%2e",
+                                                 "..%2f..%2fetc",       "%00",       "a b", std::string(300, 'x'),
+                                                 "scan-0001%2f..%2f..", "*"};
+    static const std::vector<std::string> tails = {"",
+                                                   "/validate",
+                                                   "/start",
+                                                   "/pause",
+                                                   "/resume",
+                                                   "/abort",
+                                                   "/views",
+                                                   "/views/0/frame.png",
+                                                   "/views/-1/frame.exr",
+                                                   "/views/99999999999/frame.png",
+                                                   "/views/..%2f..%2f..%2fjournal.sqlite/frame.png",
+                                                   "/views/0/../../scan.toml",
                                                    "/maps/rank.png"};
     switch (pick(5)) {
-      case 0: return one(std::vector<std::string>{"/v1/rig/home", "/v1/rig/jog", "/v1/rig/move", "/v1/rig/capture",
-                                                  "/v1/rig/clear", "/v1/rig/estop"});
-      case 1: return "/v1/scans/" + one(ids) + one(tails);
-      case 2: return one(std::vector<std::string>{"/v1/status", "/v1/scans", "/v1/openapi.json", "/", "/v2/status",
-                                                  "/v1/status/../../etc/passwd", "//v1//scans", "/v1/scans?x=%ff"});
-      case 3: return "/" + garbage(static_cast<std::size_t>(pick(20)));
-      default: return "/v1/" + std::string(static_cast<std::size_t>(pick(10000)), 'a');
+      case 0:
+        return one(std::vector<std::string>{"/v1/rig/home", "/v1/rig/jog", "/v1/rig/move", "/v1/rig/capture",
+                                            "/v1/rig/clear", "/v1/rig/estop"});
+      case 1:
+        return "/v1/scans/" + one(ids) + one(tails);
+      case 2:
+        return one(std::vector<std::string>{"/v1/status", "/v1/scans", "/v1/openapi.json", "/", "/v2/status",
+                                            "/v1/status/../../etc/passwd", "//v1//scans", "/v1/scans?x=%ff"});
+      case 3:
+        return "/" + garbage(static_cast<std::size_t>(pick(20)));
+      default:
+        return "/v1/" + std::string(static_cast<std::size_t>(pick(10000)), 'a');
     }
   }
 
@@ -172,8 +212,8 @@ class Generator {
                   "\r\nContent-Length: " + std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n" + body,
               false};
     }
-    const std::string method = one(std::vector<std::string>{"GET", "POST", "POST", "POST", "DELETE", "PUT", "OPTIONS", "HEAD",
-                                                           "BREW", "get", ""});
+    const std::string method = one(
+        std::vector<std::string>{"GET", "POST", "POST", "POST", "DELETE", "PUT", "OPTIONS", "HEAD", "BREW", "get", ""});
     std::string p = path();
     const bool scan_create = method == "POST" && pick(3) == 0;
     if (scan_create) p = "/v1/scans";
@@ -181,20 +221,35 @@ class Generator {
     const bool lifecycle = p.find("/start") != std::string::npos || p.find("/resume") != std::string::npos;
     std::string auth;
     switch (pick(4)) {
-      case 0: break;
-      case 1: auth = "Authorization: Bearer wrong\r\n"; break;
-      case 2: auth = "Authorization: " + garbage(8) + "\r\n"; break;
+      case 0:
+        break;
+      case 1:
+        auth = "Authorization: Bearer wrong\r\n";
+        break;
+      case 2:
+        auth = "Authorization: " + garbage(8) + "\r\n";
+        break;
       default:
         if (!lifecycle) auth = "Authorization: Bearer " + token + "\r\n";
     }
     std::string body = scan_create ? toml_body() : json_body();
     std::string length = std::to_string(body.size());
     switch (pick(12)) {
-      case 0: length = "999999999999"; break;  // a body that lies about its length
-      case 1: length = "-5"; break;
-      case 2: body = std::string(70 * 1024, 'x'); length = std::to_string(body.size()); break;  // over the limit
-      case 3: length = "abc"; break;
-      default: break;
+      case 0:
+        length = "999999999999";
+        break;  // a body that lies about its length
+      case 1:
+        length = "-5";
+        break;
+      case 2:
+        body = std::string(70 * 1024, 'x');
+        length = std::to_string(body.size());
+        break;  // over the limit
+      case 3:
+        length = "abc";
+        break;
+      default:
+        break;
     }
     std::string head = method + " " + p + " HTTP/1.1\r\nHost: 127.0.0.1\r\n" + auth;
     if (pick(8) == 0) head += "Last-Event-ID: " + number() + "\r\n";
@@ -231,7 +286,8 @@ TEST(ApiHostile, GeneratedRequestsLeaveItAnsweringWithinSoftLimits) {
   // timeout drops it.
   const int stalled[2] = {connect_loopback(h.server->port()), connect_loopback(h.server->port())};
   for (int fd : stalled) ASSERT_GE(fd, 0);
-  for (int fd : stalled) ASSERT_GT(::send(fd, "POST /v1/rig/jog HTTP/1.1\r\nHost: x\r\nContent-Le", 46, MSG_NOSIGNAL), 0);
+  for (int fd : stalled)
+    ASSERT_GT(::send(fd, "POST /v1/rig/jog HTTP/1.1\r\nHost: x\r\nContent-Le", 46, MSG_NOSIGNAL), 0);
 
   constexpr int kThreads = 8;
   std::mutex m;
@@ -248,7 +304,8 @@ TEST(ApiHostile, GeneratedRequestsLeaveItAnsweringWithinSoftLimits) {
         const auto [bytes, stall] = g.request(kToken);
         const auto q0 = std::chrono::steady_clock::now();
         const Raw r = exchange(h.server->port(), bytes, stall);
-        if (std::getenv("GONIO_API_HOSTILE_SLOW") && std::chrono::steady_clock::now() - q0 > std::chrono::milliseconds(200)) {
+        if (std::getenv("GONIO_API_HOSTILE_SLOW") &&
+            std::chrono::steady_clock::now() - q0 > std::chrono::milliseconds(200)) {
           std::lock_guard lock(m);
           std::cout << "slow " << r.status << ": " << bytes.substr(0, 160) << "\n";
         }
@@ -257,7 +314,8 @@ TEST(ApiHostile, GeneratedRequestsLeaveItAnsweringWithinSoftLimits) {
         // Every reply with a body that is an error is the JSON error form.
         if (r.status >= 400 && !r.body.empty()) {
           const json j = json::parse(r.body, nullptr, false);
-          if (!j.is_object() || !j.contains("error") || !j["error"].contains("code")) bad.push_back(std::to_string(r.status) + " " + r.body.substr(0, 200));
+          if (!j.is_object() || !j.contains("error") || !j["error"].contains("code"))
+            bad.push_back(std::to_string(r.status) + " " + r.body.substr(0, 200));
         }
         if (r.status >= 500 && r.status != 503) bad.push_back(std::to_string(r.status) + " " + r.body.substr(0, 200));
       }

@@ -40,7 +40,8 @@ struct NotifySocket {
   std::string next() {
     char buf[512];
     const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string("(nothing: ") + std::strerror(errno) + ")";
+    return n > 0 ? std::string(buf, static_cast<std::size_t>(n))
+                 : std::string("(nothing: ") + std::strerror(errno) + ")";
   }
 };
 
@@ -145,14 +146,17 @@ TEST(GoniodService, AStorageFaultIsSaidWhileThePingsGoOn) {
   AsService service_env(sock.path, "100000");
   std::mutex m;
   std::string fault = "journal: database or disk is full (the state of scan scan-0001 is held in memory)";
-  gonio::api::ServiceNotifier service([] { return std::string(); }, [&] {
-    std::lock_guard lock(m);
-    return fault;
-  });
+  gonio::api::ServiceNotifier service([] { return std::string(); },
+                                      [&] {
+                                        std::lock_guard lock(m);
+                                        return fault;
+                                      });
   service.ready_when([] { return std::string(); }, std::chrono::milliseconds(10));
   EXPECT_EQ(sock.next(), "READY=1\nSTATUS=ready");
   std::string said = sock.next();
-  EXPECT_EQ(said, "WATCHDOG=1\nSTATUS=degraded: journal: database or disk is full (the state of scan scan-0001 is held in memory)");
+  EXPECT_EQ(
+      said,
+      "WATCHDOG=1\nSTATUS=degraded: journal: database or disk is full (the state of scan scan-0001 is held in memory)");
   {
     std::lock_guard lock(m);
     fault.clear();
@@ -185,7 +189,8 @@ TEST(GoniodService, NotifiesReadyWatchdogAndStopping) {
   for (auto& e : env) envp.push_back(e.data());
   envp.push_back(nullptr);
   const std::string state = (d.path / "state").string();
-  std::vector<std::string> args = {GONIOD_BINARY, "--sim", "--state-dir", state, "--api-port", "0", "--log-level", "warn"};
+  std::vector<std::string> args = {GONIOD_BINARY, "--sim", "--state-dir", state,
+                                   "--api-port",  "0",     "--log-level", "warn"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -199,7 +204,8 @@ TEST(GoniodService, NotifiesReadyWatchdogAndStopping) {
   auto next = [&] {
     char buf[512];
     const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-    return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string("(nothing: ") + std::strerror(errno) + ")";
+    return n > 0 ? std::string(buf, static_cast<std::size_t>(n))
+                 : std::string("(nothing: ") + std::strerror(errno) + ")";
   };
   std::vector<std::string> got;
   got.push_back(next());

@@ -46,7 +46,8 @@ TEST(ApiOpenApi, EveryRouteIsDocumentedAndEveryDocumentedRouteServed) {
   Client anonymous(h.tcp(""));
   for (const auto& [method, path] : docs) {
     std::string p = path;
-    for (auto [from, to] : {std::pair<std::string, std::string>{"{id}", "scan-0001"}, {"{n}", "0"}, {"{file}", "report.json"}})
+    for (auto [from, to] :
+         {std::pair<std::string, std::string>{"{id}", "scan-0001"}, {"{n}", "0"}, {"{file}", "report.json"}})
       if (auto at = p.find(from); at != std::string::npos) p.replace(at, from.size(), to);
     Reply r;
     if (p == "/v1/events") {

@@ -38,11 +38,14 @@ TEST(Api, AMeshUploadedWithItsScanIsKeptOrRefusedNamingTheProblem) {
   Client c(h.tcp());
   const std::string boundary = "gonio-test-boundary";
   const std::string type = "multipart/form-data; boundary=" + boundary;
-  auto upload = [&](const std::vector<Part>& parts, Client& client) { return client.post("/v1/scans", multipart(parts, boundary), type); };
+  auto upload = [&](const std::vector<Part>& parts, Client& client) {
+    return client.post("/v1/scans", multipart(parts, boundary), type);
+  };
   std::ifstream f(GONIO_TEST_DATA_DIR "/duck.obj", std::ios::binary);
   const std::string duck((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   ASSERT_GT(duck.size(), 64u * 1024) << "the duck is meant to be over max_body_bytes";
-  const std::string spec = "name = \"duck\"\n[object]\nmesh = \"duck.obj\"\nunits = \"mm\"\nup = \"y\"\n[budget]\nviews = 3\n";
+  const std::string spec =
+      "name = \"duck\"\n[object]\nmesh = \"duck.obj\"\nunits = \"mm\"\nup = \"y\"\n[budget]\nviews = 3\n";
   const fs::path uploads = h.dir.path / "state" / "uploads";
 
   Reply r = upload({{"spec", "", spec}, {"mesh", "duck.obj", duck}}, c);
@@ -53,36 +56,45 @@ TEST(Api, AMeshUploadedWithItsScanIsKeptOrRefusedNamingTheProblem) {
   const fs::path kept = fs::directory_iterator(uploads)->path() / "duck.obj";
   std::ifstream k(kept, std::ios::binary);
   EXPECT_TRUE(std::string((std::istreambuf_iterator<char>(k)), std::istreambuf_iterator<char>()) == duck);
-  EXPECT_TRUE(Contains(h.engine->journal().scan(id)->spec, kept.string())) << "the spec as accepted names the kept file";
+  EXPECT_TRUE(Contains(h.engine->journal().scan(id)->spec, kept.string()))
+      << "the spec as accepted names the kept file";
   r = c.post("/v1/scans/" + id + "/validate");
   EXPECT_EQ(r.status, 200) << r.body;
 
   // Refusals: nothing more is kept.
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"bad.obj\"\n"}, {"mesh", "bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 7\n"}}, c), 422,
-               "bad_mesh", "mesh 'bad.obj': line 3:");
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"nan.obj\"\n"}, {"mesh", "nan.obj", "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}}, c),
+  EXPECT_ERROR(
+      upload({{"spec", "", "[object]\nmesh = \"bad.obj\"\n"}, {"mesh", "bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 7\n"}}, c),
+      422, "bad_mesh", "mesh 'bad.obj': line 3:");
+  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"nan.obj\"\n"},
+                       {"mesh", "nan.obj", "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}},
+                      c),
                422, "bad_mesh", "mesh 'nan.obj': line 1:");
   EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"empty.obj\"\n"}, {"mesh", "empty.obj", "# nothing\n"}}, c), 422,
                "bad_mesh", "mesh 'empty.obj': the file has no faces");
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"big.obj\"\n"}, {"mesh", "big.obj", std::string((1 << 20) + 1, 'v')}}, c),
-               413, "mesh_too_large", "'big.obj' has 1048577 bytes, over the limit of 1048576 ([api] max_mesh_bytes)");
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"duck.txt\"\n"}, {"mesh", "duck.txt", duck}}, c), 422, "bad_mesh",
-               "is not .obj, .ply, .off or .stl");
-  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", "../duck.obj", duck}}, c), 422, "bad_mesh", "must be a plain file name");
-  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", ".duck.obj", duck}}, c), 422, "bad_mesh", "must be a plain file name");
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"other.obj\"\n"}, {"mesh", "duck.obj", duck}}, c), 400, "bad_request",
-               "'other.obj' is not the uploaded file: give mesh = \"duck.obj\"");
-  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"torus\"\n"}, {"mesh", "duck.obj", duck}}, c), 400, "bad_request",
-               "is not the uploaded file");
+  EXPECT_ERROR(
+      upload({{"spec", "", "[object]\nmesh = \"big.obj\"\n"}, {"mesh", "big.obj", std::string((1 << 20) + 1, 'v')}}, c),
+      413, "mesh_too_large", "'big.obj' has 1048577 bytes, over the limit of 1048576 ([api] max_mesh_bytes)");
+  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"duck.txt\"\n"}, {"mesh", "duck.txt", duck}}, c), 422,
+               "bad_mesh", "is not .obj, .ply, .off or .stl");
+  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", "../duck.obj", duck}}, c), 422, "bad_mesh",
+               "must be a plain file name");
+  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", ".duck.obj", duck}}, c), 422, "bad_mesh",
+               "must be a plain file name");
+  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"other.obj\"\n"}, {"mesh", "duck.obj", duck}}, c), 400,
+               "bad_request", "'other.obj' is not the uploaded file: give mesh = \"duck.obj\"");
+  EXPECT_ERROR(upload({{"spec", "", "[object]\nmesh = \"torus\"\n"}, {"mesh", "duck.obj", duck}}, c), 400,
+               "bad_request", "is not the uploaded file");
   EXPECT_ERROR(upload({{"mesh", "duck.obj", duck}}, c), 400, "bad_request", "needs one part 'spec'");
   EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", "duck.obj", duck}, {"extra", "", "x"}}, c), 400, "bad_request",
                "part 'extra': unknown");
   EXPECT_ERROR(upload({{"spec", "", "[object\n"}, {"mesh", "duck.obj", duck}}, c), 400, "bad_spec", "spec:1:");
   Client anonymous(h.tcp(""));
-  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", "duck.obj", duck}}, anonymous), 401, "unauthorized", "Authorization: Bearer");
+  EXPECT_ERROR(upload({{"spec", "", spec}, {"mesh", "duck.obj", duck}}, anonymous), 401, "unauthorized",
+               "Authorization: Bearer");
   EXPECT_EQ(entries(uploads), 1u) << "a refused upload left files behind";
   // The upload's larger limit is the upload's alone: any other body over max_body_bytes is refused.
-  EXPECT_ERROR(c.post("/v1/scans", std::string(100 * 1024, ' '), "application/toml"), 413, "body_too_large", "max_body_bytes");
+  EXPECT_ERROR(c.post("/v1/scans", std::string(100 * 1024, ' '), "application/toml"), 413, "body_too_large",
+               "max_body_bytes");
   EXPECT_ERROR(c.post("/v1/rig/jog", std::string(100 * 1024, ' ')), 413, "body_too_large", "max_body_bytes");
   EXPECT_EQ(h.engine->scans().size(), 1u);
 }
@@ -93,14 +105,18 @@ TEST(Api, UploadsGoWithTheirScansAndOrphansAtStart) {
   const std::string boundary = "gonio-test-boundary";
   const std::string type = "multipart/form-data; boundary=" + boundary;
   const std::string cube = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
-  auto spec = [](const std::string& file) { return "[object]\nmesh = \"" + file + "\"\nunits = \"mm\"\n[budget]\nviews = 2\n"; };
+  auto spec = [](const std::string& file) {
+    return "[object]\nmesh = \"" + file + "\"\nunits = \"mm\"\n[budget]\nviews = 2\n";
+  };
   auto h = std::make_unique<Harness>();
   const fs::path uploads = h->dir.path / "state" / "uploads";
   std::string kept, gone;
   {
     Client c(h->tcp());
-    kept = c.post("/v1/scans", multipart({{"spec", "", spec("a.obj")}, {"mesh", "a.obj", cube}}, boundary), type).json()["id"];
-    gone = c.post("/v1/scans", multipart({{"spec", "", spec("b.obj")}, {"mesh", "b.obj", cube}}, boundary), type).json()["id"];
+    kept = c.post("/v1/scans", multipart({{"spec", "", spec("a.obj")}, {"mesh", "a.obj", cube}}, boundary), type)
+               .json()["id"];
+    gone = c.post("/v1/scans", multipart({{"spec", "", spec("b.obj")}, {"mesh", "b.obj", cube}}, boundary), type)
+               .json()["id"];
     ASSERT_EQ(entries(uploads), 2u);
     ASSERT_EQ(c.del("/v1/scans/" + gone).status, 200);
     EXPECT_EQ(entries(uploads), 1u) << "the deleted scan's upload stayed";
@@ -130,17 +146,20 @@ TEST(Api, EachRefusedBodyNamesTheLimitItHit) {
   Harness h;  // max_body_bytes 64 KiB, max_mesh_bytes 1 MiB
   Client c(h.tcp());
   const std::string boundary = "gonio-test-boundary";
-  const std::string huge = multipart({{"spec", "", "[object]\nmesh = \"big.obj\"\n"}, {"mesh", "big.obj", std::string(2 << 20, 'v')}}, boundary);
-  EXPECT_ERROR(c.post("/v1/scans", huge, "multipart/form-data; boundary=" + boundary), 413, "mesh_too_large", "max_mesh_bytes");
-  EXPECT_ERROR(c.post("/v1/scans", std::string(2 << 20, ' '), "application/toml"), 413, "body_too_large", "max_body_bytes, 65536 bytes");
+  const std::string huge = multipart(
+      {{"spec", "", "[object]\nmesh = \"big.obj\"\n"}, {"mesh", "big.obj", std::string(2 << 20, 'v')}}, boundary);
+  EXPECT_ERROR(c.post("/v1/scans", huge, "multipart/form-data; boundary=" + boundary), 413, "mesh_too_large",
+               "max_mesh_bytes");
+  EXPECT_ERROR(c.post("/v1/scans", std::string(2 << 20, ' '), "application/toml"), 413, "body_too_large",
+               "max_body_bytes, 65536 bytes");
 }
 
 // A control byte a client sent is quoted visibly, never cutting the message where it stands.
 TEST(Api, ControlBytesInWhatAClientSentAreQuotedVisibly) {
   Harness h;
   Client c(h.tcp());
-  EXPECT_ERROR(c.post("/v1/scans", std::string("[object]\nmesh = \"duck\\u0000.obj\"\n"), "application/toml"), 400, "bad_spec",
-               "'duck\\0.obj' holds a control character");
+  EXPECT_ERROR(c.post("/v1/scans", std::string("[object]\nmesh = \"duck\\u0000.obj\"\n"), "application/toml"), 400,
+               "bad_spec", "'duck\\0.obj' holds a control character");
   EXPECT_ERROR(c.post("/v1/rig/jog", R"({"axis": "turn\u0000table\u001b[31m", "degrees": 1})"), 400, "bad_request",
                "axis: 'turn\\0table\\x1b[31m' holds a control character");
   EXPECT_ERROR(c.get("/v1/scans/scan%00x"), 404, "no_scan", "scan\\0x");

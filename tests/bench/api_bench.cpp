@@ -66,8 +66,7 @@ BENCHMARK(BM_Status)->Unit(benchmark::kMicrosecond)->UseRealTime();
 void BM_ScanList(benchmark::State& state) {
   Daemon d;
   ga::Client c(d.endpoint());
-  for (int k = 0; k < 10; ++k)
-    c.post("/v1/scans", "[object]\nmesh = \"torus\"\nradius_mm = 120\n", "application/toml");
+  for (int k = 0; k < 10; ++k) c.post("/v1/scans", "[object]\nmesh = \"torus\"\nradius_mm = 120\n", "application/toml");
   for (auto _ : state)
     if (c.get("/v1/scans").status != 200) state.SkipWithError("list failed");
   state.SetItemsProcessed(state.iterations());
@@ -80,11 +79,12 @@ void BM_ScanFollowed(benchmark::State& state) {
   for (auto _ : state) {
     Daemon d;
     ga::Client c(d.endpoint());
-    const std::string id = c.post("/v1/scans",
-                                  "[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 48\nsphere_points = 16\n"
-                                  "refine_evaluations = 12\n[budget]\nviews = 6\n",
-                                  "application/toml")
-                               .json()["id"];
+    const std::string id =
+        c.post("/v1/scans",
+               "[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 48\nsphere_points = 16\n"
+               "refine_evaluations = 12\n[budget]\nviews = 6\n",
+               "application/toml")
+            .json()["id"];
     std::atomic<int> views{0};
     std::vector<std::unique_ptr<ga::Client>> clients;
     std::vector<std::thread> threads;

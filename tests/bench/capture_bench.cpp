@@ -39,14 +39,14 @@ BENCHMARK(BM_InProcess)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_GigEVision(benchmark::State& state) {
   gonio::sim::VirtualCamera sensor_model(sensor(), gradient());
-  gonio::sim::VirtualGigECamera gige("GONIOB" + std::to_string(getpid()),
-                                     [&](int, int, double exposure, double, gonio::drivers::PixelFormat format,
-                                         std::uint16_t* out) {
-                                       sensor_model.set_format(format);
-                                       sensor_model.set_exposure(exposure);
-                                       const auto f = sensor_model.capture(1.0);
-                                       std::copy(f.pixels.begin(), f.pixels.end(), out);
-                                     });
+  gonio::sim::VirtualGigECamera gige(
+      "GONIOB" + std::to_string(getpid()),
+      [&](int, int, double exposure, double, gonio::drivers::PixelFormat format, std::uint16_t* out) {
+        sensor_model.set_format(format);
+        sensor_model.set_exposure(exposure);
+        const auto f = sensor_model.capture(1.0);
+        std::copy(f.pixels.begin(), f.pixels.end(), out);
+      });
   auto cam = gonio::drivers::open_aravis_camera(gige.aravis_id());
   cam->set_region({0, 0, 1024, 1024});
   cam->set_format(gonio::drivers::PixelFormat::mono16);

@@ -6,9 +6,9 @@
 
 #include <benchmark/benchmark.h>
 
+#include <unistd.h>
 #include <chrono>
 #include <filesystem>
-#include <unistd.h>
 
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"

@@ -100,7 +100,9 @@ std::shared_ptr<const gp::ElevationLimits> everywhere() {
   return std::make_shared<gp::ElevationLimits>(-1.5707963, 1.5707963, 5.0 * 3.14159265 / 180);
 }
 
-const char* name_of(gp::VisibilityMethod v) { return v == gp::VisibilityMethod::rays ? "rays" : "depth maps"; }
+const char* name_of(gp::VisibilityMethod v) {
+  return v == gp::VisibilityMethod::rays ? "rays" : "depth maps";
+}
 
 // Load the mesh (made and written first where subdivided), prepare it, plan the first view;
 // then plan 3 views after 8 committed views of the uniform baseline (a mix of ranks, as
@@ -219,8 +221,10 @@ int main(int argc, char** argv) {
   const std::string vis = argc > 3 ? argv[3] : "rays";
   if (subdivisions < 0 || subdivisions > 5 || resolution < 16 || resolution > 2048 ||
       (vis != "rays" && vis != "depth-maps")) {
-    std::fprintf(stderr, "usage: mesh_bench SUBDIVISIONS(0-5) ATLAS(16-2048) [rays|depth-maps] | mesh_bench quality [SEEDS]\n");
+    std::fprintf(stderr,
+                 "usage: mesh_bench SUBDIVISIONS(0-5) ATLAS(16-2048) [rays|depth-maps] | mesh_bench quality [SEEDS]\n");
     return 2;
   }
-  return run_case(subdivisions, resolution, vis == "rays" ? gp::VisibilityMethod::rays : gp::VisibilityMethod::depth_maps);
+  return run_case(subdivisions, resolution,
+                  vis == "rays" ? gp::VisibilityMethod::rays : gp::VisibilityMethod::depth_maps);
 }

@@ -63,8 +63,7 @@ void BM_CandidateEvaluation(benchmark::State& state) {
   state.counters["texels"] = static_cast<double>(s.object.atlas.texels.size());
   // Seconds per candidate (printed with an SI prefix: 800u = 0.8 ms).
   state.counters["per_candidate"] = benchmark::Counter(
-      static_cast<double>(views.size()),
-      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+      static_cast<double>(views.size()), benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_CandidateEvaluation)
     ->Args({128, 2})
@@ -97,8 +96,8 @@ void BM_PlannedView(benchmark::State& state) {
     const auto v = planner->next(*s.evaluator);
     evaluations += v ? v->evaluations : 0;
   }
-  state.counters["evaluations"] = benchmark::Counter(static_cast<double>(evaluations),
-                                                     benchmark::Counter::kAvgIterations);
+  state.counters["evaluations"] =
+      benchmark::Counter(static_cast<double>(evaluations), benchmark::Counter::kAvgIterations);
 }
 BENCHMARK(BM_PlannedView)->Arg(128)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 

@@ -7,11 +7,11 @@
 
 #include <benchmark/benchmark.h>
 
+#include <unistd.h>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <mutex>
-#include <unistd.h>
 
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/sim/in_process.h"

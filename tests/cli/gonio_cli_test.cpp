@@ -1,11 +1,11 @@
 // The `gonio` tool as a user runs it: a real process, real files, exit codes and messages.
 
+#include <sys/wait.h>
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <sys/wait.h>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -14,9 +14,9 @@
 
 namespace {
 
-using nlohmann::json;
 using gonio::planner::test::Contains;
 using gonio::planner::test::write_temp;
+using nlohmann::json;
 
 struct Result {
   int code = -1;
@@ -42,7 +42,9 @@ json read_json(const std::filesystem::path& p) {
   return json::parse(in);
 }
 
-int lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
+int lines(const std::string& s) {
+  return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
+}
 
 TEST(GonioCli, PlanWritesTheDocumentedJson) {
   const auto out = write_temp("plan.json", "");
@@ -52,8 +54,8 @@ TEST(GonioCli, PlanWritesTheDocumentedJson) {
   const json j = read_json(out);
   ASSERT_EQ(j["views"].size(), 3u);
   for (const auto& v : j["views"]) {
-    for (const char* key : {"camera", "light", "gain", "rank_fraction", "seen_fraction",
-                            "median_log10_cov", "plan_seconds", "evaluations"})
+    for (const char* key : {"camera", "light", "gain", "rank_fraction", "seen_fraction", "median_log10_cov",
+                            "plan_seconds", "evaluations"})
       EXPECT_TRUE(v.contains(key)) << key;
     double norm = 0.0, total = 0.0;
     for (double c : v["camera"]) norm += c * c;
@@ -70,8 +72,8 @@ TEST(GonioCli, ReplayOfAPlanReproducesItsMetrics) {
   const auto planned = write_temp("plan.json", "");
   ASSERT_EQ(gonio("plan --mesh torus --atlas 48 --views 4 --seed 2 --json " + planned.string()).code, 0);
   const auto replayed = write_temp("replay.json", "");
-  const Result r = gonio("replay --mesh torus --atlas 48 --views-file " + planned.string() + " --json " +
-                      replayed.string());
+  const Result r =
+      gonio("replay --mesh torus --atlas 48 --views-file " + planned.string() + " --json " + replayed.string());
   ASSERT_EQ(r.code, 0) << r.err;
   const json a = read_json(planned), b = read_json(replayed);
   ASSERT_EQ(a["views"].size(), b["views"].size());
@@ -132,8 +134,8 @@ TEST(GonioCli, PlansOnTheGpuWhenAsked) {
 
 TEST(GonioCli, RendersPngAndExr) {
   const auto png = write_temp("r.png", "");
-  const Result r = gonio("render --mesh torus --camera 0.5,-2.8,1.5 --light -1.5,-0.5,2.2 --width 64 --height 48 --out " +
-                         png.string());
+  const Result r = gonio(
+      "render --mesh torus --camera 0.5,-2.8,1.5 --light -1.5,-0.5,2.2 --width 64 --height 48 --out " + png.string());
   if (r.code != 0 && r.err.find("no headless OpenGL") != std::string::npos) GTEST_SKIP() << r.err;
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(Contains(r.out, "of 3072 pixels"));
@@ -142,12 +144,14 @@ TEST(GonioCli, RendersPngAndExr) {
     std::string head(26, '\0');
     in.read(head.data(), 26);
     EXPECT_EQ(head.substr(1, 3), "PNG") << suffix;
-    EXPECT_EQ(std::uint8_t(head[19]), 64) << suffix;  // width, low byte
-    EXPECT_EQ(std::uint8_t(head[23]), 48) << suffix;  // height, low byte
+    EXPECT_EQ(std::uint8_t(head[19]), 64) << suffix;                                      // width, low byte
+    EXPECT_EQ(std::uint8_t(head[23]), 48) << suffix;                                      // height, low byte
     EXPECT_EQ(std::uint8_t(head[24]), std::string(suffix) == ".png" ? 16 : 8) << suffix;  // bit depth
   }
   const auto exr = write_temp("r.exr", "");
-  ASSERT_EQ(gonio("render --mesh sphere --camera 0,-3,0.5 --light 1,-2,2 --width 32 --height 32 --out " + exr.string()).code, 0);
+  ASSERT_EQ(
+      gonio("render --mesh sphere --camera 0,-3,0.5 --light 1,-2,2 --width 32 --height 32 --out " + exr.string()).code,
+      0);
   std::ifstream in(exr, std::ios::binary);
   unsigned char magic[4] = {};
   in.read(reinterpret_cast<char*>(magic), 4);
@@ -170,7 +174,8 @@ TEST(GonioCli, RefusesBadInputClearly) {
   const std::string broken = write_temp("broken.off", "OFF\n3 1 0\n0 0\n").string();
   const std::string bad_json = write_temp("views.json", "{\"views\": [{\"camera\": [1, 2]}]").string();
   const std::string short_view = write_temp("short.json", "{\"views\": [{\"camera\": [3, 0, 0]}]}").string();
-  const std::string inside = write_temp("inside.json", "{\"views\": [{\"camera\": [0.5, 0, 0], \"light\": [0, 3, 0]}]}").string();
+  const std::string inside =
+      write_temp("inside.json", "{\"views\": [{\"camera\": [0.5, 0, 0], \"light\": [0, 3, 0]}]}").string();
   expect_refused("plan --mesh /no/such/mesh.obj", "mesh '/no/such/mesh.obj': no such file");
   expect_refused("plan --mesh " + empty, "the file is empty");
   expect_refused("plan --mesh " + broken, "broken.off': the header declares 3 vertices and 1 face");
@@ -180,7 +185,8 @@ TEST(GonioCli, RefusesBadInputClearly) {
   expect_refused("plan --mesh sphere --beta 0.3,-0.8,0.8", "4 parameters");
   expect_refused("plan --mesh sphere --norm 3", "--norm must be 2 or frob");
   expect_refused("plan --mesh sphere --distance 0.5", "--distance must be more than 1");
-  expect_refused("plan --mesh sphere --strategy clever", "--strategy must be planner, random, uniform, front or views, not 'clever'");
+  expect_refused("plan --mesh sphere --strategy clever",
+                 "--strategy must be planner, random, uniform, front or views, not 'clever'");
   expect_refused("plan --mesh sphere --atlas 2", "--atlas must lie in [8, 4096] texels per side");
   expect_refused("plan --mesh sphere --views ten", "--views");
   expect_refused("replay --mesh sphere --views-file " + bad_json, "not valid JSON");
@@ -188,7 +194,8 @@ TEST(GonioCli, RefusesBadInputClearly) {
   expect_refused("replay --mesh sphere --views-file " + inside, "outside the bounding sphere");
   expect_refused("pixel --replay /no/such.json", "cannot open '/no/such.json'");
   expect_refused("plan --mesh sphere --evaluator tpu", "--evaluator must be cpu, gpu or auto, not 'tpu'");
-  expect_refused("render --mesh sphere --camera 0,-3,0 --light 1,1,2 --out x.jpg", "--out must name a .png or .exr file");
+  expect_refused("render --mesh sphere --camera 0,-3,0 --light 1,1,2 --out x.jpg",
+                 "--out must name a .png or .exr file");
   expect_refused("render --mesh sphere --camera 0,-3 --light 1,1,2 --out x.png", "--camera takes x,y,z");
   expect_refused("render --mesh sphere --camera 0,-0.5,0 --light 1,1,2 --out x.png", "outside the bounding sphere");
 }
@@ -196,20 +203,27 @@ TEST(GonioCli, RefusesBadInputClearly) {
 // Numbers beyond a double: the file and the key, never the parser's bare message.
 TEST(GonioCli, RefusesOutOfRangeNumbersNamingFileAndKey) {
   const std::string huge = write_temp("huge.json", R"({"views": [{"camera": [3, 0, 0], "light": [0, 3, 0]},
-                                                        {"camera": [1e400, 0, 0], "light": [0, 3, 0]}]})").string();
-  expect_refused("replay --mesh sphere --atlas 16 --views-file " + huge, huge + ": view 2 camera: 1e400 is out of range");
-  const std::string elsewhere = write_temp("elsewhere.json", R"({"note": {"scale": [1, -1e999]}, "views": []})").string();
-  expect_refused("replay --mesh sphere --atlas 16 --views-file " + elsewhere, elsewhere + ": at /note/scale/1: -1e999 is out of range");
-  const std::string light = write_temp("light.json", R"({"views": [{"wi": [0, 0, 1], "wo": [0, 0, -1e309]}]})").string();
+                                                        {"camera": [1e400, 0, 0], "light": [0, 3, 0]}]})")
+                               .string();
+  expect_refused("replay --mesh sphere --atlas 16 --views-file " + huge,
+                 huge + ": view 2 camera: 1e400 is out of range");
+  const std::string elsewhere =
+      write_temp("elsewhere.json", R"({"note": {"scale": [1, -1e999]}, "views": []})").string();
+  expect_refused("replay --mesh sphere --atlas 16 --views-file " + elsewhere,
+                 elsewhere + ": at /note/scale/1: -1e999 is out of range");
+  const std::string light =
+      write_temp("light.json", R"({"views": [{"wi": [0, 0, 1], "wo": [0, 0, -1e309]}]})").string();
   expect_refused("pixel --replay " + light, light + ": view 1 wo: -1e309 is out of range");
-  const std::string far = write_temp("far.json", R"({"views": [{"camera": [1e200, 0, 0], "light": [0, 3, 0]}]})").string();
+  const std::string far =
+      write_temp("far.json", R"({"views": [{"camera": [1e200, 0, 0], "light": [0, 3, 0]}]})").string();
   expect_refused("replay --mesh sphere --atlas 16 --views-file " + far, far + ": view 1: a position lies too far away");
 }
 
 // Directions of any magnitude are scaled safely: [1e200, 0, 1e200] is [1, 0, 1], never (0, 0, 0).
 TEST(GonioCli, PixelNormalisesHugeAndTinyDirections) {
   const auto run_pixel = [](const std::string& wi) {
-    const std::string views = write_temp("dirs.json", R"({"views": [{"wi": )" + wi + R"(, "wo": [0, 0, 1]}]})").string();
+    const std::string views =
+        write_temp("dirs.json", R"({"views": [{"wi": )" + wi + R"(, "wo": [0, 0, 1]}]})").string();
     const auto out = write_temp("dirs-out.json", "");
     const Result r = gonio("pixel --replay " + views + " --json " + out.string());
     EXPECT_EQ(r.code, 0) << wi << ": " << r.err;

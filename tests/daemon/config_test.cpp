@@ -5,12 +5,12 @@
 
 #include <numbers>
 
+#include "../planner/test_support.h"
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/placement.h"
 #include "gonio/daemon/radiometry.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/drivers/rig_config.h"
-#include "../planner/test_support.h"
 
 namespace gonio::daemon {
 namespace {
@@ -44,7 +44,8 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   EXPECT_EQ(d.planner.refine_evaluations, s.planner.refine_evaluations);
   EXPECT_FALSE(d.planner.motion_cost);
   EXPECT_EQ(d.planner.motion_cost, s.planner.motion_cost);
-  EXPECT_TRUE(ScanSpec::parse("[object]\nmesh = \"torus\"\n[planner]\nmotion_cost = true\n", "m.toml").planner.motion_cost);
+  EXPECT_TRUE(
+      ScanSpec::parse("[object]\nmesh = \"torus\"\n[planner]\nmotion_cost = true\n", "m.toml").planner.motion_cost);
   // The bracket's extension: 3 shorter exposures by default, fewer where the bracket leaves no
   // room under the 15 frames a bracket may take; more is refused at its key.
   EXPECT_EQ(d.capture.extend, s.capture.extend);
@@ -78,11 +79,13 @@ TEST(ScanSpec, RefusesBadSpecsNamingFileLineAndKey) {
                        "given views need strategy = \"views\""));
   EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n"),
                        "strategy \"views\" needs [[view]] entries"));
-  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n[[view]]\ncamera = [0, 0, 0]\n"
-                               "light = [0, 1, 0]\n"),
-                       "s.toml:6: view[1].camera: must not be zero"));
+  EXPECT_TRUE(
+      Contains(refusal("[object]\nmesh = \"torus\"\n[planner]\nstrategy = \"views\"\n[[view]]\ncamera = [0, 0, 0]\n"
+                       "light = [0, 1, 0]\n"),
+               "s.toml:6: view[1].camera: must not be zero"));
   EXPECT_TRUE(Contains(refusal("[object\nmesh = 1\n"), "s.toml:1:"));
-  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\noffset_mm = [1, 2]\n"), "s.toml:3: object.offset_mm: takes x, y, z"));
+  EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\noffset_mm = [1, 2]\n"),
+                       "s.toml:3: object.offset_mm: takes x, y, z"));
   EXPECT_TRUE(Contains(refusal("[object]\nmesh = \"torus\"\noffset_mm = [1, 2, 1e9]\n"), "object.offset_mm"));
 }
 
@@ -117,8 +120,9 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
   } catch (const drivers::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "g.toml:2: evaluator: must be cpu, gpu or auto, not 'tpu'")) << e.what();
   }
-  for (auto load : {+[] { DaemonConfig::load("/no/such/goniod.toml"); }, +[] { ScanSpec::load("/no/such/goniod.toml"); },
-                    +[] { drivers::RigConfig::load("/no/such/goniod.toml"); }}) {
+  for (auto load :
+       {+[] { DaemonConfig::load("/no/such/goniod.toml"); }, +[] { ScanSpec::load("/no/such/goniod.toml"); },
+        +[] { drivers::RigConfig::load("/no/such/goniod.toml"); }}) {
     try {
       load();
       FAIL() << "read a file that does not exist";
@@ -165,7 +169,9 @@ TEST(Placement, TheMeshAtATurnIsTheScansOwn) {
 
 // The calibration's light stands the asked separation from the camera at any elevation.
 TEST(Placement, TheLightStandsTheSeparationApartAtAnyElevation) {
-  auto along = [](double a, double e) { return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)); };
+  auto along = [](double a, double e) {
+    return Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e));
+  };
   for (double e : {0.0, 0.26, 0.70, 1.2})
     for (double sep : {0.05, 0.2, 0.35}) {
       const double d = gonio::daemon::azimuth_apart(sep, e);
@@ -189,16 +195,18 @@ TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
     return v;
   };
   const double albedo = 0.5, k = albedo / std::numbers::pi;  // value = scale * albedo / pi
-  const auto c = gonio::daemon::radiometric_scale({view({{float(100 * k), 1}, {float(101 * k), 1}, {float(1000 * k), 0.1f}}),
-                                                   view({{float(100.5 * k), 2}})},
-                                                  1, albedo);
+  const auto c = gonio::daemon::radiometric_scale(
+      {view({{float(100 * k), 1}, {float(101 * k), 1}, {float(1000 * k), 0.1f}}), view({{float(100.5 * k), 2}})}, 1,
+      albedo);
   EXPECT_NEAR(c.counts_per_radiance, 100.5, 1e-3);
   ASSERT_EQ(c.per_view.size(), 2u);
   EXPECT_NEAR(c.per_view[0], 101.0, 1e-3);  // 1 of the weight 2.1 lies at 100: less than half
   EXPECT_EQ(c.samples, 4u);
   EXPECT_EQ(c.warning, "");
-  const auto apart = gonio::daemon::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
-  EXPECT_EQ(apart.warning, "the views disagree by 10.0 % (100 to 110): is the reference diffuse, and where its [object] says?");
+  const auto apart =
+      gonio::daemon::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
+  EXPECT_EQ(apart.warning,
+            "the views disagree by 10.0 % (100 to 110): is the reference diffuse, and where its [object] says?");
   EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 0.0), std::invalid_argument);
   EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 1.2), std::invalid_argument);
   EXPECT_THROW(gonio::daemon::radiometric_scale({{}, {}}, 1, 0.5), std::invalid_argument);

@@ -17,7 +17,9 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-drivers::RigConfig sim_rig() { return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml"); }
+drivers::RigConfig sim_rig() {
+  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+}
 
 TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
   const drivers::RigConfig rig = sim_rig();
@@ -37,8 +39,8 @@ TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
       continue;
     }
     ++reachable;
-    for (auto role : {drivers::AxisRole::turntable, drivers::AxisRole::camera_elevation, drivers::AxisRole::light_azimuth,
-                      drivers::AxisRole::light_elevation}) {
+    for (auto role : {drivers::AxisRole::turntable, drivers::AxisRole::camera_elevation,
+                      drivers::AxisRole::light_azimuth, drivers::AxisRole::light_elevation}) {
       EXPECT_GE((*j)[role], rig.axis(role).soft_min - 1e-12);
       EXPECT_LE((*j)[role], rig.axis(role).soft_max + 1e-12);
     }
@@ -86,8 +88,8 @@ TEST(RigMotionTime, IsTheSlowestAxissTrapezoidPlusTheCapture) {
   const drivers::Joints ja = *reach->joints(a, home), jb = *reach->joints(b, ja);
   double slowest = 0;
   for (const auto& axis : rig.axes)
-    slowest = std::max(slowest, drivers::trapezoid_time(jb[axis.role] - ja[axis.role], axis.max_velocity,
-                                                        axis.max_acceleration));
+    slowest = std::max(
+        slowest, drivers::trapezoid_time(jb[axis.role] - ja[axis.role], axis.max_velocity, axis.max_acceleration));
   EXPECT_GT(slowest, 0.5);
   EXPECT_DOUBLE_EQ(motion.seconds(&a, b), slowest + 0.25);
   EXPECT_GT(motion.seconds(nullptr, a), 0.25) << "the first view is reached from home";

@@ -19,8 +19,8 @@
 #include <condition_variable>
 #include <cstring>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <mutex>
 #include <numbers>
@@ -35,18 +35,18 @@
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 #include <png.h>
+#include <Eigen/Geometry>
 
+#include "../small_disk.h"
+#include "../temp_dir.h"
 #include "gonio/daemon/rig_reachability.h"
 #include "gonio/drivers/gantry.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"
-#include "../small_disk.h"
-#include "../temp_dir.h"
 
 namespace gonio::daemon {
 namespace {
@@ -56,12 +56,16 @@ namespace gd = gonio::drivers;
 using Clock = std::chrono::steady_clock;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kTimeScale = 40.0;               // simulated seconds per wall-clock second
+constexpr double kTimeScale = 40.0;                   // simulated seconds per wall-clock second
 constexpr auto kDeadline = std::chrono::seconds(60);  // for anything the engine should do in a few
 
-bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
-gd::RigConfig sim_rig() { return gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml"); }
+gd::RigConfig sim_rig() {
+  return gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
+}
 
 // The scans below run the virtual camera, which renders through GL: without a context they
 // cannot run at all.
@@ -74,15 +78,17 @@ bool have_gl(std::string& why) {
     return false;
   }
 }
-#define REQUIRE_GL()                                     \
-  do {                                                   \
-    std::string why_no_gl;                               \
-    if (!have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl;  \
+#define REQUIRE_GL()                                    \
+  do {                                                  \
+    std::string why_no_gl;                              \
+    if (!have_gl(why_no_gl)) GTEST_SKIP() << why_no_gl; \
   } while (0)
 
 // A fresh state directory, named for the test, removed afterwards.
 struct TempDir : gonio::test::TempDir {
-  TempDir() : gonio::test::TempDir(std::string("scan_engine_test-") + ::testing::UnitTest::GetInstance()->current_test_info()->name()) {}
+  TempDir()
+      : gonio::test::TempDir(std::string("scan_engine_test-") +
+                             ::testing::UnitTest::GetInstance()->current_test_info()->name()) {}
 };
 
 // What the engine reported, in order, and a gate that holds the processing thread inside
@@ -236,8 +242,8 @@ struct Dir {
 // sim/src/sim_server.cpp).
 const std::vector<Dir>& listed_views() {
   static const std::vector<Dir> views = [] {
-    const double joints_deg[][4] = {{60, 20, 60, 40}, {115, 40, 115, 21}, {64, 22, 62, 38},
-                                    {118, 38, 110, 23}, {62, 24, 64, 36}, {112, 36, 116, 25}};
+    const double joints_deg[][4] = {{60, 20, 60, 40},   {115, 40, 115, 21}, {64, 22, 62, 38},
+                                    {118, 38, 110, 23}, {62, 24, 64, 36},   {112, 36, 116, 25}};
     const gd::GantryKinematics kin(sim_rig());
     std::vector<Dir> out;
     for (const auto& d : joints_deg) {
@@ -336,7 +342,8 @@ Png read_png16(const fs::path& path) {
   out->height = static_cast<int>(png_get_image_height(png, info));
   out->values.resize(static_cast<std::size_t>(out->width) * out->height);
   for (int y = 0; y < out->height; ++y)
-    png_read_row(png, reinterpret_cast<png_bytep>(out->values.data() + static_cast<std::size_t>(y) * out->width), nullptr);
+    png_read_row(png, reinterpret_cast<png_bytep>(out->values.data() + static_cast<std::size_t>(y) * out->width),
+                 nullptr);
   png_destroy_read_struct(&png, &info, nullptr);
   return std::move(*out);
 }
@@ -411,7 +418,8 @@ TEST(ScanEngine, EndToEnd) {
     EXPECT_EQ(r.at("width").get<int>(), rig.camera.width);
     EXPECT_EQ(r.at("height").get<int>(), rig.camera.height);
     EXPECT_GT(r.at("valid_fraction").get<double>(), 0.1) << k;
-    const gd::Joints planned = joints_from_json(r.at("joints_deg")), reached = joints_from_json(r.at("reached_joints_deg"));
+    const gd::Joints planned = joints_from_json(r.at("joints_deg")),
+                     reached = joints_from_json(r.at("reached_joints_deg"));
     for (gd::AxisRole role : roles) {
       const gd::AxisConfig& a = rig.axis(role);
       EXPECT_GE(reached[role], a.soft_min) << k << " " << a.name;
@@ -421,7 +429,8 @@ TEST(ScanEngine, EndToEnd) {
     // The camera where the kinematics put it for the reached joints, along the planned direction.
     const gd::GantryKinematics kin(rig);
     const gd::RigPose pose = kin.forward(reached);
-    const Eigen::Vector3d cam(r.at("camera_in_object_m")[0], r.at("camera_in_object_m")[1], r.at("camera_in_object_m")[2]);
+    const Eigen::Vector3d cam(r.at("camera_in_object_m")[0], r.at("camera_in_object_m")[1],
+                              r.at("camera_in_object_m")[2]);
     EXPECT_LT((pose.camera_in_object - cam).norm(), 1e-9) << k;
     const Eigen::Vector3d dir_planned(r.at("camera")[0], r.at("camera")[1], r.at("camera")[2]);
     EXPECT_LT(std::acos(std::clamp(dir_planned.normalized().dot(cam.normalized()), -1.0, 1.0)), 0.1 * kDeg) << k;
@@ -443,11 +452,13 @@ TEST(ScanEngine, EndToEnd) {
   // no frame of the bracket clipped.
   const gonio::sim::SensorModel sensor;
   const double clip = 0.95 * (std::pow(2.0, sensor.bits) - 1);
-  const double counts_per_radiance_second = sensor.electrons_per_radiance_second * (std::pow(2.0, sensor.bits) - 1) / sensor.full_well;
+  const double counts_per_radiance_second =
+      sensor.electrons_per_radiance_second * (std::pow(2.0, sensor.bits) - 1) / sensor.full_well;
   for (int k : {2, 7}) {
     const fs::path dir = e.journal().view_dir(id, k);
     const Exr measured = read_exr(dir / "radiance.exr");
-    const Png lit = read_png16(dir / "lit_2.png"), dark = read_png16(dir / "dark_2.png"), longest = read_png16(dir / "lit_4.png");
+    const Png lit = read_png16(dir / "lit_2.png"), dark = read_png16(dir / "dark_2.png"),
+              longest = read_png16(dir / "lit_4.png");
     ASSERT_EQ(measured.width, rig.camera.width);
     ASSERT_EQ(measured.height, rig.camera.height);
     ASSERT_EQ(lit.values.size(), measured.y.size());
@@ -470,12 +481,14 @@ TEST(ScanEngine, EndToEnd) {
     for (int m = 0; m < 12; ++m) {
       const gd::Joints j = joints_from_json(rows[m].record.at("reached_joints_deg"));
       const double d = std::abs(j.turntable - mine.turntable) + std::abs(j.camera_elevation - mine.camera_elevation) +
-                       std::abs(j.light_azimuth - mine.light_azimuth) + std::abs(j.light_elevation - mine.light_elevation);
+                       std::abs(j.light_azimuth - mine.light_azimuth) +
+                       std::abs(j.light_elevation - mine.light_elevation);
       if (d > farthest) farthest = d, other = m;
     }
     const std::vector<float> own = render(k), wrong = render(other);
     const double frame_right = correlation(own, frame, object), frame_wrong = correlation(wrong, frame, object);
-    const double hdr_right = correlation(own, measured.y, unclipped), hdr_wrong = correlation(wrong, measured.y, unclipped);
+    const double hdr_right = correlation(own, measured.y, unclipped),
+                 hdr_wrong = correlation(wrong, measured.y, unclipped);
     const double hdr_all = correlation(own, measured.y, object);
     // The HDR's units: counts per second of the 12-bit converter.
     std::vector<double> ratio;
@@ -769,8 +782,8 @@ TEST(ScanEngine, Validation) {
     ASSERT_TRUE(h.rec.wait_state(id, ScanState::completed));
     double moved = 0;
     for (const auto& r : e.views(id)) moved += r.record.at("move_s").get<double>() * kTimeScale;
-    std::cout << "[ figures  ] predicted " << v.predicted_seconds << " s (motion " << v.motion_seconds << " s, exposures "
-              << v.exposure_seconds << " s); the moves took " << moved << " simulated seconds\n";
+    std::cout << "[ figures  ] predicted " << v.predicted_seconds << " s (motion " << v.motion_seconds
+              << " s, exposures " << v.exposure_seconds << " s); the moves took " << moved << " simulated seconds\n";
     RecordProperty("predicted_motion_s", std::to_string(v.motion_seconds));
     RecordProperty("measured_motion_s", std::to_string(moved));
     EXPECT_GT(moved, 0.98 * v.motion_seconds);  // no move beats its trapezoid
@@ -786,10 +799,12 @@ TEST(ScanEngine, Validation) {
       {object + "[planner]\nstrategy = \"planner\"\nfrobnicate = 1\n", "bad.toml:6: planner.frobnicate: unknown key"},
       {object + "[budget]\nviews = -1\n", "bad.toml:5: budget.views: -1 is out of range [1, 10000]"},
       {object + "[planner]\nnorm = \"3\"\n", "bad.toml:5: planner.norm: "},
-      {"[object]\nmesh = \"part.obj\"\nunits = \"furlong\"\n", "bad.toml:3: object.units: must be mm, cm, m or in, not 'furlong'"},
+      {"[object]\nmesh = \"part.obj\"\nunits = \"furlong\"\n",
+       "bad.toml:3: object.units: must be mm, cm, m or in, not 'furlong'"},
       {"name = \"no mesh\"\n[object]\nunits = \"mm\"\n", "bad.toml:2: object.mesh: missing"},
       {object + "[capture]\nhdr_frames = 0\n", "bad.toml:5: capture.hdr_frames: 0 is out of range [1, 15]"},
-      {object + "[[view]]\ncamera = [1, 0, 0]\nlight = [0, 1, 0]\n", "bad.toml:4: view: given views need strategy = \"views\""},
+      {object + "[[view]]\ncamera = [1, 0, 0]\nlight = [0, 1, 0]\n",
+       "bad.toml:4: view: given views need strategy = \"views\""},
       {object + "[planner\n", "bad.toml:4: "},
   };
   for (const auto& b : bad) {
@@ -816,10 +831,10 @@ TEST(ScanEngine, Validation) {
 // the simulator has the fault cleared, engine.clear() and resume() run it to its end, every
 // view exactly once.
 struct FaultCase {
-  std::function<void(Harness&)> inject;        // with the processing thread held at view 1
+  std::function<void(Harness&)> inject;         // with the processing thread held at view 1
   std::function<void(Harness&)> after_release;  // once it goes on (default: nothing)
-  std::vector<std::string> message;            // the pause's message holds one of these
-  std::function<void(Harness&)> clear;         // in the simulator
+  std::vector<std::string> message;             // the pause's message holds one of these
+  std::function<void(Harness&)> clear;          // in the simulator
 };
 
 void RunFaultCase(const FaultCase& c, double time_scale = kTimeScale) {
@@ -996,7 +1011,8 @@ TEST(ScanEngine, BracketExtendsWhilePixelsSaturate) {
   s.extend = 0;
   const HdrCapture clipped = e.capture(s);
   const auto saturated = [](const HdrCapture& c) {
-    return std::count_if(c.image.flags.begin(), c.image.flags.end(), [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
+    return std::count_if(c.image.flags.begin(), c.image.flags.end(),
+                         [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
   };
   EXPECT_GT(saturated(clipped), 0);
   EXPECT_EQ(clipped.exposures.size(), 5u);
@@ -1060,7 +1076,6 @@ TEST(ScanEngine, ManualControlWhileIdle) {
 }
 
 // --- a full disk ----------------------------------------------------------------------------
-
 
 // The disk fills while view 1 is being committed: view 2's row cannot be journalled, nor the
 // pause that follows. The scan is paused (held in memory, said by storage_fault()), the engine

@@ -30,7 +30,8 @@ std::vector<std::string> left_images() {
 }
 
 TEST(Calibration, OpenCvsChessboardsGiveOpenCvsIntrinsics) {
-  if (!std::filesystem::exists(kData / "left01.jpg")) GTEST_SKIP() << "opencv-doc is not installed (.ci/install-deps installs it)";
+  if (!std::filesystem::exists(kData / "left01.jpg"))
+    GTEST_SKIP() << "opencv-doc is not installed (.ci/install-deps installs it)";
   ChessboardOptions o;
   o.columns = 9;
   o.rows = 6;
@@ -52,8 +53,10 @@ TEST(Calibration, OpenCvsChessboardsGiveOpenCvsIntrinsics) {
   EXPECT_LT(r.rms, 0.3);
   EXPECT_GT(r.rms, 0.15);
   ASSERT_EQ(r.per_view_rms.size(), 13u);
-  std::printf("13 images: fx %.2f, cx %.2f, cy %.2f, k1 %.4f, RMS %.4f px (OpenCV's sample: 535.92, 342.28, 235.57, -0.2664, 0.3926)\n",
-              r.camera.fx, r.camera.cx - 0.5, r.camera.cy - 0.5, r.camera.distortion[0], r.rms);
+  std::printf(
+      "13 images: fx %.2f, cx %.2f, cy %.2f, k1 %.4f, RMS %.4f px (OpenCV's sample: 535.92, 342.28, 235.57, -0.2664, "
+      "0.3926)\n",
+      r.camera.fx, r.camera.cx - 0.5, r.camera.cy - 0.5, r.camera.distortion[0], r.rms);
 }
 
 // The camera the synthetic photographs are taken with (OpenCV's convention: centres at 0).
@@ -80,7 +83,8 @@ std::vector<Frame> photograph(const cv::Mat& picture, double pixel, double margi
     const cv::Matx33d P(R(0, 0), R(0, 1), t[0], R(1, 0), R(1, 1), t[1], R(2, 0), R(2, 1), t[2]);
     const cv::Matx33d H = K * P * S;  // picture pixels -> photograph pixels
     cv::Mat photo;
-    cv::warpPerspective(picture, photo, cv::Mat(H), cv::Size(kWidth, kHeight), cv::INTER_AREA, cv::BORDER_CONSTANT, cv::Scalar(128));
+    cv::warpPerspective(picture, photo, cv::Mat(H), cv::Size(kWidth, kHeight), cv::INTER_AREA, cv::BORDER_CONSTANT,
+                        cv::Scalar(128));
     cv::Mat noise(photo.size(), CV_16SC1);
     rng.fill(noise, cv::RNG::NORMAL, 0, 2);
     cv::Mat noisy;
@@ -93,7 +97,8 @@ std::vector<Frame> photograph(const cv::Mat& picture, double pixel, double margi
     f.max_value = 255;
     f.exposure = 0.01;
     for (int y = 0; y < kHeight; ++y)
-      for (int x = 0; x < kWidth; ++x) f.pixels.push_back(static_cast<std::uint16_t>(std::clamp<int>(noisy.at<short>(y, x), 0, 255)));
+      for (int x = 0; x < kWidth; ++x)
+        f.pixels.push_back(static_cast<std::uint16_t>(std::clamp<int>(noisy.at<short>(y, x), 0, 255)));
     frames.push_back(std::move(f));
   }
   return frames;
@@ -113,7 +118,8 @@ void expect_truth(const IntrinsicsResult& r) {
     for (int u = kWidth / 10; u <= kWidth * 9 / 10; u += kWidth / 10) {
       const double x = (u - kCx) / kFx, y = (v - kCy) / kFy, r2 = x * x + y * y;
       const double radial = d[0] * r2 + d[1] * r2 * r2 + d[4] * r2 * r2 * r2;
-      const double dx = x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x), dy = y * radial + d[2] * (r2 + 2 * y * y) + 2 * d[3] * x * y;
+      const double dx = x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x),
+                   dy = y * radial + d[2] * (r2 + 2 * y * y) + 2 * d[3] * x * y;
       worst = std::max(worst, std::hypot(kFx * dx, kFy * dy));
     }
   EXPECT_LT(worst, 1.0) << "pixels the distortion model moves";
@@ -137,11 +143,13 @@ ChessboardOptions charuco_options() {
 }
 
 cv::Mat charuco_picture(const ChessboardOptions& o) {
-  const auto board = cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
-                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
+  const auto board =
+      cv::aruco::CharucoBoard::create(o.columns, o.rows, static_cast<float>(o.square), static_cast<float>(o.marker),
+                                      cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50));
   const int per_square = static_cast<int>(o.square / kCharucoPixel);
   cv::Mat picture;
-  board->draw(cv::Size(o.columns * per_square + 2 * kCharucoMargin, o.rows * per_square + 2 * kCharucoMargin), picture, kCharucoMargin);
+  board->draw(cv::Size(o.columns * per_square + 2 * kCharucoMargin, o.rows * per_square + 2 * kCharucoMargin), picture,
+              kCharucoMargin);
   return picture;
 }
 
@@ -153,7 +161,8 @@ TEST(Calibration, AChessboardPhotographedByAKnownCameraGivesItsIntrinsics) {
   cv::Mat picture(7 * per_square + 2 * margin, 10 * per_square + 2 * margin, CV_8UC1, cv::Scalar(255));
   for (int j = 0; j < 7; ++j)
     for (int i = 0; i < 10; ++i)
-      if ((i + j) % 2 == 0) picture(cv::Rect(margin + i * per_square, margin + j * per_square, per_square, per_square)).setTo(0);
+      if ((i + j) % 2 == 0)
+        picture(cv::Rect(margin + i * per_square, margin + j * per_square, per_square, per_square)).setTo(0);
   // Inner corners start one square in: the board's frame at the first inner corner.
   const auto frames = photograph(picture, pixel, margin + per_square, 8 * square, 5 * square);
   const std::vector<std::string> names(frames.size(), "synthetic");
@@ -161,8 +170,8 @@ TEST(Calibration, AChessboardPhotographedByAKnownCameraGivesItsIntrinsics) {
   o.square = square;
   const IntrinsicsResult r = calibrate_intrinsics(frames, names, o);
   expect_truth(r);
-  std::printf("chessboard, 8 photographs: fx %.2f fy %.2f cx %.2f cy %.2f (truth %.0f %.0f %.0f %.0f), RMS %.3f px\n", r.camera.fx,
-              r.camera.fy, r.camera.cx - 0.5, r.camera.cy - 0.5, kFx, kFy, kCx, kCy, r.rms);
+  std::printf("chessboard, 8 photographs: fx %.2f fy %.2f cx %.2f cy %.2f (truth %.0f %.0f %.0f %.0f), RMS %.3f px\n",
+              r.camera.fx, r.camera.fy, r.camera.cx - 0.5, r.camera.cy - 0.5, kFx, kFy, kCx, kCy, r.rms);
 }
 
 TEST(Calibration, AChArUcoBoardPhotographedByAKnownCameraGivesItsIntrinsics) {
@@ -177,15 +186,18 @@ TEST(Calibration, AChArUcoBoardPhotographedByAKnownCameraGivesItsIntrinsics) {
   const std::vector<std::string> names(frames.size(), "synthetic");
   const IntrinsicsResult r = calibrate_intrinsics(frames, names, o);
   expect_truth(r);
-  std::printf("ChArUco, 8 photographs (one a third hidden): fx %.2f fy %.2f cx %.2f cy %.2f (truth %.0f %.0f %.0f %.0f), RMS %.3f px\n",
-              r.camera.fx, r.camera.fy, r.camera.cx - 0.5, r.camera.cy - 0.5, kFx, kFy, kCx, kCy, r.rms);
+  std::printf(
+      "ChArUco, 8 photographs (one a third hidden): fx %.2f fy %.2f cx %.2f cy %.2f (truth %.0f %.0f %.0f %.0f), RMS "
+      "%.3f px\n",
+      r.camera.fx, r.camera.fy, r.camera.cx - 0.5, r.camera.cy - 0.5, kFx, kFy, kCx, kCy, r.rms);
   // A wrong dictionary finds no marker, and says so.
   o.dictionary = "6x6_250";
   try {
     calibrate_intrinsics(frames, names, o);
     FAIL();
   } catch (const CameraError& e) {
-    EXPECT_NE(std::string(e.what()).find("three images with the ChArUco board found, 0 had it"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("three images with the ChArUco board found, 0 had it"), std::string::npos)
+        << e.what();
   }
   o.dictionary = "4x4_9";
   EXPECT_EQ(o.validate(), "no ArUco dictionary '4x4_9' (4x4_50 ... 7x7_1000)");
@@ -225,7 +237,8 @@ TEST(Calibration, SaysWhatIsWrong) {
     calibrate_intrinsics(left_images(), wrong);
     FAIL();
   } catch (const CameraError& e) {
-    EXPECT_NE(std::string(e.what()).find("three images with the chessboard found, 0 had it"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("three images with the chessboard found, 0 had it"), std::string::npos)
+        << e.what();
   }
   const std::vector<std::string> missing = {"/nonexistent/board.png"};
   EXPECT_THROW(calibrate_intrinsics(missing, ChessboardOptions{}), CameraError);

@@ -34,7 +34,9 @@ sim::FrameSource scene() {
   };
 }
 
-std::string serial() { return "GONIO" + std::to_string(getpid()); }
+std::string serial() {
+  return "GONIO" + std::to_string(getpid());
+}
 
 TEST(AravisCamera, CapturesWhatTheVirtualCameraServes) {
   sim::VirtualGigECamera virtual_camera(serial(), scene());
@@ -94,8 +96,9 @@ TEST(AravisCamera, RefusesBadSettingsAndUnknownCameras) {
     camera->set_format(PixelFormat::bayer_rg16);
     FAIL() << "accepted BayerRG16";
   } catch (const CameraError& e) {
-    EXPECT_NE(std::string(e.what()).find("offers BayerBG8, BayerGB8, BayerGR8, BayerRG8, Mono8, RGB8, Mono16; not BayerRG16"),
-              std::string::npos)
+    EXPECT_NE(
+        std::string(e.what()).find("offers BayerBG8, BayerGB8, BayerGR8, BayerRG8, Mono8, RGB8, Mono16; not BayerRG16"),
+        std::string::npos)
         << e.what();
   }
 }

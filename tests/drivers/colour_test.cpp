@@ -27,8 +27,10 @@ TEST(PixelFormat, NamesDepthsChannelsAndMosaicColours) {
   EXPECT_FALSE(pixel_format_named("YUV422_8"));
   EXPECT_FALSE(pixel_format_named("mono8"));
   // The name reads the top-left 2 x 2 cell: R G / G B for RG, and so on; the cell repeats.
-  const std::pair<PixelFormat, const char*> cells[] = {{PixelFormat::bayer_rg8, "RGGB"}, {PixelFormat::bayer_gr16, "GRBG"},
-                                                        {PixelFormat::bayer_gb8, "GBRG"}, {PixelFormat::bayer_bg16, "BGGR"}};
+  const std::pair<PixelFormat, const char*> cells[] = {{PixelFormat::bayer_rg8, "RGGB"},
+                                                       {PixelFormat::bayer_gr16, "GRBG"},
+                                                       {PixelFormat::bayer_gb8, "GBRG"},
+                                                       {PixelFormat::bayer_bg16, "BGGR"}};
   for (const auto& [f, cell] : cells)
     for (int y = 0; y < 6; ++y)
       for (int x = 0; x < 6; ++x)
@@ -68,7 +70,8 @@ TEST(Demosaic, TurnsFramesIntoRgbOfTheSameDepth) {
   f.height = 2;
   f.format = PixelFormat::bayer_gb16;
   for (int y = 0; y < 2; ++y)
-    for (int x = 0; x < 4; ++x) f.pixels.push_back(static_cast<std::uint16_t>(1000 * (bayer_colour(f.format, x, y) + 1)));
+    for (int x = 0; x < 4; ++x)
+      f.pixels.push_back(static_cast<std::uint16_t>(1000 * (bayer_colour(f.format, x, y) + 1)));
   const Frame rgb = to_rgb(f);
   EXPECT_EQ(rgb.format, PixelFormat::rgb16);
   ASSERT_EQ(rgb.pixels.size(), 24u);

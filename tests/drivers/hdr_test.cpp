@@ -14,7 +14,9 @@ namespace {
 constexpr int kW = 96, kH = 64;
 
 // Radiance (counts/s) spanning four decades, left to right, with some texture.
-double radiance(int x, int y) { return 1e3 * std::pow(10.0, 4.0 * x / (kW - 1)) * (1.0 + 0.2 * std::sin(0.7 * y)); }
+double radiance(int x, int y) {
+  return 1e3 * std::pow(10.0, 4.0 * x / (kW - 1)) * (1.0 + 0.2 * std::sin(0.7 * y));
+}
 
 struct Sensor {
   std::mt19937_64 rng{2024};
@@ -23,7 +25,8 @@ struct Sensor {
   std::vector<std::pair<int, int>> hot = {{5, 5}, {40, 20}, {90, 60}};
 
   double normal() {  // Box-Muller, deterministic across standard libraries
-    const double u1 = (static_cast<double>(rng() >> 11) + 0.5) * 0x1.0p-53, u2 = static_cast<double>(rng() >> 11) * 0x1.0p-53;
+    const double u1 = (static_cast<double>(rng() >> 11) + 0.5) * 0x1.0p-53,
+                 u2 = static_cast<double>(rng() >> 11) * 0x1.0p-53;
     return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
   }
   Frame frame(double exposure, bool dark) {

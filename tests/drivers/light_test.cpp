@@ -94,7 +94,9 @@ TEST(Light, LibusbSaysWhichDeviceIsMissing) {
     FAIL() << "opened a device that is not there";
   } catch (const LightError& e) {
     const std::string m = e.what();
-    EXPECT_TRUE(m.find("no USB device 1209:0001") != std::string::npos || m.find("cannot start libusb") != std::string::npos) << m;
+    EXPECT_TRUE(m.find("no USB device 1209:0001") != std::string::npos ||
+                m.find("cannot start libusb") != std::string::npos)
+        << m;
   }
 }
 

@@ -14,11 +14,11 @@
 
 #include <gtest/gtest.h>
 
+#include "../planner/test_support.h"
 #include "gonio/drivers/gantry.h"
 #include "gonio/drivers/safety.h"
 #include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
-#include "../planner/test_support.h"
 
 namespace gonio::drivers {
 namespace {
@@ -26,7 +26,9 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 using gonio::planner::test::Contains;
 
-RigConfig sim_rig() { return RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml"); }
+RigConfig sim_rig() {
+  return RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+}
 
 // A simulator on a free port, fast, and a gantry connected to it.
 struct Rig {
@@ -61,12 +63,15 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }
 
 // The least a rig file needs: geometry and one axis of each role.
-std::string minimal_geometry() { return "[geometry]\ncamera_radius_mm = 600\nlight_radius_mm = 600\n"; }
+std::string minimal_geometry() {
+  return "[geometry]\ncamera_radius_mm = 600\nlight_radius_mm = 600\n";
+}
 std::string minimal_axes() {
   std::string axes;
   const char* roles[] = {"turntable", "camera_elevation", "light_azimuth", "light_elevation"};
   for (int i = 0; i < 4; ++i)
-    axes += "[[axis]]\nname = \"a" + std::to_string(i) + "\"\nrole = \"" + roles[i] + "\"\nunit = " + std::to_string(i + 1) +
+    axes += "[[axis]]\nname = \"a" + std::to_string(i) + "\"\nrole = \"" + roles[i] +
+            "\"\nunit = " + std::to_string(i + 1) +
             "\ncounts_per_degree = 100\nsoft_min_deg = -10\nsoft_max_deg = 80\nmax_velocity_deg_s = 10\n"
             "max_acceleration_deg_s2 = 20\n";
   return axes;
@@ -96,10 +101,11 @@ TEST(SimConfig, TheSimulatorReadsItsOwnTable) {
   EXPECT_EQ(s.scene.material, "mixed");
   EXPECT_NEAR(s.scene.radius, 0.12, 1e-12);
   const std::string rig = minimal_geometry() + minimal_axes();
-  const sim::SimConfig numbered = sim::SimConfig::parse(rig + "[sim.scene]\nmaterial = [0.3, -0.8, 0.8, 10]\n", "n.toml");
+  const sim::SimConfig numbered =
+      sim::SimConfig::parse(rig + "[sim.scene]\nmaterial = [0.3, -0.8, 0.8, 10]\n", "n.toml");
   EXPECT_EQ(numbered.scene.material, "");
   EXPECT_EQ(numbered.scene.numbers, (std::vector<double>{0.3, -0.8, 0.8, 10}));
-  EXPECT_NO_THROW(RigConfig::parse(rig + "[sim]\nwhatever = 1\n", "r.toml"));  // not the drivers' to judge
+  EXPECT_NO_THROW(RigConfig::parse(rig + "[sim]\nwhatever = 1\n", "r.toml"));    // not the drivers' to judge
   EXPECT_TRUE(sim::SimConfig::parse(rig, "plain.toml").scene.mesh == "sphere");  // a real rig: defaults
   auto refusal = [&](const std::string& table) {
     try {
@@ -110,7 +116,8 @@ TEST(SimConfig, TheSimulatorReadsItsOwnTable) {
     return std::string("accepted");
   };
   EXPECT_TRUE(Contains(refusal("[sim]\nwhatever = 1\n"), "sim.whatever: unknown key"));
-  EXPECT_TRUE(Contains(refusal("[sim.scene]\nmaterial = \"velvet\"\n"), "sim.scene.material: 'velvet' is not clay, paint"));
+  EXPECT_TRUE(
+      Contains(refusal("[sim.scene]\nmaterial = \"velvet\"\n"), "sim.scene.material: 'velvet' is not clay, paint"));
   EXPECT_TRUE(Contains(refusal("[sim]\ntime_scale = 0\n"), "sim.time_scale: 0 is out of range"));
   // A mesh file that is not there is refused at load, not at the first capture.
   EXPECT_TRUE(Contains(refusal("[sim.scene]\nmesh = \"no-such-part.obj\"\n"),
@@ -168,8 +175,10 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
                        "rig.toml:4: geometry.wobble: unknown key"));
   EXPECT_TRUE(Contains(config_error("[geometry]\ncamera_radius_mm = -5\nlight_radius_mm = 600\n" + axes),
                        "rig.toml:2: geometry.camera_radius_mm: -5 is out of range"));
-  EXPECT_TRUE(Contains(config_error(geometry + axes.substr(0, axes.rfind("[[axis]]"))), "needs exactly one light_elevation axis"));
-  EXPECT_TRUE(Contains(config_error(geometry + "[[axis]]\nname = \"x\"\nrole = \"spinner\"\n"), "axis[0].role: 'spinner' is not"));
+  EXPECT_TRUE(Contains(config_error(geometry + axes.substr(0, axes.rfind("[[axis]]"))),
+                       "needs exactly one light_elevation axis"));
+  EXPECT_TRUE(Contains(config_error(geometry + "[[axis]]\nname = \"x\"\nrole = \"spinner\"\n"),
+                       "axis[0].role: 'spinner' is not"));
   EXPECT_TRUE(Contains(config_error("name = \n"), "rig.toml:1:"));
   EXPECT_TRUE(Contains(config_error(axes), "geometry: missing"));
   EXPECT_THROW(RigConfig::load("/no/such/rig.toml"), ConfigError);
@@ -178,8 +187,10 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
                        "rig.toml:2: profiles.p.home_bit: must be an integer"));
   EXPECT_TRUE(Contains(config_error("[profiles.p]\nstart_bit = \"off\"\n" + geometry + axes),
                        "profiles.p.start_bit: must be a bit number 0-15 or \"none\""));
-  EXPECT_TRUE(Contains(config_error("[profiles.p]\nstop_bit = 2\n" + geometry + axes), "two control commands share a bit"));
-  EXPECT_TRUE(Contains(config_error("[profiles.p]\nvelocity_width = 24\n" + geometry + axes), "widths must be 16 or 32"));
+  EXPECT_TRUE(
+      Contains(config_error("[profiles.p]\nstop_bit = 2\n" + geometry + axes), "two control commands share a bit"));
+  EXPECT_TRUE(
+      Contains(config_error("[profiles.p]\nvelocity_width = 24\n" + geometry + axes), "widths must be 16 or 32"));
   std::string slow = axes;
   slow.insert(slow.find("counts_per_degree"), "profile = \"p\"\n");
   EXPECT_TRUE(Contains(config_error("[profiles.p]\nacceleration_unit = 9800\n" + geometry + slow),
@@ -196,10 +207,12 @@ TEST(RigConfig, RefusesWhatNoRigCanBeNamingLineAndKey) {
     a.replace(a.find(from), from.size(), to);
     return geometry + a;
   };
-  EXPECT_TRUE(Contains(config_error(with_axis0("name = \"a0\"", "name = \"\"")), "rig.toml:5: axis[0].name: must be a name"));
+  EXPECT_TRUE(
+      Contains(config_error(with_axis0("name = \"a0\"", "name = \"\"")), "rig.toml:5: axis[0].name: must be a name"));
   EXPECT_TRUE(Contains(config_error(with_axis0("name = \"a0\"", "name = \"a\\u0000b\"")),
                        "rig.toml:5: axis[0].name: 'a\\0b' holds a control character"));
-  EXPECT_TRUE(Contains(config_error(geometry + "min_separation_deg = 0\n" + axes), "rig.toml:4: geometry.min_separation_deg: must be above 0"));
+  EXPECT_TRUE(Contains(config_error(geometry + "min_separation_deg = 0\n" + axes),
+                       "rig.toml:4: geometry.min_separation_deg: must be above 0"));
   EXPECT_TRUE(Contains(config_error(geometry + "camera_pivot_height_mm = 99999\n" + axes),
                        "rig.toml:4: geometry.camera_pivot_height_mm: must be within the camera arm's reach"));
   EXPECT_TRUE(Contains(config_error(geometry + "light_pivot_height_mm = -700\n" + axes),
@@ -208,11 +221,15 @@ TEST(RigConfig, RefusesWhatNoRigCanBeNamingLineAndKey) {
   std::string elevation = axes;
   const std::size_t second = elevation.find("soft_max_deg = 80", elevation.find("camera_elevation"));
   elevation.replace(second, 17, "soft_max_deg = 180");
-  EXPECT_TRUE(Contains(config_error(geometry + elevation), "axis[1].soft_max_deg: an elevation arm's limit must lie within ±90°"));
-  EXPECT_EQ(config_error(with_axis0("soft_max_deg = 80", "soft_max_deg = 180")), "(no error)") << "a turntable turns as far as it likes";
+  EXPECT_TRUE(Contains(config_error(geometry + elevation),
+                       "axis[1].soft_max_deg: an elevation arm's limit must lie within ±90°"));
+  EXPECT_EQ(config_error(with_axis0("soft_max_deg = 80", "soft_max_deg = 180")), "(no error)")
+      << "a turntable turns as far as it likes";
   const std::string camera = "[camera]\ndriver = \"virtual\"\nresponse = \"/no/such/response.json\"\n";
-  EXPECT_TRUE(Contains(config_error(geometry + axes + camera), "camera.response: '/no/such/response.json' is not a file"));
-  EXPECT_NO_THROW(RigConfig::parse(geometry + axes + camera, "rig.toml", RigConfig::Files::may_be_made));  // gonio rig response makes it
+  EXPECT_TRUE(
+      Contains(config_error(geometry + axes + camera), "camera.response: '/no/such/response.json' is not a file"));
+  EXPECT_NO_THROW(RigConfig::parse(geometry + axes + camera, "rig.toml",
+                                   RigConfig::Files::may_be_made));  // gonio rig response makes it
   auto sim_refusal = [&](const std::string& material) {
     try {
       sim::SimConfig::parse(geometry + axes + "[sim.scene]\nmaterial = " + material + "\n", "s.toml");
@@ -221,7 +238,8 @@ TEST(RigConfig, RefusesWhatNoRigCanBeNamingLineAndKey) {
     }
     return std::string("(no error)");
   };
-  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, 0.8, -10]"), "sim.scene.material: N -10.000000 must lie in (0, 10000]"));
+  EXPECT_TRUE(
+      Contains(sim_refusal("[0.3, -0.8, 0.8, -10]"), "sim.scene.material: N -10.000000 must lie in (0, 10000]"));
   EXPECT_TRUE(Contains(sim_refusal("[1.5, -0.8, 0.8, 10]"), "sim.scene.material: rho_d 1.500000 must lie in [0, 1]"));
   EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, -0.8, 10]"), "sim.scene.material: c_z -0.800000 must not be negative"));
   EXPECT_EQ(sim_refusal("[0.3, -1.17, 1.0, 9]"), "(no error)") << "an off-mirror lobe is a lobe";
@@ -239,13 +257,17 @@ TEST(RigConfig, ReportsInvalidUtf8AtItsLine) {
       return std::string(e.what());
     }
   };
-  EXPECT_EQ(at(geometry + "\xff = 1\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xFF at column 1 does not begin a valid character");
-  EXPECT_EQ(at(geometry + "# caf\xe9\n" + axes), "rig.toml:4: invalid UTF-8: byte 0xE9 at column 6 does not begin a valid character");
+  EXPECT_EQ(at(geometry + "\xff = 1\n" + axes),
+            "rig.toml:4: invalid UTF-8: byte 0xFF at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + "# caf\xe9\n" + axes),
+            "rig.toml:4: invalid UTF-8: byte 0xE9 at column 6 does not begin a valid character");
   EXPECT_EQ(at("name = \"\xed\xa0\x80\"\n" + geometry + axes),  // a surrogate, U+D800
             "rig.toml:1: invalid UTF-8: byte 0xED at column 9 does not begin a valid character");
-  EXPECT_EQ(at("name = 1\r\n\xc0\xaf\n"), "rig.toml:2: invalid UTF-8: byte 0xC0 at column 1 does not begin a valid character");
-  EXPECT_EQ(at(geometry + axes + "\n\n\xe2\x82"), "rig.toml:" + std::to_string(3 + 4 * 9 + 3) +
-                                                  ": invalid UTF-8: byte 0xE2 at column 1 begins a character the file ends inside");
+  EXPECT_EQ(at("name = 1\r\n\xc0\xaf\n"),
+            "rig.toml:2: invalid UTF-8: byte 0xC0 at column 1 does not begin a valid character");
+  EXPECT_EQ(at(geometry + axes + "\n\n\xe2\x82"),
+            "rig.toml:" + std::to_string(3 + 4 * 9 + 3) +
+                ": invalid UTF-8: byte 0xE2 at column 1 begins a character the file ends inside");
   // Well-formed UTF-8 of every length is text like any other.
   EXPECT_EQ(at("name = \"caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x98\x80\"\n" + geometry + axes), "(no error)");
 }
@@ -279,7 +301,9 @@ TEST(RigConfig, RefusesLimitsBeyondThePositionRegistersWidth) {
   auto axes = [](const std::string& cpd, const std::string& soft_max) {
     std::string a = minimal_axes();
     const std::string first = "counts_per_degree = 100\nsoft_min_deg = -10\nsoft_max_deg = 80\n";
-    a.replace(a.find(first), first.size(), "profile = \"p\"\ncounts_per_degree = " + cpd + "\nsoft_min_deg = -10\nsoft_max_deg = " + soft_max + "\n");
+    a.replace(
+        a.find(first), first.size(),
+        "profile = \"p\"\ncounts_per_degree = " + cpd + "\nsoft_min_deg = -10\nsoft_max_deg = " + soft_max + "\n");
     return a;
   };
   // 16 bits: 40 deg at 1000 counts/deg is 40000 counts, beyond 32767 though it would fit unsigned.
@@ -357,7 +381,8 @@ TEST(Kinematics, InverseUndoesForwardEverywhere) {
     double worst = 0.0;
     for (int i = 0; i < 5000; ++i) {
       Joints j;
-      for (AxisRole r : {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation}) {
+      for (AxisRole r :
+           {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation}) {
         const AxisConfig& a = c.axis(r);
         j[r] = a.soft_min + (a.soft_max - a.soft_min) * u(rng);
       }
@@ -365,7 +390,8 @@ TEST(Kinematics, InverseUndoesForwardEverywhere) {
       const auto back = k.inverse(pose.camera_in_object, pose.light_in_object, j);
       ASSERT_TRUE(std::holds_alternative<Joints>(back)) << std::get<std::string>(back);
       const Joints& b = std::get<Joints>(back);
-      for (AxisRole r : {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation})
+      for (AxisRole r :
+           {AxisRole::turntable, AxisRole::camera_elevation, AxisRole::light_azimuth, AxisRole::light_elevation})
         worst = std::max(worst, std::abs(b[r] - j[r]));
     }
     EXPECT_LT(worst, 1e-9) << "side offset " << side;
@@ -385,8 +411,9 @@ TEST(Kinematics, InverseUndoesForwardEverywhere) {
   c.camera_side_offset = 0.04;
   const auto near_axis = GantryKinematics(c).inverse({0.01, 0.0, 0.6}, {0.0, 0.6, 0.0});
   ASSERT_TRUE(std::holds_alternative<std::string>(near_axis));
-  EXPECT_TRUE(Contains(std::get<std::string>(near_axis),
-                       "the camera position lies 0.0100 m from the turntable's axis; its mount sits 0.0400 m beside the arm"));
+  EXPECT_TRUE(
+      Contains(std::get<std::string>(near_axis),
+               "the camera position lies 0.0100 m from the turntable's axis; its mount sits 0.0400 m beside the arm"));
 }
 
 // It keeps its geometry: what becomes of the configuration it was made from changes nothing.
@@ -893,7 +920,7 @@ TEST(Gantry, AQueryIsAskedAgainAfterATimeoutAReadIsNot) {
 TEST(Gantry, MoveTimeIsTheSlowestAxisTrapezoid) {
   const Gantry g(sim_rig());
   Joints a, b;
-  b.turntable = 90 * kDeg;        // 60 deg/s, 120 deg/s^2: 1.5 s + 0.5 s
+  b.turntable = 90 * kDeg;         // 60 deg/s, 120 deg/s^2: 1.5 s + 0.5 s
   b.camera_elevation = 10 * kDeg;  // 30 deg/s, 60 deg/s^2: short, triangular
   EXPECT_NEAR(g.move_time(a, b), 2.0, 1e-9);
   b.turntable = 0.0;
@@ -910,11 +937,16 @@ TEST(Gantry, NoRandomCommandLeavesTheSoftLimits) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   auto wild = [&](const AxisConfig& a) -> double {
     switch (rng() % 6) {
-      case 0: return NAN;
-      case 1: return (u(rng) < 0.5 ? -1 : 1) * 1e300;
-      case 2: return a.soft_max + u(rng);  // just beyond
-      case 3: return a.soft_min - u(rng);
-      default: return a.soft_min + (a.soft_max - a.soft_min) * u(rng);
+      case 0:
+        return NAN;
+      case 1:
+        return (u(rng) < 0.5 ? -1 : 1) * 1e300;
+      case 2:
+        return a.soft_max + u(rng);  // just beyond
+      case 3:
+        return a.soft_min - u(rng);
+      default:
+        return a.soft_min + (a.soft_max - a.soft_min) * u(rng);
     }
   };
   int moved = 0, refused = 0, faults = 0;
@@ -924,7 +956,8 @@ TEST(Gantry, NoRandomCommandLeavesTheSoftLimits) {
     try {
       if (kind < 3) {
         Joints j = at;
-        for (auto* a : g.axes()) j[a->config().role] = a->config().soft_min + (a->config().soft_max - a->config().soft_min) * u(rng);
+        for (auto* a : g.axes())
+          j[a->config().role] = a->config().soft_min + (a->config().soft_max - a->config().soft_min) * u(rng);
         g.move_to(j);
         at = j;
         ++moved;

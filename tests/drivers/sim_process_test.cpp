@@ -35,8 +35,15 @@ struct SimProcess {
       close(out[0]);
       close(out[1]);
       const char* sim = GONIO_SIM_BINARY;
-      const char* base[] = {sim, "--config", GONIO_SOURCE_DIR "/config/sim.toml", "--port", "0", "--time-scale", "100",
-                            "--target-log", target_log.c_str()};
+      const char* base[] = {sim,
+                            "--config",
+                            GONIO_SOURCE_DIR "/config/sim.toml",
+                            "--port",
+                            "0",
+                            "--time-scale",
+                            "100",
+                            "--target-log",
+                            target_log.c_str()};
       std::vector<char*> argv;
       for (const char* a : base) argv.push_back(const_cast<char*>(a));
       if (!gige_serial.empty()) {
@@ -88,11 +95,12 @@ TEST(GonioSim, SpeaksStandardModbus) {
   g.home();
   // The light arm homes to 45 deg = 45000 counts: its actual position, registers 2-3, high word
   // first; its status word (register 9) says enabled, homed, in position.
-  const std::string out = run("mbpoll -m tcp -a 4 -p " + std::to_string(sim.port) +
-                              " -t 4:hex -0 -r 2 -c 2 -1 127.0.0.1").out;
+  const std::string out =
+      run("mbpoll -m tcp -a 4 -p " + std::to_string(sim.port) + " -t 4:hex -0 -r 2 -c 2 -1 127.0.0.1").out;
   EXPECT_NE(out.find("[2]: \t0x0000"), std::string::npos) << out;
   EXPECT_NE(out.find("[3]: \t0xAFC8"), std::string::npos) << out;
-  const std::string status = run("mbpoll -m tcp -a 4 -p " + std::to_string(sim.port) + " -t 4 -0 -r 9 -1 127.0.0.1").out;
+  const std::string status =
+      run("mbpoll -m tcp -a 4 -p " + std::to_string(sim.port) + " -t 4 -0 -r 9 -1 127.0.0.1").out;
   EXPECT_NE(status.find("[9]: \t11"), std::string::npos) << status;  // bits 0, 1, 3
 }
 
@@ -191,7 +199,8 @@ TEST(GonioRig, ParsesNumbersStrictlyAndScalesDirections) {
   refused("jog turntable 1 2", "not expected: 2");
   refused("move --camera 0,0,0 --light 0,1,0.5", "--camera 0,0,0 is zero: it has no direction");
   refused("move --camera 1,0,0 --light 0,-0,0", "--light 0,-0,0 is zero: it has no direction");
-  refused("move --camera 0x10,0,0 --light 0,1,0.5", "--camera: '0x10' is not a finite number: hexadecimal is not accepted");
+  refused("move --camera 0x10,0,0 --light 0,1,0.5",
+          "--camera: '0x10' is not a finite number: hexadecimal is not accepted");
   refused("move --camera 1e400,0,0 --light 0,1,0.5", "--camera: '1e400' is not a finite number: it is out of range");
   refused("move --camera 1,0,0 --light 0,1,inf", "--light: 'inf' is not a finite number: infinity and NaN");
   EXPECT_EQ(run(rig + "status").out, before) << "a refused number moved the rig";
@@ -247,7 +256,8 @@ TEST(GonioRig, CapturesFramesAndHdrAtThePose) {
   text.replace(text.find("format = \"Mono16\""), 17, "format = \"BayerRG16\"");
   const std::string colour_rig = dir + "colour-rig.toml";
   std::ofstream(colour_rig) << text;
-  const std::string colour = std::string(GONIO_BINARY) + " rig --config " + colour_rig + " --port " + std::to_string(sim.port) + " ";
+  const std::string colour =
+      std::string(GONIO_BINARY) + " rig --config " + colour_rig + " --port " + std::to_string(sim.port) + " ";
   ASSERT_TRUE(run_ok(colour + "capture --out " + dir + "colour.png").first);
   std::ifstream png(dir + "colour.png", std::ios::binary);
   std::string header(26, '\0');
@@ -269,7 +279,8 @@ TEST(GonioRig, CapturesFramesAndHdrAtThePose) {
   eight.replace(eight.find("format = \"BayerRG16\""), 20, "format = \"Mono8\"\nresponse = \"response.json\"");
   const std::string eight_rig = dir + "mono8-rig.toml";
   std::ofstream(eight_rig) << eight;
-  const std::string mono8 = std::string(GONIO_BINARY) + " rig --config " + eight_rig + " --port " + std::to_string(sim.port) + " ";
+  const std::string mono8 =
+      std::string(GONIO_BINARY) + " rig --config " + eight_rig + " --port " + std::to_string(sim.port) + " ";
   const auto [calibrated, said] = run_ok(mono8 + "response --out " + dir + "response.json");
   ASSERT_TRUE(calibrated) << said;
   std::ifstream curve_file(dir + "response.json");
@@ -305,10 +316,12 @@ TEST(GonioRig, CapturesFromTheSimulatorsGigECamera) {
   std::string text((std::istreambuf_iterator<char>(in)), {});
   const std::string virtual_camera = "driver = \"virtual\"          # virtual | aravis";
   ASSERT_NE(text.find(virtual_camera), std::string::npos);
-  text.replace(text.find(virtual_camera), virtual_camera.size(), "driver = \"aravis\"\nid = \"Aravis-Fake-" + serial + "\"  #");
+  text.replace(text.find(virtual_camera), virtual_camera.size(),
+               "driver = \"aravis\"\nid = \"Aravis-Fake-" + serial + "\"  #");
   const std::string gige_rig = dir + "gige-rig.toml";
   std::ofstream(gige_rig) << text;
-  const std::string rig = std::string(GONIO_BINARY) + " rig --config " + gige_rig + " --port " + std::to_string(sim.port) + " ";
+  const std::string rig =
+      std::string(GONIO_BINARY) + " rig --config " + gige_rig + " --port " + std::to_string(sim.port) + " ";
   ASSERT_EQ(run(rig + "home").code, 0);
   ASSERT_EQ(run(rig + "move --camera 1,-0.3,0.4 --light 0.6,0.6,0.8").code, 0);
   const Ran lit = run(rig + "capture --out " + dir + "gige-lit.png");

@@ -41,18 +41,20 @@ namespace gp = gonio::planner;
 struct Figures {
   std::size_t fitted = 0, texels = 0;
   double rho_median = 0, rho_p90 = 0;  // relative errors of rho_d over fitted texels
-  double rerender = 0;                  // held-out RMSE / mean radiance, on fitted texels' pixels
-  double held_out_fitted = 0;           // the share of held-out lit pixels on fitted texels
-  double rerender_all = 0;              // on every valid pixel, unfitted texels at the prior beta
-  double floor = 0;                     // the truth's own parameters in the fit's atlas, on the same pixels
-  double rerender_interior = 0;         // on fitted texels' pixels away from a material boundary
-  double interior = 0;                  // the share of those pixels that is
+  double rerender = 0;                 // held-out RMSE / mean radiance, on fitted texels' pixels
+  double held_out_fitted = 0;          // the share of held-out lit pixels on fitted texels
+  double rerender_all = 0;             // on every valid pixel, unfitted texels at the prior beta
+  double floor = 0;                    // the truth's own parameters in the fit's atlas, on the same pixels
+  double rerender_interior = 0;        // on fitted texels' pixels away from a material boundary
+  double interior = 0;                 // the share of those pixels that is
 };
 
 // Held-out views: camera and light directions the planner did not choose (checked below).
 const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& held_out() {
   static const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> v = {
-      {{0.45, -0.35, 0.20}, {-0.15, -0.45, 0.40}}, {{-0.30, 0.40, 0.30}, {0.35, 0.40, 0.25}}, {{0.10, 0.50, -0.15}, {0.50, 0.10, 0.30}}};
+      {{0.45, -0.35, 0.20}, {-0.15, -0.45, 0.40}},
+      {{-0.30, 0.40, 0.30}, {0.35, 0.40, 0.25}},
+      {{0.10, 0.50, -0.15}, {0.50, 0.10, 0.30}}};
   return v;
 }
 
@@ -61,7 +63,7 @@ struct Scan {
   int views = 12;
   std::string strategy = "planner";
   bool feedback = true;
-  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // where the object stands off the rig's centre, metres
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();    // where the object stands off the rig's centre, metres
   std::optional<Eigen::Vector3d> told = std::nullopt;  // what the scan's spec says of it (default: the truth)
 };
 
@@ -86,9 +88,10 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     o.processor = make_fit_processor(state, ro);
     ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
     std::ostringstream spec;
-    spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000
-         << "\noffset_mm = [" << told.x() * 1e3 << ", " << told.y() * 1e3 << ", " << told.z() * 1e3 << "]"
-         << "\n[planner]\nseed = " << (getenv("GONIO_FIT_SEED") ? getenv("GONIO_FIT_SEED") : "1") << "\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
+    spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000 << "\noffset_mm = ["
+         << told.x() * 1e3 << ", " << told.y() * 1e3 << ", " << told.z() * 1e3 << "]"
+         << "\n[planner]\nseed = " << (getenv("GONIO_FIT_SEED") ? getenv("GONIO_FIT_SEED") : "1")
+         << "\natlas = 48\nsphere_points = 24\nrefine_evaluations = 20\nstrategy = \"" << s.strategy
          << "\"\nfeedback = " << (s.feedback ? "true" : "false") << "\n[budget]\nviews = " << views << "\n";
     id = engine.create(spec.str());
     engine.start(id);
@@ -97,7 +100,9 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     EXPECT_EQ(info.state, ScanState::completed) << info.message;
     EXPECT_EQ(info.views_done, views);
     if (cameras)
-      for (const auto& v : engine.views(id)) cameras->push_back(Eigen::Vector3d(v.record.at("camera")[0], v.record.at("camera")[1], v.record.at("camera")[2]));
+      for (const auto& v : engine.views(id))
+        cameras->push_back(
+            Eigen::Vector3d(v.record.at("camera")[0], v.record.at("camera")[1], v.record.at("camera")[2]));
   }
   const fs::path scan_dir = state / "scans" / id;
   Reconstruction r(ScanSpec::load(scan_dir / "scan.toml"), scan_dir, ro);
@@ -105,7 +110,8 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
   const gp::SvbrdfFit& fit = r.refit();
   const gp::PreparedObject& obj = r.object();
-  for (const char* file : {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
+  for (const char* file :
+       {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
     EXPECT_TRUE(fs::exists(r.fit_dir() / file)) << file;
   {
     // The report: each view's samples as the fit renders them, and its plot (a PNG, three panels).
@@ -156,12 +162,15 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   const auto beta = fit.planner_beta(std::vector<double>(gp::kPaperBeta, gp::kPaperBeta + 4));
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
     for (int k = 0; k < 4; ++k)
-      maps[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] = static_cast<float>(beta[4 * i + k]);
+      maps[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + k] =
+          static_cast<float>(beta[4 * i + k]);
   // Which pixels show fitted texels: the same scene, white where fitted, black elsewhere.
   std::vector<float> fitted_mask(maps.size(), 0.0f);
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
-    fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 + 3] = 1.0f,
-    fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4] = fit.is_fitted(i) ? 1.0f : 0.0f;
+    fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 +
+                3] = 1.0f,
+                fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4] =
+                    fit.is_fitted(i) ? 1.0f : 0.0f;
   // The truth's parameters in the fit's own atlas re-render what a perfect fit at this
   // resolution would: the comparison's floor.
   const std::vector<float> truth_maps = sim::parameter_map(obj.atlas, truth);
@@ -236,12 +245,18 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   EXPECT_EQ(bad, 0u) << "pixels the fitted maps render as not finite";
   f.rerender = std::sqrt(se / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
   f.floor = std::sqrt(se_floor / std::max<std::size_t>(n, 1)) / (sum / std::max<std::size_t>(n, 1));
-  f.rerender_interior = std::sqrt(se_interior / std::max<std::size_t>(n_interior, 1)) / (sum_interior / std::max<std::size_t>(n_interior, 1));
+  f.rerender_interior = std::sqrt(se_interior / std::max<std::size_t>(n_interior, 1)) /
+                        (sum_interior / std::max<std::size_t>(n_interior, 1));
   f.interior = double(n_interior) / std::max<std::size_t>(n, 1);
-  std::printf("%s: the truth in the fit's atlas re-renders %.4f; away from material boundaries (%.0f %% of the pixels) the fit re-renders %.4f\n",
-              material.c_str(), f.floor, 100 * f.interior, f.rerender_interior);
-  std::printf("%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f of the mean on %.0f %% of its pixels (%.4f on all)\n",
-              material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median, f.rho_p90, f.rerender, 100 * f.held_out_fitted, f.rerender_all);
+  std::printf(
+      "%s: the truth in the fit's atlas re-renders %.4f; away from material boundaries (%.0f %% of the pixels) the fit "
+      "re-renders %.4f\n",
+      material.c_str(), f.floor, 100 * f.interior, f.rerender_interior);
+  std::printf(
+      "%s, %s%s, %d views: %zu of %zu texels fitted; rho_d error median %.4f, p90 %.4f; held-out re-render RMSE %.4f "
+      "of the mean on %.0f %% of its pixels (%.4f on all)\n",
+      material.c_str(), s.strategy.c_str(), s.feedback ? " with feedback" : "", views, f.fitted, f.texels, f.rho_median,
+      f.rho_p90, f.rerender, 100 * f.held_out_fitted, f.rerender_all);
   std::error_code ec;
   fs::remove_all(state, ec);
   return f;
@@ -264,7 +279,9 @@ struct Case {
   const char* material;
   double rerender_bound;
 };
-void PrintTo(const Case& c, std::ostream* os) { *os << c.material << ", held-out bound " << c.rerender_bound; }
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << c.material << ", held-out bound " << c.rerender_bound;
+}
 class FitScan : public ::testing::TestWithParam<Case> {};
 
 TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
@@ -281,8 +298,8 @@ TEST_P(FitScan, PlannedScanRecoversTheGroundTruth) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Materials, FitScan,
-                         ::testing::Values(Case{"clay", 0.012}, Case{"paint", 0.008}, Case{"metal", 0.015}, Case{"mixed", 0.022},
-                                           Case{"patches", 0.07}),
+                         ::testing::Values(Case{"clay", 0.012}, Case{"paint", 0.008}, Case{"metal", 0.015},
+                                           Case{"mixed", 0.022}, Case{"patches", 0.07}),
                          [](const auto& info) { return std::string(info.param.material); });
 
 // The closed loop: paint scanned from the default beta (a broad lobe), once with each view planned
@@ -361,8 +378,8 @@ TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
   duck.radius = simc.scene.radius;
   const PlacementCalibration c = measure_placement(simc, duck);
   const gp::Placement& p = c.placement;
-  std::printf("duck: offset (%.2f, %.2f, %.2f) mm, turn %.2f deg, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3,
-              p.offset.y() * 1e3, p.offset.z() * 1e3, p.turn / kDeg, 100 * p.disagreement);
+  std::printf("duck: offset (%.2f, %.2f, %.2f) mm, turn %.2f deg, %.2f %% of the silhouettes disagree\n",
+              p.offset.x() * 1e3, p.offset.y() * 1e3, p.offset.z() * 1e3, p.turn / kDeg, 100 * p.disagreement);
   EXPECT_EQ(c.views.size(), 8u);
   EXPECT_TRUE(c.skipped.empty());
   EXPECT_TRUE(p.turn_determined);
@@ -381,8 +398,11 @@ TEST(FitScanPlacement, AMeshOfTheWrongSizeIsReported) {
   torus.radius = simc.scene.radius * 0.8;
   const PlacementCalibration c = measure_placement(simc, torus);
   EXPECT_GT(c.placement.disagreement, 0.15);
-  EXPECT_NE(c.warning.find("disagree with the mesh's at its best placement: check the mesh, its size (radius_mm, units) and up axis"),
-            std::string::npos) << c.warning;
+  EXPECT_NE(
+      c.warning.find(
+          "disagree with the mesh's at its best placement: check the mesh, its size (radius_mm, units) and up axis"),
+      std::string::npos)
+      << c.warning;
 }
 
 // A torus standing 18 mm off the rig's centre: scanned with its measured placement it fits as
@@ -397,8 +417,8 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
   torus.radius = simc.scene.radius;
   const PlacementCalibration c = measure_placement(simc, torus);
   const gp::Placement& p = c.placement;
-  std::printf("torus: offset (%.2f, %.2f, %.2f) mm, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3, p.offset.y() * 1e3,
-              p.offset.z() * 1e3, 100 * p.disagreement);
+  std::printf("torus: offset (%.2f, %.2f, %.2f) mm, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3,
+              p.offset.y() * 1e3, p.offset.z() * 1e3, 100 * p.disagreement);
   EXPECT_FALSE(p.turn_determined) << "a torus looks the same at any turn";
   EXPECT_EQ(p.turn, 0.0);
   EXPECT_LT((p.offset - simc.scene.offset).norm(), 1e-3) << p.offset.transpose();
@@ -410,7 +430,8 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
   Scan centred = measured;
   centred.told = Eigen::Vector3d::Zero();
   const Figures unplaced = scan_and_fit(centred);
-  std::printf("off-centre clay: held-out %.4f with the measured placement, %.4f as if centred\n", placed.rerender, unplaced.rerender);
+  std::printf("off-centre clay: held-out %.4f with the measured placement, %.4f as if centred\n", placed.rerender,
+              unplaced.rerender);
   EXPECT_LT(placed.rho_median, 0.02);
   EXPECT_LT(placed.rerender, 0.02);
   EXPECT_GT(unplaced.rerender, 2 * placed.rerender);
@@ -419,7 +440,8 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
 // The camera's radiometric scale from a diffuse reference: the simulated camera's own, which it
 // knows exactly, found again from photographs of a matte torus of known albedo standing off
 // the rig's centre.
-RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const ObjectSpec& reference, double albedo, double* truth) {
+RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const ObjectSpec& reference, double albedo,
+                                         double* truth) {
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::InProcessSim sim(rig, simc, 40.0);
   Rig r(sim.rig());
@@ -442,8 +464,9 @@ TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
   reference.offset = simc.scene.offset;
   double truth = 0;
   const RadiometryCalibration c = measure_radiometry(simc, reference, 0.25 * std::numbers::pi, &truth);
-  std::printf("counts per radiance %.6g against the camera's %.6g (%+.3f %%); views %.6g to %.6g; %zu samples\n", c.counts_per_radiance,
-              truth, 100 * (c.counts_per_radiance / truth - 1), *std::min_element(c.per_view.begin(), c.per_view.end()),
+  std::printf("counts per radiance %.6g against the camera's %.6g (%+.3f %%); views %.6g to %.6g; %zu samples\n",
+              c.counts_per_radiance, truth, 100 * (c.counts_per_radiance / truth - 1),
+              *std::min_element(c.per_view.begin(), c.per_view.end()),
               *std::max_element(c.per_view.begin(), c.per_view.end()), c.samples);
   EXPECT_EQ(c.per_view.size(), 6u);
   EXPECT_TRUE(c.skipped.empty()) << c.skipped.front();
@@ -470,7 +493,8 @@ TEST(FitScanRadiometry, AReferenceNotWhereItsSpecSaysIsReported) {
   reference.offset = Eigen::Vector3d(0.015, 0, 0);
   const RadiometryCalibration wrong = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
   EXPECT_NE(wrong.warning.find("the views disagree by"), std::string::npos) << wrong.warning;
-  EXPECT_NE(wrong.warning.find("is the reference diffuse, and where its [object] says?"), std::string::npos) << wrong.warning;
+  EXPECT_NE(wrong.warning.find("is the reference diffuse, and where its [object] says?"), std::string::npos)
+      << wrong.warning;
 }
 
 }  // namespace

@@ -31,7 +31,7 @@ void direction(double u, double v, float out[3]) {
 
 struct Truth {
   std::vector<std::array<double, 3>> rho;  // per texel, per channel
-  std::vector<Lobe> lobe;                   // per texel
+  std::vector<Lobe> lobe;                  // per texel
 };
 
 // `per_texel` samples for each texel: random light, and a camera near the mirror direction
@@ -174,8 +174,8 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   cost_only.min_lobe_contrast = 0.0;
   const SvbrdfFit split = fit_svbrdf(samples, 160, 1, cost_only);
   const SvbrdfFit one = fit_svbrdf(samples, 160, 1, {});
-  std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(), one.clusters.size(),
-              one.clusters.front().lobe.n);
+  std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(),
+              one.clusters.size(), one.clusters.front().lobe.n);
   EXPECT_GE(split.clusters.size(), 2u);
   ASSERT_EQ(one.clusters.size(), 1u);
   EXPECT_NEAR(one.clusters.front().lobe.n, 60.0, 1.5);
@@ -187,7 +187,7 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   const Lobe grazing{-1.0, -0.5, 10.0}, other{-1.0, -0.5, 12.0}, huge{-2.0, 2.0, 500.0}, tiny{-0.1, 0.1, 500.0};
   EXPECT_EQ(lobe_contrast(grazing, other), lobe_contrast(other, grazing));
   EXPECT_NEAR(lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)), 1e-9);  // at 60 degrees only
-  EXPECT_NEAR(lobe_contrast(huge, Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);  // values of 2^500 and 2^501
+  EXPECT_NEAR(lobe_contrast(huge, Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);   // values of 2^500 and 2^501
   EXPECT_NEAR(lobe_contrast(tiny, Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
@@ -195,8 +195,10 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
 // them (texels that straddle a border): the k-means starts one cluster per colour, the four
 // materials apart, and the five join a neighbour rather than fit a lobe to themselves.
 TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
-  const std::array<std::array<double, 3>, 4> colour{{{0.30, 0.12, 0.08}, {0.20, 0.45, 0.25}, {0.10, 0.15, 0.50}, {0.45, 0.45, 0.40}}};
-  const std::array<Lobe, 4> lobe{Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}, Lobe{-0.8, 0.8, 20.0}, Lobe{-0.6, 0.6, 8.0}};
+  const std::array<std::array<double, 3>, 4> colour{
+      {{0.30, 0.12, 0.08}, {0.20, 0.45, 0.25}, {0.10, 0.15, 0.50}, {0.45, 0.45, 0.40}}};
+  const std::array<Lobe, 4> lobe{Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}, Lobe{-0.8, 0.8, 20.0},
+                                 Lobe{-0.6, 0.6, 8.0}};
   Truth truth;
   for (std::size_t i = 0; i < 205; ++i) {
     const std::size_t m = i / 50;
@@ -217,7 +219,8 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
     int same = 0;
     for (std::size_t i = 50 * m; i < 50 * m + 50; ++i) same += fit.cluster[i] == fit.cluster[50 * m];
     EXPECT_EQ(same, 50) << "material " << m;
-    for (std::size_t other = 0; other < m; ++other) EXPECT_NE(fit.cluster[50 * m], fit.cluster[50 * other]) << m << " and " << other;
+    for (std::size_t other = 0; other < m; ++other)
+      EXPECT_NE(fit.cluster[50 * m], fit.cluster[50 * other]) << m << " and " << other;
   }
   EXPECT_LT(relative_brdf_error(fit, truth, 3), 0.02);
   EXPECT_EQ(fit.merges, 0);

@@ -12,9 +12,9 @@
 #include <numeric>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <nlohmann/json.hpp>
 
 #include "gonio/daemon/image_files.h"
 #include "gonio/gpu/context.h"
@@ -25,7 +25,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 // A 4-view scan of the simulated torus, fitted by nothing yet; copied afresh for each test.
 const fs::path& scanned() {
@@ -36,8 +38,9 @@ const fs::path& scanned() {
     EngineOptions o;
     o.state_dir = state;
     ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
-    const std::string id = engine.create("[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 32\nfeedback = false\n"
-                                         "sphere_points = 12\nrefine_evaluations = 0\n[budget]\nviews = 4\n");
+    const std::string id = engine.create(
+        "[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 32\nfeedback = false\n"
+        "sphere_points = 12\nrefine_evaluations = 0\n[budget]\nviews = 4\n");
     engine.start(id);
     engine.wait_idle();
     return state / "scans" / id;
@@ -49,7 +52,8 @@ struct Copy {
   fs::path dir;
   Copy() {
     static int serial = 0;
-    dir = fs::temp_directory_path() / ("reconstruction_test-copy-" + std::to_string(::getpid()) + "-" + std::to_string(serial++));
+    dir = fs::temp_directory_path() /
+          ("reconstruction_test-copy-" + std::to_string(::getpid()) + "-" + std::to_string(serial++));
     fs::remove_all(dir);
     fs::copy(scanned(), dir, fs::copy_options::recursive);
   }
@@ -69,11 +73,11 @@ struct Copy {
   }
 };
 
-#define REQUIRE_GL()                                  \
-  try {                                               \
-    gpu::GlContext::create();                         \
-  } catch (const gpu::GpuError& e) {                  \
-    GTEST_SKIP() << "no GL context: " << e.what();    \
+#define REQUIRE_GL()                               \
+  try {                                            \
+    gpu::GlContext::create();                      \
+  } catch (const gpu::GpuError& e) {               \
+    GTEST_SKIP() << "no GL context: " << e.what(); \
   }
 
 std::string error_of(Reconstruction& r, int view) {
@@ -89,7 +93,8 @@ std::string error_of(Reconstruction& r, int view) {
 TEST(ReportPlot, DrawsEachSeriesInItsPanel) {
   const fs::path file = fs::temp_directory_path() / ("report_plot_test-" + std::to_string(::getpid()) + ".png");
   const std::vector<double> rising = {0.1, 0.3, 0.5, 0.7, 0.9}, falling = {0.9, 0.6, 0.4, 0.2, 0.1};
-  write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0}, {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
+  write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0},
+                                   {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
   const cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
   fs::remove(file);
   ASSERT_EQ(img.cols, 640);
@@ -139,7 +144,7 @@ TEST(Reconstruction, NamesTheViewAndTheFileOfEachProblem) {
   EXPECT_TRUE(Contains(e2, "view 2 of ") && Contains(e2, "no camera calibration")) << e2;
   EXPECT_TRUE(Contains(e3, "view 3 of ") && Contains(e3, "intensity_w_sr")) << e3;
   EXPECT_TRUE(r.sampled_views().empty());
-  EXPECT_THROW(r.refit(), ReconstructionError);  // nothing to fit
+  EXPECT_THROW(r.refit(), ReconstructionError);      // nothing to fit
   EXPECT_TRUE(fs::exists(c.view(1) / "lit_0.png"));  // the frames stay
 }
 

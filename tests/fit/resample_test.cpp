@@ -64,7 +64,9 @@ struct FlatPatch {
 TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
   const FlatPatch patch;
   const double sigma = 1.5 * patch.footprint;
-  auto radiance = [&](const Eigen::Vector3d& p) { return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma)); };
+  auto radiance = [&](const Eigen::Vector3d& p) {
+    return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma));
+  };
   const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
   auto worst_error = [&](bool cubic) {
     const auto samples = patch.resample(image, cubic);
@@ -85,7 +87,8 @@ TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
 // radiance negative (a dropped sample) or too low; it stays at least its nearest pixels' least.
 TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
   const FlatPatch patch;
-  const RadianceImage image = patch.frame([](const Eigen::Vector3d&, int x, int y) { return x == 32 && y == 32 ? 1e4 : 1.0; });
+  const RadianceImage image =
+      patch.frame([](const Eigen::Vector3d&, int x, int y) { return x == 32 && y == 32 ? 1e4 : 1.0; });
   const auto samples = patch.resample(image, true);
   ASSERT_EQ(samples.size(), patch.texels.size());
   double least = 1e300, most = 0;
@@ -127,15 +130,19 @@ TEST(Resample, ALookupBesideAStepTakesNothingFromAcrossIt) {
 TEST(Resample, UncertainLookupsCountLess) {
   const FlatPatch patch;
   const double sigma = 1.5 * patch.footprint;
-  auto radiance = [&](const Eigen::Vector3d& p) { return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma)); };
+  auto radiance = [&](const Eigen::Vector3d& p) {
+    return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma));
+  };
   const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
   const auto full = patch.resample(image, true, 0.0), weighed = patch.resample(image, true, 0.1);
   ASSERT_EQ(full.size(), weighed.size());
   double least = 1.0, bias_full = 0, bias_weighed = 0, err_full = 0, err_weighed = 0, w_full = 0, w_weighed = 0;
   for (std::size_t k = 0; k < full.size(); ++k) {
-    const double cosines = patch.texels[full[k].texel].normal.dot((patch.view.camera.centre() - patch.texels[full[k].texel].position).normalized()) *
-                           patch.texels[full[k].texel].normal.dot((patch.view.light - patch.texels[full[k].texel].position).normalized());
-    EXPECT_NEAR(full[k].weight, cosines, 1e-6);  // tolerance 0: cos(theta_i) cos(theta_o) alone
+    const double cosines =
+        patch.texels[full[k].texel].normal.dot(
+            (patch.view.camera.centre() - patch.texels[full[k].texel].position).normalized()) *
+        patch.texels[full[k].texel].normal.dot((patch.view.light - patch.texels[full[k].texel].position).normalized());
+    EXPECT_NEAR(full[k].weight, cosines, 1e-6);        // tolerance 0: cos(theta_i) cos(theta_o) alone
     EXPECT_EQ(full[k].value[0], weighed[k].value[0]);  // the value is the same; only its weight
     EXPECT_LE(weighed[k].weight, full[k].weight * (1 + 1e-6));
     least = std::min(least, double(weighed[k].weight / full[k].weight));
@@ -150,8 +157,8 @@ TEST(Resample, UncertainLookupsCountLess) {
   const double rms_full = std::sqrt(err_full / w_full), rms_weighed = std::sqrt(err_weighed / w_weighed);
   bias_full /= w_full;
   bias_weighed /= w_weighed;
-  std::printf("least weight share %.3f; weighted RMS error %.4f, unweighted %.4f; mean error %.5f, unweighted %.5f\n", least,
-              rms_weighed, rms_full, bias_weighed, bias_full);
+  std::printf("least weight share %.3f; weighted RMS error %.4f, unweighted %.4f; mean error %.5f, unweighted %.5f\n",
+              least, rms_weighed, rms_full, bias_weighed, bias_full);
   // Measured: the least share 0.158; RMS 0.0139 against 0.0158, mean 0.0059 against 0.0078.
   EXPECT_LT(least, 0.5);  // the peak's worst lookups count less than half
   EXPECT_LT(rms_weighed, 0.92 * rms_full);

@@ -135,7 +135,8 @@ TEST(FuzzCorpus, SimulatorAnswersOrClosesEveryByteStream) {
     // The answers are MBAP frames end to end: each length field covers its unit and PDU.
     std::size_t at = 0;
     while (at + 7 <= e.answers.size()) {
-      const std::size_t length = (static_cast<unsigned char>(e.answers[at + 4]) << 8) | static_cast<unsigned char>(e.answers[at + 5]);
+      const std::size_t length =
+          (static_cast<unsigned char>(e.answers[at + 4]) << 8) | static_cast<unsigned char>(e.answers[at + 5]);
       EXPECT_GE(length, 3u) << input;
       at += 6 + length;
       ++frames;

@@ -3,7 +3,8 @@
 // Every input must be accepted or refused with ConfigError naming the file; anything else (a
 // crash, a sanitizer report, a hang, another exception) is a finding. Build and run (docs/tool.md,
 // "Fuzzing"):
-//   build-fuzz/tests/daemon_config_fuzz -runs=1000000 -max_len=4096 -dict=tests/fuzz/toml.dict tests/fuzz/corpus/daemon_config
+//   build-fuzz/tests/daemon_config_fuzz -runs=1000000 -max_len=4096 -dict=tests/fuzz/toml.dict
+//   tests/fuzz/corpus/daemon_config
 // tests/fuzz/corpus_test.cpp replays the committed corpus in every test run.
 
 #include <cstdint>

@@ -21,7 +21,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // Time runs fast, so that the moves an input starts get somewhere while it is answered.
   gonio::sim::SimServer server(rig, gonio::sim::SimOptions{0, 1e3, ""});
   const auto e = server.exchange(std::string_view(reinterpret_cast<const char*>(data), size));
-  if (e.closed && e.why.empty()) std::abort();  // a closed connection always says why
+  if (e.closed && e.why.empty()) std::abort();         // a closed connection always says why
   if (!e.closed && e.incomplete >= 260) std::abort();  // at most one request (260 bytes) waits
   return 0;
 }

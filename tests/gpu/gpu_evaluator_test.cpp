@@ -7,18 +7,17 @@
 
 #include <gtest/gtest.h>
 
+#include "../planner/test_support.h"
 #include "gonio/gpu/context.h"
-#include "gpu_test_support.h"
 #include "gonio/planner/scan.h"
 #include "gonio/planner/search.h"
-#include "../planner/test_support.h"
+#include "gpu_test_support.h"
 
 namespace gonio::gpu {
 namespace {
 
 namespace gp = gonio::planner;
 constexpr double kDeg = std::numbers::pi / 180.0;
-
 
 // The GPU evaluator shadow-maps the mesh; the CPU one, compared with it here, does the same (by
 // default the CPU casts rays, which moves the duck's gains by 0.3 % in the median).
@@ -128,8 +127,8 @@ TEST(GpuEvaluator, MatchesTheCpuOnTheDuck) {
     EXPECT_LT(c.median, 1e-5) << "after " << warm << " views";
     RecordProperty("median_rel_after_" + std::to_string(warm), std::to_string(c.median));
     RecordProperty("worst_rel_after_" + std::to_string(warm), std::to_string(c.worst));
-    std::printf("duck after %d views: %d candidates, %d within 1e-3, median %.2e, worst %.2e\n", warm,
-                c.candidates, c.within, c.median, c.worst);
+    std::printf("duck after %d views: %d candidates, %d within 1e-3, median %.2e, worst %.2e\n", warm, c.candidates,
+                c.within, c.median, c.worst);
   }
 }
 

@@ -5,11 +5,11 @@
 
 #include "gonio/gpu/context.h"
 
-#define SKIP_WITHOUT_GPU()                                          \
-  do {                                                              \
-    try {                                                           \
-      gonio::gpu::GlContext::create();                              \
-    } catch (const gonio::gpu::GpuError& e) {                       \
-      GTEST_SKIP() << "no GL context: " << e.what();                \
-    }                                                               \
+#define SKIP_WITHOUT_GPU()                           \
+  do {                                               \
+    try {                                            \
+      gonio::gpu::GlContext::create();               \
+    } catch (const gonio::gpu::GpuError& e) {        \
+      GTEST_SKIP() << "no GL context: " << e.what(); \
+    }                                                \
   } while (0)

@@ -8,15 +8,14 @@
 #include <gtest/gtest.h>
 
 #include "gonio/gpu/context.h"
-#include "gpu_test_support.h"
 #include "gonio/planner/brdf.h"
+#include "gpu_test_support.h"
 
 namespace gonio::gpu {
 namespace {
 
 namespace gp = gonio::planner;
 constexpr double kDeg = std::numbers::pi / 180.0;
-
 
 // A square of half-size h at height z, facing +z, as n x n quads.
 void add_square(gp::Mesh& m, double h, double z, int n) {
@@ -119,7 +118,8 @@ TEST(Renderer, ReadsSpatiallyVaryingParametersThroughTheAtlas) {
     }
   for (int side : {0, 1}) {
     EXPECT_GT(checked[side], 3000) << side;
-    EXPECT_GE(within[side], checked[side] * 99 / 100) << "side " << side << ": " << within[side] << " of " << checked[side];
+    EXPECT_GE(within[side], checked[side] * 99 / 100)
+        << "side " << side << ": " << within[side] << " of " << checked[side];
   }
 }
 
@@ -136,7 +136,8 @@ TEST(Renderer, TwoMaterialsMakeNoPixelThatNeitherMaterialMakes) {
   std::vector<float> mixed(static_cast<std::size_t>(R) * R * 4, 0.0f);
   for (const auto& t : atlas.texels)
     for (int c = 0; c < 4; ++c)
-      mixed[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] = static_cast<float>(t.position.z() >= 0 ? paint[c] : clay[c]);
+      mixed[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] =
+          static_cast<float>(t.position.z() >= 0 ? paint[c] : clay[c]);
   Renderer renderer(torus, atlas);
   const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> views = {
       {{0.4, -3.0, 1.2}, {-1.0, -2.5, 1.5}}, {{2.0, 2.0, 1.0}, {2.5, 0.5, -1.5}}, {{0.1, 0.2, 3.0}, {1.5, -1.0, 2.5}}};
@@ -208,9 +209,12 @@ TEST(Renderer, RefusesImpossibleSetUps) {
   gp::compute_corner_normals(plane, 60 * kDeg);
   const auto atlas = gp::build_atlas(plane, {.resolution = 16});
   Renderer renderer(plane, atlas);
-  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 3}, 0.5, 0, 10), {{0, 1, 2}, 1}), std::invalid_argument);
-  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 0.5}, 0.5, 10, 10), {{0, 1, 2}, 1}), std::invalid_argument);
-  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 3}, 0.5, 10, 10), {{0, 0.2, 0.2}, 1}), std::invalid_argument);
+  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 3}, 0.5, 0, 10), {{0, 1, 2}, 1}),
+               std::invalid_argument);
+  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 0.5}, 0.5, 10, 10), {{0, 1, 2}, 1}),
+               std::invalid_argument);
+  EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 3}, 0.5, 10, 10), {{0, 0.2, 0.2}, 1}),
+               std::invalid_argument);
   EXPECT_THROW(renderer.set_parameters(std::vector<float>(7)), std::invalid_argument);
 }
 

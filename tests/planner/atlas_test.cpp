@@ -84,7 +84,7 @@ TEST(Atlas, LaysMirroredUvHalvesSideBySide) {
   EXPECT_EQ(a.source, "mesh UVs, mirrored halves side by side");
   expect_consistent(a);
   EXPECT_NEAR(a.area(), 2.0, 1e-12);
-  for (const auto& t : a.texels) EXPECT_EQ(t.x < 32, t.position.x() > 0) << t.x << " " << t.position.x();
+  for (const auto& t : a.texels) EXPECT_EQ(t.x<32, t.position.x()> 0) << t.x << " " << t.position.x();
 }
 
 TEST(Atlas, RejectsTheDucksUnevenUvsUnlessAsked) {
@@ -109,7 +109,8 @@ TEST(Atlas, RejectsTheDucksUnevenUvsUnlessAsked) {
   for (const auto& t : forced.texels) {
     const auto& tri = duck.triangles[t.triangle];
     const Eigen::Vector3d n = (duck.positions[tri[1]] - duck.positions[tri[0]])
-                                  .cross(duck.positions[tri[2]] - duck.positions[tri[0]]).normalized();
+                                  .cross(duck.positions[tri[2]] - duck.positions[tri[0]])
+                                  .normalized();
     EXPECT_NEAR(n.dot(t.position - duck.positions[tri[0]]), 0.0, 1e-12);
   }
 }
@@ -123,8 +124,7 @@ TEST(Atlas, SamplesMeshesWithMoreTrianglesThanCells) {
   EXPECT_NEAR(a.area(), sphere.area(), 1e-9);
   // Area-uniform: each octant of the sphere holds an eighth of the points.
   int octant[8] = {};
-  for (const auto& t : a.texels)
-    ++octant[(t.position.x() > 0) + 2 * (t.position.y() > 0) + 4 * (t.position.z() > 0)];
+  for (const auto& t : a.texels) ++octant[(t.position.x() > 0) + 2 * (t.position.y() > 0) + 4 * (t.position.z() > 0)];
   for (int o : octant) EXPECT_NEAR(o / 4096.0, 0.125, 0.01);
 }
 
@@ -163,7 +163,9 @@ void expect_charts(const Mesh& mesh, int resolution, double max_spread) {
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
     if (per_triangle[t] >= 8) {
       const auto& tri = mesh.triangles[t];
-      const double area = 0.5 * (mesh.positions[tri[1]] - mesh.positions[tri[0]]).cross(mesh.positions[tri[2]] - mesh.positions[tri[0]]).norm();
+      const double area = 0.5 * (mesh.positions[tri[1]] - mesh.positions[tri[0]])
+                                    .cross(mesh.positions[tri[2]] - mesh.positions[tri[0]])
+                                    .norm();
       density.push_back(area / per_triangle[t]);
     }
   ASSERT_GT(density.size(), 50u);
@@ -207,7 +209,8 @@ TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
   // but any chart of some size takes 4 x 4 (256 fit), so they do not either.
   for (int count : {3000, 300}) {
     SCOPED_TRACE(count);
-    const SurfaceAtlas a = build_atlas(triangle_soup(count), {.resolution = 64, .uv = UvSource::generated, .charts = true});
+    const SurfaceAtlas a =
+        build_atlas(triangle_soup(count), {.resolution = 64, .uv = UvSource::generated, .charts = true});
     EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
     EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
     expect_consistent(a);

@@ -40,8 +40,7 @@ TEST(Lafortune, GradientMatchesCentralDifferences) {
       plus[p] += h;
       minus[p] -= h;
       const double fd = (model.value(plus, wi, wo) - model.value(minus, wi, wo)) / (2 * h);
-      EXPECT_NEAR(grad[p], fd, 1e-6 * std::max(1.0, std::abs(fd)))
-          << "parameter " << p << " at trial " << trial;
+      EXPECT_NEAR(grad[p], fd, 1e-6 * std::max(1.0, std::abs(fd))) << "parameter " << p << " at trial " << trial;
     }
     ++checked;
   }
@@ -87,14 +86,10 @@ TEST(Lafortune, IsReciprocal) {
 TEST(Lafortune, CheckNamesTheBadParameter) {
   LafortuneModel model;
   EXPECT_EQ(model.check(std::vector<double>{0.3, -0.8, 0.8, 10}), "");
-  EXPECT_NE(model.check(std::vector<double>{0.3, -0.8, 0.8}).find("4 parameters"),
-            std::string::npos);
-  EXPECT_NE(model.check(std::vector<double>{NAN, -0.8, 0.8, 10}).find("finite"),
-            std::string::npos);
-  EXPECT_NE(model.check(std::vector<double>{-0.1, -0.8, 0.8, 10}).find("rho_d"),
-            std::string::npos);
-  EXPECT_NE(model.check(std::vector<double>{0.3, -0.8, 0.8, 0.5}).find("exponent N"),
-            std::string::npos);
+  EXPECT_NE(model.check(std::vector<double>{0.3, -0.8, 0.8}).find("4 parameters"), std::string::npos);
+  EXPECT_NE(model.check(std::vector<double>{NAN, -0.8, 0.8, 10}).find("finite"), std::string::npos);
+  EXPECT_NE(model.check(std::vector<double>{-0.1, -0.8, 0.8, 10}).find("rho_d"), std::string::npos);
+  EXPECT_NE(model.check(std::vector<double>{0.3, -0.8, 0.8, 0.5}).find("exponent N"), std::string::npos);
 }
 
 }  // namespace

@@ -32,7 +32,8 @@ std::vector<View> candidates(int n, double distance = 3.0) {
 void warm_up(Evaluator& ev, int views) {
   SearchOptions so;
   so.views = views;
-  auto uniform = make_strategy("uniform", so, std::make_shared<ElevationLimits>(-std::numbers::pi / 2, std::numbers::pi / 2, 5 * kDeg));
+  auto uniform = make_strategy(
+      "uniform", so, std::make_shared<ElevationLimits>(-std::numbers::pi / 2, std::numbers::pi / 2, 5 * kDeg));
   plan_views(ev, *uniform, views);
 }
 
@@ -158,7 +159,7 @@ TEST(CpuEvaluator, HomogeneousObjectiveShrinksWithRepetition) {
   const double first = ev->evaluate(v);
   ev->commit(v);
   const double again = ev->evaluate(v);
-  EXPECT_GT(first, 1e9);     // one view raises the rank of the summed H: a rank gain
+  EXPECT_GT(first, 1e9);  // one view raises the rank of the summed H: a rank gain
   EXPECT_GT(again, 0.0);
   EXPECT_LT(again, first);
 }
@@ -199,7 +200,8 @@ TEST(CpuEvaluator, RebaseEqualsAFreshEvaluatorAtTheNewParameters) {
   auto fresh = make_cpu_evaluator(fresh_surface, {});
   for (const View& v : committed) fresh->commit(v);
   int differ = 0;
-  for (std::size_t i = 0; i < ev->field().size(); ++i) differ += ev->field().uncertainty(i) != fresh->field().uncertainty(i);
+  for (std::size_t i = 0; i < ev->field().size(); ++i)
+    differ += ev->field().uncertainty(i) != fresh->field().uncertainty(i);
   EXPECT_EQ(differ, 0);
   const std::vector<View> next(views.begin() + 6, views.begin() + 16);
   std::vector<double> a(next.size()), b(next.size());

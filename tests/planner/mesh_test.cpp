@@ -6,8 +6,8 @@
 #include <random>
 #include <set>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "test_support.h"
 
@@ -30,12 +30,10 @@ int euler_characteristic(const Mesh& m) {
   std::set<std::pair<int, int>> edges;
   for (const auto& t : m.triangles)
     for (int c = 0; c < 3; ++c) edges.insert(std::minmax(t[c], t[(c + 1) % 3]));
-  return static_cast<int>(m.positions.size()) - static_cast<int>(edges.size()) +
-         static_cast<int>(m.triangles.size());
+  return static_cast<int>(m.positions.size()) - static_cast<int>(edges.size()) + static_cast<int>(m.triangles.size());
 }
 
-const char* kTetraObj =
-    "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+const char* kTetraObj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
 
 TEST(Mesh, ReadsEveryFormatAlike) {
   const double expected = 1.5 + std::sqrt(3.0) / 2.0;  // three right triangles + the slanted face
@@ -48,8 +46,8 @@ TEST(Mesh, ReadsEveryFormatAlike) {
   const double v[4][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
   for (auto f : {std::array{0, 2, 1}, std::array{0, 1, 3}, std::array{0, 3, 2}, std::array{1, 2, 3}}) {
     stl += "facet normal 0 0 0\nouter loop\n";
-    for (int c : f) stl += "vertex " + std::to_string(v[c][0]) + " " + std::to_string(v[c][1]) + " " +
-                           std::to_string(v[c][2]) + "\n";
+    for (int c : f)
+      stl += "vertex " + std::to_string(v[c][0]) + " " + std::to_string(v[c][1]) + " " + std::to_string(v[c][2]) + "\n";
     stl += "endloop\nendfacet\n";
   }
   stl += "endsolid t\n";
@@ -107,8 +105,8 @@ TEST(Mesh, BadInputNamesTheFileAndTheProblem) {
   const float tri[12] = {0, 0, 1, 0, 0, NAN, 1, 0, 0, 0, 1, 0};
   stl.append(reinterpret_cast<const char*>(tri), sizeof tri);
   stl.append(2, '\0');
-  EXPECT_TRUE(Contains(message_of(write_temp("n.stl", stl)),
-                       "/n.stl': byte 84: triangle 0: coordinate nan is not a number"));
+  EXPECT_TRUE(
+      Contains(message_of(write_temp("n.stl", stl)), "/n.stl': byte 84: triangle 0: coordinate nan is not a number"));
   EXPECT_TRUE(Contains(message_of(write_temp("z.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")), "zero area"));
   EXPECT_THROW(load_mesh_or_builtin("cube-that-does-not-exist"), MeshError);
 }

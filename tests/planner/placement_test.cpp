@@ -17,7 +17,8 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 // A box 0.1 x 0.06 x 0.04 m, centred: no symmetry about z but a half turn's.
 gp::Mesh box_at(double turn) {
   gp::Mesh m;
-  for (int i = 0; i < 8; ++i) m.positions.emplace_back(i & 1 ? 0.05 : -0.05, i & 2 ? 0.03 : -0.03, i & 4 ? 0.02 : -0.02);
+  for (int i = 0; i < 8; ++i)
+    m.positions.emplace_back(i & 1 ? 0.05 : -0.05, i & 2 ? 0.03 : -0.03, i & 4 ? 0.02 : -0.02);
   m.triangles = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
                  {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
   gp::orient_mesh(m, gp::UpAxis::z, turn);
@@ -29,7 +30,8 @@ std::vector<gp::SilhouetteView> views_of(const gp::MeshAtTurn& mesh, const Eigen
   const gp::Mesh placed = mesh(turn);
   for (int k = 0; k < 6; ++k) {
     const double a = 2.0 * std::numbers::pi * k / 6, e = (k % 2 ? 40 : 15) * kDeg;
-    const Eigen::Vector3d eye = 0.5 * Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e));
+    const Eigen::Vector3d eye =
+        0.5 * Eigen::Vector3d(std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e));
     gp::SilhouetteView v{gp::PinholeCamera::looking_at(eye, 30 * kDeg, 320, 240), {}};
     v.mask = gp::silhouette_of(placed, offset, v.camera);
     out.push_back(std::move(v));

@@ -52,8 +52,8 @@ INSTANTIATE_TEST_SUITE_P(RefinementsAndNorms, OnePixel,
                                                               Refinement::none),
                                             ::testing::Values(CovarianceNorm::two, CovarianceNorm::frobenius)));
 
-std::vector<ViewRecord> plan(const PreparedObject& o, const std::string& strategy, int views,
-                             std::uint64_t seed, std::shared_ptr<ElevationLimits> reach = everywhere()) {
+std::vector<ViewRecord> plan(const PreparedObject& o, const std::string& strategy, int views, std::uint64_t seed,
+                             std::shared_ptr<ElevationLimits> reach = everywhere()) {
   auto ev = make_cpu_evaluator(o.surface, {});
   SearchOptions so;
   so.views = views;

@@ -5,8 +5,8 @@
 #include <random>
 #include <vector>
 
-#include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
+#include <Eigen/Eigenvalues>
 
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/symmetric_eigen.h"
@@ -33,8 +33,7 @@ Mat scan_hessian(std::mt19937_64& rng, int samples, std::vector<std::array<doubl
   for (int s = 0; s < samples; ++s) {
     const Eigen::Vector3d wi = random_direction_above(rng, 0.2);
     // Bias towards the mirror direction so that highlights are sampled.
-    Eigen::Vector3d wo = Eigen::Vector3d(-wi.x(), -wi.y(), wi.z()) +
-                         0.3 * random_direction_above(rng, 0.0);
+    Eigen::Vector3d wo = Eigen::Vector3d(-wi.x(), -wi.y(), wi.z()) + 0.3 * random_direction_above(rng, 0.0);
     wo.normalize();
     if (wo.z() < 0.2) continue;
     std::array<double, 4> g{};
@@ -53,8 +52,7 @@ Mat graded_hessian(std::mt19937_64& rng) {
   Eigen::Matrix4d B;
   for (int i = 0; i < 16; ++i) B(i / 4, i % 4) = u(rng);
   Eigen::Matrix4d A = B * B.transpose() + 0.5 * Eigen::Matrix4d::Identity();
-  const double d[4] = {std::pow(10.0, 3.3), std::pow(10.0, 1.2), std::pow(10.0, -1.7),
-                       std::pow(10.0, -4.6)};
+  const double d[4] = {std::pow(10.0, 3.3), std::pow(10.0, 1.2), std::pow(10.0, -1.7), std::pow(10.0, -4.6)};
   Mat H(16);
   for (int r = 0; r < 4; ++r)
     for (int c = 0; c < 4; ++c) H[r * 4 + c] = d[r] * A(r, c) * d[c];
@@ -70,8 +68,7 @@ std::array<long double, 4> reference_eigenvalues(const Mat& H) {
 
 double max_relative_error(const double* lambda, const std::array<long double, 4>& ref) {
   double worst = 0.0;
-  for (int i = 0; i < 4; ++i)
-    worst = std::max(worst, static_cast<double>(std::abs((lambda[i] - ref[i]) / ref[i])));
+  for (int i = 0; i < 4; ++i) worst = std::max(worst, static_cast<double>(std::abs((lambda[i] - ref[i]) / ref[i])));
   return worst;
 }
 
@@ -93,9 +90,9 @@ TEST(SymmetricEigen, KeepsSmallEigenvaluesOfGradedMatricesAccurate) {
     for (int i = 0; i < 4; ++i) lf[i] = es.eigenvalues()(i);
     worst_float = std::max(worst_float, max_relative_error(lf, ref));
   }
-  EXPECT_GT(spread, 1e12);          // the matrices are as graded as claimed
-  EXPECT_LT(worst_jacobi, 1e-12);   // double Jacobi: every eigenvalue to ~machine precision
-  EXPECT_GT(worst_float, 1e-2);     // a float tridiagonal-QR solve loses the small ones
+  EXPECT_GT(spread, 1e12);         // the matrices are as graded as claimed
+  EXPECT_LT(worst_jacobi, 1e-12);  // double Jacobi: every eigenvalue to ~machine precision
+  EXPECT_GT(worst_float, 1e-2);    // a float tridiagonal-QR solve loses the small ones
 }
 
 TEST(SymmetricEigen, ReconstructsScanHessians) {
@@ -154,8 +151,7 @@ TEST(Uncertainty, PseudoInverseNormsMatchClosedForms) {
   symmetric_eigen(F.data(), 4, lambda, v, work);
   EXPECT_EQ(rank_of(lambda, 4, two), 4);
   EXPECT_NEAR(pseudo_inverse_norm(lambda, 4, two) / 1e6, 1.0, 1e-9);
-  EXPECT_NEAR(pseudo_inverse_norm(lambda, 4, frob),
-              std::sqrt(1.0 / 64 + 4.0 + 0.25 + 1e12), 1e-3);
+  EXPECT_NEAR(pseudo_inverse_norm(lambda, 4, frob), std::sqrt(1.0 / 64 + 4.0 + 0.25 + 1e12), 1e-3);
 }
 
 TEST(Uncertainty, RankCutAndContinuationLevels) {
@@ -175,8 +171,8 @@ TEST(Uncertainty, RankCutAndContinuationLevels) {
 
 // Gain by brute force: U before minus U after, each from a fresh long-double solve. The
 // planner treats eigenvalues at or below the rank cut as zero, so the reference does too.
-double reference_gain(const Mat& H, const std::array<double, 4>& g, double w,
-                      const UncertaintyOptions& o, int* rank_after) {
+double reference_gain(const Mat& H, const std::array<double, 4>& g, double w, const UncertaintyOptions& o,
+                      int* rank_after) {
   long double a[16], b[16], la[4], lb[4], v[16], work[16];
   for (int i = 0; i < 16; ++i) a[i] = H[i];
   symmetric_eigen(a, 4, la, v, work);
@@ -235,8 +231,8 @@ TEST_P(GainKernel, MatchesFreshSolveAtEveryRank) {
     const double ref = reference_gain(H, g, w, o, &rank_after);
     const double got = field.gain(0, g.data(), w);
     EXPECT_GE(got, 0.0);
-    EXPECT_NEAR(got, ref, 1e-6 * std::abs(ref) + 1e-300) << "trial " << trial << " rank "
-                                                          << field.rank(0) << "->" << rank_after;
+    EXPECT_NEAR(got, ref, 1e-6 * std::abs(ref) + 1e-300)
+        << "trial " << trial << " rank " << field.rank(0) << "->" << rank_after;
     ++checked_per_rank[field.rank(0)];
 
     // The cached state agrees with its own gain: U drops by exactly what gain() predicted.
@@ -247,11 +243,10 @@ TEST_P(GainKernel, MatchesFreshSolveAtEveryRank) {
   for (int k = 0; k <= 4; ++k) EXPECT_GT(checked_per_rank[k], 100) << "rank " << k;
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    NormsAndContinuations, GainKernel,
-    ::testing::Combine(::testing::Values(CovarianceNorm::two, CovarianceNorm::frobenius),
-                       ::testing::Values(RankContinuation::exponential,
-                                         RankContinuation::linear)));
+INSTANTIATE_TEST_SUITE_P(NormsAndContinuations, GainKernel,
+                         ::testing::Combine(::testing::Values(CovarianceNorm::two, CovarianceNorm::frobenius),
+                                            ::testing::Values(RankContinuation::exponential,
+                                                              RankContinuation::linear)));
 
 // The smallest eigenvalue above the rank cut (infinity when there is none).
 double smallest_counted_eigenvalue(const UncertaintyField& f) {
@@ -288,8 +283,7 @@ TEST(Uncertainty, AnyRankGainBeatsAnyShrinkage) {
         const double gain = field.gain(0, g.data(), w);
         UncertaintyField after = field;
         after.add_sample(0, g.data(), w);
-        const bool realistic = smallest_counted_eigenvalue(field) >= 1e-5 &&
-                               smallest_counted_eigenvalue(after) >= 1e-5;
+        const bool realistic = smallest_counted_eigenvalue(field) >= 1e-5 && smallest_counted_eigenvalue(after) >= 1e-5;
         if (after.rank(0) > k) {
           point_min_raise = std::min(point_min_raise, gain);
           if (realistic) {

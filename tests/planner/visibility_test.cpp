@@ -2,15 +2,17 @@
 
 #include <cmath>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "gonio/planner/search.h"
 
 namespace gonio::planner {
 namespace {
 
-bool bit(const TexelBits& b, std::size_t i) { return (b[i >> 6] >> (i & 63)) & 1; }
+bool bit(const TexelBits& b, std::size_t i) {
+  return (b[i >> 6] >> (i & 63)) & 1;
+}
 
 // Reference: is the segment from p (nudged along n) to eye free of every triangle?
 bool ray_clear(const Mesh& m, const Eigen::Vector3d& p, const Eigen::Vector3d& n, const Eigen::Vector3d& eye) {

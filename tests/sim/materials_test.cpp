@@ -105,8 +105,10 @@ TEST(Scene, MixedMaterialMakesNoPixelThatNeitherMaterialMakes) {
     return std::make_unique<Scene>(s);
   };
   auto mixed = scene_in("mixed"), paint = scene_in("paint"), clay = scene_in("clay");
-  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses = {
-      {{0.6, 0.0, 0.0}, {0.0, 0.4596, 0.4596}}, {{0.0, -0.6, 0.0}, {0.3, -0.5, 0.3}}, {{0.3, -0.4, 0.3}, {-0.4, -0.3, 0.35}}, {{0.1, 0.1, 0.59}, {0.5, 0.0, 0.3}}};
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses = {{{0.6, 0.0, 0.0}, {0.0, 0.4596, 0.4596}},
+                                                                          {{0.0, -0.6, 0.0}, {0.3, -0.5, 0.3}},
+                                                                          {{0.3, -0.4, 0.3}, {-0.4, -0.3, 0.35}},
+                                                                          {{0.1, 0.1, 0.59}, {0.5, 0.0, 0.3}}};
   std::size_t lit = 0, stray = 0;
   for (const auto& [camera, light] : poses) {
     drivers::RigPose pose;

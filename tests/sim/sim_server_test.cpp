@@ -27,9 +27,13 @@ namespace gonio::sim {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
-drivers::RigConfig sim_rig() { return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml"); }
+drivers::RigConfig sim_rig() {
+  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+}
 
 struct Server {
   std::unique_ptr<SimServer> server;
@@ -131,7 +135,8 @@ bool allow_descriptors(rlim_t n) {
 // keeps answering a client that was there first, and answers the last one to arrive.
 TEST(SimServer, ServesAWellBehavedClientThroughAFloodOfConnections) {
   constexpr int kFlood = 1100;
-  if (!allow_descriptors(2 * kFlood + 200)) GTEST_SKIP() << "this process may not open " << 2 * kFlood + 200 << " descriptors";
+  if (!allow_descriptors(2 * kFlood + 200))
+    GTEST_SKIP() << "this process may not open " << 2 * kFlood + 200 << " descriptors";
   SimOptions o;
   o.max_connections = kFlood + 1;
   Server s(o);
@@ -146,7 +151,8 @@ TEST(SimServer, ServesAWellBehavedClientThroughAFloodOfConnections) {
     flood.push_back(fd);
     if (i % 20 == 0) {
       const double t = good.timed_read();
-      ASSERT_GE(t, 0.0) << "the well-behaved client's read failed after " << i << " connections: " << modbus_strerror(errno);
+      ASSERT_GE(t, 0.0) << "the well-behaved client's read failed after " << i
+                        << " connections: " << modbus_strerror(errno);
       slowest = std::max(slowest, t);
       ++reads;
     }
@@ -312,7 +318,8 @@ void start_move(modbus_t* ctx, int counts) {
   ASSERT_TRUE(status & kHomed);
   const std::uint16_t motion[] = {0, 30000, 0, 60000};  // 30 deg/s, 60 deg/s^2
   ASSERT_EQ(modbus_write_registers(ctx, kVelocity, 4, motion), 4);
-  const std::uint16_t target[] = {static_cast<std::uint16_t>(counts >> 16), static_cast<std::uint16_t>(counts & 0xffff)};
+  const std::uint16_t target[] = {static_cast<std::uint16_t>(counts >> 16),
+                                  static_cast<std::uint16_t>(counts & 0xffff)};
   ASSERT_EQ(modbus_write_registers(ctx, kTarget, 2, target), 2);
   ASSERT_EQ(modbus_write_registers(ctx, kControl, 1, &enable), 1);
   ASSERT_EQ(modbus_write_registers(ctx, kControl, 1, &start), 1);

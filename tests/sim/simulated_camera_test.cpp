@@ -19,7 +19,9 @@
 namespace gonio::sim {
 namespace {
 
-drivers::RigConfig sim_rig() { return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml"); }
+drivers::RigConfig sim_rig() {
+  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+}
 
 drivers::ModbusLightConfig lamp_config(const drivers::RigConfig& rig) {
   return {rig.light.unit, rig.light.switch_register, rig.light.intensity_register, rig.light.intensity_full_scale};

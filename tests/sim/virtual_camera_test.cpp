@@ -114,15 +114,15 @@ TEST(VirtualCamera, ServesTheRenderedViewOverGigEVision) {
   // Rendered once here: GL is bound to this thread, frames are served from Aravis's.
   const std::vector<float> radiance = renderer.render(pose, {{1.5, -2.0, 2.0}, 10.0}).radiance;
   VirtualCamera sensor(s, [&](int, int) { return radiance; });
-  VirtualGigECamera gige("GONIOR" + std::to_string(getpid()),
-                         [&](int w, int h, double exposure, double gain, drivers::PixelFormat format, std::uint16_t* out) {
-                           ASSERT_EQ(w * h, s.width * s.height);
-                           sensor.set_format(format);
-                           sensor.set_exposure(exposure);
-                           sensor.set_gain(gain);
-                           const auto frame = sensor.capture(1.0);
-                           std::copy(frame.pixels.begin(), frame.pixels.end(), out);
-                         });
+  VirtualGigECamera gige("GONIOR" + std::to_string(getpid()), [&](int w, int h, double exposure, double gain,
+                                                                  drivers::PixelFormat format, std::uint16_t* out) {
+    ASSERT_EQ(w * h, s.width * s.height);
+    sensor.set_format(format);
+    sensor.set_exposure(exposure);
+    sensor.set_gain(gain);
+    const auto frame = sensor.capture(1.0);
+    std::copy(frame.pixels.begin(), frame.pixels.end(), out);
+  });
   auto camera = drivers::open_aravis_camera(gige.aravis_id());
   camera->set_region({0, 0, s.width, s.height});
   camera->set_format(drivers::PixelFormat::mono16);

@@ -38,8 +38,10 @@ bool SseParser::feed(std::string_view chunk, const std::function<bool(const SseE
       const std::string field = line_.substr(0, colon);
       std::string value = colon == std::string::npos ? "" : line_.substr(colon + 1);
       if (!value.empty() && value[0] == ' ') value.erase(0, 1);
-      if (field == "id") event_.id = value;
-      else if (field == "event") event_.type = value;
+      if (field == "id")
+        event_.id = value;
+      else if (field == "event")
+        event_.type = value;
       else if (field == "data") {
         event_.data += (has_data_ ? "\n" : "") + value;
         has_data_ = true;
@@ -55,7 +57,8 @@ struct Client::Impl {
   httplib::Client http;
   std::atomic<bool> cancelled{false};
   explicit Impl(Endpoint ep)
-      : e(std::move(ep)), http(e.socket.empty() ? httplib::Client(e.host, e.port) : httplib::Client(e.socket.string(), 80)) {
+      : e(std::move(ep)),
+        http(e.socket.empty() ? httplib::Client(e.host, e.port) : httplib::Client(e.socket.string(), 80)) {
     if (!e.socket.empty()) http.set_address_family(AF_UNIX);
     const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(e.timeout_s));
     http.set_read_timeout(t);
@@ -81,13 +84,17 @@ struct Client::Impl {
 Client::Client(Endpoint endpoint) : impl_(std::make_unique<Impl>(std::move(endpoint))) {}
 Client::~Client() = default;
 
-Reply Client::get(const std::string& path) { return impl_->reply(impl_->http.Get(path.c_str(), impl_->headers())); }
+Reply Client::get(const std::string& path) {
+  return impl_->reply(impl_->http.Get(path.c_str(), impl_->headers()));
+}
 
 Reply Client::post(const std::string& path, const std::string& body, const std::string& content_type) {
   return impl_->reply(impl_->http.Post(path.c_str(), impl_->headers(), body, content_type.c_str()));
 }
 
-Reply Client::del(const std::string& path) { return impl_->reply(impl_->http.Delete(path.c_str(), impl_->headers())); }
+Reply Client::del(const std::string& path) {
+  return impl_->reply(impl_->http.Delete(path.c_str(), impl_->headers()));
+}
 
 void Client::cancel() {
   impl_->cancelled = true;
@@ -116,7 +123,9 @@ int Client::follow(const std::string& last_event_id, const std::function<bool(co
         return !stopped && !impl_->cancelled;
       });
   if (stopped || impl_->cancelled) return 200;
-  if (!r) throw TransportError("the event stream from goniod at " + impl_->where() + " ended: " + httplib::to_string(r.error()));
+  if (!r)
+    throw TransportError("the event stream from goniod at " + impl_->where() +
+                         " ended: " + httplib::to_string(r.error()));
   return r->status;
 }
 

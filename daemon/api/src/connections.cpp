@@ -33,7 +33,9 @@ int millis_until(Clock::time_point t) {
   return static_cast<int>(std::clamp<long long>(ms, 0, 1 << 30));
 }
 
-int millis(double seconds) { return static_cast<int>(std::max(0.0, seconds) * 1000.0); }
+int millis(double seconds) {
+  return static_cast<int>(std::max(0.0, seconds) * 1000.0);
+}
 
 bool wait_for(int fd, short events, int timeout_ms) {
   pollfd p{fd, events, 0};
@@ -69,9 +71,10 @@ void address_of(const sockaddr_storage& a, std::string& ip, int& port) {
 // A whole reply on a connection goniod will not serve, sent without waiting.
 void refuse(int fd, int status, const char* reason, const std::string& code, const std::string& message) {
   const std::string body = R"({"error": {"code": ")" + code + R"(", "message": ")" + message + R"("}})";
-  const std::string reply = "HTTP/1.1 " + std::to_string(status) + " " + reason +
-                            "\r\nContent-Type: application/json\r\nConnection: close\r\nContent-Length: " +
-                            std::to_string(body.size()) + "\r\n\r\n" + body;
+  const std::string reply =
+      "HTTP/1.1 " + std::to_string(status) + " " + reason +
+      "\r\nContent-Type: application/json\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) +
+      "\r\n\r\n" + body;
   [[maybe_unused]] const ssize_t sent = ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
 }
 
@@ -190,7 +193,7 @@ class ConnectionStream final : public httplib::Stream {
   std::size_t pos_ = 0;   // what httplib has read of buf_
   std::size_t head_ = 0;  // the head's length in buf_
   Clock::time_point body_started_ = Clock::now();
-  std::size_t body_bytes_ = 0;   // from the socket since begin_body
+  std::size_t body_bytes_ = 0;       // from the socket since begin_body
   std::size_t taken_ = 0, cap_ = 0;  // handed to httplib since begin_body, and the most it may have
   bool slow_ = false, over_ = false;
 };
@@ -218,13 +221,16 @@ std::optional<RequestHead> parse_request_head(std::string_view head) {
     if (name == "content-length") {
       h.has_length = true;
       // The largest given: a body two lengths disagree on is taken at its largest.
-      h.content_length = std::max<std::size_t>(h.content_length, std::strtoull(std::string(line_at.substr(colon + 1)).c_str(), nullptr, 10));
+      h.content_length = std::max<std::size_t>(
+          h.content_length, std::strtoull(std::string(line_at.substr(colon + 1)).c_str(), nullptr, 10));
     }
   }
   return h;
 }
 
-bool is_estop(const RequestHead& h) { return h.method == "POST" && h.path == "/v1/rig/estop"; }
+bool is_estop(const RequestHead& h) {
+  return h.method == "POST" && h.path == "/v1/rig/estop";
+}
 
 struct GuardedServer::Gate {
   ConnectionLimits limits;
@@ -241,7 +247,8 @@ struct GuardedServer::Gate {
 
   bool admit(int fd, const std::string& client) {
     std::lock_guard lock(mutex);
-    if (stopping || static_cast<int>(open.size()) >= limits.max_connections || per_client[client] >= limits.max_per_client) {
+    if (stopping || static_cast<int>(open.size()) >= limits.max_connections ||
+        per_client[client] >= limits.max_per_client) {
       if (per_client[client] == 0) per_client.erase(client);
       return false;
     }
@@ -300,7 +307,8 @@ class ConnectionThreads final : public httplib::TaskQueue {
     auto run = [fn = std::move(fn), done] {
       try {
         fn();
-      } catch (const std::exception& e) {  // httplib reading a request (out of memory, a bad length): the connection ends
+      } catch (
+          const std::exception& e) {  // httplib reading a request (out of memory, a bad length): the connection ends
         daemon::logger("api")->error("a connection ended on an error: {}", e.what());
       }
       *done = true;
@@ -349,11 +357,17 @@ GuardedServer::GuardedServer(ConnectionLimits limits) : gate_(std::make_shared<G
 
 GuardedServer::~GuardedServer() = default;
 
-bool GuardedServer::widen_backlog() { return ::listen(svr_sock_, SOMAXCONN) == 0; }
+bool GuardedServer::widen_backlog() {
+  return ::listen(svr_sock_, SOMAXCONN) == 0;
+}
 
 GuardedServer::Counts GuardedServer::counts() const {
   std::lock_guard lock(gate_->mutex);
-  return {static_cast<int>(gate_->open.size()), gate_->busy, gate_->refused, gate_->head_timeouts, gate_->slow_bodies,
+  return {static_cast<int>(gate_->open.size()),
+          gate_->busy,
+          gate_->refused,
+          gate_->head_timeouts,
+          gate_->slow_bodies,
           gate_->abandoned};
 }
 
@@ -386,15 +400,18 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
       ~Leave() { g.leave(fd, client); }
     } leave{g, sock, client};
     for (int n = 0; n < l.keep_alive_max && svr_sock_ != INVALID_SOCKET; ++n) {
-      Clock::time_point deadline = accepted + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
+      Clock::time_point deadline =
+          accepted + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
       if (n > 0) {
         if (!stream.wait_request(l.keep_alive_s)) break;
-        deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
+        deadline = Clock::now() +
+                   std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(l.header_timeout_s));
       }
       const ConnectionStream::Head got = stream.read_head(deadline);
       if (got == ConnectionStream::Head::timed_out) ++g.head_timeouts;
       if (got == ConnectionStream::Head::too_large)
-        refuse(sock, 431, "Request Header Fields Too Large", "head_too_large", "the request's line and headers are over 64 KiB");
+        refuse(sock, 431, "Request Header Fields Too Large", "head_too_large",
+               "the request's line and headers are over 64 KiB");
       if (got != ConnectionStream::Head::complete) break;
       const std::optional<RequestHead> head = parse_request_head(stream.head());
       if (head && !head->has_length) stream.declare_empty_body();

@@ -18,14 +18,14 @@
 namespace gonio::api {
 
 struct ConnectionLimits {
-  int workers = 32;              // requests served at once ([api] threads); an event stream holds one
-  int max_connections = 256;     // connections open at once; more are answered 503 and closed
-  int max_per_client = 128;      // connections open at once from one address (the socket is one client)
-  double header_timeout_s = 2.0; // from accept, or from a kept-alive request's first byte, to its head's end
-  double min_body_rate = 16384;  // bytes/s a body must average once header_timeout_s of it has passed
-  double timeout_s = 5.0;        // one read or write waiting
-  double keep_alive_s = 5.0;     // a kept-alive connection waiting for its next request
-  int keep_alive_max = 100;      // requests on one connection
+  int workers = 32;               // requests served at once ([api] threads); an event stream holds one
+  int max_connections = 256;      // connections open at once; more are answered 503 and closed
+  int max_per_client = 128;       // connections open at once from one address (the socket is one client)
+  double header_timeout_s = 2.0;  // from accept, or from a kept-alive request's first byte, to its head's end
+  double min_body_rate = 16384;   // bytes/s a body must average once header_timeout_s of it has passed
+  double timeout_s = 5.0;         // one read or write waiting
+  double keep_alive_s = 5.0;      // a kept-alive connection waiting for its next request
+  int keep_alive_max = 100;       // requests on one connection
   // Bodies over large_body_bytes (mesh uploads; chunked bodies, whose size is unknown) are read
   // max_large_bodies at a time: each is held in memory whole while it is read and parsed.
   std::size_t large_body_bytes = 1 << 20;
@@ -37,7 +37,7 @@ struct ConnectionLimits {
 // The request line of a head, as far as the gate needs it.
 struct RequestHead {
   std::string method;
-  std::string path;  // without the query
+  std::string path;         // without the query
   bool has_length = false;  // Content-Length or Transfer-Encoding given
   bool chunked = false;     // Transfer-Encoding given
   std::size_t content_length = 0;

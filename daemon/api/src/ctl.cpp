@@ -61,14 +61,17 @@ void describe(std::ostream& out, const json& j) {
     out << (j["ok"].get<bool>() ? "valid" : "not valid") << ", predicted " << std::fixed << std::setprecision(0)
         << j.value("predicted_s", 0.0) << " s\n";
   } else if (j.contains("id") && j.contains("state")) {
-    out << j.value("id", "") << " " << j.value("state", "") << " " << j.value("views_done", 0) << "/" << j.value("views_total", 0)
-        << (j.value("message", "").empty() ? "" : "  (" + j.value("message", "") + ")") << "\n";
+    out << j.value("id", "") << " " << j.value("state", "") << " " << j.value("views_done", 0) << "/"
+        << j.value("views_total", 0) << (j.value("message", "").empty() ? "" : "  (" + j.value("message", "") + ")")
+        << "\n";
   } else {
     out << j.dump() << "\n";
   }
 }
 
-bool ended(const std::string& state) { return state == "completed" || state == "aborted" || state == "failed" || state == "paused"; }
+bool ended(const std::string& state) {
+  return state == "completed" || state == "aborted" || state == "failed" || state == "paused";
+}
 
 }  // namespace
 
@@ -177,7 +180,8 @@ int Ctl::events(const std::string& last_event_id, int count) {
   int seen = 0;
   const int status = c_.follow(last_event_id, [&](const SseEvent& e) {
     const json d = json::parse(e.data, nullptr, false);
-    out_ << json{{"id", e.id}, {"event", e.type}, {"data", d.is_discarded() ? json(e.data) : d}}.dump() << "\n" << std::flush;
+    out_ << json{{"id", e.id}, {"event", e.type}, {"data", d.is_discarded() ? json(e.data) : d}}.dump() << "\n"
+         << std::flush;
     return count <= 0 || ++seen < count;
   });
   if (status != 200) {

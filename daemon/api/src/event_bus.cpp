@@ -2,18 +2,21 @@
 
 #include <algorithm>
 
-
 namespace gonio::api {
 
 namespace {
 std::uint64_t microseconds_now() {
   return static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count());
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count());
 }
-nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+nlohmann::json vec(const Eigen::Vector3d& v) {
+  return {v.x(), v.y(), v.z()};
+}
 }  // namespace
 
-EventBus::EventBus(std::size_t window) : window_(std::max<std::size_t>(window, 1)), base_(microseconds_now()), next_(base_) {}
+EventBus::EventBus(std::size_t window)
+    : window_(std::max<std::size_t>(window, 1)), base_(microseconds_now()), next_(base_) {}
 
 std::uint64_t EventBus::publish(std::string type, nlohmann::json data) {
   std::uint64_t id;

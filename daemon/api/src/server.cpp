@@ -74,7 +74,8 @@ json parse_body(const std::string& body) {
   json j;
   try {
     j = json::parse(body, [](int depth, json::parse_event_t, json&) {
-      if (depth > kMaxJsonDepth) throw HttpError(400, "bad_json", "the body is nested deeper than " + std::to_string(kMaxJsonDepth));
+      if (depth > kMaxJsonDepth)
+        throw HttpError(400, "bad_json", "the body is nested deeper than " + std::to_string(kMaxJsonDepth));
       return true;
     });
   } catch (const json::exception& e) {  // a syntax error, or a number beyond a double (out_of_range)
@@ -114,7 +115,9 @@ class Fields {
     if (!v->is_number_integer()) throw HttpError(400, "bad_request", key + ": must be an integer, not " + v->dump());
     const auto x = v->get<std::int64_t>();
     if (x < lo || x > hi)
-      throw HttpError(400, "bad_request", key + ": " + std::to_string(x) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+      throw HttpError(
+          400, "bad_request",
+          key + ": " + std::to_string(x) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
     return static_cast<int>(x);
   }
   std::string text(const std::string& key, bool required) {
@@ -195,7 +198,8 @@ std::string read_whole(const fs::path& p) {
 std::string random_hex(std::size_t n) {
   std::vector<unsigned char> random(n);
   std::ifstream urandom("/dev/urandom", std::ios::binary);
-  if (!urandom.read(reinterpret_cast<char*>(random.data()), static_cast<std::streamsize>(n))) throw ApiError("cannot read /dev/urandom");
+  if (!urandom.read(reinterpret_cast<char*>(random.data()), static_cast<std::streamsize>(n)))
+    throw ApiError("cannot read /dev/urandom");
   std::string out;
   for (unsigned char b : random) {
     static const char* hex = "0123456789abcdef";
@@ -278,13 +282,20 @@ struct ApiServer::Impl {
         return send_error(res, 404, "no_route", "no route " + req.method + " " + gd::visible(req.path));
       const bool large = res.status == 413, long_uri = res.status == 414;
       // httplib refuses a body over max_body_bytes + max_mesh_bytes: for an upload, that is its mesh's limit.
-      const bool upload = req.get_header_value("Content-Type").rfind("multipart/form-data", 0) == 0 && !options.uploads.empty();
-      send_error(res, res.status, large ? (upload ? "mesh_too_large" : "body_too_large") : long_uri ? "uri_too_long" : "bad_http",
-                 large      ? (upload ? "the upload is over the size limit ([api] max_mesh_bytes for the mesh, " + std::to_string(options.config.max_mesh_bytes) +
-                                            " bytes, with max_body_bytes for the spec)"
-                                      : "the request body is over the size limit ([api] max_body_bytes, " + std::to_string(options.config.max_body_bytes) + " bytes)")
+      const bool upload =
+          req.get_header_value("Content-Type").rfind("multipart/form-data", 0) == 0 && !options.uploads.empty();
+      send_error(res, res.status,
+                 large      ? (upload ? "mesh_too_large" : "body_too_large")
+                 : long_uri ? "uri_too_long"
+                            : "bad_http",
+                 large      ? (upload ? "the upload is over the size limit ([api] max_mesh_bytes for the mesh, " +
+                                       std::to_string(options.config.max_mesh_bytes) +
+                                       " bytes, with max_body_bytes for the spec)"
+                                      : "the request body is over the size limit ([api] max_body_bytes, " +
+                                       std::to_string(options.config.max_body_bytes) + " bytes)")
                  : long_uri ? "the request's path is too long"
-                            : "the request is not one HTTP/1.1 request goniod can read (status " + std::to_string(res.status) + ")");
+                            : "the request is not one HTTP/1.1 request goniod can read (status " +
+                                  std::to_string(res.status) + ")");
     });
     http.set_exception_handler([this](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
       try {
@@ -309,7 +320,8 @@ struct ApiServer::Impl {
         std::string literal = pattern.substr(close + 1, pattern.find_first_of("/{", close + 1) - close - 1);
         std::size_t stop = end;
         if (!literal.empty()) {
-          if (end - j <= literal.size() || path.compare(end - literal.size(), literal.size(), literal) != 0) return false;
+          if (end - j <= literal.size() || path.compare(end - literal.size(), literal.size(), literal) != 0)
+            return false;
           stop = end - literal.size();
         }
         if (stop == j) return false;
@@ -341,14 +353,17 @@ struct ApiServer::Impl {
       if (!found) {
         if (!allowed.empty()) {
           res.set_header("Allow", allowed);
-          throw HttpError(405, "method_not_allowed", req.method + " is not allowed on " + req.path + " (allowed: " + allowed + ")");
+          throw HttpError(405, "method_not_allowed",
+                          req.method + " is not allowed on " + req.path + " (allowed: " + allowed + ")");
         }
         throw HttpError(404, "no_route", "no route " + req.method + " " + req.path);
       }
       if (tcp && found->mutating) authorise(req, res);
-      if (req.body.size() > options.config.max_body_bytes && !(req.is_multipart_form_data() && found->handler == &Impl::create))
-        throw HttpError(413, "body_too_large", "the request body is over the size limit ([api] max_body_bytes, " +
-                                                   std::to_string(options.config.max_body_bytes) + " bytes)");
+      if (req.body.size() > options.config.max_body_bytes &&
+          !(req.is_multipart_form_data() && found->handler == &Impl::create))
+        throw HttpError(413, "body_too_large",
+                        "the request body is over the size limit ([api] max_body_bytes, " +
+                            std::to_string(options.config.max_body_bytes) + " bytes)");
       Call call{req, res, params};
       (this->*found->handler)(call);
     } catch (const HttpError& e) {
@@ -363,9 +378,15 @@ struct ApiServer::Impl {
           bus.publish("fault", {{"source", "rig"}, {"message", e.what()}});
           send_error(res, 422, "axis_fault", e.what());
           break;
-        case gd::DeviceKind::link: send_error(res, 503, "rig_unreachable", e.what()); break;
-        case gd::DeviceKind::camera: send_error(res, 503, "camera_fault", e.what()); break;
-        case gd::DeviceKind::light: send_error(res, 503, "light_fault", e.what()); break;
+        case gd::DeviceKind::link:
+          send_error(res, 503, "rig_unreachable", e.what());
+          break;
+        case gd::DeviceKind::camera:
+          send_error(res, 503, "camera_fault", e.what());
+          break;
+        case gd::DeviceKind::light:
+          send_error(res, 503, "light_fault", e.what());
+          break;
       }
     } catch (const planner::MeshError& e) {
       send_error(res, 400, "bad_mesh", e.what());
@@ -385,7 +406,9 @@ struct ApiServer::Impl {
     const std::string h = req.get_header_value("Authorization");
     if (h.empty()) {
       res.set_header("WWW-Authenticate", "Bearer");
-      throw HttpError(401, "unauthorized", "this call needs the header 'Authorization: Bearer <token>' (the token is in the api token file)");
+      throw HttpError(
+          401, "unauthorized",
+          "this call needs the header 'Authorization: Bearer <token>' (the token is in the api token file)");
     }
     const std::string prefix = "Bearer ";
     if (h.rfind(prefix, 0) != 0 || !constant_time_equal(h.substr(prefix.size()), options.token)) {
@@ -515,10 +538,14 @@ struct ApiServer::Impl {
     const std::string& mesh = spec.object.mesh;
     if (mesh != "sphere" && mesh != "torus") {
       if (dirs.empty())
-        throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "': goniod takes no mesh files over the API "
-                                                 "([api] mesh_dirs is empty): give a built-in shape (sphere, torus) or upload the mesh");
+        throw HttpError(403, "mesh_not_allowed",
+                        "[object] mesh: '" + mesh +
+                            "': goniod takes no mesh files over the API "
+                            "([api] mesh_dirs is empty): give a built-in shape (sphere, torus) or upload the mesh");
       const bool allowed = std::any_of(dirs.begin(), dirs.end(), [&](const fs::path& d) { return inside(mesh, d); });
-      if (!allowed) throw HttpError(403, "mesh_not_allowed", "[object] mesh: '" + mesh + "' is outside the mesh folders of [api] mesh_dirs");
+      if (!allowed)
+        throw HttpError(403, "mesh_not_allowed",
+                        "[object] mesh: '" + mesh + "' is outside the mesh folders of [api] mesh_dirs");
     }
     created(c, engine.create(c.req.body, "request", base));
   }
@@ -531,21 +558,25 @@ struct ApiServer::Impl {
     if (options.uploads.empty()) throw HttpError(403, "uploads_off", "this goniod takes no uploaded meshes");
     for (const auto& [name, part] : c.req.files)
       if (name != "spec" && name != "mesh")
-        throw HttpError(400, "bad_request", "part '" + name + "': unknown (a scan upload has the parts 'spec' and 'mesh')");
+        throw HttpError(400, "bad_request",
+                        "part '" + name + "': unknown (a scan upload has the parts 'spec' and 'mesh')");
     if (c.req.files.count("spec") != 1 || c.req.files.count("mesh") != 1)
-      throw HttpError(400, "bad_request", "a scan upload needs one part 'spec' (the TOML) and one part 'mesh' (the file)");
+      throw HttpError(400, "bad_request",
+                      "a scan upload needs one part 'spec' (the TOML) and one part 'mesh' (the file)");
     const httplib::MultipartFormData& spec_part = c.req.files.find("spec")->second;  // not copied: a mesh may be large
     const httplib::MultipartFormData& mesh_part = c.req.files.find("mesh")->second;
     if (spec_part.content.size() > options.config.max_body_bytes)
       throw HttpError(413, "body_too_large", "the spec is over the size limit ([api] max_body_bytes)");
     if (mesh_part.content.size() > options.config.max_mesh_bytes)
-      throw HttpError(413, "mesh_too_large", "the mesh '" + mesh_part.filename + "' has " + std::to_string(mesh_part.content.size()) +
-                                                 " bytes, over the limit of " + std::to_string(options.config.max_mesh_bytes) +
-                                                 " ([api] max_mesh_bytes)");
+      throw HttpError(413, "mesh_too_large",
+                      "the mesh '" + mesh_part.filename + "' has " + std::to_string(mesh_part.content.size()) +
+                          " bytes, over the limit of " + std::to_string(options.config.max_mesh_bytes) +
+                          " ([api] max_mesh_bytes)");
     const std::string& file = mesh_part.filename;
     if (file.empty() || file.size() > 128 || file.front() == '.' || file.find_first_of("/\\") != std::string::npos ||
         std::any_of(file.begin(), file.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7f; }))
-      throw HttpError(422, "bad_mesh", "the mesh part's file name '" + file + "' must be a plain file name (no folders, not hidden)");
+      throw HttpError(422, "bad_mesh",
+                      "the mesh part's file name '" + file + "' must be a plain file name (no folders, not hidden)");
     std::string ext = fs::path(file).extension().string();
     for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
     if (ext != ".obj" && ext != ".ply" && ext != ".off" && ext != ".stl")
@@ -556,8 +587,11 @@ struct ApiServer::Impl {
       const fs::path d = fs::absolute(options.uploads).lexically_normal() / random_hex(8);
       std::error_code ec;
       fs::create_directories(options.uploads, ec);
-      if (fs::create_directory(d, ec)) dir = d;
-      else if (attempt > 8) throw HttpError(500, "storage", "cannot make a folder under '" + options.uploads.string() + "': " + ec.message());
+      if (fs::create_directory(d, ec))
+        dir = d;
+      else if (attempt > 8)
+        throw HttpError(500, "storage",
+                        "cannot make a folder under '" + options.uploads.string() + "': " + ec.message());
     }
     struct Cleanup {  // the upload goes unless a scan takes it
       fs::path dir;
@@ -568,8 +602,9 @@ struct ApiServer::Impl {
     } cleanup{dir};
     const gdm::ScanSpec spec = gdm::ScanSpec::parse(spec_part.content, "spec", dir);
     if (spec.object.mesh != (dir / file).lexically_normal().string())
-      throw HttpError(400, "bad_request", "[object] mesh: '" + fs::path(spec.object.mesh).filename().string() +
-                                              "' is not the uploaded file: give mesh = \"" + file + "\"");
+      throw HttpError(400, "bad_request",
+                      "[object] mesh: '" + fs::path(spec.object.mesh).filename().string() +
+                          "' is not the uploaded file: give mesh = \"" + file + "\"");
     {
       std::ofstream out(dir / file, std::ios::binary);
       out.write(mesh_part.content.data(), static_cast<std::streamsize>(mesh_part.content.size()));
@@ -580,7 +615,8 @@ struct ApiServer::Impl {
       if (m.triangles.empty()) throw planner::MeshError(file + ": has no triangles");
     } catch (const planner::MeshError& e) {
       std::string why = e.what();  // named as the client named it, not by where goniod keeps it
-      for (std::size_t at; (at = why.find(dir.string() + "/")) != std::string::npos;) why.erase(at, dir.string().size() + 1);
+      for (std::size_t at; (at = why.find(dir.string() + "/")) != std::string::npos;)
+        why.erase(at, dir.string().size() + 1);
       throw HttpError(422, "bad_mesh", why);
     }
     const std::string id = engine.create(spec_part.content, "upload " + file, dir);
@@ -625,7 +661,9 @@ struct ApiServer::Impl {
     if (!upload.empty()) {
       std::error_code ec;
       fs::remove_all(upload, ec);
-      if (ec) log->error("scan {}: cannot remove its uploaded mesh's folder {}: {}", c.params[0], upload.string(), ec.message());
+      if (ec)
+        log->error("scan {}: cannot remove its uploaded mesh's folder {}: {}", c.params[0], upload.string(),
+                   ec.message());
     }
     send_json(c.res, {{"deleted", c.params[0]}});
   }
@@ -665,8 +703,10 @@ struct ApiServer::Impl {
       const fs::path d = root / e.path().filename();
       if (kept.count(d)) continue;
       fs::remove_all(d, ec);
-      if (ec) log->error("cannot remove the orphaned upload {}: {}", d.string(), ec.message());
-      else log->info("removed the orphaned upload {}", d.string());
+      if (ec)
+        log->error("cannot remove the orphaned upload {}: {}", d.string(), ec.message());
+      else
+        log->info("removed the orphaned upload {}", d.string());
     }
   }
   void views(Call& c) {
@@ -687,7 +727,8 @@ struct ApiServer::Impl {
   void frame_png(Call& c) {
     const auto [dir, record] = view(c);
     // The middle of the bracket (before any extension): the exposure the scan asked for.
-    const std::size_t frames = record.value("hdr_frames", record.contains("exposures_s") ? record.at("exposures_s").size() : 1);
+    const std::size_t frames =
+        record.value("hdr_frames", record.contains("exposures_s") ? record.at("exposures_s").size() : 1);
     c.res.set_content(read_whole(dir / ("lit_" + std::to_string(frames / 2) + ".png")), "image/png");
   }
   void frame_exr(Call& c) {
@@ -707,11 +748,13 @@ struct ApiServer::Impl {
   void rank_map(Call& c) { c.res.set_content(read_whole(fit_file(c, "rank.png")), "image/png"); }
   void fit_result(Call& c) {
     static const std::vector<std::pair<std::string, std::string>> files = {
-        {"svbrdf.exr", "image/x-exr"}, {"diffuse.png", "image/png"}, {"object.obj", "model/obj"},
-        {"object.mtl", "model/mtl"}, {"report.json", "application/json"}, {"report.png", "image/png"}};
+        {"svbrdf.exr", "image/x-exr"}, {"diffuse.png", "image/png"},        {"object.obj", "model/obj"},
+        {"object.mtl", "model/mtl"},   {"report.json", "application/json"}, {"report.png", "image/png"}};
     for (const auto& [name, type] : files)
       if (c.params[1] == name) return c.res.set_content(read_whole(fit_file(c, name)), type);
-    throw HttpError(404, "no_file", "no fitted result '" + c.params[1] + "' (svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json, report.png)");
+    throw HttpError(404, "no_file",
+                    "no fitted result '" + c.params[1] +
+                        "' (svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json, report.png)");
   }
   void document(Call& c) { c.res.set_content(kOpenApiDocument, "application/json"); }
 
@@ -737,21 +780,23 @@ struct ApiServer::Impl {
       lo = std::min(lo, static_cast<double>(v));
       hi = std::max(hi, static_cast<double>(v));
     }
-    send_json(c.res, {{"scan", info.id},
-                      {"index", s->index},
-                      {"views_done", info.views_done},
-                      {"parameters", s->parameters},
-                      {"positions", positions},
-                      {"triangles", triangles},
-                      {"rank", s->rank},
-                      {"log10_cov", values},
-                      {"log10_cov_range", std::isfinite(lo) ? json{round_to(lo, 1e-4), round_to(hi, 1e-4)} : json(nullptr)}});
+    send_json(c.res,
+              {{"scan", info.id},
+               {"index", s->index},
+               {"views_done", info.views_done},
+               {"parameters", s->parameters},
+               {"positions", positions},
+               {"triangles", triangles},
+               {"rank", s->rank},
+               {"log10_cov", values},
+               {"log10_cov_range", std::isfinite(lo) ? json{round_to(lo, 1e-4), round_to(hi, 1e-4)} : json(nullptr)}});
   }
 
   // The dashboard: one page and its script and style, all from goniod itself.
   static void page_content(Call& c, const char* body, const char* type) {
-    c.res.set_header("Content-Security-Policy",
-                     "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; frame-ancestors 'none'");
+    c.res.set_header(
+        "Content-Security-Policy",
+        "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; frame-ancestors 'none'");
     c.res.set_header("X-Content-Type-Options", "nosniff");
     c.res.set_header("Cache-Control", "no-cache");
     c.res.set_content(body, type);
@@ -780,7 +825,8 @@ struct ApiServer::Impl {
     const int max = options.config.max_event_clients;
     if (streams.fetch_add(1) >= max) {
       --streams;
-      throw HttpError(503, "too_many_streams", "goniod serves at most " + std::to_string(max) + " event streams at once");
+      throw HttpError(503, "too_many_streams",
+                      "goniod serves at most " + std::to_string(max) + " event streams at once");
     }
     struct Stream {
       std::uint64_t cursor;
@@ -861,8 +907,8 @@ namespace {
 void claim_socket(const fs::path& path) {
   sockaddr_un addr{};
   if (path.string().size() >= sizeof addr.sun_path)
-    throw ApiError("the API socket path '" + path.string() + "' is longer than " + std::to_string(sizeof addr.sun_path - 1) +
-                   " characters: set [api] socket to a shorter one");
+    throw ApiError("the API socket path '" + path.string() + "' is longer than " +
+                   std::to_string(sizeof addr.sun_path - 1) + " characters: set [api] socket to a shorter one");
   struct stat st {};
   if (lstat(path.c_str(), &st) != 0) return;
   if (!S_ISSOCK(st.st_mode)) throw ApiError("the API socket path '" + path.string() + "' exists and is not a socket");
@@ -873,7 +919,8 @@ void claim_socket(const fs::path& path) {
   const bool live = ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0;
   ::close(fd);
   if (live) throw ApiError("another goniod serves the API socket '" + path.string() + "'");
-  if (::unlink(path.c_str()) != 0) throw ApiError("cannot remove the stale socket '" + path.string() + "': " + std::strerror(errno));
+  if (::unlink(path.c_str()) != 0)
+    throw ApiError("cannot remove the stale socket '" + path.string() + "': " + std::strerror(errno));
 }
 
 }  // namespace
@@ -923,7 +970,9 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
   if (!m.options.socket.empty()) m.log->info("API on the socket {}", m.options.socket.string());
 }
 
-ApiServer::~ApiServer() { stop(); }
+ApiServer::~ApiServer() {
+  stop();
+}
 
 void ApiServer::stop() {
   Impl& m = *impl_;
@@ -935,7 +984,9 @@ void ApiServer::stop() {
   if (!m.options.socket.empty()) ::unlink(m.options.socket.c_str());
 }
 
-int ApiServer::port() const { return impl_->port; }
+int ApiServer::port() const {
+  return impl_->port;
+}
 
 ApiServer::Load ApiServer::load(bool tcp) const {
   for (const auto& l : impl_->listeners)
@@ -945,7 +996,9 @@ ApiServer::Load ApiServer::load(bool tcp) const {
     }
   return {};
 }
-const fs::path& ApiServer::socket() const { return impl_->options.socket; }
+const fs::path& ApiServer::socket() const {
+  return impl_->options.socket;
+}
 
 const std::vector<ApiServer::Route>& ApiServer::routes() {
   static const std::vector<Route> r = [] {
@@ -972,10 +1025,12 @@ std::string load_or_create_token(const fs::path& file) {
     std::getline(in, token);
     if (!in && !in.eof()) throw ApiError("cannot read the API token file '" + file.string() + "'");
     if (token.size() < 32 || token.find_first_of(" \t\r") != std::string::npos)
-      throw ApiError("the API token file '" + file.string() + "' holds no token (one line of at least 32 characters, no spaces)");
+      throw ApiError("the API token file '" + file.string() +
+                     "' holds no token (one line of at least 32 characters, no spaces)");
     return token;
   }
-  if (errno != ENOENT) throw ApiError("cannot read the API token file '" + file.string() + "': " + std::strerror(errno));
+  if (errno != ENOENT)
+    throw ApiError("cannot read the API token file '" + file.string() + "': " + std::strerror(errno));
   const std::string token = random_hex(32);
   std::error_code ec;
   fs::create_directories(file.parent_path(), ec);
@@ -991,10 +1046,13 @@ std::string load_or_create_token(const fs::path& file) {
 
 fs::path default_socket(const fs::path& state_dir) {
   // systemd lists several runtime directories with ':' between them; goniod's is the first.
-  if (const char* r = std::getenv("RUNTIME_DIRECTORY"); r && *r) return fs::path(std::string(r).substr(0, std::string(r).find(':'))) / "goniod.sock";
+  if (const char* r = std::getenv("RUNTIME_DIRECTORY"); r && *r)
+    return fs::path(std::string(r).substr(0, std::string(r).find(':'))) / "goniod.sock";
   return state_dir / "goniod.sock";
 }
 
-fs::path default_token_file(const fs::path& state_dir) { return state_dir / "api-token"; }
+fs::path default_token_file(const fs::path& state_dir) {
+  return state_dir / "api-token";
+}
 
 }  // namespace gonio::api

@@ -102,7 +102,8 @@ void ServiceNotifier::run() {
         notify(failing || was_degraded ? "WATCHDOG=1\nSTATUS=ready" : "WATCHDOG=1");
         was_degraded = false;
       } else {
-        if (!failing) log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
+        if (!failing)
+          log->error("health check failed, no watchdog ping (systemd restarts goniod after WatchdogSec): {}", why);
         notify("STATUS=unhealthy: " + why);
       }
     }

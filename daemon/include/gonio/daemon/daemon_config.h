@@ -11,24 +11,24 @@ namespace gonio::daemon {
 
 // The [api] table: where goniod's HTTP API listens and what it accepts (daemon/api/).
 struct ApiConfig {
-  int port = 7341;                  // TCP port on `bind`; 0: any free port
-  std::string bind = "127.0.0.1";   // another address than loopback needs token_file
-  std::filesystem::path socket;     // empty: $RUNTIME_DIRECTORY/goniod.sock, else <state_dir>/goniod.sock
-  std::filesystem::path token_file; // empty: <state_dir>/api-token, made at first start
+  int port = 7341;                               // TCP port on `bind`; 0: any free port
+  std::string bind = "127.0.0.1";                // another address than loopback needs token_file
+  std::filesystem::path socket;                  // empty: $RUNTIME_DIRECTORY/goniod.sock, else <state_dir>/goniod.sock
+  std::filesystem::path token_file;              // empty: <state_dir>/api-token, made at first start
   std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
   std::size_t max_body_bytes = 1 << 20;
   std::size_t max_mesh_bytes = 64 << 20;  // a mesh uploaded with POST /v1/scans
-  int max_uploads = 2;              // bodies over max_body_bytes read at once (each is held in memory)
-  int threads = 32;                 // requests served at once (an event stream holds one)
-  int max_event_clients = 24;       // event streams at once, fewer than threads
-  double timeout_s = 5.0;           // one read or write waiting; a kept-alive connection waiting for its next request
+  int max_uploads = 2;                    // bodies over max_body_bytes read at once (each is held in memory)
+  int threads = 32;                       // requests served at once (an event stream holds one)
+  int max_event_clients = 24;             // event streams at once, fewer than threads
+  double timeout_s = 5.0;  // one read or write waiting; a kept-alive connection waiting for its next request
   // Slow clients: a request's head must be whole within header_timeout_s of its connection (or,
   // kept alive, of its first byte), and its body average min_body_rate once that long has passed.
   double header_timeout_s = 2.0;
-  double min_body_rate = 4096;      // bytes per second
-  int max_connections = 256;        // connections open at once on each listener; more: 503
-  int max_client_connections = 128; // of those, from one address (the Unix socket is one)
-  int event_window = 4096;          // events kept for clients that reconnect with Last-Event-ID
+  double min_body_rate = 4096;       // bytes per second
+  int max_connections = 256;         // connections open at once on each listener; more: 503
+  int max_client_connections = 128;  // of those, from one address (the Unix socket is one)
+  int event_window = 4096;           // events kept for clients that reconnect with Last-Event-ID
 };
 
 // Whether `address` is a loopback address (127.0.0.0/8, ::1, localhost).
@@ -39,7 +39,7 @@ struct DaemonConfig {
   std::filesystem::path state_dir;  // empty: default_state_dir()
   std::string evaluator = "auto";
   std::string log_level = "info";
-  double sim_time_scale = 0.0;      // --sim only: simulated seconds per second (0: the rig file's)
+  double sim_time_scale = 0.0;  // --sim only: simulated seconds per second (0: the rig file's)
   // A running scan with no view planned, moved to, captured or committed for this long is
   // stuck: the watchdog pings stop (systemd restarts goniod, which resumes the scan).
   double watchdog_stall_s = 600.0;

@@ -26,14 +26,14 @@ class JournalError : public std::runtime_error {
 
 struct ScanRow {
   std::string id;
-  std::string state;    // see ScanState
-  std::string message;  // why it is in that state (a fault, a refusal), or empty
-  std::string spec;     // the spec's TOML
+  std::string state;                    // see ScanState
+  std::string message;                  // why it is in that state (a fault, a refusal), or empty
+  std::string spec;                     // the spec's TOML
   double created = 0.0, updated = 0.0;  // seconds since the epoch
 };
 
 struct ViewRow {
-  int index = 0;        // 0-based
+  int index = 0;          // 0-based
   nlohmann::json record;  // what the view was and what it took (daemon/README.md)
 };
 

@@ -49,8 +49,8 @@ struct PlanningOptions {
   planner::RankContinuation continuation = planner::RankContinuation::exponential;
   planner::Objective objective = planner::Objective::spatially_varying;
   std::vector<double> beta = {0.3, -0.8, 0.8, 10};
-  double distance = 3.0;         // camera and light, bounding-sphere radii (a rig sets its own)
-  double fov = 0.0;              // radians; 0 frames the bounding sphere
+  double distance = 3.0;  // camera and light, bounding-sphere radii (a rig sets its own)
+  double fov = 0.0;       // radians; 0 frames the bounding sphere
   double min_separation = 5.0 * std::numbers::pi / 180.0;
   double min_elevation = -std::numbers::pi / 2, max_elevation = std::numbers::pi / 2;
   int threads = 0;

@@ -36,10 +36,12 @@ inline constexpr double kRadiometrySpreadWarning = 0.03;
 // The scale from the samples of views already resampled at a scale of 1 (value per channel,
 // counts per second per W m^-2), each view's samples apart. Throws std::invalid_argument where
 // there are none or the albedo is not in (0, 1].
-RadiometryCalibration radiometric_scale(const std::vector<std::vector<planner::Sample>>& views, int channels, double albedo);
+RadiometryCalibration radiometric_scale(const std::vector<std::vector<planner::Sample>>& views, int channels,
+                                        double albedo);
 
 // Throws std::invalid_argument for bad options, an uncalibrated camera or light, or no view with
 // samples, and the devices' errors.
-RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference, double albedo, const RadiometryOptions& options = {});
+RadiometryCalibration calibrate_radiometry(Rig& rig, const ObjectSpec& reference, double albedo,
+                                           const RadiometryOptions& options = {});
 
 }  // namespace gonio::daemon

@@ -29,7 +29,7 @@ class ReconstructionError : public std::runtime_error {
 };
 
 struct ReconstructionOptions {
-  int atlas = 512;  // reconstruction atlas, texels per side
+  int atlas = 512;     // reconstruction atlas, texels per side
   std::string folder;  // under <scan>/fit/; empty: the atlas's resolution
   // A chart atlas where the mesh has no usable UVs (maps that open cleanly in Blender); false:
   // the planner's own layout, texel for texel.
@@ -70,6 +70,7 @@ class Reconstruction {
 };
 
 // The engine's processing step: a Reconstruction per scan, fed each committed view.
-std::shared_ptr<ViewProcessor> make_fit_processor(const std::filesystem::path& state_dir, ReconstructionOptions options);
+std::shared_ptr<ViewProcessor> make_fit_processor(const std::filesystem::path& state_dir,
+                                                  ReconstructionOptions options);
 
 }  // namespace gonio::daemon

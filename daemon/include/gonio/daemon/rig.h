@@ -63,13 +63,13 @@ struct HdrSettings {
   // Shorter exposures added, each a step below the last, while some pixel is clipped in every
   // frame (a specular highlight): the bracket's peak is what a sharp lobe's fit needs most.
   int extend = 0;
-  double timeout = 5.0;  // per frame, seconds
+  double timeout = 5.0;         // per frame, seconds
   std::vector<float> response;  // the camera's response curve (empty: linear)
   std::string validate() const;
 };
 
 struct HdrCapture {
-  std::vector<double> exposures;  // in the order taken: the bracket, then any extension
+  std::vector<double> exposures;               // in the order taken: the bracket, then any extension
   std::vector<drivers::Frame> bracket, darks;  // darks empty where the light cannot go dark
   drivers::HdrImage image;
   double valid_fraction = 0.0;

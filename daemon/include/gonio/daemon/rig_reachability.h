@@ -3,12 +3,12 @@
 // the camera and the light along its directions with every joint inside its soft limits and
 // the arms apart by the minimum separation. Joins planner and drivers, so it lives here.
 
-#include "gonio/drivers/kinematics.h"
-#include "gonio/drivers/rig_config.h"
 #include <memory>
 #include <optional>
 #include <string>
 #include <variant>
+#include "gonio/drivers/kinematics.h"
+#include "gonio/drivers/rig_config.h"
 
 #include "gonio/planner/search.h"
 

@@ -40,7 +40,8 @@ planner::PinholeCamera calibrated_intrinsics(Rig& rig);
 // Connects, opens the devices, and calls `take` with each view taken, in order; returns the views
 // not taken, each saying why (out of reach, unsafe). A fault ends it with the fault's exception;
 // a frame not of the calibration's size with std::invalid_argument.
-std::vector<std::string> capture_around(Rig& rig, const AroundOptions& options, const std::function<void(AroundView&)>& take);
+std::vector<std::string> capture_around(Rig& rig, const AroundOptions& options,
+                                        const std::function<void(AroundView&)>& take);
 
 // The azimuth step that puts two directions at this elevation `separation` apart (radians); NaN
 // where none does (the elevation too steep).

@@ -38,10 +38,9 @@ const char* to_string(ScanState s);
 template <>
 struct gonio::planner::EnumNames<gonio::daemon::ScanState> {
   using S = gonio::daemon::ScanState;
-  static constexpr std::pair<S, std::string_view> all[] = {{S::created, "created"},     {S::validated, "validated"},
-                                                           {S::queued, "queued"},       {S::running, "running"},
-                                                           {S::paused, "paused"},       {S::completed, "completed"},
-                                                           {S::aborted, "aborted"},     {S::failed, "failed"}};
+  static constexpr std::pair<S, std::string_view> all[] = {
+      {S::created, "created"}, {S::validated, "validated"}, {S::queued, "queued"},   {S::running, "running"},
+      {S::paused, "paused"},   {S::completed, "completed"}, {S::aborted, "aborted"}, {S::failed, "failed"}};
 };
 
 namespace gonio::daemon {
@@ -65,7 +64,7 @@ struct ScanInfo {
 struct ViewReport {
   std::string scan;
   int index = 0, total = 0;  // 0-based index of views_total
-  planner::View view;         // planner units: bounding-sphere radii
+  planner::View view;        // planner units: bounding-sphere radii
   drivers::Joints joints;
   double gain = 0.0;
   double plan_seconds = 0.0, move_seconds = 0.0, capture_seconds = 0.0;

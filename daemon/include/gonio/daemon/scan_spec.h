@@ -15,7 +15,7 @@
 namespace gonio::daemon {
 
 struct ScanBudget {
-  int views = 12;  // planned views in all
+  int views = 12;     // planned views in all
   double time = 0.0;  // wall-clock seconds; 0: none
   // Stop once this fraction of the surface points is at full rank (0: no such target).
   double full_rank_fraction = 0.0;
@@ -34,14 +34,14 @@ struct CaptureSpec {
 struct ScanSpec {
   std::string name;
   ObjectSpec object;
-  PlanningOptions planner;               // planner.views is budget.views
+  PlanningOptions planner;  // planner.views is budget.views
   // Each next view planned for the material measured so far: before view k, the SVBRDF fitted
   // to views 0..k-2 (on the planning atlas) replaces planner.beta. Needs calibrated views.
   bool feedback = true;
-  std::vector<planner::View> views;      // strategy "views": directions from the centre
+  std::vector<planner::View> views;  // strategy "views": directions from the centre
   ScanBudget budget;
   CaptureSpec capture;
-  std::string text;                      // the file as accepted
+  std::string text;  // the file as accepted
 
   // Throws drivers::ConfigError ("file:line: key: what is wrong"). A relative mesh path is
   // taken from `base` (the spec file's folder).

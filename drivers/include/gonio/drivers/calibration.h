@@ -16,10 +16,10 @@ struct ChessboardOptions {
   bool charuco = false;
   // A chessboard's inner corners; a ChArUco board's squares (OpenCV's squaresX, squaresY).
   int columns = 9, rows = 6;
-  double square = 0.025;       // metres between corners
-  double marker = 0.0;         // ChArUco: the markers' side, metres (< square)
+  double square = 0.025;              // metres between corners
+  double marker = 0.0;                // ChArUco: the markers' side, metres (< square)
   std::string dictionary = "4x4_50";  // ChArUco: the markers' ArUco dictionary, as OpenCV's DICT_4X4_50 ...
-  bool fix_aspect_ratio = false;  // fx = fy (OpenCV's CALIB_FIX_ASPECT_RATIO)
+  bool fix_aspect_ratio = false;      // fx = fy (OpenCV's CALIB_FIX_ASPECT_RATIO)
   std::string validate() const;
 };
 
@@ -27,8 +27,8 @@ struct IntrinsicsResult {
   CameraCalibration camera;  // counts_per_radiance left 0: a chessboard says nothing of it
   double rms = 0.0;          // reprojection error over every corner, pixels
   std::vector<double> per_view_rms;
-  int used = 0;                        // images whose board was found
-  std::vector<std::string> rejected;   // the others, each saying why
+  int used = 0;                       // images whose board was found
+  std::vector<std::string> rejected;  // the others, each saying why
 };
 
 // Grey frames of one camera, each named for the messages. Throws CameraError naming the problem

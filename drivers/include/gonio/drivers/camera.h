@@ -3,8 +3,8 @@
 // exposure, gain, pixel format and region, and captures one frame per software trigger.
 // Disconnects and timeouts are CameraError: the caller may reconnect() and go on.
 
-#include <cstdint>
 #include <array>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -24,10 +24,18 @@ class CameraError : public DeviceError {
 // Raw layouts: grey; a Bayer mosaic, named (as GenICam does) by the colours of the top-left 2 x 2
 // cell in reading order; or interleaved RGB. 8 or 16 bits per value.
 enum class PixelFormat {
-  mono8, mono16,
-  bayer_rg8, bayer_gr8, bayer_gb8, bayer_bg8,
-  bayer_rg16, bayer_gr16, bayer_gb16, bayer_bg16,
-  rgb8, rgb16,
+  mono8,
+  mono16,
+  bayer_rg8,
+  bayer_gr8,
+  bayer_gb8,
+  bayer_bg8,
+  bayer_rg16,
+  bayer_gr16,
+  bayer_gb16,
+  bayer_bg16,
+  rgb8,
+  rgb16,
 };
 const char* to_string(PixelFormat f);  // GenICam's names: Mono8, BayerRG16, RGB8, ...
 // The format of a GenICam name, or none.
@@ -46,10 +54,10 @@ struct Frame {
   int width = 0, height = 0;
   PixelFormat format = PixelFormat::mono16;
   std::vector<std::uint16_t> pixels;  // raw values, row-major, row 0 at the top; RGB interleaved
-  double exposure = 0;      // seconds
-  double gain = 0;          // dB
+  double exposure = 0;                // seconds
+  double gain = 0;                    // dB
   std::uint64_t frame_id = 0;
-  double timestamp = 0;     // seconds, the camera's clock
+  double timestamp = 0;  // seconds, the camera's clock
   // The largest raw value the sensor gives, where it is less than the format's (a 12-bit sensor
   // in 16-bit frames: 4095), so that HDR knows where it clips; 0: the format's full scale.
   int max_value = 0;

@@ -46,9 +46,12 @@ inline void check_utf8(const std::string& text, const std::string& file) {
     // The sequence's length, and the range its second byte must lie in.
     std::size_t n = 0;
     unsigned lo = 0x80, hi = 0xBF;
-    if (c >= 0xC2 && c <= 0xDF) n = 2;
-    else if (c >= 0xE0 && c <= 0xEF) n = 3, lo = c == 0xE0 ? 0xA0 : 0x80, hi = c == 0xED ? 0x9F : 0xBF;
-    else if (c >= 0xF0 && c <= 0xF4) n = 4, lo = c == 0xF0 ? 0x90 : 0x80, hi = c == 0xF4 ? 0x8F : 0xBF;
+    if (c >= 0xC2 && c <= 0xDF)
+      n = 2;
+    else if (c >= 0xE0 && c <= 0xEF)
+      n = 3, lo = c == 0xE0 ? 0xA0 : 0x80, hi = c == 0xED ? 0x9F : 0xBF;
+    else if (c >= 0xF0 && c <= 0xF4)
+      n = 4, lo = c == 0xF0 ? 0x90 : 0x80, hi = c == 0xF4 ? 0x8F : 0xBF;
     bool ok = n > 0 && i + n <= text.size();
     for (std::size_t k = 1; ok && k < n; ++k) {
       const auto b = static_cast<unsigned char>(text[i + k]);
@@ -58,7 +61,8 @@ inline void check_utf8(const std::string& text, const std::string& file) {
       std::ostringstream s;
       s << file << ":" << line << ": invalid UTF-8: byte 0x" << std::hex << std::uppercase << static_cast<unsigned>(c)
         << std::dec << " at column " << i - line_start + 1
-        << (n > 0 && i + n > text.size() ? " begins a character the file ends inside" : " does not begin a valid character");
+        << (n > 0 && i + n > text.size() ? " begins a character the file ends inside"
+                                         : " does not begin a valid character");
       throw ConfigError(s.str());
     }
     i += n;
@@ -87,7 +91,8 @@ inline std::string read_file(const std::filesystem::path& path, const std::strin
 // Reads keys of one table, remembers which were read, and reports the rest as unknown.
 class Table {
  public:
-  Table(const toml::table& t, std::string path, std::string file) : t_(t), path_(std::move(path)), file_(std::move(file)) {}
+  Table(const toml::table& t, std::string path, std::string file)
+      : t_(t), path_(std::move(path)), file_(std::move(file)) {}
 
   [[noreturn]] void fail(const toml::node* at, const std::string& key, const std::string& why) const {
     std::ostringstream s;
@@ -130,7 +135,8 @@ class Table {
     if (!n) return fallback;
     if (!n->is_integer()) fail(n, key, "must be an integer");
     const auto v = *n->value<std::int64_t>();
-    if (v < lo || v > hi) fail(n, key, std::to_string(v) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    if (v < lo || v > hi)
+      fail(n, key, std::to_string(v) + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
     return static_cast<int>(v);
   }
 
@@ -155,9 +161,12 @@ class Table {
     std::vector<double> out;
     for (const auto& e : *n->as_array()) {
       double v;
-      if (e.is_integer()) v = static_cast<double>(*e.value<std::int64_t>());
-      else if (e.is_floating_point()) v = *e.value<double>();
-      else fail(&e, key, "must be an array of numbers");
+      if (e.is_integer())
+        v = static_cast<double>(*e.value<std::int64_t>());
+      else if (e.is_floating_point())
+        v = *e.value<double>();
+      else
+        fail(&e, key, "must be an array of numbers");
       if (!std::isfinite(v) || v < lo || v > hi) fail(&e, key, "holds a value out of range");
       out.push_back(v);
     }

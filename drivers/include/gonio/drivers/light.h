@@ -40,7 +40,7 @@ std::unique_ptr<Light> make_fixed_light();
 struct UsbLightConfig {
   std::uint16_t vendor = 0, product = 0;
   int interface = 0;
-  std::uint8_t endpoint = 0x01;             // OUT endpoint for commands
+  std::uint8_t endpoint = 0x01;  // OUT endpoint for commands
   std::vector<std::uint8_t> on_command, off_command;
   std::vector<std::uint8_t> intensity_prefix;  // followed by one byte, 0 ... 255
   double timeout = 0.5;                        // seconds per transfer
@@ -53,7 +53,8 @@ class UsbTransport {
   // Finds, opens and claims the device's interface. Throws LightError.
   virtual void open(std::uint16_t vendor, std::uint16_t product, int interface) = 0;
   // Sends bytes to an OUT endpoint. Throws LightError; `unplugged` says the device is gone.
-  virtual void write(std::uint8_t endpoint, const std::vector<std::uint8_t>& bytes, double timeout, bool* unplugged) = 0;
+  virtual void write(std::uint8_t endpoint, const std::vector<std::uint8_t>& bytes, double timeout,
+                     bool* unplugged) = 0;
 };
 
 std::unique_ptr<UsbTransport> make_libusb_transport();

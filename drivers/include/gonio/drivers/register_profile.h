@@ -26,13 +26,13 @@ struct RegisterProfile {
   // Control-word bits (as masks). Optional ones may be 0 (the drive has no such bit): start
   // (writing the target then starts the move), stop (a stop is then a quick stop released by a
   // fault reset, which cancels the remaining travel).
-  std::uint16_t enable = 1u << 0, start = 1u << 1, home = 1u << 2, stop = 1u << 3,
-                quick_stop = 1u << 4, fault_reset = 1u << 5;
+  std::uint16_t enable = 1u << 0, start = 1u << 1, home = 1u << 2, stop = 1u << 3, quick_stop = 1u << 4,
+                fault_reset = 1u << 5;
   // Status-word bits (as masks); moving, the limit switches and quick_stopped are optional.
   // quick_stopped: the drive holds after a quick stop until a fault reset (the e-stop latch
   // lives in the drive, so every client sees it).
-  std::uint16_t enabled = 1u << 0, homed = 1u << 1, moving = 1u << 2, in_position = 1u << 3,
-                fault = 1u << 4, limit_low = 1u << 5, limit_high = 1u << 6, quick_stopped = 1u << 7;
+  std::uint16_t enabled = 1u << 0, homed = 1u << 1, moving = 1u << 2, in_position = 1u << 3, fault = 1u << 4,
+                limit_low = 1u << 5, limit_high = 1u << 6, quick_stopped = 1u << 7;
 
   // gonio's own profile, which gonio-sim speaks (drivers/README.md documents every register).
   static RegisterProfile gonio();

@@ -2,11 +2,11 @@
 // The rig's configuration: its axes and how to reach them, its geometry and its limits.
 // A TOML file in millimetres and degrees; in code, SI (metres, radians, seconds).
 
+#include <cstdint>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
 #include <string_view>
-#include <cstdint>
 #include <vector>
 
 #include "gonio/drivers/camera.h"
@@ -32,12 +32,12 @@ const char* to_string(AxisRole role);
 struct AxisConfig {
   std::string name;
   AxisRole role = AxisRole::turntable;
-  int unit = 1;                  // Modbus unit id
-  double counts_per_radian = 0;  // drive counts per radian of the joint
-  double soft_min = 0, soft_max = 0;  // radians
+  int unit = 1;                                   // Modbus unit id
+  double counts_per_radian = 0;                   // drive counts per radian of the joint
+  double soft_min = 0, soft_max = 0;              // radians
   double max_velocity = 0, max_acceleration = 0;  // rad/s, rad/s^2
-  double tolerance = 0;         // in-position tolerance, radians
-  double home_position = 0;     // the joint's angle after homing, radians
+  double tolerance = 0;                           // in-position tolerance, radians
+  double home_position = 0;                       // the joint's angle after homing, radians
   RegisterProfile profile;
 };
 
@@ -46,7 +46,7 @@ struct Connection {
   int port = 502;
   std::string device;
   int baud = 115200;
-  double timeout = 0.2;         // per request, seconds
+  double timeout = 0.2;             // per request, seconds
   double reconnect_backoff = 0.05;  // first retry delay, doubled per attempt, seconds
   int reconnect_attempts = 5;
 };

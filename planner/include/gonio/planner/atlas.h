@@ -58,7 +58,7 @@ struct SurfaceAtlas {
   // image rows), so that maps over the atlas can be textured onto the mesh. In a sampled layout
   // a triangle's three corners all point at one texel of the triangle.
   std::vector<Eigen::Vector2f> corner_uv;
-  std::string source;         // how the layout was made, for people
+  std::string source;  // how the layout was made, for people
   double area() const;
 };
 

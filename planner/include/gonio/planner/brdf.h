@@ -23,11 +23,10 @@ class BrdfModel {
   virtual int parameter_count() const = 0;
   virtual std::vector<std::string> parameter_names() const = 0;
 
-  virtual double value(const double* beta, const Eigen::Vector3d& wi,
-                       const Eigen::Vector3d& wo) const = 0;
+  virtual double value(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const = 0;
   // Writes df/dbeta (parameter_count() entries) to grad and returns f.
-  virtual double gradient(const double* beta, const Eigen::Vector3d& wi,
-                          const Eigen::Vector3d& wo, double* grad) const = 0;
+  virtual double gradient(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
+                          double* grad) const = 0;
 
   // Empty when beta is a valid parameter vector, else what is wrong with it.
   virtual std::string check(std::span<const double> beta) const = 0;
@@ -45,8 +44,7 @@ class LafortuneModel final : public BrdfModel {
   std::string name() const override { return "lafortune"; }
   int parameter_count() const override { return kParameters; }
   std::vector<std::string> parameter_names() const override;
-  double value(const double* beta, const Eigen::Vector3d& wi,
-               const Eigen::Vector3d& wo) const override;
+  double value(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const override;
   double gradient(const double* beta, const Eigen::Vector3d& wi, const Eigen::Vector3d& wo,
                   double* grad) const override;
   std::string check(std::span<const double> beta) const override;

@@ -42,8 +42,8 @@ struct PinholeCamera {
 // The simulator's renderer, the fit's resampling and the radiometric calibration all read a
 // rig pose through it.
 struct ObjectFrame {
-  double radius = 1.0;                                // metres
-  Eigen::Vector3d offset = Eigen::Vector3d::Zero();   // the object's centre from the rig's, metres
+  double radius = 1.0;                               // metres
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // the object's centre from the rig's, metres
   Eigen::Vector3d point(const Eigen::Vector3d& in_rig) const { return (in_rig - offset) / radius; }
   // `intrinsics` at `eye` (metres, in the rig's frame), aiming at the rig's centre.
   PinholeCamera camera(const PinholeCamera& intrinsics, const Eigen::Vector3d& eye) const {

@@ -27,8 +27,8 @@ struct FitOptions {
   // A cluster's lobe is fitted to this many texels at least: a smaller colour group joins the
   // nearest, and a split leaving fewer on one side is refused.
   int min_cluster_texels = 10;
-  int rounds = 2;            // reassignments after the splits
-  int min_samples = 3;       // a texel with fewer is not fitted (it has 1 + channels unknowns)
+  int rounds = 2;                   // reassignments after the splits
+  int min_samples = 3;              // a texel with fewer is not fitted (it has 1 + channels unknowns)
   int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
   // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
   double relative_noise = 0.02, absolute_noise = 1e-3;
@@ -42,7 +42,7 @@ struct FitOptions {
   // noise.
   double split_significance = 3.0;
   double max_exponent = 500;
-  double huber = 3.0;        // residuals beyond this many sigma count linearly (outliers)
+  double huber = 3.0;  // residuals beyond this many sigma count linearly (outliers)
   // A texel's lobe weight t is drawn towards its cluster's (1) as strongly as this many of its
   // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
   // unconstrained one.
@@ -73,11 +73,11 @@ struct ClusterFit {
 struct SvbrdfFit {
   int channels = 1;
   std::vector<ClusterFit> clusters;
-  std::vector<int> cluster;     // per texel; -1: too few samples to fit
-  std::vector<float> diffuse;   // per texel x channels
-  std::vector<float> scale;     // per texel, its cluster lobe's weight t >= 0
-  std::vector<int> samples;     // per texel
-  double rms = 0.0;             // of the normalised residuals (model - value) / sigma
+  std::vector<int> cluster;    // per texel; -1: too few samples to fit
+  std::vector<float> diffuse;  // per texel x channels
+  std::vector<float> scale;    // per texel, its cluster lobe's weight t >= 0
+  std::vector<int> samples;    // per texel
+  double rms = 0.0;            // of the normalised residuals (model - value) / sigma
   int splits = 0;
   int merges = 0;  // clusters merged into one whose lobe fits them as well
 

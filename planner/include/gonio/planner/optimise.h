@@ -19,12 +19,11 @@ struct MinimiseResult {
 
 // Nelder-Mead simplex, started from x0 plus random points within +-step of it (as the paper
 // does), for at most `budget` evaluations.
-MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& x0, double step,
-                                    std::size_t budget, std::mt19937_64& rng);
+MinimiseResult minimise_nelder_mead(const Objective4& f, const Eigen::VectorXd& x0, double step, std::size_t budget,
+                                    std::mt19937_64& rng);
 
 // Powell's method with golden-section line searches over +-step, for at most `budget`
 // evaluations.
-MinimiseResult minimise_powell(const Objective4& f, const Eigen::VectorXd& x0, double step,
-                               std::size_t budget);
+MinimiseResult minimise_powell(const Objective4& f, const Eigen::VectorXd& x0, double step, std::size_t budget);
 
 }  // namespace gonio::planner

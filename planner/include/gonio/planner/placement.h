@@ -29,19 +29,19 @@ using MeshAtTurn = std::function<Mesh(double turn)>;
 
 struct PlacementOptions {
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // the first guess, metres
-  double turn = 0.0;                                  // the first guess, radians
-  int turn_steps = 24;      // turns tried over the full circle before refining
+  double turn = 0.0;                                 // the first guess, radians
+  int turn_steps = 24;                               // turns tried over the full circle before refining
   // Below this relative spread of the silhouettes' disagreement over the tried turns, the turn
   // is left at the guess: the shape is symmetric about the axis, and any turn fits it.
   double symmetric_spread = 0.05;
-  std::uint64_t seed = 1;   // the refinement's random simplex
+  std::uint64_t seed = 1;  // the refinement's random simplex
   std::string validate() const;
 };
 
 struct Placement {
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // metres, in the turntable's frame at angle 0
-  double turn = 0.0;                                  // radians
-  bool turn_determined = true;  // false: the silhouettes do not depend on the turn
+  double turn = 0.0;                                 // radians
+  bool turn_determined = true;                       // false: the silhouettes do not depend on the turn
   // Pixels where the mesh's silhouette and the photograph's disagree, over the photograph's
   // silhouette pixels: all views, and each.
   double disagreement = 0.0;

@@ -30,10 +30,10 @@ struct RadianceImage {
 // Where the camera and the light stood, in the object frame (bounding-sphere radii), and what
 // turns radiance into a BRDF value.
 struct ViewGeometry {
-  PinholeCamera camera;            // its centre is the camera's position
+  PinholeCamera camera;  // its centre is the camera's position
   Eigen::Vector3d light = Eigen::Vector3d::Zero();
-  double intensity = 1.0;          // the light's radiant intensity, W/sr
-  double metres_per_unit = 1.0;    // the bounding sphere's radius, metres
+  double intensity = 1.0;        // the light's radiant intensity, W/sr
+  double metres_per_unit = 1.0;  // the bounding sphere's radius, metres
 };
 
 struct ResampleOptions {
@@ -78,7 +78,7 @@ struct ResampleStats {
 // The samples of one view. `visibility` answers for the same texels (the planner's depth maps).
 // Throws std::invalid_argument for an image or geometry that does not fit together.
 std::vector<Sample> resample_view(const std::vector<Texel>& texels, const Visibility& visibility,
-                                  const ViewGeometry& view, const RadianceImage& image,
-                                  const ResampleOptions& options, ResampleStats* stats = nullptr);
+                                  const ViewGeometry& view, const RadianceImage& image, const ResampleOptions& options,
+                                  ResampleStats* stats = nullptr);
 
 }  // namespace gonio::planner

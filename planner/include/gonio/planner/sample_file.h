@@ -22,7 +22,7 @@ class SampleFileError : public std::runtime_error {
 struct SampleSet {
   std::uint64_t texels = 0;  // of the atlas the samples index
   int channels = 1;
-  std::vector<int> views;    // in the order appended
+  std::vector<int> views;  // in the order appended
   std::vector<Sample> samples;
   std::vector<std::size_t> view_begin;  // samples of views[k]: [view_begin[k], view_begin[k+1])
   std::string note;                     // what was dropped on reading, for people

@@ -4,8 +4,8 @@
 // evaluators, so the CPU and GPU commit views the same way.
 
 #include <bit>
-#include <cstddef>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 
 #include "gonio/planner/evaluator.h"
@@ -41,8 +41,7 @@ inline void sample_gradient(const PlanningSurface& s, bool lafortune, int L, std
 // caller to prefetch what fn will read).
 template <typename Fn, typename Prefetch>
 void for_each_sample(const PlanningSurface& s, const View& view, const TexelBits& seen, const TexelBits& lit,
-                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn,
-                     Prefetch&& prefetch) {
+                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn, Prefetch&& prefetch) {
   const int L = s.model->parameter_count();
   const bool lafortune = dynamic_cast<const LafortuneModel*>(s.model.get()) != nullptr;
   const double cx = view.camera.x(), cy = view.camera.y(), cz = view.camera.z();

@@ -44,8 +44,8 @@ std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View>
 
 // A mesh in its object frame with its atlas, and the planning surface over it.
 struct PreparedObject {
-  Mesh mesh;               // normalised to the unit bounding sphere
-  double radius = 1.0;     // the bounding sphere's radius in the mesh file's units
+  Mesh mesh;            // normalised to the unit bounding sphere
+  double radius = 1.0;  // the bounding sphere's radius in the mesh file's units
   SurfaceAtlas atlas;
   PlanningSurface surface;
 };
@@ -58,9 +58,8 @@ enum class VisibilityMethod {
 
 // Loads (or makes, for a built-in name) the mesh, samples its atlas, sets up visibility and one
 // parameter vector for every texel.
-PreparedObject prepare_object(std::string_view mesh, const AtlasOptions& atlas,
-                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
-                              VisibilityMethod visibility = VisibilityMethod::rays);
+PreparedObject prepare_object(std::string_view mesh, const AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
+                              std::span<const double> beta, VisibilityMethod visibility = VisibilityMethod::rays);
 // The same for a mesh already loaded (and oriented).
 PreparedObject prepare_object(Mesh mesh, const AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
                               std::span<const double> beta, VisibilityMethod visibility = VisibilityMethod::rays);

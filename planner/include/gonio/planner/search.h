@@ -66,7 +66,7 @@ struct EnumNames<Refinement> {
 };
 
 struct SearchOptions {
-  double distance = 3.0;  // of camera and light from the centre, in bounding-sphere radii
+  double distance = 3.0;   // of camera and light from the centre, in bounding-sphere radii
   int sphere_points = 48;  // the discretised sphere; its ordered pairs are the candidates
   Refinement refinement = Refinement::nelder_mead;
   int refine_evaluations = 100;

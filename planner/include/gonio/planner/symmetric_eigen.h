@@ -38,8 +38,7 @@ int symmetric_eigen(const T* a, int n, T* lambda, T* v, T* work) {
         }
         rotated = true;
         const T theta = (aqq - app) / (T(2) * apq);
-        const T t = (theta >= T(0) ? T(1) : T(-1)) /
-                    (std::abs(theta) + std::sqrt(theta * theta + T(1)));
+        const T t = (theta >= T(0) ? T(1) : T(-1)) / (std::abs(theta) + std::sqrt(theta * theta + T(1)));
         const T c = T(1) / std::sqrt(t * t + T(1));
         const T s = t * c;
         for (int k = 0; k < n; ++k) {

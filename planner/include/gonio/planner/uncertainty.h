@@ -19,7 +19,8 @@ namespace gonio::planner {
 enum class CovarianceNorm { two, frobenius };
 template <>
 struct EnumNames<CovarianceNorm> {
-  static constexpr std::pair<CovarianceNorm, std::string_view> all[] = {{CovarianceNorm::two, "2"}, {CovarianceNorm::frobenius, "frob"}};
+  static constexpr std::pair<CovarianceNorm, std::string_view> all[] = {{CovarianceNorm::two, "2"},
+                                                                        {CovarianceNorm::frobenius, "frob"}};
 };
 
 // How the uncertainty continues while rank k < L (Inf = options.inf):
@@ -30,8 +31,8 @@ struct EnumNames<CovarianceNorm> {
 enum class RankContinuation { exponential, linear };
 template <>
 struct EnumNames<RankContinuation> {
-  static constexpr std::pair<RankContinuation, std::string_view> all[] = {{RankContinuation::exponential, "exponential"},
-                                                                          {RankContinuation::linear, "linear"}};
+  static constexpr std::pair<RankContinuation, std::string_view> all[] = {
+      {RankContinuation::exponential, "exponential"}, {RankContinuation::linear, "linear"}};
 };
 
 struct UncertaintyOptions {

@@ -24,7 +24,9 @@ struct LookAt {
 // One bit per texel of an atlas.
 using TexelBits = std::vector<std::uint64_t>;
 
-inline std::size_t texel_words(std::size_t texels) { return (texels + 63) / 64; }
+inline std::size_t texel_words(std::size_t texels) {
+  return (texels + 63) / 64;
+}
 
 // A position as a key of the evaluators' per-position caches: equal only when bit-identical,
 // as the discrete search reuses the very same positions.
@@ -99,7 +101,6 @@ class RayVisibility final : public Visibility {
 
 // Texels that a camera at `eye`, looking at the object-frame origin with a square image of
 // full field of view `fov` (radians), has inside its image.
-void inside_field_of_view(const std::vector<Texel>& texels, const Eigen::Vector3d& eye, double fov,
-                          TexelBits& bits);
+void inside_field_of_view(const std::vector<Texel>& texels, const Eigen::Vector3d& eye, double fov, TexelBits& bits);
 
 }  // namespace gonio::planner

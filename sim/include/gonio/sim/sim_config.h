@@ -21,17 +21,17 @@ struct SceneConfig {
   std::string material = "mixed";  // empty: `numbers` (materials.h names the rest)
   std::vector<double> numbers;
   std::uint64_t material_seed = 1;  // "patches": which patches
-  double radius = 0.1;   // metres
-  std::string up = "z";  // "z" or "y"
-  double turn = 0.0;     // radians
+  double radius = 0.1;              // metres
+  std::string up = "z";             // "z" or "y"
+  double turn = 0.0;                // radians
   // Where the object's centre stands from the rig's centre, in the turntable's frame, metres.
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
 };
 
 struct SimConfig {
-  double time_scale = 1.0;        // simulated seconds per wall-clock second
-  double camera_fov = 0.5236;     // the virtual camera's horizontal field of view, radians (30 deg)
-  double lamp_intensity = 10.0;   // the simulated lamp's at full output, W/sr
+  double time_scale = 1.0;          // simulated seconds per wall-clock second
+  double camera_fov = 0.5236;       // the virtual camera's horizontal field of view, radians (30 deg)
+  double lamp_intensity = 10.0;     // the simulated lamp's at full output, W/sr
   double following_error = 0.0349;  // lag at which a simulated drive reports a stall, radians (2 deg)
   SceneConfig scene;
 

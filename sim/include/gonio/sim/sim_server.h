@@ -21,9 +21,9 @@
 namespace gonio::sim {
 
 struct SimOptions {
-  int port = 0;             // 0: pick a free one (see port())
-  double time_scale = 1.0;  // simulated seconds per wall-clock second
-  std::string target_log;   // if set, every target received is appended here, one per line
+  int port = 0;                     // 0: pick a free one (see port())
+  double time_scale = 1.0;          // simulated seconds per wall-clock second
+  std::string target_log;           // if set, every target received is appended here, one per line
   double following_error = 0.0349;  // radians of lag at which a drive reports a stall (SimConfig's)
   // Connections beyond this many are accepted and closed at once (logged), so that a flood of
   // clients costs the ones being served nothing.
@@ -55,9 +55,9 @@ class SimServer {
   void stop();
 
   // Fault injection. Axis names as in the configuration.
-  void drop_connections();             // closes every client connection once
-  void hang_for(double seconds);       // receives but answers nothing for a while
-  void set_reply_delay(double seconds);  // answers late
+  void drop_connections();                            // closes every client connection once
+  void hang_for(double seconds);                      // receives but answers nothing for a while
+  void set_reply_delay(double seconds);               // answers late
   void stall(const std::string& axis, bool stalled);  // the motor stops following: following error
   // A drive fault (code 2); code 0 makes the drive healthy again: no fault, no switch pressed.
   void drive_fault(const std::string& axis, int code);
@@ -102,9 +102,9 @@ class SimServer {
   // otherwise always 1.
   double lamp() const;
 
-  // Sim control unit id (an axis configured on it is refused): holding registers 0 = drop connections (write 1), 1 = hang for N ms,
-  // 2 = reply delay in ms, 3 = camera fault (1: every capture times out, 0: frames again). Per axis unit: 32 = stall (0/1), 33 = drive fault code, 34 = limit
-  // switch (1 low, 2 high).
+  // Sim control unit id (an axis configured on it is refused): holding registers 0 = drop connections (write 1), 1 =
+  // hang for N ms, 2 = reply delay in ms, 3 = camera fault (1: every capture times out, 0: frames again). Per axis
+  // unit: 32 = stall (0/1), 33 = drive fault code, 34 = limit switch (1 low, 2 high).
   static constexpr int kControlUnit = 100;
 
  private:

@@ -18,11 +18,11 @@ namespace gonio::sim {
 struct SensorModel {
   int width = 1024, height = 1024;
   double electrons_per_radiance_second = 2e4;  // photo-electrons per (W m^-2 sr^-1) per second
-  double full_well = 20000;       // electrons
-  double read_noise = 3.0;        // electrons rms
-  double dark_current = 5.0;      // electrons per second
-  int bits = 12;                  // converter resolution: full well maps to 2^bits - 1 at gain 0 dB
-  double black_level = 64;        // counts added to every value (before clipping)
+  double full_well = 20000;                    // electrons
+  double read_noise = 3.0;                     // electrons rms
+  double dark_current = 5.0;                   // electrons per second
+  int bits = 12;                               // converter resolution: full well maps to 2^bits - 1 at gain 0 dB
+  double black_level = 64;                     // counts added to every value (before clipping)
   // Colour frames: the red, green and blue filters' share of the light a bare site collects.
   // The scene is grey, so colours differ by these alone.
   std::array<double, 3> colour_filters{0.45, 1.0, 0.7};

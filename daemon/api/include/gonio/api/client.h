@@ -23,8 +23,8 @@ struct Endpoint {
   std::filesystem::path socket;  // non-empty: the Unix socket, else TCP host:port
   std::string host = "127.0.0.1";
   int port = 7341;
-  std::string token;             // sent as a bearer token where non-empty
-  double timeout_s = 30.0;       // reading a reply (an event stream sends a comment every 10 s)
+  std::string token;        // sent as a bearer token where non-empty
+  double timeout_s = 30.0;  // reading a reply (an event stream sends a comment every 10 s)
 };
 
 struct Reply {
@@ -62,7 +62,8 @@ class Client {
   Client& operator=(const Client&) = delete;
 
   Reply get(const std::string& path);
-  Reply post(const std::string& path, const std::string& body = {}, const std::string& content_type = "application/json");
+  Reply post(const std::string& path, const std::string& body = {},
+             const std::string& content_type = "application/json");
   Reply del(const std::string& path);
   // GET /v1/events until `on_event` returns false (or the stream ends). `last_event_id` empty:
   // the stream begins with a snapshot. Throws TransportError; returns the reply's status.

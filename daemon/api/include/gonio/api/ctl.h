@@ -14,13 +14,13 @@ namespace gonio::api {
 
 // gonioctl's exit codes.
 enum Exit : int {
-  kOk = 0,            // done (with --follow: the scan completed)
-  kRefused = 1,       // goniod refused the request (400, 403, 405, 409, 413, 422)
-  kUsage = 2,         // bad arguments, or a file that cannot be read
-  kUnreachable = 3,   // no answer from goniod
-  kUnauthorized = 4,  // 401: no token, or the wrong one
-  kNotFound = 5,      // 404: no such scan, view or route
-  kServerError = 6,   // 5xx: goniod failed (a fault of the rig: 503)
+  kOk = 0,                // done (with --follow: the scan completed)
+  kRefused = 1,           // goniod refused the request (400, 403, 405, 409, 413, 422)
+  kUsage = 2,             // bad arguments, or a file that cannot be read
+  kUnreachable = 3,       // no answer from goniod
+  kUnauthorized = 4,      // 401: no token, or the wrong one
+  kNotFound = 5,          // 404: no such scan, view or route
+  kServerError = 6,       // 5xx: goniod failed (a fault of the rig: 503)
   kScanNotCompleted = 7,  // --follow: the scan ended paused, aborted or failed
 };
 int exit_code(int http_status);
@@ -30,7 +30,8 @@ std::string progress_line(const nlohmann::json& view);
 
 class Ctl {
  public:
-  Ctl(Client& client, bool json, std::ostream& out, std::ostream& err) : c_(client), json_(json), out_(out), err_(err) {}
+  Ctl(Client& client, bool json, std::ostream& out, std::ostream& err)
+      : c_(client), json_(json), out_(out), err_(err) {}
 
   // One request, its reply printed; returns the exit code.
   int call(const std::string& method, const std::string& path, const std::string& body = {},

@@ -1,7 +1,7 @@
 #pragma once
 // The events goniod tells its clients (GET /v1/events): scan state changes, each view planned,
-// moving, captured and committed, faults, e-stops. Fed by the engine's observers and the API's own rig calls; a window of the
-// newest events is kept so that a client reconnecting with Last-Event-ID misses none within it.
+// moving, captured and committed, faults, e-stops. Fed by the engine's observers and the API's own rig calls; a window
+// of the newest events is kept so that a client reconnecting with Last-Event-ID misses none within it.
 //
 // Ids are consecutive and begin at this bus's start time in microseconds since the epoch: an id
 // from an earlier goniod is older than the window of a later one, never mistaken for a new event.
@@ -60,7 +60,7 @@ class EventBus {
 
 // JSON of what the engine reports, as the events and the routes give it.
 nlohmann::json to_json(const daemon::ScanInfo& i);
-nlohmann::json to_json(const daemon::ViewReport& r);  // a committed view: "view"
+nlohmann::json to_json(const daemon::ViewReport& r);    // a committed view: "view"
 nlohmann::json to_json(const daemon::ViewProgress& p);  // "view_planned", "view_moving", "view_captured"
 
 // Sets options.on_state, on_view and on_stage to publish "scan", "view", "view_<stage>" and (for

@@ -33,11 +33,11 @@ class ApiError : public std::runtime_error {
 
 struct ServerOptions {
   daemon::ApiConfig config;
-  bool tcp = true;               // serve config.bind:config.port
-  std::filesystem::path socket;  // serve this Unix socket; empty: none
-  std::string token;             // what TCP's mutating calls must bear
-  int fit_atlas = 0;             // the reconstruction's atlas: its results under scans/<id>/fit/<atlas>/; 0: none
-  std::filesystem::path uploads; // meshes uploaded with their scans are kept here; empty: uploads refused
+  bool tcp = true;                // serve config.bind:config.port
+  std::filesystem::path socket;   // serve this Unix socket; empty: none
+  std::string token;              // what TCP's mutating calls must bear
+  int fit_atlas = 0;              // the reconstruction's atlas: its results under scans/<id>/fit/<atlas>/; 0: none
+  std::filesystem::path uploads;  // meshes uploaded with their scans are kept here; empty: uploads refused
 };
 
 class ApiServer {
