@@ -55,6 +55,17 @@ pkg_check_modules(ARAVIS REQUIRED IMPORTED_TARGET aravis-0.8)
 pkg_check_modules(USB REQUIRED IMPORTED_TARGET libusb-1.0)
 find_package(tomlplusplus REQUIRED)
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core photo calib3d aruco plot imgproc imgcodecs)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
+find_package(embree 3.13 REQUIRED)  # Debian's libembree-dev: the CPU ray queries of visibility
+find_package(CGAL 5.5 REQUIRED)     # chart atlases (surface mesh parameterisation)
+include(CGAL_Eigen3_support)
+find_package(PNG REQUIRED)
+find_package(OpenEXR REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+find_package(glm REQUIRED)  # the GL matrices (Debian's libglm-dev)
 
 # Bundled real mesh: the duck of Debian's assimp-testmodels (with UVs), converted to OBJ.
 find_program(GONIO_ASSIMP assimp)

@@ -1,16 +1,6 @@
-find_package(nlohmann_json 3.10 REQUIRED)
-find_package(PNG REQUIRED)
-find_package(OpenEXR REQUIRED)
-find_package(spdlog REQUIRED)
-find_package(SQLite3 REQUIRED)
-
-# The daemon's library: the rig built from its configuration, capture, planning sessions.
-gonio_add_module(NAME daemon
-  SOURCES src/daemon_config.cpp src/image_files.cpp src/input.cpp src/journal.cpp src/placement.cpp src/planning.cpp src/rig.cpp src/rig_reachability.cpp src/rig_views.cpp src/radiometry.cpp
-          src/reconstruction.cpp src/report_plot.cpp src/scan_engine.cpp src/scan_spec.cpp src/surface_uncertainty.cpp src/uncertainty_png.cpp
-  PUBLIC gonio::planner gonio::drivers nlohmann_json::nlohmann_json
-  PRIVATE gonio::gpu PNG::PNG OpenEXR::OpenEXR SQLite::SQLite3 tomlplusplus::tomlplusplus opencv_plot opencv_imgproc opencv_imgcodecs)
-
+# The rig, the daemon's library, the API, and the executables over them.
+add_subdirectory(rig)
+add_subdirectory(daemon)
 add_subdirectory(api)
 
 # gonio: the offline command-line tool (planning, replay, the one-pixel object).

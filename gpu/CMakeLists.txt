@@ -1,5 +1,3 @@
-find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
-find_package(glm REQUIRED)  # the GL matrices (Debian's libglm-dev)
 
 # Shaders stay in their own files; the build embeds them as string constants.
 set(GONIO_SHADERS depth.vert depth.frag reach.comp gain.comp reduce.comp render.vert render.frag)

@@ -1,25 +1,26 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+gonio_add_test(NAME base_tests
+  SOURCES base/base_test.cpp
+  LIBS gonio::base
+  LABELS base)
+
+gonio_add_test(NAME geometry_tests
+  SOURCES geometry/atlas_test.cpp geometry/mesh_corpus_test.cpp geometry/mesh_test.cpp geometry/visibility_test.cpp
+  LIBS gonio::planner
+  LABELS geometry)
+target_compile_definitions(geometry_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus")
+
 gonio_add_test(NAME planner_tests
-  SOURCES
-    planner/atlas_test.cpp
-    planner/brdf_test.cpp
-    planner/evaluator_test.cpp
-    planner/mesh_corpus_test.cpp
-    planner/mesh_test.cpp
-    planner/placement_test.cpp
-    planner/planner_test.cpp
-    planner/uncertainty_test.cpp
-    planner/visibility_test.cpp
+  SOURCES planner/brdf_test.cpp planner/evaluator_test.cpp planner/planner_test.cpp planner/uncertainty_test.cpp
   LIBS gonio::planner
   LABELS planner)
-target_compile_definitions(planner_tests PRIVATE GONIO_FUZZ_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus")
 
 gonio_add_test(NAME fit_tests
-  SOURCES fit/fit_test.cpp fit/resample_test.cpp
-  LIBS gonio::planner
-  LABELS planner)
+  SOURCES fit/fit_test.cpp fit/placement_test.cpp fit/resample_test.cpp
+  LIBS gonio::fit
+  LABELS fit)
 
 # Benchmarks: built with the tests, run by hand (see README), in build/tests/bench/.
 find_package(benchmark REQUIRED)
@@ -34,7 +35,7 @@ endfunction()
 gonio_add_benchmark(planner_bench bench/planner_bench.cpp gonio::planner)
 gonio_add_benchmark(mesh_bench bench/mesh_bench.cpp gonio::planner)
 gonio_add_benchmark(gpu_bench bench/gpu_bench.cpp gonio::gpu)
-gonio_add_benchmark(motion_bench bench/motion_bench.cpp gonio::drivers gonio::sim)
+gonio_add_benchmark(motion_bench bench/motion_bench.cpp gonio::sim)
 target_compile_definitions(motion_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gonio_add_benchmark(capture_bench bench/capture_bench.cpp gonio::sim)
 gonio_add_benchmark(scan_bench bench/scan_bench.cpp gonio::daemon gonio::sim)
@@ -47,7 +48,6 @@ target_compile_definitions(fit_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_
 gonio_add_benchmark(api_bench bench/api_bench.cpp gonio::api gonio::sim)
 target_compile_definitions(api_bench PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-find_package(nlohmann_json 3.10 REQUIRED)
 gonio_add_test(NAME cli_tests
   SOURCES cli/gonio_cli_test.cpp
   LIBS nlohmann_json::nlohmann_json
@@ -61,14 +61,14 @@ gonio_add_test(NAME gpu_tests
   LABELS gpu)
 
 gonio_add_test(NAME motion_tests
-  SOURCES drivers/motion_test.cpp
-  LIBS gonio::drivers gonio::sim
+  SOURCES motion/motion_test.cpp
+  LIBS gonio::sim
   LABELS motion)
 target_compile_definitions(motion_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 gonio_add_test(NAME sim_process_tests
-  SOURCES drivers/sim_process_test.cpp
-  LIBS gonio::drivers nlohmann_json::nlohmann_json
+  SOURCES sim/sim_process_test.cpp
+  LIBS gonio::rig nlohmann_json::nlohmann_json
   LABELS motion
   LOCK gige)
 target_compile_definitions(sim_process_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -85,25 +85,25 @@ gonio_add_test(NAME sim_server_tests
 target_compile_definitions(sim_server_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 gonio_add_test(NAME rtu_tests
-  SOURCES drivers/rtu_test.cpp
-  LIBS gonio::drivers PkgConfig::MODBUS
+  SOURCES motion/rtu_test.cpp
+  LIBS gonio::motion PkgConfig::MODBUS
   LABELS motion)
 
 # The virtual GigE camera listens on loopback's GVCP port: one at a time.
 gonio_add_test(NAME camera_tests
-  SOURCES drivers/camera_test.cpp
-  LIBS gonio::drivers gonio::sim
+  SOURCES imaging/camera_test.cpp
+  LIBS gonio::sim
   LABELS imaging
   LOCK gige)
 
 gonio_add_test(NAME calibration_tests
-  SOURCES drivers/calibration_test.cpp
-  LIBS gonio::drivers opencv_aruco opencv_calib3d opencv_imgproc
+  SOURCES imaging/calibration_test.cpp
+  LIBS gonio::imaging opencv_aruco opencv_calib3d opencv_imgproc
   LABELS imaging)
 
 gonio_add_test(NAME hdr_tests
-  SOURCES drivers/hdr_test.cpp drivers/colour_test.cpp
-  LIBS gonio::drivers
+  SOURCES imaging/hdr_test.cpp imaging/colour_test.cpp
+  LIBS gonio::imaging
   LABELS imaging)
 
 gonio_add_test(NAME virtual_camera_tests
@@ -120,19 +120,19 @@ gonio_add_test(NAME simulated_camera_tests
 target_compile_definitions(simulated_camera_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 gonio_add_test(NAME light_tests
-  SOURCES drivers/light_test.cpp
-  LIBS gonio::drivers
+  SOURCES light/light_test.cpp
+  LIBS gonio::light gonio::motion
   LABELS imaging)
 
 # Under umockdev-run, which presents the USB lamp of usb_lamp.umockdev to libusb and answers its
 # transfers from usb_lamp.ioctl. A transfer that would wait forever is cut off by TIMEOUT.
 find_program(UMOCKDEV_RUN umockdev-run REQUIRED)
-add_executable(usb_umockdev_tests drivers/usb_umockdev_test.cpp)
-target_link_libraries(usb_umockdev_tests PRIVATE gonio::drivers GTest::gtest_main)
+add_executable(usb_umockdev_tests light/usb_umockdev_test.cpp)
+target_link_libraries(usb_umockdev_tests PRIVATE gonio::light GTest::gtest_main)
 gonio_target_warnings(usb_umockdev_tests)
 add_test(NAME UsbLight.UnderUmockdev
-         COMMAND ${UMOCKDEV_RUN} -d ${CMAKE_CURRENT_SOURCE_DIR}/drivers/usb_lamp.umockdev
-                 -i /dev/bus/usb/001/002=${CMAKE_CURRENT_SOURCE_DIR}/drivers/usb_lamp.ioctl
+         COMMAND ${UMOCKDEV_RUN} -d ${CMAKE_CURRENT_SOURCE_DIR}/light/usb_lamp.umockdev
+                 -i /dev/bus/usb/001/002=${CMAKE_CURRENT_SOURCE_DIR}/light/usb_lamp.ioctl
                  -- $<TARGET_FILE:usb_umockdev_tests>)
 set_tests_properties(UsbLight.UnderUmockdev PROPERTIES LABELS imaging TIMEOUT 60)
 if(GONIO_SANITIZE AND NOT GONIO_SANITIZE STREQUAL "thread")
@@ -141,8 +141,8 @@ if(GONIO_SANITIZE AND NOT GONIO_SANITIZE STREQUAL "thread")
 endif()
 
 gonio_add_test(NAME v4l2_tests
-  SOURCES drivers/v4l2_test.cpp
-  LIBS gonio::drivers
+  SOURCES imaging/v4l2_test.cpp
+  LIBS gonio::imaging
   LABELS imaging)
 
 gonio_add_test(NAME materials_tests
@@ -150,15 +150,19 @@ gonio_add_test(NAME materials_tests
   LIBS gonio::sim gonio::gpu
   LABELS imaging)
 
+gonio_add_test(NAME rig_tests
+  SOURCES rig/device_registry_test.cpp rig/rig_reachability_test.cpp
+  LIBS gonio::rig
+  LABELS rig)
+target_compile_definitions(rig_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 gonio_add_test(NAME daemon_tests
-  SOURCES daemon/config_test.cpp daemon/rig_reachability_test.cpp
+  SOURCES daemon/config_test.cpp
   LIBS gonio::daemon
   LABELS daemon)
 target_compile_definitions(daemon_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The scan engine against the simulated gantry in process (it reads the views' EXR and PNG files).
-find_package(OpenEXR REQUIRED)
-find_package(PNG REQUIRED)
 gonio_add_test(NAME scan_engine_tests
   SOURCES daemon/scan_engine_test.cpp
   LIBS gonio::daemon gonio::sim gonio::gpu OpenEXR::OpenEXR PNG::PNG
@@ -174,7 +178,6 @@ target_compile_definitions(fit_scan_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SO
 
 # goniod as a process, killed and restarted (its journal read with SQLite directly). The soak:
 # tests/soak/crash-soak.sh.
-find_package(SQLite3 REQUIRED)
 gonio_add_test(NAME goniod_tests
   SOURCES daemon/goniod_crash_test.cpp
   LIBS gonio::daemon SQLite::SQLite3
@@ -241,7 +244,7 @@ if(GONIO_FUZZ)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
     target_compile_definitions(${name} PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endfunction()
-  gonio_add_fuzz(mesh_fuzz gonio::planner)
+  gonio_add_fuzz(mesh_fuzz gonio::geometry)
   gonio_add_fuzz(rig_config_fuzz gonio::sim)
   gonio_add_fuzz(daemon_config_fuzz gonio::daemon)
   gonio_add_fuzz(views_fuzz gonio::daemon)

@@ -8,13 +8,13 @@
 
 #include <nlohmann/json.hpp>
 
-#include "gonio/daemon/planning.h"
+#include "gonio/daemon/planning_session.h"
 
 namespace gonio::cli {
 
 namespace gd = gonio::drivers;
 
-int run_capture(daemon::Rig& rig, const CaptureOptions& c) {
+int run_capture(rig::Rig& rig, const CaptureOptions& c) {
   const std::string ext = c.out.size() > 4 ? c.out.substr(c.out.size() - 4) : "";
   if (c.hdr ? ext != ".exr" : ext != ".png")
     throw std::invalid_argument(c.hdr ? "--hdr writes radiance: --out must name a .exr file"
@@ -38,7 +38,7 @@ int run_capture(daemon::Rig& rig, const CaptureOptions& c) {
     double mean = 0;
     for (auto v : f.pixels) mean += v;
     mean /= double(std::max<std::size_t>(1, f.pixels.size()));
-    daemon::write_frame_png(c.out, f);  // a mosaic demosaiced; the raw layout goes into the metadata
+    rig::write_frame_png(c.out, f);  // a mosaic demosaiced; the raw layout goes into the metadata
     meta.update({{"width", f.width},
                  {"height", f.height},
                  {"format", gd::to_string(f.format)},
@@ -50,14 +50,14 @@ int run_capture(daemon::Rig& rig, const CaptureOptions& c) {
                  {"light_on", !c.dark},
                  {"mean_value", mean}});
   } else {
-    daemon::HdrSettings hdr;
+    rig::HdrSettings hdr;
     hdr.exposure = exposure;
     if (!config.camera.response.empty()) {
-      hdr.response = daemon::load_response(config.camera.response, config.camera.format);
+      hdr.response = rig::load_response(config.camera.response, config.camera.format);
       meta["response"] = config.camera.response;
     }
-    const daemon::HdrCapture capture = daemon::capture_hdr(rig, hdr);
-    daemon::write_radiance_exr(c.out, capture.image);
+    const rig::HdrCapture capture = rig::capture_hdr(rig, hdr);
+    rig::write_radiance_exr(c.out, capture.image);
     meta.update({{"width", capture.image.width},
                  {"height", capture.image.height},
                  {"exposures_s", capture.exposures},
@@ -73,10 +73,10 @@ int run_capture(daemon::Rig& rig, const CaptureOptions& c) {
   return 0;
 }
 
-int run_response(daemon::Rig& rig, const std::string& out, double exposure) {
+int run_response(rig::Rig& rig, const std::string& out, double exposure) {
   if (out.size() < 5 || out.substr(out.size() - 5) != ".json")
     throw std::invalid_argument("--out must name a .json file");
-  daemon::save_response(rig, out, exposure > 0 ? exposure : rig.config().camera.exposure);
+  rig::save_response(rig, out, exposure > 0 ? exposure : rig.config().camera.exposure);
   std::cout << "wrote " << out << "\n";
   return 0;
 }

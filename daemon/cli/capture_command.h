@@ -1,7 +1,7 @@
 #pragma once
 #include <string>
 
-#include "gonio/daemon/rig.h"
+#include "gonio/rig/rig.h"
 
 namespace gonio::cli {
 
@@ -14,9 +14,9 @@ struct CaptureOptions {
 
 // Writes the image and F.json (exposure, gain, frame id, pose, light). Throws on bad input or
 // a camera or light fault.
-int run_capture(daemon::Rig& rig, const CaptureOptions& options);
+int run_capture(rig::Rig& rig, const CaptureOptions& options);
 
 // Recovers the camera's response curve (see daemon::save_response) into `out`.
-int run_response(daemon::Rig& rig, const std::string& out, double exposure);
+int run_response(rig::Rig& rig, const std::string& out, double exposure);
 
 }  // namespace gonio::cli

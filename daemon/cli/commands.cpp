@@ -16,26 +16,26 @@
 
 #include <nlohmann/json.hpp>
 
-#include "gonio/daemon/image_files.h"
-#include "gonio/daemon/input.h"
-#include "gonio/daemon/planning.h"
+#include "gonio/fit/image_files.h"
+#include "gonio/base/input.h"
+#include "gonio/daemon/planning_session.h"
 #include "gonio/daemon/reconstruction.h"
-#include "gonio/daemon/rig_reachability.h"
-#include "gonio/daemon/uncertainty_png.h"
+#include "gonio/rig/rig_reachability.h"
+#include "gonio/fit/uncertainty_png.h"
 #include "gonio/gpu/gpu_evaluator.h"
 #include "gonio/gpu/renderer.h"
 #include "gonio/planner/brdf.h"
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
 
 namespace gonio::cli {
 
 namespace {
 
-using daemon::read_json_file;
-using daemon::read_vec;
-using daemon::read_views_file;
-using daemon::write_json_file;
+using base::read_json_file;
+using base::read_vec;
+using base::read_views_file;
+using base::write_json_file;
 using nlohmann::json;
 namespace gp = gonio::planner;
 constexpr double kDegree = std::numbers::pi / 180.0;
@@ -52,8 +52,8 @@ auto option(const std::string& flag, Parse parse, const std::string& text) {
 
 gp::UncertaintyOptions uncertainty_options(const std::string& norm, const std::string& continuation) {
   gp::UncertaintyOptions u;
-  u.norm = option("--norm", gp::parse_enum<gp::CovarianceNorm>, norm);
-  u.continuation = option("--continuation", gp::parse_enum<gp::RankContinuation>, continuation);
+  u.norm = option("--norm", base::parse_enum<gp::CovarianceNorm>, norm);
+  u.continuation = option("--continuation", base::parse_enum<gp::RankContinuation>, continuation);
   return u;
 }
 
@@ -78,10 +78,10 @@ std::string triple(const Eigen::Vector3d& v) {
 daemon::PlanningOptions planning_options(const ObjectCommand& c) {
   daemon::PlanningOptions o;
   o.atlas = c.atlas;
-  o.uv = option("--uv", gp::parse_enum<gp::UvSource>, c.uv);
-  o.norm = option("--norm", gp::parse_enum<gp::CovarianceNorm>, c.norm);
-  o.continuation = option("--continuation", gp::parse_enum<gp::RankContinuation>, c.continuation);
-  o.objective = option("--objective", gp::parse_enum<gp::Objective>, c.objective);
+  o.uv = option("--uv", base::parse_enum<geometry::UvSource>, c.uv);
+  o.norm = option("--norm", base::parse_enum<gp::CovarianceNorm>, c.norm);
+  o.continuation = option("--continuation", base::parse_enum<gp::RankContinuation>, c.continuation);
+  o.objective = option("--objective", base::parse_enum<gp::Objective>, c.objective);
   o.beta = parse_numbers(c.beta, "--beta");
   o.distance = c.distance;
   o.fov = c.fov_degrees * kDegree;
@@ -103,18 +103,18 @@ void check(const daemon::PlanningOptions& o) {
 
 std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, daemon::PlanningOptions o) {
   if (c.mesh.empty()) throw std::invalid_argument("--mesh is required");
-  daemon::ObjectSpec spec{c.mesh, c.units, c.up, 0.0, c.radius_mm / 1000.0};
+  geometry::ObjectSpec spec{c.mesh, c.units, c.up, 0.0, c.radius_mm / 1000.0};
   if (auto p = spec.validate())
     throw std::invalid_argument("--" + (p->first == "radius_mm" ? "radius-mm" : p->first) + " " + p->second);
   check(o);
-  daemon::LoadedObject object = daemon::load_object(spec);
+  geometry::LoadedObject object = geometry::load_object(spec);
   std::shared_ptr<const gp::Reachability> reach;
   if (!c.rig.empty()) {
     // The rig decides what is reachable, and how far its camera is in object radii.
     if (object.radius <= 0)
       throw std::invalid_argument("--rig needs the object's size: give --radius-mm for a built-in shape");
     const auto rig = gonio::drivers::RigConfig::load(c.rig);
-    reach = std::make_shared<gonio::daemon::RigReachability>(rig);
+    reach = std::make_shared<gonio::rig::RigReachability>(rig);
     o.distance = rig.camera_radius / object.radius;
     if (!(o.distance > 1.0))
       throw std::invalid_argument("the object (radius " + std::to_string(object.radius * 1000) +
@@ -158,7 +158,7 @@ void finish_object(const ObjectCommand& c, daemon::PlanningSession& s, const std
     for (const auto& r : records) j["views"].push_back(daemon::to_json(r));
     write_json_file(c.json_path, j);
   }
-  if (!c.png_path.empty()) daemon::write_uncertainty_png(c.png_path, s.object().atlas, s.evaluator().field());
+  if (!c.png_path.empty()) fit::write_uncertainty_png(c.png_path, s.object().atlas, s.evaluator().field());
 }
 
 }  // namespace
@@ -169,7 +169,7 @@ int run_plan(const PlanCommand& c) {
   o.strategy = c.strategy;
   o.seed = c.seed;
   o.sphere_points = c.sphere_points;
-  o.refine = option("--refine", gp::parse_enum<gp::Refinement>, c.refine);
+  o.refine = option("--refine", base::parse_enum<gp::Refinement>, c.refine);
   o.refine_evaluations = c.refine_evaluations;
   o.stop_gain = c.stop_gain;
   if (o.strategy == "views") throw std::invalid_argument("--strategy views is gonio replay");
@@ -199,12 +199,12 @@ int run_render(const RenderCommand& c) {
   if (ext != ".png" && ext != ".exr") throw std::invalid_argument("--out must name a .png or .exr file");
   if (!(camera_at.norm() > 1.0)) throw std::invalid_argument("--camera must lie outside the bounding sphere (|p| > 1)");
 
-  gp::AtlasOptions atlas_options;
+  geometry::AtlasOptions atlas_options;
   atlas_options.resolution = c.atlas;
-  atlas_options.uv = option("--uv", gp::parse_enum<gp::UvSource>, c.uv);
-  gp::Mesh mesh = gp::load_mesh_or_builtin(c.mesh);
-  gp::normalise_to_unit_sphere(mesh);
-  const gp::SurfaceAtlas atlas = gp::build_atlas(mesh, atlas_options);
+  atlas_options.uv = option("--uv", base::parse_enum<geometry::UvSource>, c.uv);
+  geometry::Mesh mesh = geometry::load_mesh_or_builtin(c.mesh);
+  geometry::normalise_to_unit_sphere(mesh);
+  const geometry::SurfaceAtlas atlas = geometry::build_atlas(mesh, atlas_options);
 
   const double framing = 2.0 * std::asin(1.0 / camera_at.norm()) * 1.05;
   const double fov = c.fov_degrees > 0 ? c.fov_degrees * kDegree : framing;
@@ -234,7 +234,7 @@ int run_render(const RenderCommand& c) {
     shadow[i] = img.shadow[i];
   }
   if (ext == ".exr") {
-    daemon::write_exr(c.out, img.width, img.height,
+    fit::write_exr(c.out, img.width, img.height,
                       {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
     std::cout << "wrote " << c.out << ": linear radiance (Y, W/(m^2 sr) for the light's intensity) and masks";
   } else {
@@ -242,13 +242,13 @@ int run_render(const RenderCommand& c) {
     std::vector<std::uint16_t> grey(n);
     for (std::size_t i = 0; i < n; ++i)
       grey[i] = static_cast<std::uint16_t>(std::lround(peak > 0 ? 65535.0 * img.radiance[i] / peak : 0.0));
-    daemon::write_png(c.out, img.width, img.height, 1, 16, grey.data());
+    fit::write_png(c.out, img.width, img.height, 1, 16, grey.data());
     const std::string stem = c.out.substr(0, c.out.size() - 4);
     std::vector<std::uint8_t> m(n);
     for (std::size_t i = 0; i < n; ++i) m[i] = img.object[i] ? 255 : 0;
-    daemon::write_png(stem + ".object.png", img.width, img.height, 1, 8, m.data());
+    fit::write_png(stem + ".object.png", img.width, img.height, 1, 8, m.data());
     for (std::size_t i = 0; i < n; ++i) m[i] = img.shadow[i] ? 255 : 0;
-    daemon::write_png(stem + ".shadow.png", img.width, img.height, 1, 8, m.data());
+    fit::write_png(stem + ".shadow.png", img.width, img.height, 1, 8, m.data());
     std::cout << "wrote " << c.out << " (linear, 65535 = " << peak << " W/(m^2 sr)), " << stem << ".object.png, "
               << stem << ".shadow.png";
   }
@@ -302,7 +302,7 @@ int run_pixel(const PixelCommand& c) {
     gp::SearchOptions so;
     so.distance = 2.0;  // any: the one point sits at the origin
     so.sphere_points = c.sphere_points;
-    so.refinement = option("--refine", gp::parse_enum<gp::Refinement>, c.refine);
+    so.refinement = option("--refine", base::parse_enum<gp::Refinement>, c.refine);
     so.refine_evaluations = c.refine_evaluations;
     so.views = c.views;
     so.seed = c.seed;

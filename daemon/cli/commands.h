@@ -7,7 +7,7 @@
 
 #include <Eigen/Core>
 
-#include "gonio/daemon/input.h"
+#include "gonio/base/input.h"
 
 namespace gonio::cli {
 
@@ -116,8 +116,8 @@ int run_replay(const ReplayCommand& c);
 int run_pixel(const PixelCommand& c);
 
 // The strict number readers (parse_number, parse_numbers, unit_direction) are gonio::daemon's.
-using daemon::parse_number;
-using daemon::parse_numbers;
-using daemon::unit_direction;
+using base::parse_number;
+using base::parse_numbers;
+using base::unit_direction;
 
 }  // namespace gonio::cli

@@ -9,14 +9,14 @@
 #include "capture_command.h"
 #include "commands.h"
 
-#include "gonio/daemon/placement.h"
-#include "gonio/daemon/radiometry.h"
+#include "gonio/rig/placement_calibration.h"
+#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/daemon/scan_spec.h"
-#include "gonio/drivers/calibration.h"
-#include "gonio/drivers/camera.h"
-#include "gonio/drivers/gantry.h"
-#include "gonio/drivers/light.h"
-#include "gonio/sim/devices.h"
+#include "gonio/imaging/calibration.h"
+#include "gonio/imaging/camera.h"
+#include "gonio/motion/gantry.h"
+#include "gonio/light/light.h"
+#include "gonio/sim/virtual_devices.h"
 
 namespace gonio::cli {
 
@@ -62,10 +62,10 @@ int print_status(gd::Gantry& g) {
 
 // The object's placement from silhouettes the rig photographs; the spec's own offset and turn
 // are the first guess.
-int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
-  daemon::AroundOptions o;
+int run_placement(rig::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
+  rig::AroundOptions o;
   o.views = c.views;
-  const daemon::PlacementCalibration r = daemon::calibrate_placement(rig, spec.object, o);
+  const rig::PlacementCalibration r = rig::calibrate_placement(rig, spec.object, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
   const auto& p = r.placement;
   std::printf("%zu views: %.2f %% of the silhouettes' pixels disagree with the mesh's (each view:", r.views.size(),
@@ -75,7 +75,7 @@ int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComma
   if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
   if (!p.turn_determined)
     std::printf("the silhouettes are the same at any turn (a shape symmetric about the axis): turn_deg kept\n");
-  const std::string lines = daemon::placement_toml(p);
+  const std::string lines = rig::placement_toml(p);
   std::printf("[object]\n%s", lines.c_str());
   if (!c.out.empty()) {
     std::ofstream out(c.out);
@@ -88,10 +88,10 @@ int run_placement(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComma
 }
 
 // counts_per_radiance from a diffuse reference, written into the camera's calibration.
-int run_radiometry(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
-  daemon::RadiometryOptions o;
+int run_radiometry(rig::Rig& rig, const daemon::ScanSpec& spec, const RigCommand& c) {
+  rig::RadiometryOptions o;
   o.views.views = c.radiometry_views;
-  const daemon::RadiometryCalibration r = daemon::calibrate_radiometry(rig, spec.object, c.albedo, o);
+  const fit::RadiometryCalibration r = rig::calibrate_radiometry(rig, spec.object, c.albedo, o);
   for (const auto& why : r.skipped) std::printf("skipped %s\n", why.c_str());
   std::printf("%zu views, %zu samples: counts_per_radiance %.6g (each view:", r.per_view.size(), r.samples,
               r.counts_per_radiance);
@@ -102,7 +102,7 @@ int run_radiometry(daemon::Rig& rig, const daemon::ScanSpec& spec, const RigComm
   if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
   gd::CameraCalibration calibration = *rig.calibration();  // calibrate_radiometry needed one
   calibration.counts_per_radiance = r.counts_per_radiance;
-  daemon::write_json_file(c.out, daemon::calibration_to_json(calibration));
+  base::write_json_file(c.out, rig::calibration_to_json(calibration));
   std::printf("wrote %s\n", c.out.c_str());
   return 0;
 }
@@ -129,7 +129,7 @@ int run_calibrate(const RigCommand& c) {
       r.used, r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.distortion[0], r.camera.distortion[1],
       r.camera.distortion[2], r.camera.distortion[3], r.camera.distortion[4]);
   std::printf("reprojection error: RMS %.4f px\n", r.rms);
-  daemon::write_json_file(c.out, daemon::calibration_to_json(r.camera));
+  base::write_json_file(c.out, rig::calibration_to_json(r.camera));
   std::printf("wrote %s (counts_per_radiance 0: gonio rig radiometry measures it)\n", c.out.c_str());
   return 0;
 }
@@ -152,8 +152,9 @@ int run_rig(const RigCommand& c) {
       c.config, c.action == "response" ? gd::RigConfig::Files::may_be_made : gd::RigConfig::Files::must_exist);
   if (c.port > 0) config.connection.port = c.port;
   // The virtual camera and light, for a rig file that names them (gonio-sim's, served apart).
-  sim::register_devices(sim::SimConfig::load(c.config));
-  daemon::Rig rig(std::move(config));
+  auto devices = std::make_shared<rig::DeviceRegistry>();
+  sim::add_virtual_devices(*devices, sim::SimConfig::load(c.config));
+  rig::Rig rig(std::move(config), std::move(devices));
   gd::Gantry& g = rig.gantry();
   try {
     g.connect();
@@ -191,7 +192,7 @@ int run_rig(const RigCommand& c) {
     std::cerr << "gonio: fault: " << e.device() << ": " << e.what() << "\n";
     if (e.kind() == gd::DeviceKind::motion) print_status(g);
     return 1;
-  } catch (const gd::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     std::cerr << "gonio: error: " << e.what() << "\n";
     return 1;
   }

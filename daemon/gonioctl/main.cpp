@@ -11,7 +11,7 @@
 #include "gonio/api/ctl.h"
 #include "gonio/api/server.h"
 #include "gonio/daemon/daemon_config.h"
-#include "gonio/daemon/input.h"
+#include "gonio/base/input.h"
 
 namespace ga = gonio::api;
 
@@ -114,8 +114,8 @@ int main(int argc, char** argv) {
     if (*move) {
       json body;
       try {
-        body = {{"camera", gonio::daemon::parse_numbers(camera, "--camera")},
-                {"light", gonio::daemon::parse_numbers(light, "--light")}};
+        body = {{"camera", gonio::base::parse_numbers(camera, "--camera")},
+                {"light", gonio::base::parse_numbers(light, "--light")}};
       } catch (const std::invalid_argument& err) {
         std::cerr << "gonioctl: " << err.what() << "\n";
         return ga::kUsage;

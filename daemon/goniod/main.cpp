@@ -15,7 +15,7 @@
 #include "gonio/api/server.h"
 #include "gonio/api/service.h"
 #include "gonio/daemon/daemon_config.h"
-#include "gonio/daemon/log.h"
+#include "gonio/base/log.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/sim/in_process.h"
@@ -78,8 +78,8 @@ int main(int argc, char** argv) {
 
   try {
     gdm::DaemonConfig config = config_path.empty() ? gdm::DaemonConfig{} : gdm::DaemonConfig::load(config_path);
-    gdm::set_log_level(log_level.empty() ? config.log_level : log_level);
-    auto log = gdm::logger("goniod");
+    gonio::base::set_log_level(log_level.empty() ? config.log_level : log_level);
+    auto log = gonio::base::logger("goniod");
     if (!rig_path.empty()) config.rig = rig_path;
     if (config.rig.empty()) {
       if (!sim)
@@ -98,7 +98,7 @@ int main(int argc, char** argv) {
         simulator.scene.up = spec->object.up;
         simulator.scene.turn = spec->object.turn;
         simulator.scene.offset = spec->object.offset;
-        if (const double r = gdm::load_object(spec->object).radius; r > 0) simulator.scene.radius = r;
+        if (const double r = gonio::geometry::load_object(spec->object).radius; r > 0) simulator.scene.radius = r;
       }
       simulated = std::make_unique<gonio::sim::InProcessSim>(rig, simulator,
                                                              time_scale > 0 ? time_scale : config.sim_time_scale);
@@ -124,7 +124,8 @@ int main(int argc, char** argv) {
     };
     gonio::api::EventBus bus(static_cast<std::size_t>(config.api.event_window));  // outlives the engine that feeds it
     gonio::api::publish_engine_events(bus, options);
-    gdm::ScanEngine engine(std::make_unique<gdm::Rig>(rig), options);
+    auto devices = simulated ? simulated->devices() : std::make_shared<const gonio::rig::DeviceRegistry>();
+    gdm::ScanEngine engine(std::make_unique<gonio::rig::Rig>(rig, std::move(devices)), options);
     log->info("state directory {}", dir.string());
 
     gonio::api::ServerOptions api;

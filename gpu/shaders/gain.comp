@@ -85,7 +85,7 @@ double pick(dvec4 v, int i) {
 double sum4(dvec4 v) { return (v.x + v.y) + (v.z + v.w); }
 
 // Offset above a[start] of the smallest eigenvalue of diag(a) + rho y y^T restricted to
-// entries start..3 (see smallest_root_offset in planner/src/uncertainty.cpp).
+// entries start..3 (see smallest_root_offset in planner/planner/src/uncertainty.cpp).
 double root_offset(dvec4 a, dvec4 y2, int start, double rho) {
   double w = rho * pick(y2, start);
   if (!(w > 0.0lf)) return 0.0lf;
@@ -121,7 +121,7 @@ double texel_gain(int i, dvec3 camera, dvec3 light) {
   double co = dot(wo, n), ci = dot(wi, n);
   if (!(co > cos_max && ci > cos_max)) return 0.0lf;
   dvec4 beta = betas[i];
-  // Lafortune gradient (planner/src/brdf.cpp). The model is isotropic, so the tangential part
+  // Lafortune gradient (planner/planner/src/brdf.cpp). The model is isotropic, so the tangential part
   // wi.x wo.x + wi.y wo.y of the local frame is wi.wo - cos(theta_i) cos(theta_o).
   double sxy = dot(wi, wo) - ci * co, sz = ci * co;
   double base = beta.y * sxy + beta.z * sz;

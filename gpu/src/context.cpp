@@ -14,7 +14,7 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include "gl.h"
-#include "gonio/planner/visibility.h"
+#include "gonio/geometry/visibility.h"
 #include "projection.h"
 
 namespace gonio::gpu {
@@ -218,7 +218,7 @@ void aim_depth_program(const Program& depth, const Eigen::Vector3d& eye) {
   const double d = eye.norm();
   if (!(d > 1.0 + 1e-9) || !std::isfinite(d))
     throw std::invalid_argument("a camera or light position lies inside the object's bounding sphere");
-  const planner::LookAt view(eye);
+  const geometry::LookAt view(eye);
   Eigen::Matrix3d rows;
   rows << view.right.transpose(), view.up.transpose(), view.forward.transpose();
   // The image frames the unit sphere: a half-angle whose tangent is 1 / sqrt(d^2 - 1), over NDC's [-1, 1].

@@ -30,8 +30,8 @@ constexpr int kGainGroup = 32 * 32;  // texels per workgroup of gain.comp: 32 wo
 constexpr std::size_t kReachBudgetBytes = std::size_t(128) << 20;
 constexpr std::size_t kPartialsBudgetBytes = std::size_t(64) << 20;
 
-using Key = gp::PositionKey;
-using KeyHash = gp::PositionKeyHash;
+using Key = geometry::PositionKey;
+using KeyHash = geometry::PositionKeyHash;
 Key key_of(const Eigen::Vector3d& p) {
   return Key(p);
 }
@@ -44,7 +44,7 @@ class GpuEvaluator final : public gp::Evaluator {
         o_(o),
         field_(s_.texels.size(), s_.model->parameter_count(), o.uncertainty),
         texels_(static_cast<int>(s_.texels.size())),
-        words64_(gp::texel_words(s_.texels.size())),
+        words64_(geometry::texel_words(s_.texels.size())),
         words_(static_cast<int>(2 * words64_)),
         groups_((texels_ + kGainGroup - 1) / kGainGroup),
         depth_resolution_(s_.depth.resolution) {
@@ -111,7 +111,7 @@ class GpuEvaluator final : public gp::Evaluator {
   void commit(const gp::View& view) override {
     const int cam = slot_for(view.camera, {});
     const int light = slot_for(view.light, {key_of(view.camera)});
-    const gp::TexelBits seen = read_reach(cam, true), lit = read_reach(light, false);
+    const geometry::TexelBits seen = read_reach(cam, true), lit = read_reach(light, false);
     gp::for_each_sample(s_, view, seen, lit, std::cos(o_.uncertainty.max_angle), 0, words64_,
                         [&](std::size_t i, const double* g, double w) { field_.add_sample(i, g, w); });
     upload_state();
@@ -265,8 +265,8 @@ class GpuEvaluator final : public gp::Evaluator {
   }
 
   // Bits of the slot's `seen` (camera) or `lit` (light) words, in the CPU's layout.
-  gp::TexelBits read_reach(int slot, bool seen) {
-    gp::TexelBits bits(words64_, 0);
+  geometry::TexelBits read_reach(int slot, bool seen) {
+    geometry::TexelBits bits(words64_, 0);
     const GLintptr offset = static_cast<GLintptr>((std::size_t(slot) * 2 * words_ + (seen ? words_ : 0)) * 4);
     glGetNamedBufferSubData(reach_.get(), offset, static_cast<GLsizeiptr>(words_ * 4), bits.data());
     check_gl("reading a position's reach");

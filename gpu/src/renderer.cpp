@@ -7,7 +7,7 @@
 #include <Eigen/Geometry>
 
 #include "gl.h"
-#include "gonio/planner/visibility.h"
+#include "gonio/geometry/visibility.h"
 #include "gonio_shaders.h"
 #include "projection.h"
 
@@ -58,7 +58,7 @@ struct Renderer::Impl {
   }
 };
 
-Renderer::Renderer(const planner::Mesh& mesh, const planner::SurfaceAtlas& atlas) : impl_(std::make_unique<Impl>()) {
+Renderer::Renderer(const geometry::Mesh& mesh, const geometry::SurfaceAtlas& atlas) : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
   if (atlas.corner_uv.size() != 3 * mesh.triangles.size())
     throw std::invalid_argument("the atlas was not made for this mesh");

@@ -72,7 +72,7 @@ std::array<double, 4> SceneMaterial::at(const Eigen::Vector3d& p) const {
   return named(name).beta;
 }
 
-std::vector<float> parameter_map(const planner::SurfaceAtlas& atlas, const SceneMaterial& material) {
+std::vector<float> parameter_map(const geometry::SurfaceAtlas& atlas, const SceneMaterial& material) {
   const int R = atlas.resolution;
   std::vector<float> map(static_cast<std::size_t>(R) * R * 4, 0.0f);
   for (const auto& t : atlas.texels) {

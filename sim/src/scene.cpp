@@ -1,7 +1,7 @@
 #include "gonio/sim/scene.h"
 
 #include "gonio/gpu/renderer.h"
-#include "gonio/planner/atlas.h"
+#include "gonio/geometry/atlas.h"
 #include "gonio/sim/materials.h"
 
 namespace gonio::sim {
@@ -14,10 +14,10 @@ struct Scene::Impl {
 Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   impl_->sim = sim;
   const SceneConfig& scene = sim.scene;
-  planner::Mesh mesh = planner::load_mesh_or_builtin(scene.mesh);
-  planner::orient_mesh(mesh, planner::parse_enum<planner::UpAxis>(scene.up), scene.turn);
-  planner::normalise_to_unit_sphere(mesh);
-  const auto atlas = planner::build_atlas(mesh, {.resolution = 256});
+  geometry::Mesh mesh = geometry::load_mesh_or_builtin(scene.mesh);
+  geometry::orient_mesh(mesh, base::parse_enum<geometry::UpAxis>(scene.up), scene.turn);
+  geometry::normalise_to_unit_sphere(mesh);
+  const auto atlas = geometry::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);
   impl_->renderer->set_parameters(
       parameter_map(atlas, SceneMaterial(scene.material, scene.numbers, scene.material_seed)));
@@ -31,7 +31,7 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
   // The rig works in metres, the renderer in bounding-sphere radii: scale the intensity so the
   // inverse-square falloff is the one in metres.
   const double R = sim.scene.radius;
-  const planner::ObjectFrame frame{R, sim.scene.offset};  // the camera aims at the rig's centre, not the object's
+  const geometry::ObjectFrame frame{R, sim.scene.offset};  // the camera aims at the rig's centre, not the object's
   const auto intrinsics =
       gpu::PinholeCamera::looking_at(pose.camera_in_object, sim.camera_fov, width, height);  // posed below
   const auto view = frame.camera(intrinsics, pose.camera_in_object);

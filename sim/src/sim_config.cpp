@@ -5,18 +5,18 @@
 #include <sstream>
 #include <system_error>
 
-#include "gonio/drivers/config_table.h"
+#include "gonio/base/config_table.h"
 #include "gonio/sim/materials.h"
 
 namespace gonio::sim {
 
 namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
-using drivers::config::Table;
+using base::config::Table;
 }  // namespace
 
 SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
-  const toml::table root = drivers::config::parse(text, file);
+  const toml::table root = base::config::parse(text, file);
   SimConfig c;
   // The simulated lamp is as bright as the rig's [light] says it is, unless [sim] says otherwise.
   if (const toml::node* light = root.get("light"); light && light->is_table())
@@ -74,7 +74,7 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
 }
 
 SimConfig SimConfig::load(const std::filesystem::path& path) {
-  return parse(drivers::config::read_file(path, "rig configuration"), path.string());
+  return parse(base::config::read_file(path, "rig configuration"), path.string());
 }
 
 }  // namespace gonio::sim

@@ -21,7 +21,7 @@
 #include <stdexcept>
 #include <thread>
 
-#include "gonio/drivers/log.h"
+#include "gonio/base/log.h"
 
 namespace gonio::sim {
 
@@ -228,7 +228,7 @@ struct Axis {
 struct SimServer::Impl {
   drivers::RigConfig rig;
   SimOptions o;
-  std::shared_ptr<spdlog::logger> log = drivers::logger("sim");
+  std::shared_ptr<spdlog::logger> log = base::logger("sim");
   int listen_fd = -1, port = 0;
   std::vector<Connection> clients;  // the serving thread's alone
   std::vector<Axis> axes;

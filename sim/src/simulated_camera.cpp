@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "gonio/sim/devices.h"
+#include "gonio/sim/virtual_devices.h"
 #include "gonio/sim/virtual_camera.h"
 #include "gonio/sim/virtual_gige_camera.h"
 

@@ -129,7 +129,7 @@ struct Harness {
     gdm::ReconstructionOptions fit;  // goniod's fit after each view, on a small atlas
     fit.atlas = kFitAtlas;
     o.processor = gdm::make_fit_processor(o.state_dir, fit);
-    engine = std::make_unique<gdm::ScanEngine>(std::make_unique<gdm::Rig>(sim.rig()), std::move(o));
+    engine = std::make_unique<gdm::ScanEngine>(std::make_unique<rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     ServerOptions s;
     s.config = std::move(config);
     s.config.port = 0;

@@ -11,7 +11,7 @@
 
 #include "../small_disk.h"
 #include "api_harness.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 
 namespace gonio::api::test {
 namespace {
@@ -343,7 +343,7 @@ TEST(Api, ANonLoopbackBindWithoutATokenFileIsRefusedAtLoad) {
   try {
     gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\n", "goniod.toml");
     FAIL() << "accepted";
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     EXPECT_TRUE(
         Contains(e.what(), "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs token_file"))
         << e.what();
@@ -357,13 +357,13 @@ TEST(Api, ANonLoopbackBindWithoutATokenFileIsRefusedAtLoad) {
   try {
     gdm::DaemonConfig::parse("[api]\nport = 7341\nthreds = 4\n", "goniod.toml");
     FAIL() << "accepted";
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "goniod.toml:3: api.threds: unknown key")) << e.what();
   }
   try {
     gdm::DaemonConfig::parse("[api]\nthreads = 4\nmax_event_clients = 4\n", "goniod.toml");
     FAIL() << "accepted";
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "goniod.toml:3: api.max_event_clients: must be fewer than threads (4)")) << e.what();
   }
   const auto bundled = gdm::DaemonConfig::load(GONIO_SOURCE_DIR "/config/goniod.toml");

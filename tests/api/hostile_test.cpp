@@ -19,7 +19,7 @@
 #include <random>
 
 #include "api_harness.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 
 namespace gonio::api::test {
 namespace {

@@ -69,7 +69,7 @@ TEST(GoniodService, ReadyOnlyOnceTheRigsStateIsKnown) {
   TempDir d;
   gdm::EngineOptions o;
   o.state_dir = d.path / "state";
-  gdm::ScanEngine unanswered(std::make_unique<gdm::Rig>(silent), std::move(o));
+  gdm::ScanEngine unanswered(std::make_unique<rig::Rig>(silent, h.sim.devices()), std::move(o));
   const std::string why = unanswered.why_rig_unknown();
   EXPECT_TRUE(Contains(why, "the rig does not answer")) << why;
 

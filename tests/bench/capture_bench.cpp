@@ -8,7 +8,7 @@
 
 #include <unistd.h>
 
-#include "gonio/drivers/camera.h"
+#include "gonio/imaging/camera.h"
 #include "gonio/sim/virtual_camera.h"
 #include "gonio/sim/virtual_gige_camera.h"
 

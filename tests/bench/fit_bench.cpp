@@ -36,7 +36,7 @@ const fs::path& scanned() {
     gonio::sim::InProcessSim sim(GONIO_SOURCE_DIR "/config/sim.toml", 40.0);
     gdm::EngineOptions o;
     o.state_dir = state;
-    gdm::ScanEngine engine(std::make_unique<gdm::Rig>(sim.rig()), std::move(o));
+    gdm::ScanEngine engine(std::make_unique<gonio::rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     const std::string id = engine.create(kSpec);
     engine.start(id);
     engine.wait_idle();

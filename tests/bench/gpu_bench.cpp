@@ -11,7 +11,7 @@
 #include "gonio/gpu/context.h"
 #include "gonio/gpu/gpu_evaluator.h"
 #include "gonio/planner/brdf.h"
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
 
 namespace gp = gonio::planner;
@@ -33,7 +33,7 @@ void warm_up(gp::Evaluator& ev, int views) {
 
 // Arguments: atlas resolution, 1 = GPU / 0 = CPU. 2256 pairs of 48 positions, reach cached.
 void BM_Candidates(benchmark::State& state) {
-  gp::AtlasOptions atlas;
+  gonio::geometry::AtlasOptions atlas;
   atlas.resolution = static_cast<int>(state.range(0));
   const auto o = gp::prepare_object(kDuck, atlas, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta);
   std::unique_ptr<gp::Evaluator> ev;
@@ -67,7 +67,7 @@ BENCHMARK(BM_Candidates)
 
 // One planned view on the GPU: 2256 pairs + 100 Nelder-Mead evaluations.
 void BM_PlannedViewGpu(benchmark::State& state) {
-  gp::AtlasOptions atlas;
+  gonio::geometry::AtlasOptions atlas;
   atlas.resolution = static_cast<int>(state.range(0));
   const auto o = gp::prepare_object(kDuck, atlas, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta);
   std::unique_ptr<gp::Evaluator> ev;

@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "gonio/planner/brdf.h"
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
 
 namespace gp = gonio::planner;
@@ -47,8 +47,8 @@ double peak_mib() {
 }
 
 // Each triangle into four through its edges' midpoints, shared between neighbours.
-gp::Mesh subdivide(const gp::Mesh& in) {
-  gp::Mesh out;
+gonio::geometry::Mesh subdivide(const gonio::geometry::Mesh& in) {
+  gonio::geometry::Mesh out;
   out.positions = in.positions;
   std::unordered_map<std::uint64_t, int> midpoint;
   midpoint.reserve(in.triangles.size() * 2);
@@ -69,7 +69,7 @@ gp::Mesh subdivide(const gp::Mesh& in) {
   return out;
 }
 
-void write_binary_ply(const gp::Mesh& m, const std::filesystem::path& path) {
+void write_binary_ply(const gonio::geometry::Mesh& m, const std::filesystem::path& path) {
   std::ofstream f(path, std::ios::binary);
   f << "ply\nformat binary_little_endian 1.0\nelement vertex " << m.positions.size()
     << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << m.triangles.size()
@@ -86,13 +86,13 @@ void write_binary_ply(const gp::Mesh& m, const std::filesystem::path& path) {
   if (!f) throw std::runtime_error("could not write " + path.string());
 }
 
-gp::Mesh load_bunny() {
+gonio::geometry::Mesh load_bunny() {
   if (!std::filesystem::exists(kBunny)) {
     std::fprintf(stderr, "no %s: install Debian's opencv-doc (.ci/install-deps)\n", kBunny);
     std::exit(2);
   }
-  gp::Mesh m = gp::load_mesh(kBunny);
-  gp::orient_mesh(m, gp::UpAxis::y, 0.0);  // the Stanford scan has y up
+  gonio::geometry::Mesh m = gonio::geometry::load_mesh(kBunny);
+  gonio::geometry::orient_mesh(m, gonio::geometry::UpAxis::y, 0.0);  // the Stanford scan has y up
   return m;
 }
 
@@ -111,16 +111,16 @@ int run_case(int subdivisions, int resolution, gp::VisibilityMethod visibility) 
   std::filesystem::path made;
   if (subdivisions > 0) {
     // Made before the clock starts: loading the file is what is timed.
-    gp::Mesh m = load_bunny();
+    gonio::geometry::Mesh m = load_bunny();
     for (int k = 0; k < subdivisions; ++k) m = subdivide(m);
     made = std::filesystem::temp_directory_path() / ("gonio-mesh-bench-" + std::to_string(::getpid()) + ".ply");
     write_binary_ply(m, made);
   }
   const double peak_before = peak_mib();
   const auto t0 = std::chrono::steady_clock::now();
-  gp::Mesh mesh = subdivisions > 0 ? gp::load_mesh(made) : load_bunny();
+  gonio::geometry::Mesh mesh = subdivisions > 0 ? gonio::geometry::load_mesh(made) : load_bunny();
   if (subdivisions > 0) {
-    gp::orient_mesh(mesh, gp::UpAxis::y, 0.0);
+    gonio::geometry::orient_mesh(mesh, gonio::geometry::UpAxis::y, 0.0);
     std::filesystem::remove(made);
   }
   const double t_load = seconds_since(t0);
@@ -167,7 +167,7 @@ struct Outcome {
 };
 
 // The state after replaying `views` on the mesh with the given visibility.
-Outcome judge(const gp::Mesh& mesh, gp::VisibilityMethod visibility, const std::vector<gp::View>& views) {
+Outcome judge(const gonio::geometry::Mesh& mesh, gp::VisibilityMethod visibility, const std::vector<gp::View>& views) {
   const gp::PreparedObject o =
       gp::prepare_object(mesh, {.resolution = 128}, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta, visibility);
   auto ev = gp::make_cpu_evaluator(o.surface, {});
@@ -176,7 +176,7 @@ Outcome judge(const gp::Mesh& mesh, gp::VisibilityMethod visibility, const std::
 }
 
 // 20 planned views on the mesh with the given visibility.
-std::vector<gp::View> plan_20(const gp::Mesh& mesh, gp::VisibilityMethod visibility, std::uint64_t seed) {
+std::vector<gp::View> plan_20(const gonio::geometry::Mesh& mesh, gp::VisibilityMethod visibility, std::uint64_t seed) {
   const gp::PreparedObject o =
       gp::prepare_object(mesh, {.resolution = 128}, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta, visibility);
   auto ev = gp::make_cpu_evaluator(o.surface, {});
@@ -191,9 +191,9 @@ std::vector<gp::View> plan_20(const gp::Mesh& mesh, gp::VisibilityMethod visibil
 
 // Views planned with depth maps and with rays, each judged under both.
 int run_quality(int seeds) {
-  gp::Mesh duck = gp::load_mesh(kDuck);
-  gp::orient_mesh(duck, gp::UpAxis::y, 0.0);
-  const std::pair<const char*, gp::Mesh> meshes[] = {{"bunny", load_bunny()}, {"duck", std::move(duck)}};
+  gonio::geometry::Mesh duck = gonio::geometry::load_mesh(kDuck);
+  gonio::geometry::orient_mesh(duck, gonio::geometry::UpAxis::y, 0.0);
+  const std::pair<const char*, gonio::geometry::Mesh> meshes[] = {{"bunny", load_bunny()}, {"duck", std::move(duck)}};
   using V = gp::VisibilityMethod;
   std::printf("20 planned views at 128²: mean rank / median log10 U, judged under rays | under depth maps\n");
   for (const auto& [name, mesh] : meshes)

@@ -8,7 +8,7 @@
 #include <chrono>
 #include <numbers>
 
-#include "gonio/drivers/gantry.h"
+#include "gonio/motion/gantry.h"
 #include "gonio/sim/sim_server.h"
 
 namespace gd = gonio::drivers;

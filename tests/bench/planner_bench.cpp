@@ -9,7 +9,7 @@
 #include <memory>
 
 #include "gonio/planner/brdf.h"
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
 
 namespace gp = gonio::planner;
@@ -26,7 +26,7 @@ struct Setup {
 
 Setup make_setup(int resolution, int warm_views) {
   Setup s;
-  gp::AtlasOptions atlas;
+  gonio::geometry::AtlasOptions atlas;
   atlas.resolution = resolution;
   s.object = gp::prepare_object(kDuck, atlas, std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta);
   s.evaluator = gp::make_cpu_evaluator(s.object.surface, {});

@@ -46,7 +46,7 @@ void BM_Scan(benchmark::State& state) {
                   r.plan_seconds, r.move_seconds, r.capture_seconds, r.planner_wait_seconds);
       std::fflush(stdout);
     };
-    gdm::ScanEngine engine(std::make_unique<gdm::Rig>(sim.rig()), options);
+    gdm::ScanEngine engine(std::make_unique<gonio::rig::Rig>(sim.rig(), sim.devices()), options);
     const std::string id = engine.create(kSpec, "scan_bench");
     const auto started = std::chrono::steady_clock::now();
     engine.start(id);

@@ -16,9 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "gonio/daemon/planning.h"
-#include "gonio/daemon/rig_reachability.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/daemon/planning_session.h"
+#include "gonio/rig/rig_reachability.h"
+#include "gonio/device/rig_config.h"
 
 namespace gd = gonio::daemon;
 namespace gp = gonio::planner;
@@ -44,11 +44,11 @@ int main(int argc, char** argv) {
     return 2;
   }
   const auto rig = gonio::drivers::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  auto reach = std::make_shared<gd::RigReachability>(rig);
+  auto reach = std::make_shared<gonio::rig::RigReachability>(rig);
   gonio::drivers::Joints home;
   for (const auto& a : rig.axes) home[a.role] = a.home_position;
-  auto motion = std::make_shared<gd::RigMotionTime>(reach, home, capture);
-  const gd::LoadedObject object = gd::load_object({.mesh = kBunny, .units = "m", .up = "y"});
+  auto motion = std::make_shared<gonio::rig::RigMotionTime>(reach, home, capture);
+  const gonio::geometry::LoadedObject object = gonio::geometry::load_object({.mesh = kBunny, .units = "m", .up = "y"});
 
   std::printf("bunny, 128² atlas, sim rig, %.2f s per capture: views / seconds to full rank on 10 %%, 25 %%, 50 %%\n",
               capture);

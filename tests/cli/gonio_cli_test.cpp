@@ -10,7 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "../planner/test_support.h"
+#include "../test_support.h"
 
 namespace {
 

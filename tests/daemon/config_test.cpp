@@ -5,12 +5,12 @@
 
 #include <numbers>
 
-#include "../planner/test_support.h"
+#include "../test_support.h"
 #include "gonio/daemon/daemon_config.h"
-#include "gonio/daemon/placement.h"
-#include "gonio/daemon/radiometry.h"
+#include "gonio/rig/placement_calibration.h"
+#include "gonio/fit/radiometry.h"
 #include "gonio/daemon/scan_spec.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 
 namespace gonio::daemon {
 namespace {
@@ -21,7 +21,7 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 std::string refusal(const std::string& text) {
   try {
     ScanSpec::parse(text, "s.toml");
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     return e.what();
   }
   return "accepted";
@@ -54,7 +54,7 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   try {
     ScanSpec::parse("[object]\nmesh = \"torus\"\n[capture]\nhdr_frames = 13\nhdr_extend = 3\n", "x.toml");
     FAIL() << "13 frames and 3 more accepted";
-  } catch (const gonio::drivers::ConfigError& e) {
+  } catch (const gonio::base::ConfigError& e) {
     EXPECT_STREQ(e.what(), "x.toml:5: capture.hdr_extend: 3 is out of range [0, 2]");
   }
   EXPECT_EQ(d.capture.step, s.capture.step);
@@ -117,7 +117,7 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
   try {
     DaemonConfig::parse("rig = \"a\"\nevaluator = \"tpu\"\n", "g.toml");
     FAIL();
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "g.toml:2: evaluator: must be cpu, gpu or auto, not 'tpu'")) << e.what();
   }
   for (auto load :
@@ -126,7 +126,7 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
     try {
       load();
       FAIL() << "read a file that does not exist";
-    } catch (const drivers::ConfigError& e) {
+    } catch (const base::ConfigError& e) {
       EXPECT_TRUE(Contains(e.what(), "cannot read the ")) << e.what();
       EXPECT_TRUE(Contains(e.what(), " '/no/such/goniod.toml'")) << e.what();
     }
@@ -134,7 +134,7 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
   try {
     DaemonConfig::parse("port = 8080\n", "g.toml");
     FAIL();
-  } catch (const drivers::ConfigError& e) {
+  } catch (const base::ConfigError& e) {
     EXPECT_TRUE(Contains(e.what(), "g.toml:1: port: unknown key")) << e.what();
   }
 }
@@ -146,21 +146,21 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
 // says, whether the spec gives its size or its file's units do.
 TEST(Placement, TheMeshAtATurnIsTheScansOwn) {
   for (double radius : {0.0, 0.15}) {
-    gonio::daemon::ObjectSpec spec;
+    gonio::geometry::ObjectSpec spec;
     spec.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
     spec.units = "cm";
     spec.up = "y";
     spec.radius = radius;
-    const auto mesh_at_turn = gonio::daemon::mesh_at_turn(spec);
+    const auto mesh_at_turn = gonio::rig::mesh_at_turn(spec);
     for (double turn : {0.0, 0.7, -2.0}) {
       spec.turn = turn;
-      const gonio::daemon::LoadedObject loaded = gonio::daemon::load_object(spec);
-      const gonio::planner::Mesh m = mesh_at_turn(turn);
+      const gonio::geometry::LoadedObject loaded = gonio::geometry::load_object(spec);
+      const gonio::geometry::Mesh m = mesh_at_turn(turn);
       double extent = 0.0;
       for (const auto& p : m.positions) extent = std::max(extent, p.norm());
       EXPECT_NEAR(extent, loaded.radius, 1e-12 * loaded.radius) << radius << " " << turn;
-      gonio::planner::Mesh turned = loaded.mesh;
-      gonio::planner::normalise_to_unit_sphere(turned);
+      gonio::geometry::Mesh turned = loaded.mesh;
+      gonio::geometry::normalise_to_unit_sphere(turned);
       ASSERT_EQ(turned.positions.size(), m.positions.size());
       EXPECT_LT((turned.positions[7] * loaded.radius - m.positions[7]).norm(), 1e-12) << radius << " " << turn;
     }
@@ -174,16 +174,16 @@ TEST(Placement, TheLightStandsTheSeparationApartAtAnyElevation) {
   };
   for (double e : {0.0, 0.26, 0.70, 1.2})
     for (double sep : {0.05, 0.2, 0.35}) {
-      const double d = gonio::daemon::azimuth_apart(sep, e);
+      const double d = gonio::rig::azimuth_apart(sep, e);
       ASSERT_TRUE(std::isfinite(d)) << e << " " << sep;
       EXPECT_NEAR(std::acos(along(0.3, e).dot(along(0.3 + d, e))), sep, 1e-9) << e << " " << sep;
     }
-  EXPECT_TRUE(std::isnan(gonio::daemon::azimuth_apart(0.5, 1.5)));  // near the pole nothing is 29 degrees away at 86
+  EXPECT_TRUE(std::isnan(gonio::rig::azimuth_apart(0.5, 1.5)));  // near the pole nothing is 29 degrees away at 86
 }
 
 // The scale is the weighted median of value x pi / albedo; views that disagree are reported.
 TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
-  using gonio::planner::Sample;
+  using gonio::fit::Sample;
   auto view = [](std::initializer_list<std::pair<float, float>> values) {
     std::vector<Sample> v;
     for (auto [value, weight] : values) {
@@ -195,7 +195,7 @@ TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
     return v;
   };
   const double albedo = 0.5, k = albedo / std::numbers::pi;  // value = scale * albedo / pi
-  const auto c = gonio::daemon::radiometric_scale(
+  const auto c = gonio::fit::radiometric_scale(
       {view({{float(100 * k), 1}, {float(101 * k), 1}, {float(1000 * k), 0.1f}}), view({{float(100.5 * k), 2}})}, 1,
       albedo);
   EXPECT_NEAR(c.counts_per_radiance, 100.5, 1e-3);
@@ -204,10 +204,10 @@ TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
   EXPECT_EQ(c.samples, 4u);
   EXPECT_EQ(c.warning, "");
   const auto apart =
-      gonio::daemon::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
+      gonio::fit::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
   EXPECT_EQ(apart.warning,
             "the views disagree by 10.0 % (100 to 110): is the reference diffuse, and where its [object] says?");
-  EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 0.0), std::invalid_argument);
-  EXPECT_THROW(gonio::daemon::radiometric_scale({view({{1.0f, 1}})}, 1, 1.2), std::invalid_argument);
-  EXPECT_THROW(gonio::daemon::radiometric_scale({{}, {}}, 1, 0.5), std::invalid_argument);
+  EXPECT_THROW(gonio::fit::radiometric_scale({view({{1.0f, 1}})}, 1, 0.0), std::invalid_argument);
+  EXPECT_THROW(gonio::fit::radiometric_scale({view({{1.0f, 1}})}, 1, 1.2), std::invalid_argument);
+  EXPECT_THROW(gonio::fit::radiometric_scale({{}, {}}, 1, 0.5), std::invalid_argument);
 }

@@ -41,8 +41,8 @@
 
 #include "../small_disk.h"
 #include "../temp_dir.h"
-#include "gonio/daemon/rig_reachability.h"
-#include "gonio/drivers/gantry.h"
+#include "gonio/rig/rig_reachability.h"
+#include "gonio/motion/gantry.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/scene.h"
@@ -184,7 +184,7 @@ struct Harness {
     o.state_dir = state_dir;
     o.on_state = [this](const ScanInfo& i) { rec.on_state(i); };
     o.on_view = [this](const ViewReport& r) { rec.on_view(r); };
-    engine = std::make_unique<ScanEngine>(std::make_unique<Rig>(sim.rig()), std::move(o));
+    engine = std::make_unique<ScanEngine>(std::make_unique<rig::Rig>(sim.rig(), sim.devices()), std::move(o));
   }
   fs::path state_dir;
   // The gate is opened before the engine stops, whatever a failed assertion left behind.
@@ -418,8 +418,8 @@ TEST(ScanEngine, EndToEnd) {
     EXPECT_EQ(r.at("width").get<int>(), rig.camera.width);
     EXPECT_EQ(r.at("height").get<int>(), rig.camera.height);
     EXPECT_GT(r.at("valid_fraction").get<double>(), 0.1) << k;
-    const gd::Joints planned = joints_from_json(r.at("joints_deg")),
-                     reached = joints_from_json(r.at("reached_joints_deg"));
+    const gd::Joints planned = rig::joints_from_json(r.at("joints_deg")),
+                     reached = rig::joints_from_json(r.at("reached_joints_deg"));
     for (gd::AxisRole role : roles) {
       const gd::AxisConfig& a = rig.axis(role);
       EXPECT_GE(reached[role], a.soft_min) << k << " " << a.name;
@@ -442,7 +442,7 @@ TEST(ScanEngine, EndToEnd) {
   gonio::sim::Scene scene(h.sim.sim());
   const gd::GantryKinematics kin(rig);
   auto render = [&](int k) {
-    return scene.radiance(kin.forward(joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,
+    return scene.radiance(kin.forward(rig::joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,
                           rig.camera.height);
   };
   // Each view against itself, and against the view whose joints lie farthest from its own. The
@@ -475,11 +475,11 @@ TEST(ScanEngine, EndToEnd) {
     }
     ASSERT_GT(n_object, 5000) << k;
     ASSERT_GT(n_unclipped, 5000) << k;
-    const gd::Joints mine = joints_from_json(rows[k].record.at("reached_joints_deg"));
+    const gd::Joints mine = rig::joints_from_json(rows[k].record.at("reached_joints_deg"));
     int other = -1;
     double farthest = 0;
     for (int m = 0; m < 12; ++m) {
-      const gd::Joints j = joints_from_json(rows[m].record.at("reached_joints_deg"));
+      const gd::Joints j = rig::joints_from_json(rows[m].record.at("reached_joints_deg"));
       const double d = std::abs(j.turntable - mine.turntable) + std::abs(j.camera_elevation - mine.camera_elevation) +
                        std::abs(j.light_azimuth - mine.light_azimuth) +
                        std::abs(j.light_elevation - mine.light_elevation);
@@ -755,7 +755,7 @@ TEST(ScanEngine, Validation) {
   const Validation v = e.validate(id);
   ASSERT_TRUE(v.ok()) << v.problems.front();
   const gd::RigConfig rig = h.sim.rig();
-  const RigReachability reach(rig);
+  const rig::RigReachability reach(rig);
   const gd::Gantry gantry(rig);  // for move_time; not connected
   gd::Joints at;
   for (const auto& a : rig.axes) at[a.role] = a.home_position;
@@ -811,7 +811,7 @@ TEST(ScanEngine, Validation) {
     try {
       e.create(b.text, "bad.toml");
       ADD_FAILURE() << "accepted:\n" << b.text;
-    } catch (const gd::ConfigError& x) {
+    } catch (const base::ConfigError& x) {
       EXPECT_TRUE(std::string(x.what()).starts_with(b.message)) << x.what() << "\nwanted: " << b.message;
     }
   }
@@ -999,25 +999,25 @@ TEST(ScanEngine, BracketExtendsWhilePixelsSaturate) {
   Harness h;
   ScanEngine& e = *h.engine;
   e.home();
-  const HdrCapture first = e.capture({});
+  const rig::HdrCapture first = e.capture({});
   const float brightest = *std::max_element(first.image.radiance.begin(), first.image.radiance.end());
   ASSERT_GT(brightest, 0.0f);
   // The middle exposure at which the brightest pixel reads twice the clipping level at the
   // bracket's shortest (1/16 of it) and half of it one step (x4) shorter.
   ASSERT_GT(first.bracket.front().max_value, 0);
   const double clip = 0.95 * first.bracket.front().max_value;
-  HdrSettings s;
+  rig::HdrSettings s;
   s.exposure = 32 * clip / brightest;
   s.extend = 0;
-  const HdrCapture clipped = e.capture(s);
-  const auto saturated = [](const HdrCapture& c) {
+  const rig::HdrCapture clipped = e.capture(s);
+  const auto saturated = [](const rig::HdrCapture& c) {
     return std::count_if(c.image.flags.begin(), c.image.flags.end(),
                          [](std::uint8_t f) { return (f & gd::kHdrSaturated) != 0; });
   };
   EXPECT_GT(saturated(clipped), 0);
   EXPECT_EQ(clipped.exposures.size(), 5u);
   s.extend = 3;
-  const HdrCapture extended = e.capture(s);
+  const rig::HdrCapture extended = e.capture(s);
   EXPECT_EQ(saturated(extended), 0);
   ASSERT_EQ(extended.exposures.size(), 6u) << "one shorter exposure suffices";
   EXPECT_EQ(extended.darks.size(), 6u);
@@ -1046,7 +1046,7 @@ TEST(ScanEngine, ManualControlWhileIdle) {
   EXPECT_EQ(h.sim.server().received_targets().size(), targets) << "a refused jog reached the wire";
   EXPECT_THROW(e.jog("elbow", 1 * kDeg), ScanError);
   EXPECT_THROW(e.jog("turntable", std::nan("")), gd::AxisFault);
-  const HdrCapture c = e.capture({});
+  const rig::HdrCapture c = e.capture({});
   EXPECT_EQ(c.exposures.size(), 5u);
   EXPECT_EQ(c.darks.size(), 5u);  // the Modbus lamp switches off
   EXPECT_EQ(c.image.width, 320);

@@ -20,8 +20,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "gonio/daemon/placement.h"
-#include "gonio/daemon/radiometry.h"
+#include "gonio/rig/placement_calibration.h"
+#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
@@ -86,7 +86,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     EngineOptions o;
     o.state_dir = state;
     o.processor = make_fit_processor(state, ro);
-    ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
+    ScanEngine engine(std::make_unique<rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     std::ostringstream spec;
     spec << "[object]\nmesh = \"torus\"\nradius_mm = " << simc.scene.radius * 1000 << "\noffset_mm = ["
          << told.x() * 1e3 << ", " << told.y() * 1e3 << ", " << told.z() * 1e3 << "]"
@@ -108,7 +108,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   Reconstruction r(ScanSpec::load(scan_dir / "scan.toml"), scan_dir, ro);
   EXPECT_EQ(r.add_views(), 0) << "every view was sampled as it was committed";
   EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
-  const gp::SvbrdfFit& fit = r.refit();
+  const fit::SvbrdfFit& fit = r.refit();
   const gp::PreparedObject& obj = r.object();
   for (const char* file :
        {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
@@ -178,7 +178,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   // lookup blends across it: no map at this resolution holds the step.
   std::vector<float> interior_mask = fitted_mask;
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
-    const gp::Texel& t = obj.atlas.texels[i];
+    const geometry::Texel& t = obj.atlas.texels[i];
     const double reach = 1.5 * std::sqrt(t.area);
     const auto here = truth.at(t.position);
     bool boundary = false;
@@ -353,13 +353,13 @@ TEST(FitScanLoop, PlannedAgainstBaselines) {
 
 // The placement calibration on the simulated rig: the gantry photographs the object its
 // scene puts off the rig's centre, and the mesh is matched to the silhouettes.
-PlacementCalibration measure_placement(const sim::SimConfig& simc, const ObjectSpec& object) {
+rig::PlacementCalibration measure_placement(const sim::SimConfig& simc, const geometry::ObjectSpec& object) {
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::InProcessSim sim(rig, simc, 40.0);
-  Rig r(sim.rig());
+  rig::Rig r(sim.rig(), sim.devices());
   r.gantry().connect();
   r.gantry().home();
-  return calibrate_placement(r, object);
+  return rig::calibrate_placement(r, object);
 }
 
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -372,12 +372,12 @@ TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
   simc.scene.material = "clay";
   simc.scene.turn = 25 * kDeg;
   simc.scene.offset = Eigen::Vector3d(0.014, -0.009, 0.006);
-  ObjectSpec duck;  // as a user first describes it: upright, centred, not turned
+  geometry::ObjectSpec duck;  // as a user first describes it: upright, centred, not turned
   duck.mesh = simc.scene.mesh;
   duck.up = "y";
   duck.radius = simc.scene.radius;
-  const PlacementCalibration c = measure_placement(simc, duck);
-  const gp::Placement& p = c.placement;
+  const rig::PlacementCalibration c = measure_placement(simc, duck);
+  const fit::Placement& p = c.placement;
   std::printf("duck: offset (%.2f, %.2f, %.2f) mm, turn %.2f deg, %.2f %% of the silhouettes disagree\n",
               p.offset.x() * 1e3, p.offset.y() * 1e3, p.offset.z() * 1e3, p.turn / kDeg, 100 * p.disagreement);
   EXPECT_EQ(c.views.size(), 8u);
@@ -393,10 +393,10 @@ TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
 TEST(FitScanPlacement, AMeshOfTheWrongSizeIsReported) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  ObjectSpec torus;
+  geometry::ObjectSpec torus;
   torus.mesh = "torus";
   torus.radius = simc.scene.radius * 0.8;
-  const PlacementCalibration c = measure_placement(simc, torus);
+  const rig::PlacementCalibration c = measure_placement(simc, torus);
   EXPECT_GT(c.placement.disagreement, 0.15);
   EXPECT_NE(
       c.warning.find(
@@ -412,11 +412,11 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   simc.scene.material = "clay";
   simc.scene.offset = Eigen::Vector3d(0.012, -0.010, 0.008);
-  ObjectSpec torus;
+  geometry::ObjectSpec torus;
   torus.mesh = "torus";
   torus.radius = simc.scene.radius;
-  const PlacementCalibration c = measure_placement(simc, torus);
-  const gp::Placement& p = c.placement;
+  const rig::PlacementCalibration c = measure_placement(simc, torus);
+  const fit::Placement& p = c.placement;
   std::printf("torus: offset (%.2f, %.2f, %.2f) mm, %.2f %% of the silhouettes disagree\n", p.offset.x() * 1e3,
               p.offset.y() * 1e3, p.offset.z() * 1e3, 100 * p.disagreement);
   EXPECT_FALSE(p.turn_determined) << "a torus looks the same at any turn";
@@ -440,16 +440,16 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
 // The camera's radiometric scale from a diffuse reference: the simulated camera's own, which it
 // knows exactly, found again from photographs of a matte torus of known albedo standing off
 // the rig's centre.
-RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const ObjectSpec& reference, double albedo,
+fit::RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const geometry::ObjectSpec& reference, double albedo,
                                          double* truth) {
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::InProcessSim sim(rig, simc, 40.0);
-  Rig r(sim.rig());
+  rig::Rig r(sim.rig(), sim.devices());
   r.gantry().connect();
   r.gantry().home();
   r.open_devices();
   *truth = r.calibration()->counts_per_radiance;
-  return calibrate_radiometry(r, reference, albedo);
+  return rig::calibrate_radiometry(r, reference, albedo);
 }
 
 TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
@@ -458,12 +458,12 @@ TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
   simc.scene.material.clear();
   simc.scene.numbers = {0.25, 0.0, 0.0, 1.0};  // Lambertian: rho_d = albedo / pi
   simc.scene.offset = Eigen::Vector3d(0.006, 0.004, -0.003);
-  ObjectSpec reference;
+  geometry::ObjectSpec reference;
   reference.mesh = "torus";
   reference.radius = simc.scene.radius;
   reference.offset = simc.scene.offset;
   double truth = 0;
-  const RadiometryCalibration c = measure_radiometry(simc, reference, 0.25 * std::numbers::pi, &truth);
+  const fit::RadiometryCalibration c = measure_radiometry(simc, reference, 0.25 * std::numbers::pi, &truth);
   std::printf("counts per radiance %.6g against the camera's %.6g (%+.3f %%); views %.6g to %.6g; %zu samples\n",
               c.counts_per_radiance, truth, 100 * (c.counts_per_radiance / truth - 1),
               *std::min_element(c.per_view.begin(), c.per_view.end()),
@@ -483,15 +483,15 @@ TEST(FitScanRadiometry, AReferenceNotWhereItsSpecSaysIsReported) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   simc.scene.material = "paint";
-  ObjectSpec reference;
+  geometry::ObjectSpec reference;
   reference.mesh = "torus";
   reference.radius = simc.scene.radius;
   double truth = 0;
-  const RadiometryCalibration right = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
+  const fit::RadiometryCalibration right = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
   EXPECT_NEAR(right.counts_per_radiance / truth, 1.0, 0.01);
   EXPECT_EQ(right.warning, "");
   reference.offset = Eigen::Vector3d(0.015, 0, 0);
-  const RadiometryCalibration wrong = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
+  const fit::RadiometryCalibration wrong = measure_radiometry(simc, reference, 0.20 * std::numbers::pi, &truth);
   EXPECT_NE(wrong.warning.find("the views disagree by"), std::string::npos) << wrong.warning;
   EXPECT_NE(wrong.warning.find("is the reference diffuse, and where its [object] says?"), std::string::npos)
       << wrong.warning;

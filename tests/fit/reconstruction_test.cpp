@@ -2,7 +2,7 @@
 // captured lost, no NaN written; and a torn sample file taken up again.
 
 #include "gonio/daemon/reconstruction.h"
-#include "gonio/daemon/report_plot.h"
+#include "gonio/fit/report_plot.h"
 
 #include <unistd.h>
 
@@ -16,7 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "gonio/daemon/image_files.h"
+#include "gonio/fit/image_files.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/in_process.h"
 
@@ -37,7 +37,7 @@ const fs::path& scanned() {
     sim::InProcessSim sim(GONIO_SOURCE_DIR "/config/sim.toml", 40.0);
     EngineOptions o;
     o.state_dir = state;
-    ScanEngine engine(std::make_unique<Rig>(sim.rig()), std::move(o));
+    ScanEngine engine(std::make_unique<rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     const std::string id = engine.create(
         "[object]\nmesh = \"torus\"\nradius_mm = 120\n[planner]\natlas = 32\nfeedback = false\n"
         "sphere_points = 12\nrefine_evaluations = 0\n[budget]\nviews = 4\n");
@@ -93,7 +93,7 @@ std::string error_of(Reconstruction& r, int view) {
 TEST(ReportPlot, DrawsEachSeriesInItsPanel) {
   const fs::path file = fs::temp_directory_path() / ("report_plot_test-" + std::to_string(::getpid()) + ".png");
   const std::vector<double> rising = {0.1, 0.3, 0.5, 0.7, 0.9}, falling = {0.9, 0.6, 0.4, 0.2, 0.1};
-  write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0},
+  fit::write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0},
                                    {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
   const cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
   fs::remove(file);
@@ -152,13 +152,13 @@ TEST(Reconstruction, AViewWithNoValidSampleIsKeptAndTheFitHasNoNaN) {
   REQUIRE_GL();
   Copy c;
   // View 0's frame all invalid (every pixel saturated, say).
-  ExrImage img = read_exr((c.view(0) / "radiance.exr").string());
+  fit::ExrImage img = fit::read_exr((c.view(0) / "radiance.exr").string());
   std::vector<std::pair<std::string, const float*>> planes;
   for (auto& [name, v] : img.channels) {
     if (name == "valid") std::fill(v.begin(), v.end(), 0.0f);
     planes.emplace_back(name, v.data());
   }
-  write_exr((c.view(0) / "radiance.exr").string(), img.width, img.height, planes);
+  fit::write_exr((c.view(0) / "radiance.exr").string(), img.width, img.height, planes);
   Reconstruction r = c.open();
   EXPECT_EQ(r.add_view(0).samples, 0u);
   EXPECT_EQ(r.add_views(), 3);
@@ -169,7 +169,7 @@ TEST(Reconstruction, AViewWithNoValidSampleIsKeptAndTheFitHasNoNaN) {
     if (!fit.is_fitted(i)) continue;
     for (double b : fit.beta(i)) ASSERT_TRUE(std::isfinite(b)) << i;
   }
-  const ExrImage maps = read_exr((r.fit_dir() / "svbrdf.exr").string());
+  const fit::ExrImage maps = fit::read_exr((r.fit_dir() / "svbrdf.exr").string());
   for (const auto& [name, v] : maps.channels)
     for (float x : v) ASSERT_TRUE(std::isfinite(x)) << name;
 }

@@ -12,10 +12,10 @@
 #include <gtest/gtest.h>
 
 #include "gonio/daemon/daemon_config.h"
-#include "gonio/daemon/input.h"
+#include "gonio/base/input.h"
 #include "gonio/daemon/scan_spec.h"
-#include "gonio/drivers/log.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/base/log.h"
+#include "gonio/device/rig_config.h"
 #include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
 
@@ -58,13 +58,13 @@ TEST(FuzzCorpus, RigFilesAreReadOrRefusedByFileAndLine) {
     try {
       const drivers::RigConfig rig = drivers::RigConfig::parse(text, "fuzz.toml");
       EXPECT_GE(rig.axes.size(), 4u) << input;  // one of each role at least
-    } catch (const drivers::ConfigError& e) {
+    } catch (const gonio::base::ConfigError& e) {
       EXPECT_TRUE(NamesTheFile(e.what())) << input;
       accepted = false;
     }
     try {
       (void)sim::SimConfig::parse(text, "fuzz.toml");
-    } catch (const drivers::ConfigError& e) {
+    } catch (const gonio::base::ConfigError& e) {
       EXPECT_TRUE(NamesTheFile(e.what())) << input;
     }
     return accepted;
@@ -84,7 +84,7 @@ TEST(FuzzCorpus, DaemonFilesAndScanSpecsAreReadOrRefusedByFileAndLine) {
       else
         (void)daemon::DaemonConfig::parse(text, "fuzz.toml", "/nonexistent");
       return true;
-    } catch (const drivers::ConfigError& e) {
+    } catch (const gonio::base::ConfigError& e) {
       EXPECT_TRUE(NamesTheFile(e.what())) << input;
       return false;
     }
@@ -97,11 +97,11 @@ TEST(FuzzCorpus, DaemonFilesAndScanSpecsAreReadOrRefusedByFileAndLine) {
 TEST(FuzzCorpus, ViewFilesAreReadOrRefusedByName) {
   const Tally t = replay("views", [](const std::string& text, const fs::path& input) {
     try {
-      const nlohmann::json views = daemon::parse_views(text, "fuzz.json", {"camera", "light"});
+      const nlohmann::json views = gonio::base::parse_views(text, "fuzz.json", {"camera", "light"});
       EXPECT_FALSE(views.empty()) << input;
       for (const auto& v : views) {
-        const Eigen::Vector3d c = daemon::unit_direction(daemon::read_vec(v["camera"], "camera"), "camera");
-        const Eigen::Vector3d l = daemon::unit_direction(daemon::read_vec(v["light"], "light"), "light");
+        const Eigen::Vector3d c = gonio::base::unit_direction(gonio::base::read_vec(v["camera"], "camera"), "camera");
+        const Eigen::Vector3d l = gonio::base::unit_direction(gonio::base::read_vec(v["light"], "light"), "light");
         EXPECT_NEAR(c.norm(), 1.0, 1e-12) << input;
         EXPECT_NEAR(l.norm(), 1.0, 1e-12) << input;
       }
@@ -122,7 +122,7 @@ TEST(FuzzCorpus, ViewFilesAreReadOrRefusedByName) {
 // Each input: one connection's bytes to a fresh simulator. Answered ones get whole Modbus TCP
 // frames back; a closed one says why; at most one incomplete request waits.
 TEST(FuzzCorpus, SimulatorAnswersOrClosesEveryByteStream) {
-  drivers::set_log_level("warn");
+  gonio::base::set_log_level("warn");
   const drivers::RigConfig rig = drivers::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   int frames = 0;
   const Tally t = replay("sim_modbus", [&](const std::string& data, const fs::path& input) {
@@ -144,7 +144,7 @@ TEST(FuzzCorpus, SimulatorAnswersOrClosesEveryByteStream) {
     EXPECT_EQ(at, e.answers.size()) << input;
     return !e.closed;
   });
-  drivers::set_log_level("info");
+  gonio::base::set_log_level("info");
   EXPECT_GE(t.inputs, 20);
   EXPECT_GT(t.accepted, 0);
   EXPECT_GT(t.refused, 0);

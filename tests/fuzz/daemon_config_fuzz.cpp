@@ -12,7 +12,7 @@
 
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/scan_spec.h"
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
@@ -22,7 +22,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       (void)gonio::daemon::ScanSpec::parse(text, "fuzz.toml", "/nonexistent");
     else
       (void)gonio::daemon::DaemonConfig::parse(text, "fuzz.toml", "/nonexistent");
-  } catch (const gonio::drivers::ConfigError&) {
+  } catch (const gonio::base::ConfigError&) {
     // A refusal with its message is a correct answer to a broken file.
   }
   return 0;

@@ -4,7 +4,7 @@
 // exception) is a finding. Build and run (docs/tool.md, "Fuzzing"):
 //   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DGONIO_FUZZ=ON && cmake --build build-fuzz --target
 //   mesh_fuzz build-fuzz/tests/mesh_fuzz -runs=1000000 -max_len=4096 tests/fuzz/corpus/mesh
-// tests/planner/mesh_corpus_test.cpp replays the committed corpus in every test run.
+// tests/geometry/mesh_corpus_test.cpp replays the committed corpus in every test run.
 
 #include <unistd.h>
 
@@ -12,7 +12,7 @@
 #include <fstream>
 #include <string>
 
-#include "gonio/planner/mesh.h"
+#include "gonio/geometry/mesh.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
@@ -22,9 +22,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::ofstream(path, std::ios::binary)
       .write(reinterpret_cast<const char*>(data + 1), static_cast<std::streamsize>(size - 1));
   try {
-    const gonio::planner::Mesh mesh = gonio::planner::load_mesh(path);
+    const gonio::geometry::Mesh mesh = gonio::geometry::load_mesh(path);
     (void)mesh;
-  } catch (const gonio::planner::MeshError&) {
+  } catch (const gonio::geometry::MeshError&) {
     // A refusal with its message is a correct answer to a broken file.
   }
   return 0;

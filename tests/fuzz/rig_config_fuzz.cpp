@@ -10,19 +10,19 @@
 #include <cstdint>
 #include <string>
 
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 #include "gonio/sim/sim_config.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
   try {
     (void)gonio::drivers::RigConfig::parse(text, "fuzz.toml");
-  } catch (const gonio::drivers::ConfigError&) {
+  } catch (const gonio::base::ConfigError&) {
     // A refusal with its message is a correct answer to a broken file.
   }
   try {
     (void)gonio::sim::SimConfig::parse(text, "fuzz.toml");
-  } catch (const gonio::drivers::ConfigError&) {
+  } catch (const gonio::base::ConfigError&) {
   }
   return 0;
 }

@@ -10,12 +10,12 @@
 #include <cstdlib>
 #include <string_view>
 
-#include "gonio/drivers/log.h"
+#include "gonio/base/log.h"
 #include "gonio/sim/sim_server.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static const gonio::drivers::RigConfig rig = [] {
-    gonio::drivers::set_log_level("off");
+    gonio::base::set_log_level("off");
     return gonio::drivers::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   }();
   // Time runs fast, so that the moves an input starts get somewhere while it is answered.

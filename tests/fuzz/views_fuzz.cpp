@@ -9,15 +9,15 @@
 #include <stdexcept>
 #include <string>
 
-#include "gonio/daemon/input.h"
+#include "gonio/base/input.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
   try {
-    const nlohmann::json views = gonio::daemon::parse_views(text, "fuzz.json", {"camera", "light"});
+    const nlohmann::json views = gonio::base::parse_views(text, "fuzz.json", {"camera", "light"});
     for (const auto& v : views) {
-      (void)gonio::daemon::unit_direction(gonio::daemon::read_vec(v["camera"], "camera"), "camera");
-      (void)gonio::daemon::unit_direction(gonio::daemon::read_vec(v["light"], "light"), "light");
+      (void)gonio::base::unit_direction(gonio::base::read_vec(v["camera"], "camera"), "camera");
+      (void)gonio::base::unit_direction(gonio::base::read_vec(v["light"], "light"), "light");
     }
   } catch (const std::invalid_argument&) {
     // A refusal with its message is a correct answer to a broken file.

@@ -7,9 +7,9 @@
 
 #include <gtest/gtest.h>
 
-#include "../planner/test_support.h"
+#include "../test_support.h"
 #include "gonio/gpu/context.h"
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
 #include "gpu_test_support.h"
 

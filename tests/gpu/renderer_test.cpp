@@ -18,7 +18,7 @@ namespace gp = gonio::planner;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 // A square of half-size h at height z, facing +z, as n x n quads.
-void add_square(gp::Mesh& m, double h, double z, int n) {
+void add_square(geometry::Mesh& m, double h, double z, int n) {
   const int first = static_cast<int>(m.positions.size());
   for (int j = 0; j <= n; ++j)
     for (int i = 0; i <= n; ++i) m.positions.emplace_back(-h + 2 * h * i / n, -h + 2 * h * j / n, z);
@@ -44,10 +44,10 @@ double recovered_brdf(const RenderedImage& img, std::size_t k, const Eigen::Vect
 
 TEST(Renderer, FlatPatchGivesBackItsBrdf) {
   SKIP_WITHOUT_GPU();
-  gp::Mesh plane;
+  geometry::Mesh plane;
   add_square(plane, 0.7, 0.0, 4);
-  gp::compute_corner_normals(plane, 60 * kDeg);
-  const auto atlas = gp::build_atlas(plane, {.resolution = 64});
+  geometry::compute_corner_normals(plane, 60 * kDeg);
+  const auto atlas = geometry::build_atlas(plane, {.resolution = 64});
   Renderer renderer(plane, atlas);
   const double beta[4] = {0.3, -0.8, 0.8, 10.0};
   renderer.set_uniform_parameters(beta);
@@ -85,10 +85,10 @@ TEST(Renderer, FlatPatchGivesBackItsBrdf) {
 
 TEST(Renderer, ReadsSpatiallyVaryingParametersThroughTheAtlas) {
   SKIP_WITHOUT_GPU();
-  gp::Mesh plane;
+  geometry::Mesh plane;
   add_square(plane, 0.7, 0.0, 6);
-  gp::compute_corner_normals(plane, 60 * kDeg);
-  const auto atlas = gp::build_atlas(plane, {.resolution = 128});
+  geometry::compute_corner_normals(plane, 60 * kDeg);
+  const auto atlas = geometry::build_atlas(plane, {.resolution = 128});
   Renderer renderer(plane, atlas);
   // Matte on the left (x < 0), glossy and brighter on the right.
   const double left[4] = {0.2, -0.8, 0.8, 10.0}, right[4] = {0.6, -1.0, 1.0, 30.0};
@@ -128,9 +128,9 @@ TEST(Renderer, ReadsSpatiallyVaryingParametersThroughTheAtlas) {
 // (or onto a pixel no texel fills) makes pixels that neither render has.
 TEST(Renderer, TwoMaterialsMakeNoPixelThatNeitherMaterialMakes) {
   SKIP_WITHOUT_GPU();
-  gp::Mesh torus = gp::make_torus();
-  gp::normalise_to_unit_sphere(torus);
-  const auto atlas = gp::build_atlas(torus, {.resolution = 256});
+  geometry::Mesh torus = geometry::make_torus();
+  geometry::normalise_to_unit_sphere(torus);
+  const auto atlas = geometry::build_atlas(torus, {.resolution = 256});
   const double paint[4] = {0.20, -1.0, 1.0, 60.0}, clay[4] = {0.55, -0.25, 0.25, 2.0};
   const int R = atlas.resolution;
   std::vector<float> mixed(static_cast<std::size_t>(R) * R * 4, 0.0f);
@@ -171,11 +171,11 @@ bool segment_hits_square(const Eigen::Vector3d& a, const Eigen::Vector3d& b, dou
 
 TEST(Renderer, CastsTheShadowRaysPredict) {
   SKIP_WITHOUT_GPU();
-  gp::Mesh scene;
+  geometry::Mesh scene;
   add_square(scene, 0.7, 0.0, 4);
   add_square(scene, 0.15, 0.3, 1);  // floating above the patch
-  gp::compute_corner_normals(scene, 60 * kDeg);
-  const auto atlas = gp::build_atlas(scene, {.resolution = 64});
+  geometry::compute_corner_normals(scene, 60 * kDeg);
+  const auto atlas = geometry::build_atlas(scene, {.resolution = 64});
   Renderer renderer(scene, atlas);
   const double beta[4] = {0.5, -0.8, 0.8, 10.0};
   renderer.set_uniform_parameters(beta);
@@ -204,10 +204,10 @@ TEST(Renderer, CastsTheShadowRaysPredict) {
 
 TEST(Renderer, RefusesImpossibleSetUps) {
   SKIP_WITHOUT_GPU();
-  gp::Mesh plane;
+  geometry::Mesh plane;
   add_square(plane, 0.7, 0.0, 1);
-  gp::compute_corner_normals(plane, 60 * kDeg);
-  const auto atlas = gp::build_atlas(plane, {.resolution = 16});
+  geometry::compute_corner_normals(plane, 60 * kDeg);
+  const auto atlas = geometry::build_atlas(plane, {.resolution = 16});
   Renderer renderer(plane, atlas);
   EXPECT_THROW(renderer.render(PinholeCamera::looking_at({0, 0, 3}, 0.5, 0, 10), {{0, 1, 2}, 1}),
                std::invalid_argument);

@@ -7,9 +7,9 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/planner/scan.h"
+#include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
-#include "test_support.h"
+#include "../test_support.h"
 
 namespace gonio::planner {
 namespace {
@@ -131,7 +131,7 @@ TEST(Planner, SeesNearlyAllTheObservableSurfaceInTenViews) {
   const PreparedObject o = duck(128);
   // Observable: lit from some position and seen from some (other) position of a dense set.
   const double cos_max = std::cos(80 * kDeg);
-  TexelBits observable(texel_words(o.atlas.texels.size()), 0), bits;
+  geometry::TexelBits observable(geometry::texel_words(o.atlas.texels.size()), 0), bits;
   for (const auto& d : fibonacci_sphere(400)) {
     o.surface.visibility->reachable_from(3.0 * d, cos_max, bits);
     for (std::size_t w = 0; w < bits.size(); ++w) observable[w] |= bits[w];

@@ -8,20 +8,20 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/drivers/kinematics.h"
+#include "gonio/motion/kinematics.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/scene.h"
 
 namespace gonio::sim {
 namespace {
 
-float at(const std::vector<float>& map, const planner::SurfaceAtlas& a, const planner::Texel& t, int c) {
+float at(const std::vector<float>& map, const geometry::SurfaceAtlas& a, const geometry::Texel& t, int c) {
   return map[(static_cast<std::size_t>(t.y) * a.resolution + t.x) * 4 + c];
 }
 
 TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
-  const planner::Mesh sphere = planner::make_sphere(3);
-  const auto atlas = planner::build_atlas(sphere, {.resolution = 64});
+  const geometry::Mesh sphere = geometry::make_sphere(3);
+  const auto atlas = geometry::build_atlas(sphere, {.resolution = 64});
   const auto map = parameter_map(atlas, SceneMaterial("mixed"));
   const auto& clay = bundled_materials()[0];
   const auto& paint = bundled_materials()[1];
@@ -37,8 +37,8 @@ TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
 }
 
 TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
-  const planner::Mesh sphere = planner::make_sphere(3);
-  const auto atlas = planner::build_atlas(sphere, {.resolution = 64});
+  const geometry::Mesh sphere = geometry::make_sphere(3);
+  const auto atlas = geometry::build_atlas(sphere, {.resolution = 64});
   const SceneMaterial a("patches", {}, 7), b("patches", {}, 7), c("patches", {}, 8);
   std::vector<std::array<double, 4>> seen;
   std::vector<int> count;
@@ -70,8 +70,8 @@ TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
 }
 
 TEST(Materials, NamesNumbersAndErrors) {
-  const planner::Mesh sphere = planner::make_sphere(2);
-  const auto atlas = planner::build_atlas(sphere, {.resolution = 32});
+  const geometry::Mesh sphere = geometry::make_sphere(2);
+  const auto atlas = geometry::build_atlas(sphere, {.resolution = 32});
   const auto metal = parameter_map(atlas, SceneMaterial("metal"));
   EXPECT_FLOAT_EQ(at(metal, atlas, atlas.texels[0], 3), 120.0f);
   const auto numbers = parameter_map(atlas, SceneMaterial("", {0.1, -0.5, 0.5, 7}));

@@ -10,8 +10,8 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/drivers/gantry.h"
-#include "gonio/drivers/light.h"
+#include "gonio/motion/gantry.h"
+#include "gonio/light/light.h"
 #include "gonio/gpu/context.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"

@@ -10,10 +10,10 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/drivers/camera.h"
+#include "gonio/imaging/camera.h"
 #include "gonio/gpu/context.h"
 #include "gonio/gpu/renderer.h"
-#include "gonio/planner/atlas.h"
+#include "gonio/geometry/atlas.h"
 #include "gonio/sim/virtual_gige_camera.h"
 
 namespace gonio::sim {
@@ -104,8 +104,8 @@ TEST(VirtualCamera, ServesTheRenderedViewOverGigEVision) {
   } catch (const gpu::GpuError& e) {
     GTEST_SKIP() << "no GL context: " << e.what();
   }
-  planner::Mesh sphere = planner::make_sphere(4);
-  const auto atlas = planner::build_atlas(sphere, {.resolution = 128});
+  geometry::Mesh sphere = geometry::make_sphere(4);
+  const auto atlas = geometry::build_atlas(sphere, {.resolution = 128});
   gpu::Renderer renderer(sphere, atlas);
   const double beta[4] = {0.4, -0.8, 0.8, 15.0};
   renderer.set_uniform_parameters(beta);

@@ -1,6 +1,6 @@
 #include "connections.h"
 
-#include "gonio/daemon/log.h"
+#include "gonio/base/log.h"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -309,7 +309,7 @@ class ConnectionThreads final : public httplib::TaskQueue {
         fn();
       } catch (
           const std::exception& e) {  // httplib reading a request (out of memory, a bad length): the connection ends
-        daemon::logger("api")->error("a connection ended on an error: {}", e.what());
+        base::logger("api")->error("a connection ended on an error: {}", e.what());
       }
       *done = true;
     };

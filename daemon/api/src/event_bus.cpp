@@ -76,7 +76,7 @@ nlohmann::json to_json(const daemon::ViewReport& r) {
           {"total", r.total},
           {"camera", vec(r.view.camera)},
           {"light", vec(r.view.light)},
-          {"joints_deg", daemon::joints_to_json(r.joints)},
+          {"joints_deg", rig::joints_to_json(r.joints)},
           {"gain", r.gain},
           {"plan_s", r.plan_seconds},
           {"move_s", r.move_seconds},
@@ -97,7 +97,7 @@ nlohmann::json to_json(const daemon::ViewProgress& p) {
           {"stage", daemon::to_string(p.stage)},
           {"camera", vec(p.view.camera)},
           {"light", vec(p.view.light)},
-          {"joints_deg", daemon::joints_to_json(p.joints)}};
+          {"joints_deg", rig::joints_to_json(p.joints)}};
 }
 
 void publish_engine_events(EventBus& bus, daemon::EngineOptions& options) {

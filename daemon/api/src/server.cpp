@@ -23,14 +23,14 @@
 #include "connections.h"
 #include "gonio_dashboard.h"
 
-#include "gonio/daemon/input.h"
-#include "gonio/daemon/log.h"
+#include "gonio/base/input.h"
+#include "gonio/base/log.h"
 #include "gonio/daemon/scan_spec.h"
-#include "gonio/drivers/camera.h"
-#include "gonio/drivers/light.h"
-#include "gonio/drivers/modbus_axis.h"
-#include "gonio/drivers/modbus_link.h"
-#include "gonio/planner/mesh.h"
+#include "gonio/imaging/camera.h"
+#include "gonio/light/light.h"
+#include "gonio/motion/modbus_axis.h"
+#include "gonio/motion/modbus_link.h"
+#include "gonio/geometry/mesh.h"
 
 namespace gonio::api {
 
@@ -52,7 +52,7 @@ struct HttpError : std::runtime_error {
   int status;
   std::string code;
   HttpError(int s, std::string c, const std::string& message)
-      : std::runtime_error(gd::visible(message)), status(s), code(std::move(c)) {}
+      : std::runtime_error(base::visible(message)), status(s), code(std::move(c)) {}
 };
 
 void send_error(httplib::Response& res, int status, const std::string& code, const std::string& message,
@@ -128,7 +128,7 @@ class Fields {
     }
     if (!v->is_string()) throw HttpError(400, "bad_request", key + ": must be a string, not " + v->dump());
     const std::string s = v->get<std::string>();
-    if (s != gd::visible(s)) throw HttpError(400, "bad_request", key + ": '" + s + "' holds a control character");
+    if (s != base::visible(s)) throw HttpError(400, "bad_request", key + ": '" + s + "' holds a control character");
     return s;
   }
   bool flag(const std::string& key, bool fallback) {
@@ -141,7 +141,7 @@ class Fields {
     const json* v = find(key);
     if (!v) throw HttpError(400, "bad_request", key + ": missing");
     try {
-      return gdm::unit_direction(gdm::read_vec(*v, key), key);
+      return base::unit_direction(base::read_vec(*v, key), key);
     } catch (const std::invalid_argument& e) {
       throw HttpError(400, "bad_request", e.what());
     }
@@ -219,7 +219,7 @@ struct ApiServer::Impl {
   gdm::ScanEngine& engine;
   EventBus& bus;
   ServerOptions options;
-  std::shared_ptr<spdlog::logger> log = gdm::logger("api");
+  std::shared_ptr<spdlog::logger> log = base::logger("api");
   const std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
   std::atomic<int> streams{0};
 
@@ -279,7 +279,7 @@ struct ApiServer::Impl {
     http.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty()) return;
       if (res.status == 404)  // a path httplib's routes cannot match at all (a line break in it)
-        return send_error(res, 404, "no_route", "no route " + req.method + " " + gd::visible(req.path));
+        return send_error(res, 404, "no_route", "no route " + req.method + " " + base::visible(req.path));
       const bool large = res.status == 413, long_uri = res.status == 414;
       // httplib refuses a body over max_body_bytes + max_mesh_bytes: for an upload, that is its mesh's limit.
       const bool upload =
@@ -370,7 +370,7 @@ struct ApiServer::Impl {
       send_error(res, e.status, e.code, e.what());
     } catch (const gdm::ScanError& e) {
       send_error(res, 409, "conflict", e.what());
-    } catch (const gd::ConfigError& e) {
+    } catch (const base::ConfigError& e) {
       send_error(res, 400, "bad_spec", e.what());
     } catch (const gd::DeviceError& e) {
       switch (e.kind()) {
@@ -388,7 +388,7 @@ struct ApiServer::Impl {
           send_error(res, 503, "light_fault", e.what());
           break;
       }
-    } catch (const planner::MeshError& e) {
+    } catch (const geometry::MeshError& e) {
       send_error(res, 400, "bad_mesh", e.what());
     } catch (const std::invalid_argument& e) {
       send_error(res, 400, "bad_request", e.what());
@@ -502,14 +502,14 @@ struct ApiServer::Impl {
   void capture(Call& c) {
     const json body = parse_body(c.req.body);
     Fields f(body);
-    gdm::HdrSettings h;
+    rig::HdrSettings h;
     h.exposure = f.number("exposure_ms", 0, 0, 1e5) / 1000.0;
     h.frames = f.integer("hdr_frames", h.frames, 1, 15);
     h.step = f.number("hdr_step", h.step, 1.001, 16);
     h.dark_frames = f.flag("dark_frames", h.dark_frames);
     f.no_unknown_keys();
     rig_call(c, "capture", [&] {
-      const gdm::HdrCapture cap = engine.capture(h);
+      const rig::HdrCapture cap = engine.capture(h);
       return json{{"width", cap.image.width},
                   {"height", cap.image.height},
                   {"exposures_s", cap.exposures},
@@ -611,9 +611,9 @@ struct ApiServer::Impl {
       if (!out) throw HttpError(500, "storage", "cannot write the uploaded mesh under '" + dir.string() + "'");
     }
     try {
-      const planner::Mesh m = planner::load_mesh(dir / file);
-      if (m.triangles.empty()) throw planner::MeshError(file + ": has no triangles");
-    } catch (const planner::MeshError& e) {
+      const geometry::Mesh m = geometry::load_mesh(dir / file);
+      if (m.triangles.empty()) throw geometry::MeshError(file + ": has no triangles");
+    } catch (const geometry::MeshError& e) {
       std::string why = e.what();  // named as the client named it, not by where goniod keeps it
       for (std::size_t at; (at = why.find(dir.string() + "/")) != std::string::npos;)
         why.erase(at, dir.string().size() + 1);
@@ -1040,7 +1040,7 @@ std::string load_or_create_token(const fs::path& file) {
   const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
   ::close(fd);
   if (!ok) throw ApiError("cannot write the API token file '" + file.string() + "'");
-  gdm::logger("api")->info("made the API token file {}", file.string());
+  base::logger("api")->info("made the API token file {}", file.string());
   return token;
 }
 

@@ -4,7 +4,7 @@
 
 #include <cstring>
 
-#include "gonio/daemon/log.h"
+#include "gonio/base/log.h"
 
 namespace gonio::api {
 
@@ -12,7 +12,7 @@ namespace {
 void notify(const std::string& state) {
   // < 0: the socket is there but the message did not go; 0: not under systemd.
   if (const int r = sd_notify(0, state.c_str()); r < 0)
-    daemon::logger("goniod")->error("sd_notify {}: {}", state, std::strerror(-r));
+    base::logger("goniod")->error("sd_notify {}: {}", state, std::strerror(-r));
 }
 }  // namespace
 
@@ -37,7 +37,7 @@ ServiceNotifier::~ServiceNotifier() {
 
 void ServiceNotifier::ready_when(std::function<std::string()> not_ready, std::chrono::milliseconds retry) {
   ready_thread_ = std::thread([this, not_ready = std::move(not_ready), retry] {
-    auto log = daemon::logger("goniod");
+    auto log = base::logger("goniod");
     std::string said;
     std::unique_lock lock(m_);
     while (!stop_) {
@@ -79,7 +79,7 @@ void ServiceNotifier::stopping() {
 }
 
 void ServiceNotifier::run() {
-  auto log = daemon::logger("goniod");
+  auto log = base::logger("goniod");
   std::unique_lock lock(m_);
   bool failing = false, was_degraded = false;
   while (!stop_) {

@@ -10,15 +10,15 @@
 
 #include <Eigen/Core>
 
-#include "gonio/planner/atlas.h"
-#include "gonio/planner/camera.h"
-#include "gonio/planner/mesh.h"
+#include "gonio/geometry/atlas.h"
+#include "gonio/geometry/pinhole_camera.h"
+#include "gonio/geometry/mesh.h"
 
 namespace gonio::gpu {
 
 // The camera model (planner/camera.h): the resampler reads real frames with the same one.
 // Distortion is not rendered: the virtual camera's lens is ideal.
-using planner::PinholeCamera;
+using geometry::PinholeCamera;
 
 struct PointLight {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // object frame, outside the bounding sphere
@@ -38,7 +38,7 @@ class Renderer {
  public:
   // mesh in the object frame (unit bounding sphere) and its atlas. Makes its own GL context,
   // current on the calling thread, which owns the renderer. Throws GpuError.
-  Renderer(const planner::Mesh& mesh, const planner::SurfaceAtlas& atlas);
+  Renderer(const geometry::Mesh& mesh, const geometry::SurfaceAtlas& atlas);
   ~Renderer();
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;

@@ -1,11 +1,12 @@
 #pragma once
 // The simulated rig inside another process (goniod --sim, the tests): gonio-sim's Modbus server
-// on an ephemeral loopback port, serving until destroyed, its virtual devices registered, and
+// on an ephemeral loopback port, serving until destroyed, a device registry with its virtual devices, and
 // the rig configuration pointed at it — so everything else runs the real drivers on it.
 
 #include <memory>
 
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
+#include "gonio/rig/device_registry.h"
 #include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
 
@@ -25,11 +26,14 @@ class InProcessSim {
   const drivers::RigConfig& rig() const { return rig_; }
   const SimConfig& sim() const { return sim_; }
   SimServer& server() { return *server_; }
+  // The real drivers and the simulator's: what a Rig of rig() opens its devices through.
+  std::shared_ptr<const rig::DeviceRegistry> devices() const { return devices_; }
 
  private:
   drivers::RigConfig rig_;
   SimConfig sim_;
-  std::unique_ptr<SimServer> server_;
+  std::shared_ptr<SimServer> server_;
+  std::shared_ptr<rig::DeviceRegistry> devices_;
 };
 
 }  // namespace gonio::sim

@@ -10,7 +10,7 @@
 
 #include <Eigen/Core>
 
-#include "gonio/planner/atlas.h"
+#include "gonio/geometry/atlas.h"
 
 namespace gonio::sim {
 
@@ -47,6 +47,6 @@ struct SceneMaterial {
 };
 
 // Lafortune parameters per atlas pixel (resolution^2 x 4, row-major; 0 where no texel).
-std::vector<float> parameter_map(const planner::SurfaceAtlas& atlas, const SceneMaterial& material);
+std::vector<float> parameter_map(const geometry::SurfaceAtlas& atlas, const SceneMaterial& material);
 
 }  // namespace gonio::sim

@@ -6,7 +6,7 @@
 #include <memory>
 #include <vector>
 
-#include "gonio/drivers/kinematics.h"
+#include "gonio/motion/kinematics.h"
 #include "gonio/sim/sim_config.h"
 
 namespace gonio::sim {

@@ -6,7 +6,7 @@
 #include <memory>
 #include <string>
 
-#include "gonio/drivers/rig_config.h"
+#include "gonio/device/rig_config.h"
 #include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"
 

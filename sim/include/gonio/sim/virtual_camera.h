@@ -11,7 +11,7 @@
 #include <random>
 #include <vector>
 
-#include "gonio/drivers/camera.h"
+#include "gonio/imaging/camera.h"
 
 namespace gonio::sim {
 

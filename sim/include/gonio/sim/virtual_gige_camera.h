@@ -7,7 +7,7 @@
 #include <memory>
 #include <string>
 
-#include "gonio/drivers/camera.h"
+#include "gonio/imaging/camera.h"
 
 namespace gonio::sim {
 

@@ -1,0 +1,520 @@
+#include "gonio/daemon/reconstruction.h"
+
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+
+#include <nlohmann/json.hpp>
+
+#include "gonio/fit/image_files.h"
+#include "gonio/base/input.h"
+#include "gonio/base/log.h"
+#include "gonio/fit/report_plot.h"
+#include "gonio/rig/rig.h"
+#include "gonio/rig/rig_views.h"
+#include "gonio/fit/uncertainty_png.h"
+#include "gonio/fit/sample_file.h"
+
+namespace gonio::daemon {
+
+namespace fs = std::filesystem;
+namespace gp = gonio::planner;
+
+std::string ReconstructionOptions::validate() const {
+  if (atlas < 16 || atlas > 4096) return "atlas must lie in [16, 4096]";
+  if (auto why = fit.validate(); !why.empty()) return why;
+  return resample.validate();
+}
+
+namespace {
+
+fs::path view_folder(const fs::path& scan_dir, int index) {
+  char name[16];
+  std::snprintf(name, sizeof name, "%04d", index);
+  return scan_dir / "views" / name;
+}
+
+// Gutters: atlas pixels without a texel take a neighbouring texel's values, two pixels deep, so
+// a renderer's lookup near a triangle's edge (Blender's, the renderer's) does not fall off it.
+template <typename T>
+void dilate(std::vector<T>& image, int R, int channels, const std::vector<int>& texel_at) {
+  std::vector<char> filled(texel_at.size());
+  for (std::size_t i = 0; i < filled.size(); ++i) filled[i] = texel_at[i] >= 0;
+  for (int pass = 0; pass < 2; ++pass) {
+    std::vector<char> next = filled;
+    for (int y = 0; y < R; ++y)
+      for (int x = 0; x < R; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * R + x;
+        for (int d = 0; d < 8 && !next[i] && !filled[i]; ++d) {
+          static constexpr int dx[8] = {1, -1, 0, 0, 1, -1, 1, -1}, dy[8] = {0, 0, 1, -1, 1, 1, -1, -1};
+          const int nx = x + dx[d], ny = y + dy[d];
+          if (nx < 0 || ny < 0 || nx >= R || ny >= R) continue;
+          const std::size_t j = static_cast<std::size_t>(ny) * R + nx;
+          if (!filled[j]) continue;
+          for (int c = 0; c < channels; ++c) image[i * channels + c] = image[j * channels + c];
+          next[i] = 1;
+        }
+      }
+    filled = std::move(next);
+  }
+}
+
+// Written beside, then renamed over: a reader never sees half a file.
+template <typename Write>
+void replace_file(const fs::path& path, Write&& write) {
+  const fs::path tmp = path.string() + ".tmp";
+  write(tmp);
+  fs::rename(tmp, path);
+}
+
+}  // namespace
+
+struct Reconstruction::Impl {
+  ScanSpec spec;
+  fs::path scan_dir, dir;
+  ReconstructionOptions options;
+  gp::PreparedObject object;
+  double radius_m = 0.0;
+  int channels = 0;  // of the first view sampled; 0 before
+  fit::SampleSet samples;
+  std::optional<fit::SvbrdfFit> fit;
+  std::shared_ptr<spdlog::logger> log = base::logger("fit");
+
+  fs::path samples_file() const { return dir / "samples.bin"; }
+
+  // What the planner expected of the surface after a view (its view.json), for the report's
+  // plot; read once per view. NaN and empty where the file does not say.
+  struct PlannedMetrics {
+    double median_log10_cov = std::nan("");
+    std::vector<double> rank_fraction;
+  };
+  mutable std::map<int, PlannedMetrics> planned;
+  const PlannedMetrics& planned_metrics(int view) const {
+    if (auto it = planned.find(view); it != planned.end()) return it->second;
+    PlannedMetrics p;
+    try {
+      std::ifstream in(view_folder(scan_dir, view) / "view.json");
+      const nlohmann::json metrics = nlohmann::json::parse(in).value("metrics", nlohmann::json::object());
+      p.median_log10_cov = metrics.value("median_log10_cov", p.median_log10_cov);
+      p.rank_fraction = metrics.value("rank_fraction", p.rank_fraction);
+    } catch (const nlohmann::json::exception& e) {
+      log->warn("view {}: no planner metrics for the report's plot ({})", view, e.what());
+    }
+    return planned.emplace(view, std::move(p)).first->second;
+  }
+
+  [[noreturn]] void fail(int index, const std::string& what) const {
+    throw ReconstructionError("view " + std::to_string(index) + " of " + scan_dir.string() + ": " + what);
+  }
+
+  void write_results() const {
+    const fit::SvbrdfFit& f = *fit;
+    const int R = object.atlas.resolution, C = f.channels;
+    const std::size_t n = static_cast<std::size_t>(R) * R;
+    std::vector<std::vector<float>> planes(C + 4, std::vector<float>(n, 0.0f));
+    std::vector<std::uint8_t> png(n * 3, 0);
+    for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+      if (!f.is_fitted(i)) continue;
+      const geometry::Texel& t = object.atlas.texels[i];
+      const std::size_t p = static_cast<std::size_t>(t.y) * R + t.x;
+      const auto b = f.beta(i);
+      for (int c = 0; c < C; ++c) planes[c][p] = static_cast<float>(f.rho(i, c));
+      planes[C][p] = static_cast<float>(b[1]);
+      planes[C + 1][p] = static_cast<float>(b[2]);
+      planes[C + 2][p] = static_cast<float>(b[3]);
+      planes[C + 3][p] = 1.0f;
+      for (int c = 0; c < 3; ++c) {
+        const double rho = f.rho(i, C == 3 ? c : 0);
+        png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
+      }
+    }
+    for (int k = 0; k < C + 3; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
+    dilate(png, R, 3, object.atlas.texel_at);
+    std::vector<std::string> names =
+        C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
+    for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
+    std::vector<std::pair<std::string, const float*>> channels;
+    for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
+    replace_file(dir / "svbrdf.exr", [&](const fs::path& p) { fit::write_exr(p.string(), R, R, channels); });
+    replace_file(dir / "diffuse.png", [&](const fs::path& p) { fit::write_png(p.string(), R, R, 3, 8, png.data()); });
+    write_mesh();
+
+    // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as
+    // the planner counts it, but from the samples actually taken, each with the weight the fit
+    // gives it (less where its lookup was uncertain).
+    const gp::LafortuneModel model;
+    const std::vector<double> beta = f.planner_beta(spec.planner.beta);
+    gp::UncertaintyField field(object.atlas.texels.size(), 4, {});
+    double g[4];
+    for (const fit::Sample& smp : samples.samples) {
+      const Eigen::Vector3d wi(smp.wi[0], smp.wi[1], smp.wi[2]), wo(smp.wo[0], smp.wo[1], smp.wo[2]);
+      model.gradient(&beta[4 * smp.texel], wi, wo, g);
+      field.add_sample(smp.texel, g, smp.weight);
+    }
+    replace_file(dir / "uncertainty.png",
+                 [&](const fs::path& p) { fit::write_uncertainty_png(p.string(), object.atlas, field); });
+    std::vector<std::uint8_t> rank(n, 255);
+    std::array<std::size_t, 5> at_rank{};
+    for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+      const geometry::Texel& t = object.atlas.texels[i];
+      const int k = field.rank(i);
+      rank[static_cast<std::size_t>(t.y) * R + t.x] =
+          static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
+      ++at_rank[static_cast<std::size_t>(k)];
+    }
+    replace_file(dir / "rank.png", [&](const fs::path& p) { fit::write_png(p.string(), R, R, 1, 8, rank.data()); });
+    std::vector<double> rank_fraction;
+    for (auto c : at_rank)
+      rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
+
+    nlohmann::json clusters = nlohmann::json::array();
+    for (const auto& c : f.clusters)
+      clusters.push_back(
+          {{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+    // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
+    // fitted texels), and what the planner expected of the surface after it (its view.json).
+    nlohmann::json per_view = nlohmann::json::array();
+    std::vector<double> residual, median_log_cov;
+    std::vector<std::vector<double>> rank_over_views(5);
+    for (std::size_t k = 0; k < samples.views.size(); ++k) {
+      double se = 0, sum = 0;
+      std::size_t terms = 0;
+      for (const fit::Sample& smp : samples.of_view(k)) {
+        if (!f.is_fitted(smp.texel)) continue;
+        const double lobe =
+            f.scale[smp.texel] *
+            fit::lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
+        for (int c = 0; c < C; ++c) {
+          se += std::pow(f.rho(smp.texel, c) + lobe - smp.value[c], 2);
+          sum += smp.value[c];
+          ++terms;
+        }
+      }
+      const double r = terms > 0 && sum > 0 ? std::sqrt(se / double(terms)) / (sum / double(terms)) : std::nan("");
+      residual.push_back(r);
+      nlohmann::json entry = {{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}};
+      if (std::isfinite(r)) entry["residual"] = r;
+      per_view.push_back(entry);
+      const PlannedMetrics& planned = planned_metrics(samples.views[k]);
+      median_log_cov.push_back(planned.median_log10_cov);
+      for (std::size_t q = 0; q < 5; ++q)
+        rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
+    }
+    const double nan = std::nan("");
+    replace_file(dir / "report.png", [&](const fs::path& p) {
+      fit::write_report_png(
+          p.string(), {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
+                       {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
+                       {"fit residual of each view's samples (RMS / mean)", {residual}, nan, nan}});
+    });
+    const nlohmann::json report = {{"atlas", R},
+                                   {"texels", object.atlas.texels.size()},
+                                   {"fitted_texels", f.fitted()},
+                                   {"channels", C},
+                                   {"samples", samples.samples.size()},
+                                   {"views", per_view},
+                                   {"clusters", clusters},
+                                   {"splits", f.splits},
+                                   {"merges", f.merges},
+                                   {"rank_fraction", rank_fraction},
+                                   {"rms_normalised_residual", f.rms}};
+    replace_file(dir / "report.json", [&](const fs::path& p) { base::write_json_file(p.string(), report); });
+  }
+
+  // The mesh in the scan's length unit with the atlas's UVs, for Blender and the like.
+  void write_mesh() const {
+    const geometry::Mesh& m = object.mesh;
+    const double scale = object.radius;  // back to the mesh file's units
+    replace_file(dir / "object.mtl", [&](const fs::path& p) {
+      std::ofstream out(p);
+      out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 "
+             "0 0\nmap_Kd diffuse.png\n";
+      if (!out) throw ReconstructionError("cannot write " + p.string());
+    });
+    replace_file(dir / "object.obj", [&](const fs::path& p) {
+      std::ofstream out(p);
+      out << "# gonio: the scanned object with its reconstruction atlas\nmtllib object.mtl\nusemtl gonio_fit\n";
+      for (const auto& v : m.positions)
+        out << "v " << v.x() * scale << ' ' << v.y() * scale << ' ' << v.z() * scale << '\n';
+      for (const auto& uv : object.atlas.corner_uv) out << "vt " << uv.x() << ' ' << 1.0f - uv.y() << '\n';
+      for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+        out << 'f';
+        for (int c = 0; c < 3; ++c) out << ' ' << m.triangles[t][c] + 1 << '/' << 3 * t + c + 1;
+        out << '\n';
+      }
+      if (!out) throw ReconstructionError("cannot write " + p.string());
+    });
+  }
+};
+
+Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, ReconstructionOptions options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  if (auto why = options.validate(); !why.empty()) throw ReconstructionError("fit options: " + why);
+  m.spec = spec;
+  m.scan_dir = std::move(scan_dir);
+  m.dir = m.scan_dir / "fit" / (options.folder.empty() ? std::to_string(options.atlas) : options.folder);
+  m.options = options;
+  try {
+    geometry::LoadedObject loaded = geometry::load_object(spec.object);
+    m.radius_m = loaded.radius;
+    const std::vector<double> beta = spec.planner.beta;
+    m.object = gp::prepare_object(std::move(loaded.mesh),
+                                  {.resolution = options.atlas, .uv = spec.planner.uv, .charts = options.charts},
+                                  std::make_shared<gp::LafortuneModel>(), beta);
+  } catch (const std::exception& e) {
+    throw ReconstructionError("the scan's object: " + std::string(e.what()));
+  }
+  if (!(m.radius_m > 0)) throw ReconstructionError("the scan's object has no size: give radius_mm in [object]");
+  std::error_code ec;
+  fs::create_directories(m.dir, ec);
+  if (ec) throw ReconstructionError("cannot make " + m.dir.string() + ": " + ec.message());
+  // The samples hold where the object stood and how they were taken: a spec whose object has
+  // changed since (a placement measured after the scan, another size), or other resampling
+  // options, has them made again from the frames.
+  const fs::path made_for = m.dir / "samples.json";
+  const fit::ResampleOptions& ro = options.resample;
+  const nlohmann::json key = {{"object",
+                               {{"mesh", spec.object.mesh},
+                                {"units", spec.object.units},
+                                {"up", spec.object.up},
+                                {"turn_rad", spec.object.turn},
+                                {"radius_m", spec.object.radius},
+                                {"offset_m", to_json(spec.object.offset)}}},
+                              {"resample",
+                               {{"max_angle_rad", ro.max_angle},
+                                {"edge_margin", ro.edge_margin},
+                                {"cubic", ro.cubic},
+                                {"lookup_tolerance", ro.lookup_tolerance},
+                                {"noise_floor", ro.noise_floor}}}};
+  bool same = false;
+  try {
+    same = fs::exists(made_for) &&
+           base::read_json_file(made_for.string(), [](const base::JsonPath&) { return std::string("a key"); }) == key;
+  } catch (const std::exception& e) {
+    m.log->warn("{}: {}", made_for.string(), e.what());
+  }
+  if (fs::exists(m.samples_file()) && !same) {
+    m.log->info("{}: samples made for another object or resampling ({} says which); resampling",
+                m.samples_file().string(), made_for.string());
+    fs::remove(m.samples_file());
+  }
+  try {
+    base::write_json_file(made_for.string(), key);
+  } catch (const std::exception& e) {
+    throw ReconstructionError(e.what());
+  }
+  if (fs::exists(m.samples_file())) {
+    try {
+      m.samples = fit::read_samples(m.samples_file());
+      if (m.samples.texels != m.object.atlas.texels.size()) {
+        m.log->info("{}: samples made for another atlas; resampling", m.samples_file().string());
+        fs::remove(m.samples_file());
+        m.samples = {};
+      } else {
+        m.channels = m.samples.channels;
+        if (!m.samples.note.empty()) m.log->warn("{}: {}", m.samples_file().string(), m.samples.note);
+      }
+    } catch (const fit::SampleFileError& e) {
+      // Nothing is lost: the frames are on disk. Start the samples again from them.
+      m.log->warn("{}; resampling every view", e.what());
+      fs::remove(m.samples_file());
+      m.samples = {};
+    }
+  }
+  if (m.samples.view_begin.empty()) m.samples.view_begin.push_back(0);
+}
+
+Reconstruction::~Reconstruction() = default;
+
+std::vector<int> Reconstruction::sampled_views() const {
+  return impl_->samples.views;
+}
+const fit::SvbrdfFit& Reconstruction::fit() const {
+  if (!impl_->fit) throw ReconstructionError("nothing has been fitted yet");
+  return *impl_->fit;
+}
+const gp::PreparedObject& Reconstruction::object() const {
+  return impl_->object;
+}
+const fs::path& Reconstruction::fit_dir() const {
+  return impl_->dir;
+}
+
+fit::ResampleStats Reconstruction::add_view(int index) {
+  Impl& m = *impl_;
+  fit::ResampleStats stats;
+  for (int v : m.samples.views)
+    if (v == index) return stats;
+  const fs::path folder = view_folder(m.scan_dir, index);
+  nlohmann::json meta;
+  try {
+    meta = base::read_json_file((folder / "view.json").string(), [](const base::JsonPath&) { return std::string("a key"); });
+  } catch (const std::exception& e) {
+    m.fail(index, e.what());
+  }
+  if (!meta.contains("calibration"))
+    m.fail(index, "no camera calibration (give [camera] calibration in the rig file; gonio rig calibrate makes it)");
+  drivers::CameraCalibration cal;
+  fit::ViewGeometry g;
+  try {
+    cal = rig::calibration_from_json(meta.at("calibration"));
+    g.intensity = meta.at("light_w_sr").get<double>();
+    // The rig's positions are from its centre; the mesh's frame is centred on the object.
+    const geometry::ObjectFrame frame{m.radius_m, m.spec.object.offset};
+    g.light = frame.point(base::read_vec(meta.at("light_in_object_m"), "light_in_object_m"));
+    g.camera = frame.camera(rig::pinhole(cal), base::read_vec(meta.at("camera_in_object_m"), "camera_in_object_m"));
+  } catch (const std::exception& e) {
+    m.fail(index, "view.json: " + std::string(e.what()));
+  }
+  if (!(g.intensity > 0))
+    m.fail(index, "the light's intensity is not calibrated (give [light] intensity_w_sr in the rig file)");
+  if (!(cal.counts_per_radiance > 0))
+    m.fail(index, "the camera's radiometric scale is not calibrated (counts_per_radiance)");
+  g.metres_per_unit = m.radius_m;
+
+  fit::ExrImage exr;
+  try {
+    exr = fit::read_exr((folder / "radiance.exr").string());
+  } catch (const std::exception& e) {
+    m.fail(index, e.what());
+  }
+  fit::RadianceImage img;
+  img.width = exr.width;
+  img.height = exr.height;
+  const std::vector<float>* valid = exr.find("valid");
+  std::vector<const std::vector<float>*> planes;
+  if (auto* y = exr.find("Y"))
+    planes = {y};
+  else if (exr.find("R") && exr.find("G") && exr.find("B"))
+    planes = {exr.find("R"), exr.find("G"), exr.find("B")};
+  if (planes.empty() || !valid) m.fail(index, "radiance.exr has neither Y nor R, G, B with valid");
+  img.channels = static_cast<int>(planes.size());
+  if (m.channels && m.channels != img.channels)
+    m.fail(index,
+           "its frame has " + std::to_string(img.channels) + " channels, the scan's " + std::to_string(m.channels));
+  const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
+  img.values.resize(n * img.channels);
+  img.valid.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    img.valid[i] = (*valid)[i] == 1.0f;
+    for (int c = 0; c < img.channels; ++c) {
+      const float v = (*planes[c])[i];
+      if (!std::isfinite(v)) img.valid[i] = 0;
+      img.values[i * img.channels + c] = static_cast<float>(v / cal.counts_per_radiance);
+    }
+  }
+  std::vector<fit::Sample> s;
+  try {
+    s = fit::resample_view(m.object.atlas.texels, *m.object.surface.visibility, g, img, m.options.resample, &stats);
+  } catch (const std::invalid_argument& e) {
+    m.fail(index, e.what());
+  }
+  try {
+    fit::append_samples(m.samples_file(), m.object.atlas.texels.size(), img.channels, index, s);
+  } catch (const fit::SampleFileError& e) {
+    m.fail(index, e.what());
+  }
+  m.channels = img.channels;
+  m.samples.channels = img.channels;
+  m.samples.texels = m.object.atlas.texels.size();
+  m.samples.views.push_back(index);
+  m.samples.samples.insert(m.samples.samples.end(), s.begin(), s.end());
+  m.samples.view_begin.push_back(m.samples.samples.size());
+  if (s.empty())
+    m.log->warn("view {}: no valid sample ({} texels seen and lit, {} on invalid pixels, {} dark)", index,
+                stats.seen_and_lit, stats.invalid, stats.dark);
+  return stats;
+}
+
+int Reconstruction::add_views() {
+  int added = 0;
+  std::error_code ec;
+  std::vector<int> indices;
+  for (const auto& e : fs::directory_iterator(impl_->scan_dir / "views", ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() == 4 && std::all_of(name.begin(), name.end(), ::isdigit)) indices.push_back(std::stoi(name));
+  }
+  std::sort(indices.begin(), indices.end());
+  for (int i : indices) {
+    const auto before = impl_->samples.views.size();
+    add_view(i);
+    added += impl_->samples.views.size() > before;
+  }
+  return added;
+}
+
+const fit::SvbrdfFit& Reconstruction::refit() {
+  Impl& m = *impl_;
+  if (m.samples.samples.empty()) throw ReconstructionError("no samples to fit in " + m.scan_dir.string());
+  const auto t = std::chrono::steady_clock::now();
+  fit::SvbrdfFit next = fit::fit_svbrdf(m.samples.samples, m.object.atlas.texels.size(), m.channels, m.options.fit,
+                                      m.fit ? &*m.fit : nullptr);
+  m.fit = std::move(next);
+  m.write_results();
+  m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(),
+              m.object.atlas.texels.size(), m.fit->clusters.size(), m.samples.samples.size(),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
+  return *m.fit;
+}
+
+fit::SvbrdfFit Reconstruction::fit_through(int view) const {
+  const Impl& m = *impl_;
+  std::vector<fit::Sample> upto;
+  for (std::size_t k = 0; k < m.samples.views.size(); ++k)
+    if (m.samples.views[k] <= view) {
+      const auto s = m.samples.of_view(k);
+      upto.insert(upto.end(), s.begin(), s.end());
+    }
+  return fit::fit_svbrdf(upto, m.object.atlas.texels.size(), std::max(1, m.channels), m.options.fit);
+}
+
+namespace {
+
+class FitProcessor final : public ViewProcessor {
+ public:
+  FitProcessor(fs::path state_dir, ReconstructionOptions options)
+      : state_dir_(std::move(state_dir)), options_(std::move(options)) {}
+  // A view that cannot be fitted (no calibration, a broken file) stops this scan's fit, said
+  // once; the scan goes on capturing, and `gonio fit` can fit it later.
+  void process(const std::string& scan, int index, const rig::HdrCapture&, const fs::path&) override {
+    std::lock_guard lock(mutex_);
+    if (given_up_.contains(scan)) return;
+    try {
+      auto& r = scans_[scan];
+      if (!r) {
+        const fs::path dir = state_dir_ / "scans" / scan;
+        r = std::make_unique<Reconstruction>(ScanSpec::load(dir / "scan.toml"), dir, options_);
+        r->add_views();  // views committed before a restart
+      }
+      r->add_view(index);
+      r->refit();
+    } catch (const std::exception& e) {
+      log_->error("scan {}: no fit from view {} on: {}", scan, index, e.what());
+      given_up_.insert(scan);
+      scans_.erase(scan);
+    }
+  }
+
+ private:
+  fs::path state_dir_;
+  ReconstructionOptions options_;
+  std::mutex mutex_;
+  std::map<std::string, std::unique_ptr<Reconstruction>> scans_;
+  std::set<std::string> given_up_;
+  std::shared_ptr<spdlog::logger> log_ = base::logger("fit");
+};
+
+}  // namespace
+
+std::shared_ptr<ViewProcessor> make_fit_processor(const fs::path& state_dir, ReconstructionOptions options) {
+  if (auto why = options.validate(); !why.empty()) throw std::invalid_argument("fit options: " + why);
+  return std::make_shared<FitProcessor>(state_dir, std::move(options));
+}
+
+}  // namespace gonio::daemon

@@ -1,0 +1,110 @@
+#pragma once
+// The spatially varying BRDF fitted to a scan's samples, in the manner of Lensch et al. (ACM ToG
+// 2003, "Image-based reconstruction of spatial appearance and geometric detail"): texels are
+// clustered by diffuse colour (k-means), each cluster gets one Lafortune lobe by non-linear least
+// squares (Ceres); the cluster that fits worst is split along its parameter covariance while a
+// split pays; a cluster goes into another whose lobe fits it as well; texels go to the
+// cluster that fits them best; finally each texel keeps its own
+// diffuse colour and a non-negative weight of its cluster's lobe:
+//   f_i,c(wi, wo) = rho_i,c + t_i max(0, c_xy (wi.x wo.x + wi.y wo.y) + c_z wi.z wo.z)^N.
+// RGB: a diffuse value per channel, the lobe shared.
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "gonio/fit/resample.h"
+
+namespace gonio::fit {
+
+struct FitOptions {
+  int max_clusters = 6;
+  // The k-means on diffuse colour starts this many clusters at most (and no more than
+  // max_clusters); centres of like colour (colour_tolerance) are one.
+  int initial_clusters = 6;
+  // A cluster's lobe is fitted to this many texels at least: a smaller colour group joins the
+  // nearest, and a split leaving fewer on one side is refused.
+  int min_cluster_texels = 10;
+  int rounds = 2;                   // reassignments after the splits
+  int min_samples = 3;              // a texel with fewer is not fitted (it has 1 + channels unknowns)
+  int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
+  // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
+  double relative_noise = 0.02, absolute_noise = 1e-3;
+  double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share (a merge: raises by less)
+  // Lobes closer than this are one material (lobe_contrast): a split into two such is refused,
+  // and two such clusters of like colour merge. The split's cost test alone keeps splits that
+  // fit the lookups' systematic errors, region by region, once samples are many.
+  double min_lobe_contrast = 0.15;
+  // A split's two lobes must differ by this many standard deviations of their estimates
+  // (Mahalanobis, ceres::Covariance; 0: not asked): a weak lobe on few texels is not split by
+  // noise.
+  double split_significance = 3.0;
+  double max_exponent = 500;
+  double huber = 3.0;  // residuals beyond this many sigma count linearly (outliers)
+  // A texel's lobe weight t is drawn towards its cluster's (1) as strongly as this many of its
+  // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
+  // unconstrained one.
+  double lobe_prior = 1.0;
+  // A cluster's lobe is drawn towards a mirror lobe, its peak at grazing angles within a tenth of
+  // the one at the normal ((|c_xy| / c_z)^N within e^±0.1), as strongly as this many samples:
+  // where no view measured grazing angles, the lobe stays as high there as where views did,
+  // instead of wherever (c_xy / c_z)^N happens to cost least.
+  double mirror_prior = 1.0;
+  // Texels go to the cluster that fits them best, counting the distance of their diffuse colour
+  // from the cluster's in units of colour_tolerance (relative), weighted as colour_prior samples.
+  double colour_prior = 1.0, colour_tolerance = 0.1;
+  std::uint64_t seed = 1;
+  std::string validate() const;
+};
+
+struct Lobe {
+  double c_xy = -0.8, c_z = 0.8, n = 10.0;
+};
+
+struct ClusterFit {
+  std::vector<double> diffuse;  // the cluster's, per channel
+  Lobe lobe;
+  std::size_t texels = 0;
+  double cost = 0.0;  // of its texels, each with its own diffuse and weight
+};
+
+struct SvbrdfFit {
+  int channels = 1;
+  std::vector<ClusterFit> clusters;
+  std::vector<int> cluster;    // per texel; -1: too few samples to fit
+  std::vector<float> diffuse;  // per texel x channels
+  std::vector<float> scale;    // per texel, its cluster lobe's weight t >= 0
+  std::vector<int> samples;    // per texel
+  double rms = 0.0;            // of the normalised residuals (model - value) / sigma
+  int splits = 0;
+  int merges = 0;  // clusters merged into one whose lobe fits them as well
+
+  std::size_t texels() const { return cluster.size(); }
+  std::size_t fitted() const;
+  bool is_fitted(std::size_t texel) const { return cluster[texel] >= 0; }
+  // One-lobe Lafortune parameters of a fitted texel (rho_d the channels' mean; the weight folded
+  // into the lobe: c t^(1/N)).
+  std::array<double, 4> beta(std::size_t texel) const;
+  // The diffuse colour of a fitted texel's channel c.
+  double rho(std::size_t texel, int c) const { return diffuse[texel * channels + c]; }
+  // Per texel beta for the planner (texels x 4, row-major): fitted texels their own, the rest
+  // `fallback`.
+  std::vector<double> planner_beta(std::span<const double> fallback) const;
+};
+
+// samples index texels [0, texels). warm: a fit of fewer samples of the same atlas to start from
+// (its clusters), as after each view. Throws std::invalid_argument for bad options or samples.
+SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int channels, const FitOptions& options,
+                     const SvbrdfFit* warm = nullptr);
+
+// Lafortune value with the guard the fit uses: 0 where the lobe's base is <= 0.
+double lafortune_lobe(const Lobe& lobe, const float wi[3], const float wo[3]);
+
+// How far apart two lobes look: the largest |ln| ratio of their values in the mirror direction at
+// incidence 0, 30 and 60 degrees, and of their exponents (a width); infinite where one lobe is 0
+// and the other not.
+double lobe_contrast(const Lobe& a, const Lobe& b);
+
+}  // namespace gonio::fit
