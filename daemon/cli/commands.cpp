@@ -16,17 +16,17 @@
 
 #include <nlohmann/json.hpp>
 
-#include "gonio/fit/image_files.h"
 #include "gonio/base/input.h"
 #include "gonio/daemon/planning_session.h"
 #include "gonio/daemon/reconstruction.h"
-#include "gonio/rig/rig_reachability.h"
+#include "gonio/fit/image_files.h"
 #include "gonio/fit/uncertainty_png.h"
 #include "gonio/gpu/gpu_evaluator.h"
 #include "gonio/gpu/renderer.h"
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
+#include "gonio/rig/rig_reachability.h"
 
 namespace gonio::cli {
 
@@ -235,7 +235,7 @@ int run_render(const RenderCommand& c) {
   }
   if (ext == ".exr") {
     fit::write_exr(c.out, img.width, img.height,
-                      {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
+                   {{"Y", img.radiance.data()}, {"object", object.data()}, {"shadow", shadow.data()}});
     std::cout << "wrote " << c.out << ": linear radiance (Y, W/(m^2 sr) for the light's intensity) and masks";
   } else {
     // Linear 16-bit, the brightest pixel at full scale; masks beside it as 8-bit images.

@@ -9,13 +9,13 @@
 #include "capture_command.h"
 #include "commands.h"
 
-#include "gonio/rig/placement_calibration.h"
-#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/imaging/calibration.h"
 #include "gonio/imaging/camera.h"
-#include "gonio/motion/gantry.h"
 #include "gonio/light/light.h"
+#include "gonio/motion/gantry.h"
+#include "gonio/rig/placement_calibration.h"
+#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/sim/virtual_devices.h"
 
 namespace gonio::cli {

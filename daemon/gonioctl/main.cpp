@@ -10,8 +10,8 @@
 
 #include "gonio/api/ctl.h"
 #include "gonio/api/server.h"
-#include "gonio/daemon/daemon_config.h"
 #include "gonio/base/input.h"
+#include "gonio/daemon/daemon_config.h"
 
 namespace ga = gonio::api;
 

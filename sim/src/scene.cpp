@@ -1,7 +1,7 @@
 #include "gonio/sim/scene.h"
 
-#include "gonio/gpu/renderer.h"
 #include "gonio/geometry/atlas.h"
+#include "gonio/gpu/renderer.h"
 #include "gonio/sim/materials.h"
 
 namespace gonio::sim {

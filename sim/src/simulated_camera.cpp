@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
-#include "gonio/sim/virtual_devices.h"
 #include "gonio/sim/virtual_camera.h"
+#include "gonio/sim/virtual_devices.h"
 #include "gonio/sim/virtual_gige_camera.h"
 
 namespace gonio::sim {

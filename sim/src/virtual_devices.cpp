@@ -153,9 +153,8 @@ class VirtualLight final : public drivers::Light {
 }  // namespace
 
 void add_virtual_devices(rig::DeviceRegistry& devices, const SimConfig& sim, std::shared_ptr<const SimServer> server) {
-  devices.add_camera("virtual", [sim, server](const rig::DeviceContext& d) {
-    return std::make_unique<RigCamera>(d, sim, server);
-  });
+  devices.add_camera(
+      "virtual", [sim, server](const rig::DeviceContext& d) { return std::make_unique<RigCamera>(d, sim, server); });
   devices.add_light("virtual", [](const rig::DeviceContext&) { return std::make_unique<VirtualLight>(); });
 }
 

@@ -13,7 +13,9 @@ namespace gonio::base {
 enum class Colour { red, green, blue };
 inline constexpr std::pair<Colour, std::string_view> kColourNames[] = {
     {Colour::red, "red"}, {Colour::green, "green"}, {Colour::blue, "blue"}};
-constexpr const auto& enum_names(Colour) { return kColourNames; }
+constexpr const auto& enum_names(Colour) {
+  return kColourNames;
+}
 
 namespace {
 

@@ -34,7 +34,8 @@ struct Daemon {
     gdm::EngineOptions o;
     o.state_dir = dir;
     ga::publish_engine_events(bus, o);
-    engine = std::make_unique<gdm::ScanEngine>(std::make_unique<gonio::rig::Rig>(sim.rig(), sim.devices()), std::move(o));
+    engine =
+        std::make_unique<gdm::ScanEngine>(std::make_unique<gonio::rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     ga::ServerOptions s;
     s.config.port = 0;
     s.token = kToken;

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "gonio/daemon/planning_session.h"
-#include "gonio/rig/rig_reachability.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/rig/rig_reachability.h"
 
 namespace gd = gonio::daemon;
 namespace gp = gonio::planner;

@@ -7,10 +7,10 @@
 
 #include "../test_support.h"
 #include "gonio/daemon/daemon_config.h"
-#include "gonio/rig/placement_calibration.h"
-#include "gonio/fit/radiometry.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/fit/radiometry.h"
+#include "gonio/rig/placement_calibration.h"
 
 namespace gonio::daemon {
 namespace {

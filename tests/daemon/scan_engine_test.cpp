@@ -41,9 +41,9 @@
 
 #include "../small_disk.h"
 #include "../temp_dir.h"
-#include "gonio/rig/rig_reachability.h"
-#include "gonio/motion/gantry.h"
 #include "gonio/gpu/context.h"
+#include "gonio/motion/gantry.h"
+#include "gonio/rig/rig_reachability.h"
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"
@@ -442,8 +442,8 @@ TEST(ScanEngine, EndToEnd) {
   gonio::sim::Scene scene(h.sim.sim());
   const gd::GantryKinematics kin(rig);
   auto render = [&](int k) {
-    return scene.radiance(kin.forward(rig::joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0, rig.camera.width,
-                          rig.camera.height);
+    return scene.radiance(kin.forward(rig::joints_from_json(rows[k].record.at("reached_joints_deg"))), 1.0,
+                          rig.camera.width, rig.camera.height);
   };
   // Each view against itself, and against the view whose joints lie farthest from its own. The
   // object's pixels are those the HDR merge found valid (the background is under-exposed in

@@ -20,12 +20,12 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "gonio/rig/placement_calibration.h"
-#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
 #include "gonio/gpu/renderer.h"
+#include "gonio/rig/placement_calibration.h"
+#include "gonio/rig/radiometry_calibration.h"
 #include "gonio/sim/in_process.h"
 #include "gonio/sim/materials.h"
 #include "gonio/sim/scene.h"
@@ -440,8 +440,8 @@ TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
 // The camera's radiometric scale from a diffuse reference: the simulated camera's own, which it
 // knows exactly, found again from photographs of a matte torus of known albedo standing off
 // the rig's centre.
-fit::RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const geometry::ObjectSpec& reference, double albedo,
-                                         double* truth) {
+fit::RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const geometry::ObjectSpec& reference,
+                                              double albedo, double* truth) {
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::InProcessSim sim(rig, simc, 40.0);
   rig::Rig r(sim.rig(), sim.devices());

@@ -14,8 +14,8 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/planner/brdf.h"
 #include "gonio/fit/sample_file.h"
+#include "gonio/planner/brdf.h"
 
 namespace gonio::planner {
 namespace {
@@ -31,7 +31,7 @@ void direction(double u, double v, float out[3]) {
 
 struct Truth {
   std::vector<std::array<double, 3>> rho;  // per texel, per channel
-  std::vector<fit::Lobe> lobe;                  // per texel
+  std::vector<fit::Lobe> lobe;             // per texel
 };
 
 // `per_texel` samples for each texel: random light, and a camera near the mirror direction
@@ -179,15 +179,17 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   EXPECT_GE(split.clusters.size(), 2u);
   ASSERT_EQ(one.clusters.size(), 1u);
   EXPECT_NEAR(one.clusters.front().lobe.n, 60.0, 1.5);
-  EXPECT_LT(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 57.0}, fit::Lobe{-1.0, 1.0, 63.0}), fit::FitOptions{}.min_lobe_contrast);
+  EXPECT_LT(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 57.0}, fit::Lobe{-1.0, 1.0, 63.0}),
+            fit::FitOptions{}.min_lobe_contrast);
   EXPECT_GT(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-0.4, 0.4, 4.0}), 1.0);
   EXPECT_EQ(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-1.0, 1.0, 60.0}), 0.0);
   // Symmetric, and finite where a lobe is 0 at some of the angles (c_z < 0: nothing at normal
   // incidence) or its value would under- or overflow a double.
   const fit::Lobe grazing{-1.0, -0.5, 10.0}, other{-1.0, -0.5, 12.0}, huge{-2.0, 2.0, 500.0}, tiny{-0.1, 0.1, 500.0};
   EXPECT_EQ(fit::lobe_contrast(grazing, other), fit::lobe_contrast(other, grazing));
-  EXPECT_NEAR(fit::lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)), 1e-9);  // at 60 degrees only
-  EXPECT_NEAR(fit::lobe_contrast(huge, fit::Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);   // values of 2^500 and 2^501
+  EXPECT_NEAR(fit::lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)),
+              1e-9);                                                                        // at 60 degrees only
+  EXPECT_NEAR(fit::lobe_contrast(huge, fit::Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);  // values of 2^500 and 2^501
   EXPECT_NEAR(fit::lobe_contrast(tiny, fit::Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
@@ -198,7 +200,7 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
   const std::array<std::array<double, 3>, 4> colour{
       {{0.30, 0.12, 0.08}, {0.20, 0.45, 0.25}, {0.10, 0.15, 0.50}, {0.45, 0.45, 0.40}}};
   const std::array<fit::Lobe, 4> lobe{fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-0.4, 0.4, 4.0}, fit::Lobe{-0.8, 0.8, 20.0},
-                                 fit::Lobe{-0.6, 0.6, 8.0}};
+                                      fit::Lobe{-0.6, 0.6, 8.0}};
   Truth truth;
   for (std::size_t i = 0; i < 205; ++i) {
     const std::size_t m = i / 50;

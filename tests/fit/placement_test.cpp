@@ -8,7 +8,6 @@
 
 #include <gtest/gtest.h>
 
-
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -24,7 +23,8 @@ gonio::geometry::Mesh box_at(double turn) {
   return m;
 }
 
-std::vector<gonio::fit::SilhouetteView> views_of(const gonio::fit::MeshAtTurn& mesh, const Eigen::Vector3d& offset, double turn) {
+std::vector<gonio::fit::SilhouetteView> views_of(const gonio::fit::MeshAtTurn& mesh, const Eigen::Vector3d& offset,
+                                                 double turn) {
   std::vector<gonio::fit::SilhouetteView> out;
   const gonio::geometry::Mesh placed = mesh(turn);
   for (int k = 0; k < 6; ++k) {

@@ -94,7 +94,7 @@ TEST(ReportPlot, DrawsEachSeriesInItsPanel) {
   const fs::path file = fs::temp_directory_path() / ("report_plot_test-" + std::to_string(::getpid()) + ".png");
   const std::vector<double> rising = {0.1, 0.3, 0.5, 0.7, 0.9}, falling = {0.9, 0.6, 0.4, 0.2, 0.1};
   fit::write_report_png(file.string(), {{"two lines", {rising, falling}, 0.0, 1.0},
-                                   {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
+                                        {"one line, its own range", {{3, 5, 4, 8, 6}}, std::nan(""), std::nan("")}});
   const cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
   fs::remove(file);
   ASSERT_EQ(img.cols, 640);

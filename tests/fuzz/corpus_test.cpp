@@ -11,10 +11,10 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/daemon/daemon_config.h"
 #include "gonio/base/input.h"
-#include "gonio/daemon/scan_spec.h"
 #include "gonio/base/log.h"
+#include "gonio/daemon/daemon_config.h"
+#include "gonio/daemon/scan_spec.h"
 #include "gonio/device/rig_config.h"
 #include "gonio/sim/sim_config.h"
 #include "gonio/sim/sim_server.h"

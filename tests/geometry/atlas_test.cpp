@@ -64,7 +64,8 @@ std::string grid_obj(double x0, double x1, int n, double (*uv_of_x)(double)) {
 }
 
 TEST(Atlas, UsesEvenMeshUvsExactly) {
-  geometry::Mesh plane = geometry::load_mesh(test::write_temp("plane.obj", grid_obj(0, 1, 8, [](double x) { return x; })));
+  geometry::Mesh plane =
+      geometry::load_mesh(test::write_temp("plane.obj", grid_obj(0, 1, 8, [](double x) { return x; })));
   const geometry::SurfaceAtlas a = geometry::build_atlas(plane, {.resolution = 64});
   EXPECT_EQ(a.source, "mesh UVs");
   expect_consistent(a);
@@ -79,7 +80,8 @@ TEST(Atlas, UsesEvenMeshUvsExactly) {
 
 TEST(Atlas, LaysMirroredUvHalvesSideBySide) {
   // u = |x|: the two halves of the plane share one texture, as symmetric models do.
-  geometry::Mesh plane = geometry::load_mesh(test::write_temp("mirror.obj", grid_obj(-1, 1, 8, [](double x) { return std::abs(x); })));
+  geometry::Mesh plane =
+      geometry::load_mesh(test::write_temp("mirror.obj", grid_obj(-1, 1, 8, [](double x) { return std::abs(x); })));
   const geometry::SurfaceAtlas a = geometry::build_atlas(plane, {.resolution = 64});
   EXPECT_EQ(a.source, "mesh UVs, mirrored halves side by side");
   expect_consistent(a);
@@ -98,7 +100,8 @@ TEST(Atlas, RejectsTheDucksUnevenUvsUnlessAsked) {
   expect_consistent(a);
   EXPECT_NEAR(a.area() / duck.area(), 1.0, 0.05);
 
-  const geometry::SurfaceAtlas forced = geometry::build_atlas(duck, {.resolution = 1024, .uv = geometry::UvSource::mesh});
+  const geometry::SurfaceAtlas forced =
+      geometry::build_atlas(duck, {.resolution = 1024, .uv = geometry::UvSource::mesh});
   EXPECT_TRUE(Contains(forced.source, "mesh UVs, mirrored halves side by side (uneven: "));
   expect_consistent(forced);
   int left = 0;
@@ -133,7 +136,8 @@ TEST(Atlas, SamplesMeshesWithMoreTrianglesThanCells) {
 // for about equal areas.
 void expect_charts(const geometry::Mesh& mesh, int resolution, double max_spread) {
   SCOPED_TRACE(resolution);
-  const geometry::SurfaceAtlas a = geometry::build_atlas(mesh, {.resolution = resolution, .uv = geometry::UvSource::generated, .charts = true});
+  const geometry::SurfaceAtlas a =
+      geometry::build_atlas(mesh, {.resolution = resolution, .uv = geometry::UvSource::generated, .charts = true});
   EXPECT_TRUE(Contains(a.source, "charts (")) << a.source;
   expect_consistent(a);
   // Chart boxes on a skyline: 49, 49 and 42 % of the atlas is surface on the torus, the duck and
@@ -209,8 +213,8 @@ TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
   // but any chart of some size takes 4 x 4 (256 fit), so they do not either.
   for (int count : {3000, 300}) {
     SCOPED_TRACE(count);
-    const geometry::SurfaceAtlas a =
-        geometry::build_atlas(triangle_soup(count), {.resolution = 64, .uv = geometry::UvSource::generated, .charts = true});
+    const geometry::SurfaceAtlas a = geometry::build_atlas(
+        triangle_soup(count), {.resolution = 64, .uv = geometry::UvSource::generated, .charts = true});
     EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
     EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
     expect_consistent(a);
@@ -233,8 +237,9 @@ TEST(Atlas, ClearErrors) {
     EXPECT_TRUE(Contains(e.what(), "resolution"));
   }
   try {
-    geometry::build_atlas(geometry::load_mesh(test::write_temp("tiled.obj", grid_obj(0, 1, 2, [](double x) { return 3 * x; }))),
-                {.resolution = 64, .uv = geometry::UvSource::mesh});
+    geometry::build_atlas(
+        geometry::load_mesh(test::write_temp("tiled.obj", grid_obj(0, 1, 2, [](double x) { return 3 * x; }))),
+        {.resolution = 64, .uv = geometry::UvSource::mesh});
     FAIL() << "no error";
   } catch (const geometry::MeshError& e) {
     EXPECT_TRUE(Contains(e.what(), "cannot use the mesh's UVs: the mesh's UVs leave [0,1]"));

@@ -76,14 +76,15 @@ TEST(Mesh, ReadsUvsOfTheDuck) {
 TEST(Mesh, KeepsNonManifoldEdgesAndOpenBoundaries) {
   // Three triangles on one edge (non-manifold) and nothing closing them (open).
   const geometry::Mesh fin = geometry::load_mesh(write_temp("fin.obj",
-                                        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
-                                        "f 1 2 3\nf 2 1 4\nf 1 2 5\n"));
+                                                            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
+                                                            "f 1 2 3\nf 2 1 4\nf 1 2 5\n"));
   EXPECT_EQ(fin.triangles.size(), 3u);
   EXPECT_NEAR(fin.area(), 1.5, 1e-12);
 }
 
 TEST(Mesh, DropsDegenerateTriangles) {
-  const geometry::Mesh m = geometry::load_mesh(write_temp("d.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n"));
+  const geometry::Mesh m =
+      geometry::load_mesh(write_temp("d.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n"));
   EXPECT_EQ(m.triangles.size(), 1u);
   EXPECT_EQ(m.degenerate_triangles, 1u);
   EXPECT_EQ(m.load_note(), "dropped 1 zero-area triangle");
@@ -312,8 +313,8 @@ TEST(MeshFiles, DuplicateTrianglesAreDroppedAndCounted) {
   }
   // The same corners in the other order are the other side of a sheet, and stay; a rotation of
   // the same order is the same triangle; a repeated corner is zero area.
-  const geometry::Mesh sheet =
-      geometry::load_mesh(write_temp("s.off", "OFF\n3 5 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n3 1 2 0\n3 0 0 1\n3 2 0 1\n"));
+  const geometry::Mesh sheet = geometry::load_mesh(
+      write_temp("s.off", "OFF\n3 5 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n3 1 2 0\n3 0 0 1\n3 2 0 1\n"));
   EXPECT_EQ(sheet.triangles.size(), 2u);
   EXPECT_EQ(sheet.duplicate_triangles, 2u);
   EXPECT_EQ(sheet.degenerate_triangles, 1u);
@@ -346,9 +347,10 @@ TEST(MeshFiles, AcceptsTheFormatsVariants) {
   EXPECT_NEAR(be.area(), 2.0, 1e-12);
   ASSERT_TRUE(be.has_uvs());
   EXPECT_EQ(be.corner_uvs[1], Eigen::Vector2d(1, 0));
-  const geometry::Mesh uv = geometry::load_mesh(write_temp("uv.obj",
-                                       "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n"
-                                       "f -3/-3/1 -2/-2/1 -1/-1/1\n"));
+  const geometry::Mesh uv =
+      geometry::load_mesh(write_temp("uv.obj",
+                                     "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n"
+                                     "f -3/-3/1 -2/-2/1 -1/-1/1\n"));
   ASSERT_TRUE(uv.has_uvs());
   EXPECT_EQ(uv.corner_uvs[2], Eigen::Vector2d(0, 1));
 }

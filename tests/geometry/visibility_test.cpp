@@ -15,7 +15,8 @@ bool bit(const geometry::TexelBits& b, std::size_t i) {
 }
 
 // Reference: is the segment from p (nudged along n) to eye free of every triangle?
-bool ray_clear(const geometry::Mesh& m, const Eigen::Vector3d& p, const Eigen::Vector3d& n, const Eigen::Vector3d& eye) {
+bool ray_clear(const geometry::Mesh& m, const Eigen::Vector3d& p, const Eigen::Vector3d& n,
+               const Eigen::Vector3d& eye) {
   const Eigen::Vector3d o = p + 1e-6 * n;
   const Eigen::Vector3d d = eye - o;
   for (const auto& t : m.triangles) {
@@ -40,8 +41,9 @@ struct Agreement {
   int facing = 0, occluded = 0, disagree = 0;
 };
 
-Agreement compare_with_rays(const geometry::Visibility& vis, const geometry::Mesh& mesh, const geometry::SurfaceAtlas& atlas,
-                            const Eigen::Vector3d& eye, double cos_max, int stride) {
+Agreement compare_with_rays(const geometry::Visibility& vis, const geometry::Mesh& mesh,
+                            const geometry::SurfaceAtlas& atlas, const Eigen::Vector3d& eye, double cos_max,
+                            int stride) {
   geometry::TexelBits bits;
   vis.reachable_from(eye, cos_max, bits);
   Agreement a;
@@ -89,7 +91,8 @@ TEST(Visibility, ConvexSphereIsReachableWhereverItFaces) {
   }
 }
 
-Agreement torus_against_rays(const geometry::Visibility& vis, const geometry::Mesh& torus, const geometry::SurfaceAtlas& atlas) {
+Agreement torus_against_rays(const geometry::Visibility& vis, const geometry::Mesh& torus,
+                             const geometry::SurfaceAtlas& atlas) {
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
   Agreement total;
   for (const Eigen::Vector3d& eye : {Eigen::Vector3d(3, 0, 0.4), Eigen::Vector3d(0.5, 2.5, 1.2),

@@ -7,9 +7,9 @@
 
 #include <gtest/gtest.h>
 
+#include "../test_support.h"
 #include "gonio/planner/plan.h"
 #include "gonio/planner/search.h"
-#include "../test_support.h"
 
 namespace gonio::planner {
 namespace {

@@ -8,8 +8,8 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/motion/kinematics.h"
 #include "gonio/gpu/context.h"
+#include "gonio/motion/kinematics.h"
 #include "gonio/sim/scene.h"
 
 namespace gonio::sim {

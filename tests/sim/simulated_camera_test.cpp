@@ -10,9 +10,9 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/motion/gantry.h"
-#include "gonio/light/light.h"
 #include "gonio/gpu/context.h"
+#include "gonio/light/light.h"
+#include "gonio/motion/gantry.h"
 #include "gonio/sim/scene.h"
 #include "gonio/sim/virtual_camera.h"
 

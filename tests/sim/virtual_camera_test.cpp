@@ -10,10 +10,10 @@
 
 #include <gtest/gtest.h>
 
-#include "gonio/imaging/camera.h"
+#include "gonio/geometry/atlas.h"
 #include "gonio/gpu/context.h"
 #include "gonio/gpu/renderer.h"
-#include "gonio/geometry/atlas.h"
+#include "gonio/imaging/camera.h"
 #include "gonio/sim/virtual_gige_camera.h"
 
 namespace gonio::sim {

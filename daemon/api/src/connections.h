@@ -3,7 +3,7 @@
 // connection from accept, a request head that must arrive whole within a deadline, a body that
 // must keep a minimum rate, and then one of the listener's workers — except for the e-stop,
 // which never waits for a worker. So slow clients and event streams, however many, cannot keep
-// an e-stop from being read and served (daemon/README.md, "What the e-stop is guaranteed").
+// an e-stop from being read and served (docs/api.md, "Connections, and what the e-stop is guaranteed").
 //
 // Private to gonio::api: it includes httplib.h.
 

@@ -26,11 +26,11 @@
 #include "gonio/base/input.h"
 #include "gonio/base/log.h"
 #include "gonio/daemon/scan_spec.h"
+#include "gonio/geometry/mesh.h"
 #include "gonio/imaging/camera.h"
 #include "gonio/light/light.h"
 #include "gonio/motion/modbus_axis.h"
 #include "gonio/motion/modbus_link.h"
-#include "gonio/geometry/mesh.h"
 
 namespace gonio::api {
 

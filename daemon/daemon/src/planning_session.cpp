@@ -10,7 +10,6 @@ namespace gonio::daemon {
 
 namespace gp = gonio::planner;
 
-
 std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
   auto problem = [](std::string key, std::string message) {
     return std::optional<Problem>(Problem{std::move(key), std::move(message)});
@@ -38,7 +37,8 @@ std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
   return std::nullopt;
 }
 
-PlanningSession::PlanningSession(geometry::Mesh mesh, const PlanningOptions& o, std::shared_ptr<const gp::Reachability> reach,
+PlanningSession::PlanningSession(geometry::Mesh mesh, const PlanningOptions& o,
+                                 std::shared_ptr<const gp::Reachability> reach,
                                  std::shared_ptr<const gp::MotionTime> motion)
     : options_(o), reach_(std::move(reach)), motion_(std::move(motion)) {
   if (auto p = o.validate()) throw std::invalid_argument(p->key + " " + p->message);

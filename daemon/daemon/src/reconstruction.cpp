@@ -11,14 +11,14 @@
 
 #include <nlohmann/json.hpp>
 
-#include "gonio/fit/image_files.h"
 #include "gonio/base/input.h"
 #include "gonio/base/log.h"
+#include "gonio/fit/image_files.h"
 #include "gonio/fit/report_plot.h"
+#include "gonio/fit/sample_file.h"
+#include "gonio/fit/uncertainty_png.h"
 #include "gonio/rig/rig.h"
 #include "gonio/rig/rig_views.h"
-#include "gonio/fit/uncertainty_png.h"
-#include "gonio/fit/sample_file.h"
 
 namespace gonio::daemon {
 
@@ -354,7 +354,8 @@ fit::ResampleStats Reconstruction::add_view(int index) {
   const fs::path folder = view_folder(m.scan_dir, index);
   nlohmann::json meta;
   try {
-    meta = base::read_json_file((folder / "view.json").string(), [](const base::JsonPath&) { return std::string("a key"); });
+    meta = base::read_json_file((folder / "view.json").string(),
+                                [](const base::JsonPath&) { return std::string("a key"); });
   } catch (const std::exception& e) {
     m.fail(index, e.what());
   }
@@ -454,7 +455,7 @@ const fit::SvbrdfFit& Reconstruction::refit() {
   if (m.samples.samples.empty()) throw ReconstructionError("no samples to fit in " + m.scan_dir.string());
   const auto t = std::chrono::steady_clock::now();
   fit::SvbrdfFit next = fit::fit_svbrdf(m.samples.samples, m.object.atlas.texels.size(), m.channels, m.options.fit,
-                                      m.fit ? &*m.fit : nullptr);
+                                        m.fit ? &*m.fit : nullptr);
   m.fit = std::move(next);
   m.write_results();
   m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(),

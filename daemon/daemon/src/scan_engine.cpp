@@ -11,8 +11,8 @@
 #include <random>
 #include <sstream>
 
-#include "gonio/daemon/bounded_queue.h"
 #include "gonio/base/log.h"
+#include "gonio/daemon/bounded_queue.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/rig/rig_reachability.h"
 
@@ -604,7 +604,7 @@ class ScanEngine::Impl::Run {
   }
 
   void plan() {
-  try {
+    try {
       geometry::LoadedObject object = geometry::load_object(spec_.object);
       PlanningOptions po = spec_.planner;
       if (po.evaluator == "auto" && !e_.options.evaluator.empty()) po.evaluator = e_.options.evaluator;
@@ -613,8 +613,8 @@ class ScanEngine::Impl::Run {
       // standing off it saw them (its candidates' gains are taken at the planned positions).
       const Eigen::Vector3d shift = spec_.object.offset / object.radius;
       auto as_seen = [shift](const gp::View& v) { return gp::View{v.camera - shift, v.light - shift}; };
-      auto motion =
-          std::make_shared<rig::RigMotionTime>(e_.reach, home_joints(e_.rig->config()), e_.exposure_seconds_per_view(spec_));
+      auto motion = std::make_shared<rig::RigMotionTime>(e_.reach, home_joints(e_.rig->config()),
+                                                         e_.exposure_seconds_per_view(spec_));
       PlanningSession session(std::move(object.mesh), po, e_.reach, std::move(motion));
       std::vector<gp::View> listed;
       for (const auto& v : spec_.views) listed.push_back({po.distance * v.camera, po.distance * v.light});
@@ -623,7 +623,7 @@ class ScanEngine::Impl::Run {
       gd::Joints near = home_joints(e_.rig->config());
       std::vector<gp::View> so_far;  // every view planned, in order, as the object saw it
       std::optional<gp::View> last;  // the last one, as planned
-      for (const auto& v : done_) {   // the state after the committed views, as planned
+      for (const auto& v : done_) {  // the state after the committed views, as planned
         last = gp::View{vec_of(v.record.at("camera")), vec_of(v.record.at("light"))};
         so_far.push_back(as_seen(*last));
         ev.commit(so_far.back());
@@ -646,8 +646,8 @@ class ScanEngine::Impl::Run {
         }
         const auto p = strategy->next(ev);
         if (!p) {
-          planner_note_ = "stopped after " + std::to_string(k) + " views: no view gains more than " +
-                         std::to_string(po.stop_gain);
+          planner_note_ =
+              "stopped after " + std::to_string(k) + " views: no view gains more than " + std::to_string(po.stop_gain);
           break;
         }
         so_far.push_back(as_seen(p->view));
@@ -668,7 +668,7 @@ class ScanEngine::Impl::Run {
         planned_ = k + 1;
         if (full_rank || certain) {
           planner_note_ = full_rank ? "target reached: full rank on the requested fraction of points"
-                                   : "target reached: p90 of log10 U below the requested value";
+                                    : "target reached: p90 of log10 U below the requested value";
           break;
         }
       }
@@ -679,7 +679,7 @@ class ScanEngine::Impl::Run {
   }
 
   void acquire() {
-  gd::Gantry& g = e_.rig->gantry();
+    gd::Gantry& g = e_.rig->gantry();
     try {
       for (;;) {
         const auto t_wait = std::chrono::steady_clock::now();
@@ -722,7 +722,7 @@ class ScanEngine::Impl::Run {
   }
 
   void process() {
-  while (auto c = to_process_.pop()) {
+    while (auto c = to_process_.pop()) {
       const Planned& p = c->planned;
       nlohmann::json record = {{"index", p.index},
                                {"camera", to_json(p.view.camera)},
@@ -797,18 +797,18 @@ class ScanEngine::Impl::Run {
 
   // After the joins: how the run ended.
   Outcome ending() {
-  if (outcome_) return *outcome_;
-  e_.Request asked;
-  {
-    std::lock_guard lock(e_.mutex);
-    asked = e_.request;
-  }
-  if (asked == Request::abort) return {ScanState::aborted, "aborted after " + std::to_string(committed_) + " views"};
-  if (committed_ >= total_) return {ScanState::completed, ""};
-  if (!planner_note_.empty() && committed_ >= planned_) return {ScanState::completed, planner_note_};
-  if (time_spent_)
-    return {ScanState::completed, "the time budget is spent after " + std::to_string(committed_) + " views"};
-  return {ScanState::paused, "paused"};
+    if (outcome_) return *outcome_;
+    Request asked;
+    {
+      std::lock_guard lock(e_.mutex);
+      asked = e_.request;
+    }
+    if (asked == Request::abort) return {ScanState::aborted, "aborted after " + std::to_string(committed_) + " views"};
+    if (committed_ >= total_) return {ScanState::completed, ""};
+    if (!planner_note_.empty() && committed_ >= planned_) return {ScanState::completed, planner_note_};
+    if (time_spent_)
+      return {ScanState::completed, "the time budget is spent after " + std::to_string(committed_) + " views"};
+    return {ScanState::paused, "paused"};
   }
 
   Impl& e_;

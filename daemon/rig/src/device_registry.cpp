@@ -1,8 +1,7 @@
 #include "gonio/rig/device_registry.h"
 
-
-#include "gonio/motion/gantry.h"
 #include "gonio/imaging/v4l2_camera.h"
+#include "gonio/motion/gantry.h"
 
 namespace gonio::rig {
 

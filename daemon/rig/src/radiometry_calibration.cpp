@@ -16,7 +16,7 @@ std::string RadiometryOptions::validate() const {
 }
 
 fit::RadiometryCalibration calibrate_radiometry(Rig& rig, const geometry::ObjectSpec& reference, double albedo,
-                                           const RadiometryOptions& o) {
+                                                const RadiometryOptions& o) {
   if (auto why = o.validate(); !why.empty()) throw std::invalid_argument(why);
   if (!(albedo > 0 && albedo <= 1)) throw std::invalid_argument("the reference's albedo must lie in (0, 1]");
   auto log = base::logger("radiometry");

@@ -7,12 +7,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "gonio/fit/image_files.h"
 #include "gonio/base/input.h"
 #include "gonio/base/log.h"
-#include "gonio/rig/rig_views.h"
+#include "gonio/fit/image_files.h"
 #include "gonio/imaging/colour.h"
 #include "gonio/rig/device_registry.h"
+#include "gonio/rig/rig_views.h"
 
 namespace gonio::rig {
 

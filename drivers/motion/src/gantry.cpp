@@ -69,8 +69,8 @@ void Gantry::wait_all(const std::vector<ModbusAxis*>& moving) {
             try {
               other->stop();
             } catch (const std::exception& e) {  // the first fault is the one thrown; this one is told
-              base::logger("motion")->error("stopping {} after {}'s fault failed too: {}", other->name(), moving[k]->name(),
-                                      e.what());
+              base::logger("motion")->error("stopping {} after {}'s fault failed too: {}", other->name(),
+                                            moving[k]->name(), e.what());
             }
           }
         throw;

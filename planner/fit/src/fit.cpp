@@ -514,11 +514,11 @@ class Clustering {
 
   // The warm fit's clusters (null: none), new ones for colours they lack, each fitted.
   void start(const SvbrdfFit* warm) {
-    const bool cold = !warm || warm->clusters_.empty();
+    const bool cold = !warm || warm->clusters.empty();
     // Texels whose colour no warm cluster has (a part of the object seen for the first time), or
     // every texel of a cold fit: k-means on their colours starts new clusters, fitted cold.
     std::vector<std::size_t> fresh;
-    if (!cold) clusters_ = warm->clusters_;
+    if (!cold) clusters_ = warm->clusters;
     // Room for new clusters within max_clusters; without it, the new colours join the nearest.
     const int room = o_.max_clusters - static_cast<int>(clusters_.size());
     for (std::size_t j = 0; j < fitted_.size() && room > 0; ++j)
@@ -533,8 +533,7 @@ class Clustering {
       for (auto j : fresh) x.push_back(colour_[j]);
       const auto l = distinct_colours(
           kmeans(x, std::min({o_.initial_clusters, room, static_cast<int>(x.size())}), o_.seed), x,
-          [this](const auto& a, const auto& b) { return alike(a, b); },
-          o_.min_cluster_texels);
+          [this](const auto& a, const auto& b) { return alike(a, b); }, o_.min_cluster_texels);
       for (std::size_t m = 0; m < fresh.size(); ++m) label_[fresh[m]] = static_cast<int>(first_fresh) + l[m];
       clusters_.resize(first_fresh + static_cast<std::size_t>(*std::max_element(l.begin(), l.end()) + 1));
     }
@@ -610,8 +609,8 @@ class Clustering {
         const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
         return d.dot((sa + sb).ldlt().solve(d)) >= o_.split_significance * o_.split_significance;
       };
-      if (!(cost < (1.0 - o_.split_gain) * parent.cost) ||
-          lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast || !significant()) {
+      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast ||
+          !significant()) {
         final_[static_cast<std::size_t>(worst)] = true;
         continue;
       }
@@ -676,7 +675,7 @@ class Clustering {
         ClusterFit joint = clusters_[static_cast<std::size_t>(into)];
         const double cost = fitter_.fit_cluster(both, joint, false);
         if (distinct && !(cost <= (1.0 + o_.split_gain) * (clusters_[static_cast<std::size_t>(from)].cost +
-                                                                clusters_[static_cast<std::size_t>(into)].cost)))
+                                                           clusters_[static_cast<std::size_t>(into)].cost)))
           continue;
         clusters_[static_cast<std::size_t>(into)] = joint;
         for (int& l : label_)
@@ -727,8 +726,7 @@ class Clustering {
   // Colours the fit cannot tell apart: within colour_tolerance (relative) on every channel.
   bool alike(const std::vector<double>& a, const std::vector<double>& b) const {
     for (int c = 0; c < channels_; ++c)
-      if (std::abs(a[c] - b[c]) > o_.colour_tolerance * std::max(a[c], b[c]) + 10 * o_.absolute_noise)
-        return false;
+      if (std::abs(a[c] - b[c]) > o_.colour_tolerance * std::max(a[c], b[c]) + 10 * o_.absolute_noise) return false;
     return true;
   }
 

@@ -54,7 +54,8 @@ std::string PlacementOptions::validate() const {
   return {};
 }
 
-std::vector<std::uint8_t> silhouette_of(const geometry::Mesh& mesh, const Eigen::Vector3d& offset, const geometry::PinholeCamera& camera) {
+std::vector<std::uint8_t> silhouette_of(const geometry::Mesh& mesh, const Eigen::Vector3d& offset,
+                                        const geometry::PinholeCamera& camera) {
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(camera.width) * camera.height, 0);
   std::vector<Eigen::Vector2d> pixel(mesh.positions.size());
   std::vector<std::uint8_t> in_front(mesh.positions.size());

@@ -18,9 +18,9 @@
 #include <optional>
 #include <sstream>
 
+namespace gonio::geometry {
 
 namespace {
-constexpr double kCreaseAngle = 60.0 * std::numbers::pi / 180.0;
 
 // Corner normals around one vertex: each corner averages the (area-weighted) normals of the
 // faces around the vertex within the crease angle of its own face. `corners` are 3t+c.
@@ -157,15 +157,15 @@ double Mesh::area() const {
 
 std::string Mesh::load_note() const {
   std::string note;
-  if (degenerate_triangles > 0) note = plural(degenerate_triangles, "zero-area triangle");
+  if (degenerate_triangles > 0) note = detail::plural(degenerate_triangles, "zero-area triangle");
   if (duplicate_triangles > 0)
-    note += (note.empty() ? "" : " and ") + plural(duplicate_triangles, "duplicate triangle");
+    note += (note.empty() ? "" : " and ") + detail::plural(duplicate_triangles, "duplicate triangle");
   return note.empty() ? note : "dropped " + note;
 }
 
 Mesh load_mesh(const std::filesystem::path& path) {
-  const Source src(path);
-  const std::string ext = lower(path.extension().string());
+  const detail::Source src(path);
+  const std::string ext = detail::lower(path.extension().string());
   if (ext != ".obj" && ext != ".ply" && ext != ".off" && ext != ".stl")
     src.fail("unsupported format '" + ext + "' (use OBJ, PLY, OFF or STL)");
   std::error_code ec;
@@ -179,10 +179,10 @@ Mesh load_mesh(const std::filesystem::path& path) {
   in.read(text.data(), static_cast<std::streamsize>(size));
   text.resize(static_cast<std::size_t>(in.gcount()));
   if (text.empty()) src.fail("cannot be read");
-  if (ext == ".off") return read_off(text, src);
-  if (ext == ".ply") return read_ply(text, src);
-  if (ext == ".stl") return read_stl(text, src);
-  return read_obj(text, src);
+  if (ext == ".off") return detail::read_off(text, src);
+  if (ext == ".ply") return detail::read_ply(text, src);
+  if (ext == ".stl") return detail::read_stl(text, src);
+  return detail::read_obj(text, src);
 }
 
 void compute_corner_normals(Mesh& m, double crease_angle) {
@@ -255,7 +255,7 @@ Mesh make_sphere(int subdivisions) {
     }
     m.triangles = std::move(next);
   }
-  compute_corner_normals(m, kCreaseAngle);
+  compute_corner_normals(m, detail::kCreaseAngle);
   return m;
 }
 
@@ -275,7 +275,7 @@ Mesh make_torus(double major, double minor, int rings, int sides) {
       m.triangles.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
       m.triangles.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
     }
-  compute_corner_normals(m, kCreaseAngle);
+  compute_corner_normals(m, detail::kCreaseAngle);
   return m;
 }
 

@@ -7,7 +7,6 @@
 
 namespace gonio::geometry {
 
-
 namespace {
 
 double metres_per_unit(const std::string& units) {

@@ -12,8 +12,6 @@ namespace gonio::geometry::detail {
 
 namespace {
 
-enum class PlyType : std::uint8_t { int8, uint8, int16, uint16, int32, uint32, float32, float64 };
-
 std::optional<PlyType> ply_type(std::string_view s) {
   static const std::pair<const char*, PlyType> names[] = {
       {"char", PlyType::int8},      {"int8", PlyType::int8},       {"uchar", PlyType::uint8},
@@ -25,24 +23,6 @@ std::optional<PlyType> ply_type(std::string_view s) {
   for (const auto& [name, type] : names)
     if (s == name) return type;
   return std::nullopt;
-}
-
-std::size_t ply_size(PlyType t) {
-  switch (t) {
-    case PlyType::int8:
-    case PlyType::uint8:
-      return 1;
-    case PlyType::int16:
-    case PlyType::uint16:
-      return 2;
-    case PlyType::int32:
-    case PlyType::uint32:
-    case PlyType::float32:
-      return 4;
-    case PlyType::float64:
-      return 8;
-  }
-  return 0;
 }
 
 bool ply_integer(PlyType t) {
@@ -61,62 +41,6 @@ struct PlyElement {
   std::uint64_t count = 0;
   std::vector<PlyProperty> properties;
   std::size_t line = 0;
-};
-
-// Reads binary PLY scalars, refusing to read past the end.
-class BinaryCursor {
- public:
-  BinaryCursor(std::string_view text, std::size_t start, bool big_endian)
-      : text_(text), pos_(start), swap_(big_endian != (std::endian::native == std::endian::big)) {}
-  std::size_t offset() const { return pos_; }
-  std::size_t left() const { return text_.size() - pos_; }
-  bool read(PlyType t, double& out) {
-    const std::size_t n = ply_size(t);
-    if (left() < n) return false;
-    unsigned char b[8];
-    std::memcpy(b, text_.data() + pos_, n);
-    if (swap_) std::reverse(b, b + n);
-    pos_ += n;
-    switch (t) {
-      case PlyType::int8:
-        out = static_cast<std::int8_t>(b[0]);
-        break;
-      case PlyType::uint8:
-        out = b[0];
-        break;
-      case PlyType::int16:
-        out = load<std::int16_t>(b);
-        break;
-      case PlyType::uint16:
-        out = load<std::uint16_t>(b);
-        break;
-      case PlyType::int32:
-        out = load<std::int32_t>(b);
-        break;
-      case PlyType::uint32:
-        out = load<std::uint32_t>(b);
-        break;
-      case PlyType::float32:
-        out = load<float>(b);
-        break;
-      case PlyType::float64:
-        out = load<double>(b);
-        break;
-    }
-    return true;
-  }
-  void skip(std::size_t n) { pos_ += n; }
-
- private:
-  template <typename T>
-  static T load(const unsigned char* b) {
-    T v;
-    std::memcpy(&v, b, sizeof v);
-    return v;
-  }
-  std::string_view text_;
-  std::size_t pos_;
-  bool swap_;
 };
 
 }  // namespace

@@ -66,8 +66,8 @@ struct PositionTile {
   std::uint64_t faces[kTileWords];
   double dir[kTileWords * 64][3];
 
-  void fill(const PlanningSurface& s, const Eigen::Vector3d& p, const geometry::TexelBits& lit, double cos_max, std::size_t t0,
-            std::size_t t1) {
+  void fill(const PlanningSurface& s, const Eigen::Vector3d& p, const geometry::TexelBits& lit, double cos_max,
+            std::size_t t0, std::size_t t1) {
     for (std::size_t w = t0; w < t1; ++w) {
       std::uint64_t bits = lit[w], facing = 0;
       while (bits) {

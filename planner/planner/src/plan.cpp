@@ -70,8 +70,9 @@ PreparedObject prepare_object(std::string_view mesh_name, const geometry::AtlasO
   return prepare_object(geometry::load_mesh_or_builtin(mesh_name), atlas_options, std::move(model), beta, visibility);
 }
 
-PreparedObject prepare_object(geometry::Mesh mesh, const geometry::AtlasOptions& atlas_options, std::shared_ptr<const BrdfModel> model,
-                              std::span<const double> beta, VisibilityMethod visibility) {
+PreparedObject prepare_object(geometry::Mesh mesh, const geometry::AtlasOptions& atlas_options,
+                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
+                              VisibilityMethod visibility) {
   if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument(why);
   PreparedObject o;
   o.mesh = std::move(mesh);

@@ -89,8 +89,8 @@ class Planner final : public ViewStrategy {
       const double step = 0.5 * std::sqrt(4.0 * std::numbers::pi / o_.sphere_points);
       const Eigen::VectorXd x0 = angles_of(best.view);
       const geometry::MinimiseResult r = o_.refinement == Refinement::nelder_mead
-                                   ? geometry::minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
-                                   : geometry::minimise_powell(f, x0, step, o_.refine_evaluations);
+                                             ? geometry::minimise_nelder_mead(f, x0, step, o_.refine_evaluations, rng)
+                                             : geometry::minimise_powell(f, x0, step, o_.refine_evaluations);
       if (-r.value > best_score) {
         best.view = view_from(r.x, o_.distance);
         best.gain = motion_ ? ev.evaluate(best.view) : -r.value;

@@ -11,8 +11,8 @@
 #include <Eigen/Core>
 
 #include "gonio/geometry/atlas.h"
-#include "gonio/geometry/pinhole_camera.h"
 #include "gonio/geometry/mesh.h"
+#include "gonio/geometry/pinhole_camera.h"
 
 namespace gonio::gpu {
 

@@ -15,8 +15,8 @@
 #include <string_view>
 #include <vector>
 
-#include "gonio/motion/kinematics.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/motion/kinematics.h"
 
 namespace gonio::sim {
 

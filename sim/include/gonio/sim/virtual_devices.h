@@ -12,8 +12,8 @@
 #include <thread>
 #include <vector>
 
-#include "gonio/rig/device_registry.h"
 #include "gonio/motion/kinematics.h"
+#include "gonio/rig/device_registry.h"
 #include "gonio/sim/sim_config.h"
 
 namespace gonio::sim {

@@ -34,7 +34,7 @@ struct ScanRow {
 
 struct ViewRow {
   int index = 0;          // 0-based
-  nlohmann::json record;  // what the view was and what it took (daemon/README.md)
+  nlohmann::json record;  // what the view was and what it took (docs/engine.md)
 };
 
 class Journal {

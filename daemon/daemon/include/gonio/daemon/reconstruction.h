@@ -1,5 +1,5 @@
 #pragma once
-// A scan's reconstruction (the processing step of daemon/README.md, "A run of a scan"): each committed view
+// A scan's reconstruction (the processing step of docs/engine.md, "A run of a scan"): each committed view
 // resampled from its files into the object's reconstruction atlas, the samples appended to
 // <scan>/fit/<atlas>/samples.bin, the SVBRDF refitted (warm), and the results a user takes away
 // written beside it: svbrdf.exr (rho_d, c_xy, c_z, N and a fitted mask on the atlas), diffuse.png,

@@ -1,6 +1,6 @@
 #pragma once
 // The scan engine of goniod. One rig, one active scan, a queue behind it. A running scan is three
-// threads joined by bounded queues (daemon/README.md, "A run of a scan"):
+// threads joined by bounded queues (docs/engine.md, "A run of a scan"):
 //   planner     — owns the planning session (and its GL context): plans view v+1 from the state
 //                 after view v, committed as planned (H does not depend on pixel values);
 //   acquisition — owns the rig: joint targets, the move, the light, the HDR bracket;
@@ -22,19 +22,24 @@
 #include <thread>
 #include <vector>
 
+#include "gonio/base/names.h"
 #include "gonio/daemon/journal.h"
-#include "gonio/rig/rig.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/daemon/surface_uncertainty.h"
-#include "gonio/base/names.h"
+#include "gonio/rig/rig.h"
 
 namespace gonio::daemon {
 
 enum class ScanState { created, validated, queued, running, paused, completed, aborted, failed };
 const char* to_string(ScanState s);
 
-inline constexpr std::pair<ScanState, std::string_view> kScanStateNames[] = { {ScanState::created, "created"}, {ScanState::validated, "validated"}, {ScanState::queued, "queued"},   {ScanState::running, "running"}, {ScanState::paused, "paused"},   {ScanState::completed, "completed"}, {ScanState::aborted, "aborted"}, {ScanState::failed, "failed"}};
-constexpr const auto& enum_names(ScanState) { return kScanStateNames; }
+inline constexpr std::pair<ScanState, std::string_view> kScanStateNames[] = {
+    {ScanState::created, "created"}, {ScanState::validated, "validated"}, {ScanState::queued, "queued"},
+    {ScanState::running, "running"}, {ScanState::paused, "paused"},       {ScanState::completed, "completed"},
+    {ScanState::aborted, "aborted"}, {ScanState::failed, "failed"}};
+constexpr const auto& enum_names(ScanState) {
+  return kScanStateNames;
+}
 
 // A request the engine refuses (an unknown scan, a transition its state does not allow, manual
 // control while a scan runs); what() says why.

@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "gonio/device/rig_config.h"
 #include "gonio/imaging/camera.h"
 #include "gonio/light/light.h"
-#include "gonio/device/rig_config.h"
 
 namespace gonio::drivers {
 class Gantry;

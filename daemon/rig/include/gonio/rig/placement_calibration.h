@@ -7,16 +7,16 @@
 #include <string>
 #include <vector>
 
+#include "gonio/fit/placement.h"
 #include "gonio/geometry/object.h"
 #include "gonio/rig/rig_views.h"
-#include "gonio/fit/placement.h"
 
 namespace gonio::rig {
 
 struct PlacementCalibration {
   fit::Placement placement;
   std::vector<fit::SilhouetteView> views;  // those taken, in order
-  std::vector<std::string> skipped;            // views not taken, each saying why
+  std::vector<std::string> skipped;        // views not taken, each saying why
   // Not empty where the best placement still leaves the silhouettes far apart (a mesh of the
   // wrong size or up axis, another object on the turntable): the placement is not to be trusted.
   std::string warning;
@@ -36,7 +36,8 @@ std::vector<std::uint8_t> silhouette_mask(const drivers::HdrImage& image);
 // the camera, so that what the camera sees is lit), photographs and measures; the spec's offset
 // and turn are the first guess. Throws std::invalid_argument for bad options, an uncalibrated
 // camera or fewer than three views taken, and the devices' errors.
-PlacementCalibration calibrate_placement(Rig& rig, const geometry::ObjectSpec& object, const AroundOptions& options = {});
+PlacementCalibration calibrate_placement(Rig& rig, const geometry::ObjectSpec& object,
+                                         const AroundOptions& options = {});
 
 // "offset_mm = [x, y, z]" and "turn_deg = t" for the scan's [object] table.
 std::string placement_toml(const fit::Placement& placement);

@@ -4,8 +4,8 @@
 
 #include <string>
 
-#include "gonio/geometry/object.h"
 #include "gonio/fit/radiometry.h"
+#include "gonio/geometry/object.h"
 #include "gonio/rig/rig_views.h"
 
 namespace gonio::rig {
@@ -19,6 +19,6 @@ struct RadiometryOptions {
 // Throws std::invalid_argument for bad options, an uncalibrated camera or light, or no view with
 // samples, and the devices' errors.
 fit::RadiometryCalibration calibrate_radiometry(Rig& rig, const geometry::ObjectSpec& reference, double albedo,
-                                           const RadiometryOptions& options = {});
+                                                const RadiometryOptions& options = {});
 
 }  // namespace gonio::rig

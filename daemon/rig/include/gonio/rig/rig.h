@@ -10,9 +10,9 @@
 
 #include <nlohmann/json_fwd.hpp>
 
-#include "gonio/motion/gantry.h"
 #include "gonio/imaging/hdr.h"
 #include "gonio/light/light.h"
+#include "gonio/motion/gantry.h"
 #include "gonio/rig/device_registry.h"
 
 namespace gonio::rig {

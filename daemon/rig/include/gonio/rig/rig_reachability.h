@@ -7,8 +7,8 @@
 #include <optional>
 #include <string>
 #include <variant>
-#include "gonio/motion/kinematics.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/motion/kinematics.h"
 
 #include "gonio/planner/search.h"
 

@@ -7,10 +7,10 @@
 #include <string>
 #include <vector>
 
-#include "gonio/rig/rig.h"
-#include "gonio/motion/kinematics.h"
-#include "gonio/geometry/pinhole_camera.h"
 #include "gonio/fit/resample.h"
+#include "gonio/geometry/pinhole_camera.h"
+#include "gonio/motion/kinematics.h"
+#include "gonio/rig/rig.h"
 
 namespace gonio::rig {
 

@@ -11,8 +11,8 @@
 #include <string>
 
 #include "gonio/device/device_error.h"
-#include "gonio/motion/modbus_link.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/motion/modbus_link.h"
 
 namespace gonio::drivers {
 

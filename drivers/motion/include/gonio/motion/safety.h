@@ -5,8 +5,8 @@
 
 #include <string>
 
-#include "gonio/motion/kinematics.h"
 #include "gonio/device/rig_config.h"
+#include "gonio/motion/kinematics.h"
 
 namespace gonio::drivers {
 

@@ -12,8 +12,8 @@
 
 #include <Eigen/Core>
 
-#include "gonio/geometry/pinhole_camera.h"
 #include "gonio/geometry/mesh.h"
+#include "gonio/geometry/pinhole_camera.h"
 
 namespace gonio::fit {
 
@@ -51,7 +51,8 @@ struct Placement {
 
 // The mask a mesh at this placement covers in `camera` (a pixel where its centre is inside a
 // projected triangle).
-std::vector<std::uint8_t> silhouette_of(const geometry::Mesh& mesh_m, const Eigen::Vector3d& offset, const geometry::PinholeCamera& camera);
+std::vector<std::uint8_t> silhouette_of(const geometry::Mesh& mesh_m, const Eigen::Vector3d& offset,
+                                        const geometry::PinholeCamera& camera);
 
 // Throws std::invalid_argument naming the problem: no views, a mask of the wrong size, an
 // empty one, bad options.

@@ -1,9 +1,9 @@
 #pragma once
 // The camera's radiometric scale (`counts_per_radiance` of its calibration), measured on the rig
-// (`gonio rig radiometry`, rig/radiometry_calibration.h): a diffuse reference of known albedo (a white or grey standard) stands
-// on the turntable where the scan's [object] says; the gantry photographs it from views around
-// it; each view is resampled into the reference's atlas at a scale of 1, and since a diffuse
-// surface's BRDF is albedo / pi everywhere, every sample says counts per radiance:
+// (`gonio rig radiometry`, rig/radiometry_calibration.h): a diffuse reference of known albedo (a white or grey
+// standard) stands on the turntable where the scan's [object] says; the gantry photographs it from views around it;
+// each view is resampled into the reference's atlas at a scale of 1, and since a diffuse surface's BRDF is albedo / pi
+// everywhere, every sample says counts per radiance:
 //   value (counts per second per irradiance) = counts_per_radiance * albedo / pi.
 
 #include <string>

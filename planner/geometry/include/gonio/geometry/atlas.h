@@ -8,8 +8,8 @@
 
 #include <Eigen/Core>
 
-#include "gonio/geometry/mesh.h"
 #include "gonio/base/names.h"
+#include "gonio/geometry/mesh.h"
 
 namespace gonio::geometry {
 
@@ -28,8 +28,11 @@ enum class UvSource {
   mesh,       // the mesh's UVs even where uneven; an error where they overlap or tile
   generated,  // always generated
 };
-inline constexpr std::pair<UvSource, std::string_view> kUvSourceNames[] = { {UvSource::automatic, "auto"}, {UvSource::mesh, "mesh"}, {UvSource::generated, "generated"}};
-constexpr const auto& enum_names(UvSource) { return kUvSourceNames; }
+inline constexpr std::pair<UvSource, std::string_view> kUvSourceNames[] = {
+    {UvSource::automatic, "auto"}, {UvSource::mesh, "mesh"}, {UvSource::generated, "generated"}};
+constexpr const auto& enum_names(UvSource) {
+  return kUvSourceNames;
+}
 
 struct AtlasOptions {
   int resolution = 128;

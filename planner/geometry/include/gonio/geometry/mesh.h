@@ -65,7 +65,9 @@ void compute_corner_normals(Mesh& mesh, double crease_angle);
 // OBJ and glTF files usually have y up.
 enum class UpAxis { z, y };
 inline constexpr std::pair<UpAxis, std::string_view> kUpAxisNames[] = {{UpAxis::z, "z"}, {UpAxis::y, "y"}};
-constexpr const auto& enum_names(UpAxis) { return kUpAxisNames; }
+constexpr const auto& enum_names(UpAxis) {
+  return kUpAxisNames;
+}
 // Turns a mesh whose file has `up` as its up axis so that z is up, then by `turn` radians about
 // z (where the object's +x faces at turntable angle 0).
 void orient_mesh(Mesh& mesh, UpAxis up, double turn);

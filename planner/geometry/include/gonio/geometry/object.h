@@ -29,7 +29,7 @@ struct ObjectSpec {
 };
 
 struct LoadedObject {
-  geometry::Mesh mesh;   // oriented (z up, turned), in the file's units
+  geometry::Mesh mesh;  // oriented (z up, turned), in the file's units
   double radius = 0.0;  // metres; 0 for a built-in shape whose size was not given
 };
 // Throws MeshError for a mesh that cannot be read, std::invalid_argument for a bad spec.

@@ -12,11 +12,11 @@
 
 #include <Eigen/Core>
 
-#include "gonio/geometry/atlas.h"
-#include "gonio/planner/brdf.h"
 #include "gonio/base/names.h"
-#include "gonio/planner/uncertainty.h"
+#include "gonio/geometry/atlas.h"
 #include "gonio/geometry/visibility.h"
+#include "gonio/planner/brdf.h"
+#include "gonio/planner/uncertainty.h"
 
 namespace gonio::planner {
 
@@ -34,8 +34,11 @@ enum class Objective {
   spatially_varying,  // sum over points of U(H_i) - U(H_i + dH_i)     (Eq. 5, default)
   homogeneous,        // U(sum_i H_i) - U(sum_i (H_i + dH_i))           (one BRDF for all)
 };
-inline constexpr std::pair<Objective, std::string_view> kObjectiveNames[] = {{Objective::spatially_varying, "spatially-varying"}, {Objective::homogeneous, "homogeneous"}};
-constexpr const auto& enum_names(Objective) { return kObjectiveNames; }
+inline constexpr std::pair<Objective, std::string_view> kObjectiveNames[] = {
+    {Objective::spatially_varying, "spatially-varying"}, {Objective::homogeneous, "homogeneous"}};
+constexpr const auto& enum_names(Objective) {
+  return kObjectiveNames;
+}
 
 struct EvaluatorOptions {
   UncertaintyOptions uncertainty;

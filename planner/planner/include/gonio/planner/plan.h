@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "gonio/geometry/atlas.h"
-#include "gonio/planner/evaluator.h"
 #include "gonio/geometry/mesh.h"
+#include "gonio/planner/evaluator.h"
 #include "gonio/planner/search.h"
 
 namespace gonio::planner {
@@ -44,7 +44,7 @@ std::vector<ViewRecord> replay_views(Evaluator& evaluator, std::span<const View>
 
 // A mesh in its object frame with its atlas, and the planning surface over it.
 struct PreparedObject {
-  geometry::Mesh mesh;            // normalised to the unit bounding sphere
+  geometry::Mesh mesh;  // normalised to the unit bounding sphere
   double radius = 1.0;  // the bounding sphere's radius in the mesh file's units
   geometry::SurfaceAtlas atlas;
   PlanningSurface surface;
@@ -58,11 +58,13 @@ enum class VisibilityMethod {
 
 // Loads (or makes, for a built-in name) the mesh, samples its atlas, sets up visibility and one
 // parameter vector for every texel.
-PreparedObject prepare_object(std::string_view mesh, const geometry::AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
-                              std::span<const double> beta, VisibilityMethod visibility = VisibilityMethod::rays);
+PreparedObject prepare_object(std::string_view mesh, const geometry::AtlasOptions& atlas,
+                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
+                              VisibilityMethod visibility = VisibilityMethod::rays);
 // The same for a mesh already loaded (and oriented).
-PreparedObject prepare_object(geometry::Mesh mesh, const geometry::AtlasOptions& atlas, std::shared_ptr<const BrdfModel> model,
-                              std::span<const double> beta, VisibilityMethod visibility = VisibilityMethod::rays);
+PreparedObject prepare_object(geometry::Mesh mesh, const geometry::AtlasOptions& atlas,
+                              std::shared_ptr<const BrdfModel> model, std::span<const double> beta,
+                              VisibilityMethod visibility = VisibilityMethod::rays);
 
 // The one-pixel object of section 5: one point at the origin with normal +z; nothing occludes.
 PlanningSurface one_pixel_surface(std::shared_ptr<const BrdfModel> model, std::span<const double> beta);

@@ -40,8 +40,9 @@ inline void sample_gradient(const PlanningSurface& s, bool lafortune, int L, std
 // prefetch(texel) is called for each of a word's texels before any of them is sampled (for the
 // caller to prefetch what fn will read).
 template <typename Fn, typename Prefetch>
-void for_each_sample(const PlanningSurface& s, const View& view, const geometry::TexelBits& seen, const geometry::TexelBits& lit,
-                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn, Prefetch&& prefetch) {
+void for_each_sample(const PlanningSurface& s, const View& view, const geometry::TexelBits& seen,
+                     const geometry::TexelBits& lit, double cos_max, std::size_t word_begin, std::size_t word_end,
+                     Fn&& fn, Prefetch&& prefetch) {
   const int L = s.model->parameter_count();
   const bool lafortune = dynamic_cast<const LafortuneModel*>(s.model.get()) != nullptr;
   const double cx = view.camera.x(), cy = view.camera.y(), cz = view.camera.z();
@@ -80,8 +81,9 @@ void for_each_sample(const PlanningSurface& s, const View& view, const geometry:
 }
 
 template <typename Fn>
-void for_each_sample(const PlanningSurface& s, const View& view, const geometry::TexelBits& seen, const geometry::TexelBits& lit,
-                     double cos_max, std::size_t word_begin, std::size_t word_end, Fn&& fn) {
+void for_each_sample(const PlanningSurface& s, const View& view, const geometry::TexelBits& seen,
+                     const geometry::TexelBits& lit, double cos_max, std::size_t word_begin, std::size_t word_end,
+                     Fn&& fn) {
   for_each_sample(s, view, seen, lit, cos_max, word_begin, word_end, fn, [](std::size_t) {});
 }
 

@@ -11,8 +11,8 @@
 #include <string_view>
 #include <vector>
 
-#include "gonio/planner/evaluator.h"
 #include "gonio/base/names.h"
+#include "gonio/planner/evaluator.h"
 
 namespace gonio::planner {
 
@@ -59,8 +59,11 @@ class MotionTime {
 };
 
 enum class Refinement { none, nelder_mead, powell };
-inline constexpr std::pair<Refinement, std::string_view> kRefinementNames[] = { {Refinement::nelder_mead, "nelder-mead"}, {Refinement::powell, "powell"}, {Refinement::none, "none"}};
-constexpr const auto& enum_names(Refinement) { return kRefinementNames; }
+inline constexpr std::pair<Refinement, std::string_view> kRefinementNames[] = {
+    {Refinement::nelder_mead, "nelder-mead"}, {Refinement::powell, "powell"}, {Refinement::none, "none"}};
+constexpr const auto& enum_names(Refinement) {
+  return kRefinementNames;
+}
 
 struct SearchOptions {
   double distance = 3.0;   // of camera and light from the centre, in bounding-sphere radii

@@ -17,8 +17,11 @@
 namespace gonio::planner {
 
 enum class CovarianceNorm { two, frobenius };
-inline constexpr std::pair<CovarianceNorm, std::string_view> kCovarianceNormNames[] = {{CovarianceNorm::two, "2"}, {CovarianceNorm::frobenius, "frob"}};
-constexpr const auto& enum_names(CovarianceNorm) { return kCovarianceNormNames; }
+inline constexpr std::pair<CovarianceNorm, std::string_view> kCovarianceNormNames[] = {
+    {CovarianceNorm::two, "2"}, {CovarianceNorm::frobenius, "frob"}};
+constexpr const auto& enum_names(CovarianceNorm) {
+  return kCovarianceNormNames;
+}
 
 // How the uncertainty continues while rank k < L (Inf = options.inf):
 //   exponential (default): U = Inf * sum_{j=k+1..L} 10^(L-j) + 10^(L-k) ||H^+||
@@ -26,8 +29,11 @@ constexpr const auto& enum_names(CovarianceNorm) { return kCovarianceNormNames; 
 // A view that raises the rank from k-1 to k then gains about 10^(L-k) (Inf - ||H^+||), resp.
 // Inf - ||H^+||: the paper's F(k <= L).
 enum class RankContinuation { exponential, linear };
-inline constexpr std::pair<RankContinuation, std::string_view> kRankContinuationNames[] = { {RankContinuation::exponential, "exponential"}, {RankContinuation::linear, "linear"}};
-constexpr const auto& enum_names(RankContinuation) { return kRankContinuationNames; }
+inline constexpr std::pair<RankContinuation, std::string_view> kRankContinuationNames[] = {
+    {RankContinuation::exponential, "exponential"}, {RankContinuation::linear, "linear"}};
+constexpr const auto& enum_names(RankContinuation) {
+  return kRankContinuationNames;
+}
 
 struct UncertaintyOptions {
   // Eigenvalues of H at or below 1/inf do not count towards its rank and are cut from H^+.
