@@ -40,27 +40,16 @@ using nlohmann::json;
 namespace gp = gonio::planner;
 constexpr double kDegree = std::numbers::pi / 180.0;
 
-// Runs `parse` on an option's text; its refusal names the option.
-template <class Parse>
-auto option(const std::string& flag, Parse parse, const std::string& text) {
-  try {
-    return parse(text);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(flag + " " + e.what());
+// "0.3,-0.8,0.8,10": numbers as a person types them.
+std::string joined(const std::vector<double>& v) {
+  std::string s;
+  for (double x : v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", x);
+    if (!s.empty()) s += ',';
+    s += buf;
   }
-}
-
-gp::UncertaintyOptions uncertainty_options(const std::string& norm, const std::string& continuation) {
-  gp::UncertaintyOptions u;
-  u.norm = option("--norm", base::parse_enum<gp::CovarianceNorm>, norm);
-  u.continuation = option("--continuation", base::parse_enum<gp::RankContinuation>, continuation);
-  return u;
-}
-
-std::vector<double> parse_beta(const std::string& text, const gp::BrdfModel& model) {
-  const auto beta = parse_numbers(text, "--beta");
-  if (auto why = model.check(beta); !why.empty()) throw std::invalid_argument("--beta: " + why);
-  return beta;
+  return s;
 }
 
 std::string sci(double v) {
@@ -74,25 +63,6 @@ std::string triple(const Eigen::Vector3d& v) {
   return buf;
 }
 
-// The planning options of `plan` and `replay`; a problem names its command-line flag.
-daemon::PlanningOptions planning_options(const ObjectCommand& c) {
-  daemon::PlanningOptions o;
-  o.atlas = c.atlas;
-  o.uv = option("--uv", base::parse_enum<geometry::UvSource>, c.uv);
-  o.norm = option("--norm", base::parse_enum<gp::CovarianceNorm>, c.norm);
-  o.continuation = option("--continuation", base::parse_enum<gp::RankContinuation>, c.continuation);
-  o.objective = option("--objective", base::parse_enum<gp::Objective>, c.objective);
-  o.beta = parse_numbers(c.beta, "--beta");
-  o.distance = c.distance;
-  o.fov = c.fov_degrees * kDegree;
-  o.min_separation = c.min_separation_degrees * kDegree;
-  o.min_elevation = c.min_elevation_degrees * kDegree;
-  o.max_elevation = c.max_elevation_degrees * kDegree;
-  o.threads = c.threads;
-  o.evaluator = c.evaluator;
-  return o;
-}
-
 void check(const daemon::PlanningOptions& o) {
   if (auto p = o.validate()) {
     std::string flag = p->key;
@@ -102,10 +72,10 @@ void check(const daemon::PlanningOptions& o) {
 }
 
 std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, daemon::PlanningOptions o) {
-  if (c.mesh.empty()) throw std::invalid_argument("--mesh is required");
-  geometry::ObjectSpec spec{c.mesh, c.units, c.up, 0.0, c.radius_mm / 1000.0};
+  const geometry::ObjectSpec& spec = c.object;
+  if (spec.mesh.empty()) throw std::invalid_argument("--mesh is required");
   if (auto p = spec.validate())
-    throw std::invalid_argument("--" + (p->first == "radius_mm" ? "radius-mm" : p->first) + " " + p->second);
+    throw std::invalid_argument("--" + (p->key == "radius_mm" ? "radius-mm" : p->key) + " " + p->message);
   check(o);
   geometry::LoadedObject object = geometry::load_object(spec);
   std::shared_ptr<const gp::Reachability> reach;
@@ -124,8 +94,9 @@ std::unique_ptr<daemon::PlanningSession> open_object(const ObjectCommand& c, dae
 }
 
 void print_header(const ObjectCommand& c, const daemon::PlanningSession& s, const std::string& what) {
-  std::cout << "gonio " << what << ": " << c.mesh << " (" << s.object().mesh.triangles.size() << " triangles), atlas "
-            << c.atlas << "x" << c.atlas << " from " << s.object().atlas.source << ", "
+  const int atlas = c.planning.atlas;
+  std::cout << "gonio " << what << ": " << c.object.mesh << " (" << s.object().mesh.triangles.size()
+            << " triangles), atlas " << atlas << "x" << atlas << " from " << s.object().atlas.source << ", "
             << s.object().atlas.texels.size() << " surface points; evaluator " << s.evaluator_note() << "\n";
   if (const auto note = s.object().mesh.load_note(); !note.empty()) std::cout << "mesh: " << note << "\n";
   std::cout << "view  camera                 light                  gain        "
@@ -149,8 +120,8 @@ void finish_object(const ObjectCommand& c, daemon::PlanningSession& s, const std
                    json extra) {
   if (!c.json_path.empty()) {
     json j = std::move(extra);
-    j["mesh"] = c.mesh;
-    j["atlas"] = {{"resolution", c.atlas},
+    j["mesh"] = c.object.mesh;
+    j["atlas"] = {{"resolution", c.planning.atlas},
                   {"source", s.object().atlas.source},
                   {"surface_points", s.object().atlas.texels.size()}};
     j["evaluator"] = s.evaluator().name();
@@ -164,24 +135,18 @@ void finish_object(const ObjectCommand& c, daemon::PlanningSession& s, const std
 }  // namespace
 
 int run_plan(const PlanCommand& c) {
-  daemon::PlanningOptions o = planning_options(c);
-  o.views = c.views;
-  o.strategy = c.strategy;
-  o.seed = c.seed;
-  o.sphere_points = c.sphere_points;
-  o.refine = option("--refine", base::parse_enum<gp::Refinement>, c.refine);
-  o.refine_evaluations = c.refine_evaluations;
-  o.stop_gain = c.stop_gain;
-  if (o.strategy == "views") throw std::invalid_argument("--strategy views is gonio replay");
+  const daemon::PlanningOptions& o = c.planning;
+  if (o.strategy == gp::Strategy::views) throw std::invalid_argument("--strategy views is gonio replay");
   const auto s = open_object(c, o);
   auto strategy = s->make_strategy();
-  print_header(c, *s, "plan (" + c.strategy + ")");
+  const std::string name(base::enum_name(o.strategy));
+  print_header(c, *s, "plan (" + name + ")");
   std::size_t index = 0;
   const auto records =
-      gp::plan_views(s->evaluator(), *strategy, c.views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
-  if (records.size() < static_cast<std::size_t>(c.views))
-    std::cout << "stopped after " << records.size() << " views: no view gains more than " << c.stop_gain << "\n";
-  finish_object(c, *s, records, {{"strategy", c.strategy}, {"seed", c.seed}});
+      gp::plan_views(s->evaluator(), *strategy, o.views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
+  if (records.size() < static_cast<std::size_t>(o.views))
+    std::cout << "stopped after " << records.size() << " views: no view gains more than " << o.stop_gain << "\n";
+  finish_object(c, *s, records, {{"strategy", name}, {"seed", o.seed}});
   return 0;
 }
 
@@ -194,17 +159,15 @@ int run_render(const RenderCommand& c) {
   };
   const Eigen::Vector3d camera_at = point(c.camera, "--camera"), light_at = point(c.light, "--light");
   gp::LafortuneModel model;
-  const auto beta = parse_beta(c.material, model);
+  const std::vector<double>& beta = c.material;
+  if (auto why = model.check(beta); !why.empty()) throw std::invalid_argument("--material: " + why);
   const std::string ext = c.out.size() > 4 ? c.out.substr(c.out.size() - 4) : "";
   if (ext != ".png" && ext != ".exr") throw std::invalid_argument("--out must name a .png or .exr file");
   if (!(camera_at.norm() > 1.0)) throw std::invalid_argument("--camera must lie outside the bounding sphere (|p| > 1)");
 
-  geometry::AtlasOptions atlas_options;
-  atlas_options.resolution = c.atlas;
-  atlas_options.uv = option("--uv", base::parse_enum<geometry::UvSource>, c.uv);
   geometry::Mesh mesh = geometry::load_mesh_or_builtin(c.mesh);
   geometry::normalise_to_unit_sphere(mesh);
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(mesh, atlas_options);
+  const geometry::SurfaceAtlas atlas = geometry::build_atlas(mesh, c.atlas);
 
   const double framing = 2.0 * std::asin(1.0 / camera_at.norm()) * 1.05;
   const double fov = c.fov_degrees > 0 ? c.fov_degrees * kDegree : framing;
@@ -270,7 +233,7 @@ int run_replay(const ReplayCommand& c) {
         throw std::invalid_argument(where + ": a position lies too far away to compute with (|p| overflows a double)");
     }
   }
-  const auto s = open_object(c, planning_options(c));
+  const auto s = open_object(c, c.planning);
   print_header(c, *s, "replay of " + c.views_file);
   std::size_t index = 0;
   const auto records = gp::replay_views(s->evaluator(), views, [&](const gp::ViewRecord& r) { print_row(++index, r); });
@@ -280,9 +243,12 @@ int run_replay(const ReplayCommand& c) {
 
 int run_pixel(const PixelCommand& c) {
   auto model = std::make_shared<gp::LafortuneModel>();
-  const auto beta = parse_beta(c.beta, *model);
+  const daemon::PlanningOptions& o = c.planning;
+  const std::vector<double>& beta = o.beta;
+  if (auto why = model->check(beta); !why.empty()) throw std::invalid_argument("--beta: " + why);
   gp::EvaluatorOptions eo;
-  eo.uncertainty = uncertainty_options(c.norm, c.continuation);
+  eo.uncertainty.norm = o.norm;
+  eo.uncertainty.continuation = o.continuation;
   eo.threads = 1;
   auto evaluator = gp::make_cpu_evaluator(gp::one_pixel_surface(model, beta), eo);
 
@@ -298,24 +264,24 @@ int run_pixel(const PixelCommand& c) {
     }
     records = gp::replay_views(*evaluator, views);
   } else {
-    if (c.views <= 0) throw std::invalid_argument("--views must be a positive number of views");
+    if (o.views <= 0) throw std::invalid_argument("--views must be a positive number of views");
     gp::SearchOptions so;
     so.distance = 2.0;  // any: the one point sits at the origin
-    so.sphere_points = c.sphere_points;
-    so.refinement = option("--refine", base::parse_enum<gp::Refinement>, c.refine);
-    so.refine_evaluations = c.refine_evaluations;
-    so.views = c.views;
-    so.seed = c.seed;
+    so.sphere_points = o.sphere_points;
+    so.refinement = o.refine;
+    so.refine_evaluations = o.refine_evaluations;
+    so.views = o.views;
+    so.seed = o.seed;
     auto reach = std::make_shared<gp::ElevationLimits>(0.0, std::numbers::pi / 2, eo.min_separation);
-    auto strategy = gp::make_strategy("planner", so, reach);
-    records = gp::plan_views(*evaluator, *strategy, c.views);
+    auto strategy = gp::make_strategy(gp::Strategy::planner, so, reach);
+    records = gp::plan_views(*evaluator, *strategy, o.views);
   }
 
   // Replay state step by step to report the covariance after each view.
   auto replay = gp::make_cpu_evaluator(gp::one_pixel_surface(model, beta), eo);
   json out = {{"beta", beta}, {"views", json::array()}};
   std::cout
-      << "gonio pixel: beta = " << c.beta << "\n"
+      << "gonio pixel: beta = " << joined(beta) << "\n"
       << "view  wi (light)              wo (camera)             rank  CoV singular values (ascending)              "
          "||CoV||2    ||CoV||F\n";
   for (std::size_t k = 0; k < records.size(); ++k) {
@@ -344,10 +310,7 @@ int run_pixel(const PixelCommand& c) {
 
 int run_fit(const FitCommand& c) {
   const std::filesystem::path dir(c.scan_dir);
-  gonio::daemon::ReconstructionOptions o;
-  o.atlas = c.atlas;
-  o.fit.max_clusters = c.max_clusters;
-  gonio::daemon::Reconstruction r(gonio::daemon::ScanSpec::load(dir / "scan.toml"), dir, o);
+  gonio::daemon::Reconstruction r(gonio::daemon::ScanSpec::load(dir / "scan.toml"), dir, c.options);
   const int added = r.add_views();
   const auto& fit = r.refit();
   std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",

@@ -8,78 +8,53 @@
 #include <Eigen/Core>
 
 #include "gonio/base/input.h"
+#include "gonio/daemon/planning_session.h"
+#include "gonio/daemon/reconstruction.h"
+#include "gonio/geometry/atlas.h"
+#include "gonio/geometry/object.h"
 
 namespace gonio::cli {
 
-// Options shared by `plan` and `replay`.
+// Options shared by `plan` and `replay`: the flags write the object's spec and the method's
+// options themselves, whose defaults are theirs.
 struct ObjectCommand {
-  std::string mesh;
-  std::string units = "mm";  // the mesh file's length unit
-  std::string up = "z";      // the mesh file's up axis
-  double radius_mm = 0.0;    // the object's bounding-sphere radius (0: from the mesh and its units)
-  int atlas = 128;
-  std::string uv = "auto";
-  std::string norm = "2";
-  std::string continuation = "exponential";
-  std::string objective = "spatially-varying";
-  std::string beta = "0.3,-0.8,0.8,10";
-  double distance = 3.0;
-  double fov_degrees = 0.0;  // 0: frame the bounding sphere
-  double min_separation_degrees = 5.0;
-  double min_elevation_degrees = -90.0;
-  double max_elevation_degrees = 90.0;
-  int threads = 0;
-  std::string evaluator = "auto";
+  geometry::ObjectSpec object;  // --mesh, --units, --up, --radius-mm
+  daemon::PlanningOptions planning;
   std::string rig;  // a rig configuration: plan only views its gantry can take
   std::string json_path;
   std::string png_path;
 };
 
-struct PlanCommand : ObjectCommand {
-  int views = 10;
-  std::string strategy = "planner";
-  unsigned long long seed = 1;
-  int sphere_points = 48;
-  std::string refine = "nelder-mead";
-  int refine_evaluations = 100;
-  double stop_gain = 0.0;
-};
+struct PlanCommand : ObjectCommand {};
 
 struct ReplayCommand : ObjectCommand {
   std::string views_file;
 };
 
+// The one-pixel object: the search's options of `plan`, eight views by default as in the paper.
 struct PixelCommand {
-  int views = 8;
-  std::string beta = "0.3,-0.8,0.8,10";
+  PixelCommand() { planning.views = 8; }
+  daemon::PlanningOptions planning;
   std::string replay_path;
-  std::string norm = "2";
-  std::string continuation = "exponential";
-  unsigned long long seed = 1;
-  int sphere_points = 48;
-  std::string refine = "nelder-mead";
-  int refine_evaluations = 100;
   std::string json_path;
 };
 
 // Refits a journalled scan (a state dir's scans/<id>/) at any atlas resolution.
 struct FitCommand {
   std::string scan_dir;
-  int atlas = 512;
-  int max_clusters = 6;
+  daemon::ReconstructionOptions options;  // --atlas, --max-clusters
 };
 int run_fit(const FitCommand& c);
 
 struct RenderCommand {
   std::string mesh;
-  std::string camera, light;  // x,y,z in bounding-sphere radii
-  std::string material = "0.3,-0.8,0.8,10";
+  std::string camera, light;                                                   // x,y,z in bounding-sphere radii
+  std::vector<double> material{planner::kPaperBeta, planner::kPaperBeta + 4};  // rho_d, c_xy, c_z, N
   double intensity = 10.0;
   int width = 512, height = 512;
   double fov_degrees = 0.0;  // 0: frame the bounding sphere
   std::string intrinsics;    // fx,fy,cx,cy in pixels (overrides --fov)
-  int atlas = 256;
-  std::string uv = "auto";
+  geometry::AtlasOptions atlas{.resolution = 256};
   std::string out;
 };
 

@@ -1,49 +1,102 @@
 // gonio: plan and judge reflectance scans offline.
+#include <cmath>
 #include <exception>
 #include <iostream>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <numbers>
 
 #include "commands.h"
 
 namespace {
 
+namespace gb = gonio::base;
+constexpr double kDegree = std::numbers::pi / 180.0;
+
+// The flags write the options themselves: an option's default is the one its struct gives, and a
+// refusal names the flag.
+[[noreturn]] void refuse(const std::string& flag, const std::exception& e) {
+  throw CLI::ValidationError(flag + " " + e.what());
+}
+
+template <class E>
+CLI::Option* add_choice(CLI::App* app, const std::string& flag, E& value, const std::string& help) {
+  return app
+      ->add_option_function<std::string>(
+          flag,
+          [&value, flag](const std::string& name) {
+            try {
+              value = gb::parse_enum<E>(name);
+            } catch (const std::invalid_argument& e) {
+              refuse(flag, e);
+            }
+          },
+          help)
+      ->default_str(std::string(gb::enum_name(value)));
+}
+
+// An angle given in degrees into radians.
+CLI::Option* add_degrees(CLI::App* app, const std::string& flag, double& radians, const std::string& help) {
+  return app
+      ->add_option_function<double>(
+          flag, [&radians](double degrees) { radians = degrees * kDegree; }, help)
+      ->default_str(CLI::detail::to_string(std::round(radians / kDegree * 1e9) / 1e9));
+}
+
+// Numbers given as "a,b,c", read strictly.
+CLI::Option* add_numbers(CLI::App* app, const std::string& flag, std::vector<double>& numbers,
+                         const std::string& help) {
+  std::string shown;
+  for (double x : numbers) shown += (shown.empty() ? "" : ",") + CLI::detail::to_string(x);
+  return app
+      ->add_option_function<std::string>(
+          flag,
+          [&numbers, flag](const std::string& text) {
+            try {
+              numbers = gb::parse_numbers(text, flag);
+            } catch (const std::invalid_argument& e) {
+              throw CLI::ValidationError(e.what());
+            }
+          },
+          help)
+      ->default_str(shown);
+}
+
 void add_object_options(CLI::App* app, gonio::cli::ObjectCommand& c) {
-  app->add_option("--mesh", c.mesh, "object mesh (OBJ, PLY, OFF, STL) or built-in 'sphere' / 'torus'")->required();
-  app->add_option("--units", c.units, "the mesh file's length unit: mm, cm, m or in")->capture_default_str();
-  app->add_option("--up", c.up, "the mesh file's up axis: z or y (OBJ, glTF)")->capture_default_str();
-  app->add_option("--radius-mm", c.radius_mm,
-                  "the object's bounding-sphere radius (default: from the mesh and --units)");
-  app->add_option("--atlas", c.atlas, "atlas resolution (texels per side)")->capture_default_str();
-  app->add_option("--uv", c.uv, "atlas layout: auto, mesh (its UVs) or generated")->capture_default_str();
-  app->add_option("--norm", c.norm, "covariance norm: 2 or frob")->capture_default_str();
-  app->add_option("--continuation", c.continuation, "below full rank: exponential or linear")->capture_default_str();
-  app->add_option("--objective", c.objective, "spatially-varying or homogeneous")->capture_default_str();
-  app->add_option("--beta", c.beta, "Lafortune parameters rho_d,c_xy,c_z,N of every point")->capture_default_str();
-  app->add_option("--distance", c.distance, "camera and light distance in bounding-sphere radii")
+  gonio::geometry::ObjectSpec& s = c.object;
+  gonio::daemon::PlanningOptions& o = c.planning;
+  app->add_option("--mesh", s.mesh, "object mesh (OBJ, PLY, OFF, STL) or built-in 'sphere' / 'torus'")->required();
+  app->add_option("--units", s.units, "the mesh file's length unit: mm, cm, m or in")->capture_default_str();
+  app->add_option("--up", s.up, "the mesh file's up axis: z or y (OBJ, glTF)")->capture_default_str();
+  app->add_option_function<double>(
+      "--radius-mm", [&s](double mm) { s.radius = mm / 1000.0; },
+      "the object's bounding-sphere radius (default: from the mesh and --units)");
+  app->add_option("--atlas", o.atlas, "atlas resolution (texels per side)")->capture_default_str();
+  add_choice(app, "--uv", o.uv, "atlas layout: auto, mesh (its UVs) or generated");
+  add_choice(app, "--norm", o.norm, "covariance norm: 2 or frob");
+  add_choice(app, "--continuation", o.continuation, "below full rank: exponential or linear");
+  add_choice(app, "--objective", o.objective, "spatially-varying or homogeneous");
+  add_numbers(app, "--beta", o.beta, "Lafortune parameters rho_d,c_xy,c_z,N of every point");
+  app->add_option("--distance", o.distance, "camera and light distance in bounding-sphere radii")
       ->capture_default_str();
-  app->add_option("--fov", c.fov_degrees, "camera field of view in degrees (default: frames the object)");
-  app->add_option("--min-separation", c.min_separation_degrees, "least camera-light angle, degrees")
-      ->capture_default_str();
-  app->add_option("--min-elevation", c.min_elevation_degrees, "lowest reachable elevation, degrees")
-      ->capture_default_str();
-  app->add_option("--max-elevation", c.max_elevation_degrees, "highest reachable elevation, degrees")
-      ->capture_default_str();
-  app->add_option("--threads", c.threads, "worker threads of the CPU evaluator (0: all cores)")->capture_default_str();
-  app->add_option("--evaluator", c.evaluator, "cpu, gpu or auto (a graphics card if there is one)")
-      ->capture_default_str();
+  add_degrees(app, "--fov", o.fov, "camera field of view in degrees (0: frames the object)");
+  add_degrees(app, "--min-separation", o.min_separation, "least camera-light angle, degrees");
+  add_degrees(app, "--min-elevation", o.min_elevation, "lowest reachable elevation, degrees");
+  add_degrees(app, "--max-elevation", o.max_elevation, "highest reachable elevation, degrees");
+  app->add_option("--threads", o.threads, "worker threads of the CPU evaluator (0: all cores)")->capture_default_str();
+  add_choice(app, "--evaluator", o.evaluator, "cpu, gpu or auto (a graphics card if there is one)");
   app->add_option("--rig", c.rig, "rig configuration: plan only what its gantry can reach, at its distance");
   app->add_option("--json", c.json_path, "write the per-view results as JSON");
   app->add_option("--uncertainty-png", c.png_path, "write the atlas coloured by log ||CoV||");
 }
 
-void add_search_options(CLI::App* app, auto& c) {
-  app->add_option("--seed", c.seed, "seed of every random choice")->capture_default_str();
-  app->add_option("--sphere-points", c.sphere_points, "positions of the discrete search")->capture_default_str();
-  app->add_option("--refine", c.refine, "local refinement: nelder-mead, powell or none")->capture_default_str();
-  app->add_option("--refine-evaluations", c.refine_evaluations, "candidates the refinement may evaluate")
+void add_search_options(CLI::App* app, gonio::daemon::PlanningOptions& o) {
+  app->add_option("--seed", o.seed, "seed of every random choice")->capture_default_str();
+  app->add_option("--sphere-points", o.sphere_points, "positions of the discrete search")->capture_default_str();
+  add_choice(app, "--refine", o.refine, "local refinement: nelder-mead, powell or none");
+  app->add_option("--refine-evaluations", o.refine_evaluations, "candidates the refinement may evaluate")
       ->capture_default_str();
 }
 
@@ -56,10 +109,10 @@ int main(int argc, char** argv) {
   gonio::cli::PlanCommand plan;
   auto* plan_cmd = app.add_subcommand("plan", "plan views of an object and report each one");
   add_object_options(plan_cmd, plan);
-  add_search_options(plan_cmd, plan);
-  plan_cmd->add_option("--views", plan.views, "views to plan")->capture_default_str();
-  plan_cmd->add_option("--strategy", plan.strategy, "planner, random, uniform or front")->capture_default_str();
-  plan_cmd->add_option("--stop-gain", plan.stop_gain, "stop once no view gains more")->capture_default_str();
+  add_search_options(plan_cmd, plan.planning);
+  plan_cmd->add_option("--views", plan.planning.views, "views to plan")->capture_default_str();
+  add_choice(plan_cmd, "--strategy", plan.planning.strategy, "planner, random, uniform or front");
+  plan_cmd->add_option("--stop-gain", plan.planning.stop_gain, "stop once no view gains more")->capture_default_str();
 
   gonio::cli::ReplayCommand replay;
   auto* replay_cmd = app.add_subcommand("replay", "measure a given list of views the same way");
@@ -69,13 +122,12 @@ int main(int argc, char** argv) {
 
   gonio::cli::PixelCommand pixel;
   auto* pixel_cmd = app.add_subcommand("pixel", "the one-pixel object of the paper's section 5");
-  add_search_options(pixel_cmd, pixel);
-  pixel_cmd->add_option("--views", pixel.views, "views to plan")->capture_default_str();
-  pixel_cmd->add_option("--beta", pixel.beta, "Lafortune parameters rho_d,c_xy,c_z,N")->capture_default_str();
+  add_search_options(pixel_cmd, pixel.planning);
+  pixel_cmd->add_option("--views", pixel.planning.views, "views to plan")->capture_default_str();
+  add_numbers(pixel_cmd, "--beta", pixel.planning.beta, "Lafortune parameters rho_d,c_xy,c_z,N");
   pixel_cmd->add_option("--replay", pixel.replay_path, "JSON {\"views\":[{\"wi\":[x,y,z],\"wo\":[x,y,z]}]}");
-  pixel_cmd->add_option("--norm", pixel.norm, "covariance norm: 2 or frob")->capture_default_str();
-  pixel_cmd->add_option("--continuation", pixel.continuation, "below full rank: exponential or linear")
-      ->capture_default_str();
+  add_choice(pixel_cmd, "--norm", pixel.planning.norm, "covariance norm: 2 or frob");
+  add_choice(pixel_cmd, "--continuation", pixel.planning.continuation, "below full rank: exponential or linear");
   pixel_cmd->add_option("--json", pixel.json_path, "write the per-view results as JSON");
 
   gonio::cli::RenderCommand render;
@@ -85,23 +137,24 @@ int main(int argc, char** argv) {
       ->add_option("--camera", render.camera, "camera position x,y,z (bounding-sphere radii), looking at the centre")
       ->required();
   render_cmd->add_option("--light", render.light, "point light position x,y,z (bounding-sphere radii)")->required();
-  render_cmd->add_option("--material", render.material, "Lafortune parameters rho_d,c_xy,c_z,N of the whole object")
-      ->capture_default_str();
+  add_numbers(render_cmd, "--material", render.material, "Lafortune parameters rho_d,c_xy,c_z,N of the whole object");
   render_cmd->add_option("--intensity", render.intensity, "light intensity, W/sr")->capture_default_str();
   render_cmd->add_option("--width", render.width, "image width, pixels")->capture_default_str();
   render_cmd->add_option("--height", render.height, "image height, pixels")->capture_default_str();
   render_cmd->add_option("--fov", render.fov_degrees, "horizontal field of view, degrees (default: frames the object)");
   render_cmd->add_option("--intrinsics", render.intrinsics, "fx,fy,cx,cy in pixels (instead of --fov)");
-  render_cmd->add_option("--atlas", render.atlas, "resolution of the parameter atlas")->capture_default_str();
-  render_cmd->add_option("--uv", render.uv, "atlas layout: auto, mesh or generated")->capture_default_str();
+  render_cmd->add_option("--atlas", render.atlas.resolution, "resolution of the parameter atlas")
+      ->capture_default_str();
+  add_choice(render_cmd, "--uv", render.atlas.uv, "atlas layout: auto, mesh or generated");
   render_cmd->add_option("--out", render.out, "F.png (16-bit linear, plus F.object.png, F.shadow.png) or F.exr")
       ->required();
 
   gonio::cli::FitCommand fit;
   auto* fit_cmd = app.add_subcommand("fit", "fit the SVBRDF of a journalled scan (STATE_DIR/scans/ID)");
   fit_cmd->add_option("scan_dir", fit.scan_dir, "the scan's folder")->required();
-  fit_cmd->add_option("--atlas", fit.atlas, "reconstruction atlas, texels per side")->capture_default_str();
-  fit_cmd->add_option("--max-clusters", fit.max_clusters, "materials the fit may tell apart")->capture_default_str();
+  fit_cmd->add_option("--atlas", fit.options.atlas, "reconstruction atlas, texels per side")->capture_default_str();
+  fit_cmd->add_option("--max-clusters", fit.options.fit.max_clusters, "materials the fit may tell apart")
+      ->capture_default_str();
 
   gonio::cli::RigCommand rig;
   auto* rig_cmd = app.add_subcommand("rig", "bring-up and manual control of the gantry");

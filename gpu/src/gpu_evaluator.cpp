@@ -364,18 +364,18 @@ std::unique_ptr<planner::Evaluator> make_gpu_evaluator(planner::PlanningSurface 
   return std::make_unique<GpuEvaluator>(GlContext::create(), std::move(surface), options);
 }
 
-std::unique_ptr<planner::Evaluator> make_evaluator(std::string_view kind, planner::PlanningSurface surface,
+std::unique_ptr<planner::Evaluator> make_evaluator(planner::EvaluatorKind kind, planner::PlanningSurface surface,
                                                    const planner::EvaluatorOptions& options, std::string* note) {
-  if (kind == "cpu") {
+  if (kind == planner::EvaluatorKind::cpu) {
     if (note) *note = "cpu";
     return planner::make_cpu_evaluator(std::move(surface), options);
   }
-  if (kind == "gpu") {
+  if (kind == planner::EvaluatorKind::gpu) {
     auto e = make_gpu_evaluator(std::move(surface), options);
     if (note) *note = e->name();
     return e;
   }
-  if (kind == "auto") {
+  {
     std::string why;
     try {
       auto context = GlContext::create();
@@ -391,7 +391,6 @@ std::unique_ptr<planner::Evaluator> make_evaluator(std::string_view kind, planne
     if (note) *note = "cpu (no GPU: " + why + ")";
     return planner::make_cpu_evaluator(std::move(surface), options);
   }
-  throw std::invalid_argument("the evaluator must be cpu, gpu or auto, not '" + std::string(kind) + "'");
 }
 
 }  // namespace gonio::gpu

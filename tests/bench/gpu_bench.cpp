@@ -27,7 +27,8 @@ std::unique_ptr<gp::Evaluator> make(const gp::PreparedObject& o, bool gpu) {
 void warm_up(gp::Evaluator& ev, int views) {
   gp::SearchOptions so;
   so.views = views;
-  auto uniform = gp::make_strategy("uniform", so, std::make_shared<gp::ElevationLimits>(-1.5707963, 1.5707963, 0.0873));
+  auto uniform = gp::make_strategy(gp::Strategy::uniform, so,
+                                   std::make_shared<gp::ElevationLimits>(-1.5707963, 1.5707963, 0.0873));
   gp::plan_views(ev, *uniform, views);
 }
 
@@ -78,7 +79,8 @@ void BM_PlannedViewGpu(benchmark::State& state) {
     return;
   }
   warm_up(*ev, 8);
-  auto planner = gp::make_strategy("planner", {}, std::make_shared<gp::ElevationLimits>(-1.5707963, 1.5707963, 0.0873));
+  auto planner = gp::make_strategy(gp::Strategy::planner, {},
+                                   std::make_shared<gp::ElevationLimits>(-1.5707963, 1.5707963, 0.0873));
   for (auto _ : state) benchmark::DoNotOptimize(planner->next(*ev));
 }
 BENCHMARK(BM_PlannedViewGpu)->Arg(128)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);

@@ -131,7 +131,7 @@ int run_case(int subdivisions, int resolution, gp::VisibilityMethod visibility) 
   auto ev = gp::make_cpu_evaluator(o.surface, {});
   const double t_prepare = seconds_since(t);
   gp::SearchOptions so;
-  auto planner = gp::make_strategy("planner", so, everywhere());
+  auto planner = gp::make_strategy(gp::Strategy::planner, so, everywhere());
   t = std::chrono::steady_clock::now();
   const auto first = planner->next(*ev);
   const double t_first = seconds_since(t);
@@ -140,7 +140,7 @@ int run_case(int subdivisions, int resolution, gp::VisibilityMethod visibility) 
 
   gp::SearchOptions uo;
   uo.views = 8;
-  auto uniform = gp::make_strategy("uniform", uo, everywhere());
+  auto uniform = gp::make_strategy(gp::Strategy::uniform, uo, everywhere());
   gp::plan_views(*ev, *uniform, 8);
   std::vector<double> later;
   std::size_t evaluations = 0;
@@ -183,7 +183,7 @@ std::vector<gp::View> plan_20(const gonio::geometry::Mesh& mesh, gp::VisibilityM
   gp::SearchOptions so;
   so.seed = seed;
   so.views = 20;
-  auto planner = gp::make_strategy("planner", so, everywhere());
+  auto planner = gp::make_strategy(gp::Strategy::planner, so, everywhere());
   std::vector<gp::View> views;
   for (const auto& r : gp::plan_views(*ev, *planner, 20)) views.push_back(r.view);
   return views;

@@ -34,7 +34,7 @@ Setup make_setup(int resolution, int warm_views) {
   // Commit views of the uniform baseline so that the points hold ranks 0 ... 4.
   gp::SearchOptions so;
   so.views = warm_views;
-  auto uniform = gp::make_strategy("uniform", so, s.reach);
+  auto uniform = gp::make_strategy(gp::Strategy::uniform, so, s.reach);
   gp::plan_views(*s.evaluator, *uniform, warm_views);
   return s;
 }
@@ -90,7 +90,7 @@ BENCHMARK(BM_FreshCandidate)->Arg(128)->Arg(512)->Arg(1024)->Unit(benchmark::kMi
 void BM_PlannedView(benchmark::State& state) {
   Setup s = make_setup(static_cast<int>(state.range(0)), 8);
   gp::SearchOptions so;
-  auto planner = gp::make_strategy("planner", so, s.reach);
+  auto planner = gp::make_strategy(gp::Strategy::planner, so, s.reach);
   std::size_t evaluations = 0;
   for (auto _ : state) {
     const auto v = planner->next(*s.evaluator);

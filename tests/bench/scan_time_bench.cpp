@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
   for (int seed = 1; seed <= seeds; ++seed)
     for (bool weigh_motion : {false, true}) {
       gd::PlanningOptions po;
-      po.evaluator = "cpu";
+      po.evaluator = gp::EvaluatorKind::cpu;
       po.seed = static_cast<std::uint64_t>(seed);
       po.views = max_views;
       po.motion_cost = weigh_motion;

@@ -14,8 +14,8 @@
 
 namespace {
 
-using gonio::planner::test::Contains;
-using gonio::planner::test::write_temp;
+using gonio::test::Contains;
+using gonio::test::write_temp;
 using nlohmann::json;
 
 struct Result {

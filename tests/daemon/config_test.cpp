@@ -15,7 +15,7 @@
 namespace gonio::daemon {
 namespace {
 
-using gonio::planner::test::Contains;
+using gonio::test::Contains;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 std::string refusal(const std::string& text) {
@@ -33,7 +33,7 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
   EXPECT_NEAR(s.object.radius, 0.1, 1e-12);
   EXPECT_EQ(s.budget.views, 12);
   EXPECT_EQ(s.planner.views, 12);
-  EXPECT_EQ(s.planner.strategy, "planner");
+  EXPECT_EQ(s.planner.strategy, planner::Strategy::planner);
   EXPECT_EQ(s.planner.atlas, 128);
   EXPECT_NEAR(s.planner.min_separation, 5 * kDeg, 1e-12);
   EXPECT_EQ(s.capture.frames, 5);
@@ -111,7 +111,7 @@ TEST(DaemonConfig, TheBundledFileLoadsAndBadKeysAreRefused) {
   const DaemonConfig c = DaemonConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/goniod.toml");
   EXPECT_TRUE(c.rig.empty());
   EXPECT_TRUE(c.state_dir.empty());
-  EXPECT_EQ(c.evaluator, "auto");
+  EXPECT_EQ(c.evaluator, planner::EvaluatorKind::automatic);
   EXPECT_EQ(c.log_level, "info");
   EXPECT_EQ(DaemonConfig::parse("rig = \"lab.toml\"\n", "g.toml", "/etc/gonio").rig, "/etc/gonio/lab.toml");
   try {

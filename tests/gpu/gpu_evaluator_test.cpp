@@ -42,7 +42,7 @@ std::vector<gp::View> candidates(int n, std::uint64_t seed) {
 void commit_uniform(gp::Evaluator& a, gp::Evaluator& b, int views) {
   gp::SearchOptions so;
   so.views = views;
-  auto s = gp::make_strategy("uniform", so, everywhere());
+  auto s = gp::make_strategy(gp::Strategy::uniform, so, everywhere());
   for (int v = 0; v < views; ++v) {
     const auto next = s->next(a);
     a.commit(next->view);
@@ -114,7 +114,7 @@ TEST(GpuEvaluator, RebasedMatchesTheCpuRebased) {
 
 TEST(GpuEvaluator, MatchesTheCpuOnTheDuck) {
   SKIP_WITHOUT_GPU();
-  const auto o = object(gonio::planner::test::kDuck, 128);
+  const auto o = object(gonio::test::kDuck, 128);
   auto cpu = gp::make_cpu_evaluator(o.surface, {});
   auto gpu = make_gpu_evaluator(o.surface, {});
   for (int warm : {0, 4, 8}) {
@@ -139,8 +139,8 @@ TEST(GpuEvaluator, PlansTheSameViewsAsTheCpu) {
   auto gpu = make_gpu_evaluator(o.surface, {});
   gp::SearchOptions so;
   so.seed = 11;
-  auto pc = gp::make_strategy("planner", so, everywhere());
-  auto pg = gp::make_strategy("planner", so, everywhere());
+  auto pc = gp::make_strategy(gp::Strategy::planner, so, everywhere());
+  auto pg = gp::make_strategy(gp::Strategy::planner, so, everywhere());
   const auto a = gp::plan_views(*cpu, *pc, 10);
   const auto b = gp::plan_views(*gpu, *pg, 10);
   ASSERT_EQ(a.size(), 10u);
@@ -159,7 +159,8 @@ TEST(GpuEvaluator, OnePixelObjectReachesFullRankInFourViews) {
   auto gpu = make_gpu_evaluator(gp::one_pixel_surface(std::make_shared<gp::LafortuneModel>(), gp::kPaperBeta), eo);
   gp::SearchOptions so;
   so.distance = 2.0;
-  auto planner = gp::make_strategy("planner", so, std::make_shared<gp::ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
+  auto planner =
+      gp::make_strategy(gp::Strategy::planner, so, std::make_shared<gp::ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
   for (int view = 1; view <= 6; ++view) {
     const auto next = planner->next(*gpu);
     ASSERT_TRUE(next);
@@ -177,7 +178,8 @@ TEST(GpuEvaluator, KeepsTheCpusAccuracyOnIllConditionedPoints) {
   auto gpu = make_gpu_evaluator(surface, {});
   gp::SearchOptions so;
   so.distance = 2.0;
-  auto planner = gp::make_strategy("planner", so, std::make_shared<gp::ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
+  auto planner =
+      gp::make_strategy(gp::Strategy::planner, so, std::make_shared<gp::ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
   for (int v = 0; v < 12; ++v) {
     const auto next = planner->next(*cpu);
     cpu->commit(next->view);
@@ -204,21 +206,26 @@ TEST(GpuEvaluator, AutoSaysWhichItUsed) {
   SKIP_WITHOUT_GPU();
   const auto o = object("sphere", 32);
   std::string note;
-  auto cpu = make_evaluator("cpu", o.surface, {}, &note);
+  auto cpu = make_evaluator(gp::EvaluatorKind::cpu, o.surface, {}, &note);
   EXPECT_EQ(note, "cpu");
-  auto any = make_evaluator("auto", o.surface, {}, &note);
+  auto any = make_evaluator(gp::EvaluatorKind::automatic, o.surface, {}, &note);
   EXPECT_TRUE(note.rfind("gpu (", 0) == 0 || note.rfind("cpu (no GPU: ", 0) == 0) << note;
   // auto leaves a software rasteriser alone: the CPU evaluator is faster than llvmpipe.
   if (GlContext::create()->software()) {
     EXPECT_TRUE(note.rfind("cpu (no GPU: only a software rasteriser", 0) == 0) << note;
   }
-  auto forced = make_evaluator("gpu", o.surface, {}, &note);
+  auto forced = make_evaluator(gp::EvaluatorKind::gpu, o.surface, {}, &note);
   EXPECT_TRUE(note.rfind("gpu (", 0) == 0) << note;
   gp::EvaluatorOptions homogeneous;
   homogeneous.objective = gp::Objective::homogeneous;
-  auto fallback = make_evaluator("auto", o.surface, homogeneous, &note);
+  auto fallback = make_evaluator(gp::EvaluatorKind::automatic, o.surface, homogeneous, &note);
   EXPECT_TRUE(note.rfind("cpu (no GPU: ", 0) == 0) << note;
-  EXPECT_THROW(make_evaluator("quantum", o.surface, {}), std::invalid_argument);
+  try {
+    base::parse_enum<gp::EvaluatorKind>("quantum");
+    FAIL() << "parsed an evaluator of no kind";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "must be cpu, gpu or auto, not 'quantum'");
+  }
 }
 
 }  // namespace

@@ -33,7 +33,7 @@ void warm_up(Evaluator& ev, int views) {
   SearchOptions so;
   so.views = views;
   auto uniform = make_strategy(
-      "uniform", so, std::make_shared<ElevationLimits>(-std::numbers::pi / 2, std::numbers::pi / 2, 5 * kDeg));
+      Strategy::uniform, so, std::make_shared<ElevationLimits>(-std::numbers::pi / 2, std::numbers::pi / 2, 5 * kDeg));
   plan_views(ev, *uniform, views);
 }
 
@@ -117,7 +117,7 @@ TEST(Baselines, UniformTurnsTheLightWhereTheRigCannotReachIt) {
   SearchOptions so;
   so.views = 6;
   const auto reach = std::make_shared<NotNear45>();
-  auto uniform = make_strategy("uniform", so, reach);
+  auto uniform = make_strategy(Strategy::uniform, so, reach);
   for (int k = 0; k < 6; ++k) {
     const auto p = uniform->next(*ev);
     ASSERT_TRUE(p.has_value()) << "view " << k;

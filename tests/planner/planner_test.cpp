@@ -31,7 +31,7 @@ TEST_P(OnePixel, ReachesFullRankInFourViewsThenShrinksEveryView) {
   so.distance = 2.0;
   so.refinement = std::get<0>(GetParam());
   so.seed = 5;
-  auto planner = make_strategy("planner", so, std::make_shared<ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
+  auto planner = make_strategy(Strategy::planner, so, std::make_shared<ElevationLimits>(0.0, 90 * kDeg, 5 * kDeg));
   double previous = INFINITY;
   for (int view = 1; view <= 14; ++view) {
     const auto next = planner->next(*ev);
@@ -58,7 +58,7 @@ std::vector<ViewRecord> plan(const PreparedObject& o, const std::string& strateg
   SearchOptions so;
   so.views = views;
   so.seed = seed;
-  auto s = make_strategy(strategy, so, std::move(reach));
+  auto s = make_strategy(base::parse_enum<Strategy>(strategy), so, std::move(reach));
   return plan_views(*ev, *s, views);
 }
 
@@ -88,8 +88,8 @@ TEST(Planner, RefinementOnlyImprovesTheDiscreteChoice) {
     SearchOptions coarse, fine;
     coarse.refinement = Refinement::none;
     fine.refinement = refinement;
-    auto p0 = make_strategy("planner", coarse, everywhere());
-    auto p1 = make_strategy("planner", fine, everywhere());
+    auto p0 = make_strategy(Strategy::planner, coarse, everywhere());
+    auto p1 = make_strategy(Strategy::planner, fine, everywhere());
     for (int view = 0; view < 3; ++view) {
       const auto a = p0->next(*coarse_ev);
       const auto b = p1->next(*fine_ev);
@@ -123,7 +123,7 @@ TEST(Planner, StopsWhenNothingGainsEnough) {
   auto ev = make_cpu_evaluator(o.surface, {});
   SearchOptions so;
   so.stop_gain = 1e300;
-  auto planner = make_strategy("planner", so, everywhere());
+  auto planner = make_strategy(Strategy::planner, so, everywhere());
   EXPECT_TRUE(plan_views(*ev, *planner, 5).empty());
 }
 
@@ -172,8 +172,8 @@ TEST(Planner, WeighsTheTimeToTakeAView) {
   const PreparedObject o = duck(32);
   auto motion = std::make_shared<UpperHalfIsQuick>();
   auto ev = make_cpu_evaluator(o.surface, {});
-  auto weighed = make_strategy("planner", {}, everywhere(), motion);
-  auto plain = make_strategy("planner", {}, everywhere());
+  auto weighed = make_strategy(Strategy::planner, {}, everywhere(), motion);
+  auto plain = make_strategy(Strategy::planner, {}, everywhere());
   int plain_lower = 0;
   View last;
   for (int view = 0; view < 4; ++view) {
@@ -212,7 +212,7 @@ TEST(Planner, WeighingMotionResumesWhereTheRigStood) {
   auto motion = std::make_shared<DistanceTakesTime>();
   SearchOptions so;
   so.refine_evaluations = 30;
-  auto whole = make_strategy("planner", so, everywhere(), motion);
+  auto whole = make_strategy(Strategy::planner, so, everywhere(), motion);
   auto ev = make_cpu_evaluator(o.surface, {});
   std::vector<View> views;
   for (const auto& r : plan_views(*ev, *whole, 3)) views.push_back(r.view);
@@ -220,7 +220,7 @@ TEST(Planner, WeighingMotionResumesWhereTheRigStood) {
   auto resumed_ev = make_cpu_evaluator(o.surface, {});
   resumed_ev->commit(views[0]);
   resumed_ev->commit(views[1]);
-  auto resumed = make_strategy("planner", so, everywhere(), motion);
+  auto resumed = make_strategy(Strategy::planner, so, everywhere(), motion);
   resumed->seek(2);
   resumed->arms_at(&views[1]);
   const auto third = resumed->next(*resumed_ev);
@@ -228,7 +228,7 @@ TEST(Planner, WeighingMotionResumesWhereTheRigStood) {
   EXPECT_EQ(third->view.camera, views[2].camera);
   EXPECT_EQ(third->view.light, views[2].light);
   // Standing elsewhere, it would plan another.
-  auto elsewhere = make_strategy("planner", so, everywhere(), motion);
+  auto elsewhere = make_strategy(Strategy::planner, so, everywhere(), motion);
   elsewhere->seek(2);
   const View far{-views[1].camera, -views[1].light};
   elsewhere->arms_at(&far);

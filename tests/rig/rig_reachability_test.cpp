@@ -12,7 +12,7 @@
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/plan.h"
 
-namespace gonio::daemon {
+namespace gonio::rig {
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -23,7 +23,7 @@ drivers::RigConfig sim_rig() {
 
 TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
   const drivers::RigConfig rig = sim_rig();
-  const rig::RigReachability reach(rig);
+  const RigReachability reach(rig);
   const drivers::GantryKinematics k(rig);
   EXPECT_NEAR(reach.min_elevation(), -10 * kDeg, 1e-12);
   EXPECT_NEAR(reach.max_elevation(), 85 * kDeg, 1e-12);
@@ -58,7 +58,7 @@ TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
 
 TEST(RigReachability, ThePlannerKeepsToTheRig) {
   const drivers::RigConfig rig = sim_rig();
-  auto reach = std::make_shared<rig::RigReachability>(rig);
+  auto reach = std::make_shared<RigReachability>(rig);
   const auto o = planner::prepare_object("sphere", {.resolution = 32}, std::make_shared<planner::LafortuneModel>(),
                                          planner::kPaperBeta);
   for (const std::string strategy : {"planner", "uniform", "random", "front"}) {
@@ -66,7 +66,7 @@ TEST(RigReachability, ThePlannerKeepsToTheRig) {
     planner::SearchOptions so;
     so.views = 4;
     so.distance = rig.camera_radius / 0.12;  // the simulator's torus, 120 mm
-    auto s = planner::make_strategy(strategy, so, reach);
+    auto s = planner::make_strategy(base::parse_enum<planner::Strategy>(strategy), so, reach);
     const auto views = planner::plan_views(*ev, *s, 4);
     ASSERT_EQ(views.size(), 4u) << strategy;
     for (const auto& r : views) EXPECT_EQ(reach->why_unreachable(r.view), "") << strategy;
@@ -75,10 +75,10 @@ TEST(RigReachability, ThePlannerKeepsToTheRig) {
 
 TEST(RigMotionTime, IsTheSlowestAxissTrapezoidPlusTheCapture) {
   const drivers::RigConfig rig = sim_rig();
-  auto reach = std::make_shared<rig::RigReachability>(rig);
+  auto reach = std::make_shared<RigReachability>(rig);
   drivers::Joints home;
   for (const auto& a : rig.axes) home[a.role] = a.home_position;
-  const rig::RigMotionTime motion(reach, home, 0.25);
+  const RigMotionTime motion(reach, home, 0.25);
   const double d = rig.camera_radius / 0.12;
   const planner::View a{d * planner::direction(0.3, 20 * kDeg), d * planner::direction(1.2, 40 * kDeg)};
   const planner::View b{d * planner::direction(-0.9, 50 * kDeg), d * planner::direction(2.5, 10 * kDeg)};
@@ -99,4 +99,4 @@ TEST(RigMotionTime, IsTheSlowestAxissTrapezoidPlusTheCapture) {
 }
 
 }  // namespace
-}  // namespace gonio::daemon
+}  // namespace gonio::rig

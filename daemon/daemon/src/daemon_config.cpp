@@ -78,9 +78,7 @@ DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& fil
   };
   c.rig = resolve(t.text("rig", ""));
   c.state_dir = resolve(t.text("state_dir", ""));
-  c.evaluator = t.text("evaluator", c.evaluator);
-  if (c.evaluator != "auto" && c.evaluator != "cpu" && c.evaluator != "gpu")
-    t.fail(t.find("evaluator"), "evaluator", "must be cpu, gpu or auto, not '" + c.evaluator + "'");
+  c.evaluator = t.choice("evaluator", c.evaluator);
   c.log_level = t.text("log_level", c.log_level);
   static const char* levels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
   if (std::find(std::begin(levels), std::end(levels), c.log_level) == std::end(levels))

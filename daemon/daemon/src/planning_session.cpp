@@ -10,9 +10,9 @@ namespace gonio::daemon {
 
 namespace gp = gonio::planner;
 
-std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
+std::optional<base::Problem> PlanningOptions::validate() const {
   auto problem = [](std::string key, std::string message) {
-    return std::optional<Problem>(Problem{std::move(key), std::move(message)});
+    return std::optional<base::Problem>(base::Problem{std::move(key), std::move(message)});
   };
   if (atlas < 8 || atlas > 4096) return problem("atlas", "must lie in [8, 4096] texels per side");
   if (auto why = gp::LafortuneModel().check(beta); !why.empty()) return problem("beta", why);
@@ -25,11 +25,6 @@ std::optional<PlanningOptions::Problem> PlanningOptions::validate() const {
         min_elevation < max_elevation))
     return problem("min_elevation", "the elevations must satisfy -90 <= min < max <= 90 degrees");
   if (threads < 0) return problem("threads", "must be 0 (all cores) or more");
-  if (evaluator != "auto" && evaluator != "cpu" && evaluator != "gpu")
-    return problem("evaluator", "must be cpu, gpu or auto, not '" + evaluator + "'");
-  if (strategy != "planner" && strategy != "random" && strategy != "uniform" && strategy != "front" &&
-      strategy != "views")
-    return problem("strategy", "must be planner, random, uniform, front or views, not '" + strategy + "'");
   if (sphere_points < 4 || sphere_points > 2000) return problem("sphere_points", "must lie in [4, 2000]");
   if (refine_evaluations < 0) return problem("refine_evaluations", "must be 0 or more");
   if (!std::isfinite(stop_gain)) return problem("stop_gain", "must be a finite number");
@@ -59,7 +54,7 @@ PlanningSession::PlanningSession(geometry::Mesh mesh, const PlanningOptions& o,
 }
 
 std::unique_ptr<gp::ViewStrategy> PlanningSession::make_strategy(std::vector<gp::View> listed) const {
-  if (options_.strategy == "views") return gp::make_listed_strategy(std::move(listed));
+  if (options_.strategy == gp::Strategy::views) return gp::make_listed_strategy(std::move(listed));
   gp::SearchOptions so;
   so.distance = options_.distance;
   so.sphere_points = options_.sphere_points;

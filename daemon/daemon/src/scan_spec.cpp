@@ -23,17 +23,6 @@ Table subtable(Table& top, const std::string& key, const std::string& file) {
   return Table(*n->as_table(), key, file);
 }
 
-// An enum by its name at `key` (planner/names.h); a name it does not have is refused there.
-template <class E>
-E choice(Table& t, const std::string& key, E fallback) {
-  const std::string name = t.text(key, std::string(base::enum_name(fallback)));
-  try {
-    return base::parse_enum<E>(name);
-  } catch (const std::invalid_argument& e) {
-    t.fail(t.find(key), key, e.what());
-  }
-}
-
 Eigen::Vector3d direction(Table& t, const std::string& key) {
   const toml::node* n = t.find(key);
   const auto v = t.numbers(key, {}, -1e6, 1e6);
@@ -68,25 +57,25 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     s.object.radius = t.number("radius_mm", 0, 0, 1e4) / 1000.0;
     const auto offset = t.triple("offset_mm", {0, 0, 0}, -1e4, 1e4);
     s.object.offset = Eigen::Vector3d(offset[0], offset[1], offset[2]) / 1000.0;
-    if (auto p = s.object.validate()) t.fail(p->first == "mesh" ? mesh : t.find(p->first), p->first, p->second);
+    if (auto p = s.object.validate()) t.fail(p->key == "mesh" ? mesh : t.find(p->key), p->key, p->message);
     t.no_unknown_keys();
   }
   {
     Table t = subtable(top, "planner", file);
     PlanningOptions& o = s.planner;
-    o.strategy = t.text("strategy", o.strategy);
+    o.strategy = t.choice("strategy", o.strategy);
     o.seed = static_cast<std::uint64_t>(t.number("seed", 1, 0, 9.007199254740992e15));
     o.atlas = t.integer("atlas", o.atlas, 8, 4096);
-    o.uv = choice(t, "uv", o.uv);
-    o.norm = choice(t, "norm", o.norm);
-    o.continuation = choice(t, "continuation", o.continuation);
-    o.objective = choice(t, "objective", o.objective);
+    o.uv = t.choice("uv", o.uv);
+    o.norm = t.choice("norm", o.norm);
+    o.continuation = t.choice("continuation", o.continuation);
+    o.objective = t.choice("objective", o.objective);
     o.beta = t.numbers("beta", o.beta, -1e6, 1e6);
     o.min_separation = t.number("min_separation_deg", 5, 0, 179) * kDeg;
-    o.evaluator = t.text("evaluator", o.evaluator);
+    o.evaluator = t.choice("evaluator", o.evaluator);
     o.threads = t.integer("threads", 0, 0, 1024);
     o.sphere_points = t.integer("sphere_points", o.sphere_points, 4, 2000);
-    o.refine = choice(t, "refine", o.refine);
+    o.refine = t.choice("refine", o.refine);
     o.refine_evaluations = t.integer("refine_evaluations", o.refine_evaluations, 0, 100000);
     o.stop_gain = t.number("stop_gain", 0, -1e300, 1e300);
     o.motion_cost = t.flag("motion_cost", o.motion_cost);
@@ -125,9 +114,10 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
       s.views.push_back({camera, light});
       t.no_unknown_keys();
     }
-    if (s.planner.strategy != "views") top.fail(n, "view", "given views need strategy = \"views\" in [planner]");
+    if (s.planner.strategy != planner::Strategy::views)
+      top.fail(n, "view", "given views need strategy = \"views\" in [planner]");
   }
-  if (s.planner.strategy == "views") {
+  if (s.planner.strategy == planner::Strategy::views) {
     if (s.views.empty()) top.fail(nullptr, "view", "strategy \"views\" needs [[view]] entries");
     if (static_cast<int>(s.views.size()) < s.budget.views)
       s.budget.views = s.planner.views = static_cast<int>(s.views.size());

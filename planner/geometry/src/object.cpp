@@ -33,20 +33,17 @@ std::string refusal(Parse parse, const std::string& text) {
 }
 }  // namespace
 
-std::optional<std::pair<std::string, std::string>> ObjectSpec::validate() const {
-  if (mesh.empty()) return std::pair<std::string, std::string>{"mesh", "is required"};
-  if (metres_per_unit(units) == 0.0)
-    return std::pair<std::string, std::string>{"units", "must be mm, cm, m or in, not '" + units + "'"};
-  if (auto why = refusal(base::parse_enum<geometry::UpAxis>, up); !why.empty())
-    return std::pair<std::string, std::string>{"up", why};
-  if (!std::isfinite(turn)) return std::pair<std::string, std::string>{"turn_deg", "must be a finite number"};
-  if (!(radius >= 0.0 && radius < 10.0))
-    return std::pair<std::string, std::string>{"radius_mm", "must lie in (0, 10000) mm"};
+std::optional<base::Problem> ObjectSpec::validate() const {
+  if (mesh.empty()) return base::Problem{"mesh", "is required"};
+  if (metres_per_unit(units) == 0.0) return base::Problem{"units", "must be mm, cm, m or in, not '" + units + "'"};
+  if (auto why = refusal(base::parse_enum<geometry::UpAxis>, up); !why.empty()) return base::Problem{"up", why};
+  if (!std::isfinite(turn)) return base::Problem{"turn_deg", "must be a finite number"};
+  if (!(radius >= 0.0 && radius < 10.0)) return base::Problem{"radius_mm", "must lie in (0, 10000) mm"};
   return std::nullopt;
 }
 
 LoadedObject load_object(const ObjectSpec& spec) {
-  if (auto p = spec.validate()) throw std::invalid_argument(p->first + " " + p->second);
+  if (auto p = spec.validate()) throw std::invalid_argument(p->key + " " + p->message);
   LoadedObject o;
   o.mesh = geometry::load_mesh_or_builtin(spec.mesh);
   geometry::orient_mesh(o.mesh, base::parse_enum<geometry::UpAxis>(spec.up), spec.turn);

@@ -296,15 +296,23 @@ std::unique_ptr<ViewStrategy> make_listed_strategy(std::vector<View> views) {
   return std::make_unique<ListedViews>(std::move(views));
 }
 
-std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,
+std::unique_ptr<ViewStrategy> make_strategy(Strategy strategy, const SearchOptions& options,
                                             std::shared_ptr<const Reachability> reach,
                                             std::shared_ptr<const MotionTime> motion) {
   if (auto why = options.validate(); !why.empty()) throw std::invalid_argument(why);
-  if (name == "planner") return std::make_unique<Planner>(options, std::move(reach), std::move(motion));
-  if (name == "random") return std::make_unique<RandomViews>(options, std::move(reach));
-  if (name == "uniform") return std::make_unique<UniformViews>(options, std::move(reach));
-  if (name == "front") return std::make_unique<FrontViews>(options, std::move(reach));
-  throw std::invalid_argument("unknown strategy '" + std::string(name) + "' (planner, random, uniform, front)");
+  switch (strategy) {
+    case Strategy::planner:
+      return std::make_unique<Planner>(options, std::move(reach), std::move(motion));
+    case Strategy::random:
+      return std::make_unique<RandomViews>(options, std::move(reach));
+    case Strategy::uniform:
+      return std::make_unique<UniformViews>(options, std::move(reach));
+    case Strategy::front:
+      return std::make_unique<FrontViews>(options, std::move(reach));
+    case Strategy::views:
+      break;
+  }
+  throw std::invalid_argument("the listed views' strategy is make_listed_strategy");
 }
 
 }  // namespace gonio::planner

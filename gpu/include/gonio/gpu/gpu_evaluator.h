@@ -19,11 +19,11 @@ namespace gonio::gpu {
 std::unique_ptr<planner::Evaluator> make_gpu_evaluator(planner::PlanningSurface surface,
                                                        const planner::EvaluatorOptions& options);
 
-// kind "cpu", "gpu" or "auto": a graphics card where one can be used, else the CPU (a software
-// rasteriser is slower than the CPU evaluator, so auto does not pick it; "gpu" does). `note`,
-// if given, says which was used and, for auto falling back, why. Throws for an unknown kind,
-// and for "gpu" where no GL context can be made.
-std::unique_ptr<planner::Evaluator> make_evaluator(std::string_view kind, planner::PlanningSurface surface,
+// automatic: a graphics card where one can be used, else the CPU (a software rasteriser is slower
+// than the CPU evaluator, so automatic does not pick it; gpu does). `note`, if given, says which
+// was used and, for automatic falling back, why. Throws GpuError for gpu where no GL context can
+// be made.
+std::unique_ptr<planner::Evaluator> make_evaluator(planner::EvaluatorKind kind, planner::PlanningSurface surface,
                                                    const planner::EvaluatorOptions& options,
                                                    std::string* note = nullptr);
 

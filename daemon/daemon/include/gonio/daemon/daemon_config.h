@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "gonio/planner/evaluator.h"
+
 namespace gonio::daemon {
 
 // The [api] table: where goniod's HTTP API listens and what it accepts (daemon/api/).
@@ -37,7 +39,7 @@ bool is_loopback(const std::string& address);
 struct DaemonConfig {
   std::filesystem::path rig;        // the rig file; relative paths from the daemon file's folder
   std::filesystem::path state_dir;  // empty: default_state_dir()
-  std::string evaluator = "auto";
+  planner::EvaluatorKind evaluator = planner::EvaluatorKind::automatic;
   std::string log_level = "info";
   double sim_time_scale = 0.0;  // --sim only: simulated seconds per second (0: the rig file's)
   // A running scan with no view planned, moved to, captured or committed for this long is

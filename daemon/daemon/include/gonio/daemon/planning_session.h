@@ -31,8 +31,8 @@ struct PlanningOptions {
   double min_separation = 5.0 * std::numbers::pi / 180.0;
   double min_elevation = -std::numbers::pi / 2, max_elevation = std::numbers::pi / 2;
   int threads = 0;
-  std::string evaluator = "auto";
-  std::string strategy = "planner";  // planner | random | uniform | front | views (listed)
+  planner::EvaluatorKind evaluator = planner::EvaluatorKind::automatic;
+  planner::Strategy strategy = planner::Strategy::planner;
   std::uint64_t seed = 1;
   int sphere_points = 48;
   planner::Refinement refine = planner::Refinement::nelder_mead;
@@ -43,11 +43,8 @@ struct PlanningOptions {
   // motion times; docs/benchmarks.md, "Motion cost"), instead of by gain alone.
   bool motion_cost = false;
 
-  // A problem with one option: its key (as in a scan file's [planner] table) and what is wrong.
-  struct Problem {
-    std::string key, message;
-  };
-  std::optional<Problem> validate() const;
+  // A problem with one option: its key as in a scan file's [planner] table.
+  std::optional<base::Problem> validate() const;
 };
 
 class PlanningSession {

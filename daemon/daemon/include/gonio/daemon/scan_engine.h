@@ -100,7 +100,8 @@ class ViewProcessor {
 
 struct EngineOptions {
   std::filesystem::path state_dir;
-  std::string evaluator = "auto";  // for scans that do not name one
+  // For scans that do not name one.
+  planner::EvaluatorKind evaluator = planner::EvaluatorKind::automatic;
   // Observers, called on the engine's threads; they must not call back into the engine.
   std::function<void(const ScanInfo&)> on_state;
   std::function<void(const ViewReport&)> on_view;

@@ -17,6 +17,7 @@
 #include <toml++/toml.h>
 
 #include "gonio/base/errors.h"
+#include "gonio/base/names.h"
 
 namespace gonio::base::config {
 
@@ -108,6 +109,16 @@ class Table {
     return t_.get(key);
   }
 
+  // The table at `key`, or an empty one where there is none (its keys read as their defaults);
+  // a value that is not a table is refused. Its messages name `path.key`.
+  Table subtable(const std::string& key) {
+    static const toml::table empty;
+    const toml::node* n = find(key);
+    if (n && !n->is_table()) fail(n, key, "must be a table");
+    return Table(n ? *n->as_table() : empty, path_.empty() ? key : path_ + "." + key, file_);
+  }
+  bool has(const std::string& key) const { return t_.contains(key); }
+
   double number(const std::string& key, double fallback, double lo, double hi, bool required = false) {
     const toml::node* n = find(key);
     if (!n) {
@@ -193,6 +204,17 @@ class Table {
     if (!n) return fallback;
     if (!n->is_boolean()) fail(n, key, "must be true or false");
     return *n->value<bool>();
+  }
+
+  // An enum by its name (names.h); a name it does not have is refused naming the choices.
+  template <class E>
+  E choice(const std::string& key, E fallback) {
+    const std::string name = text(key, std::string(enum_name(fallback)));
+    try {
+      return parse_enum<E>(name);
+    } catch (const std::invalid_argument& e) {
+      fail(find(key), key, e.what());
+    }
   }
 
   // Throws for the first key that was never read.

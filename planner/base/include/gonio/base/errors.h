@@ -14,6 +14,11 @@ class ConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// What is wrong with one option of a set: its key (as a file or a request names it) and why.
+struct Problem {
+  std::string key, message;
+};
+
 // `text` as a message may quote it: control bytes written out (\0, \n, \x1b, ...), so that
 // none cuts a message short or reaches a terminal raw.
 std::string visible(std::string_view text);

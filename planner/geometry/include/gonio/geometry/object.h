@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 
+#include "gonio/base/errors.h"
 #include "gonio/geometry/mesh.h"
 
 namespace gonio::geometry {
@@ -25,7 +26,7 @@ struct ObjectSpec {
   // box's centre on the object, so measure both again.
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
   // What is wrong (key and message), or nothing.
-  std::optional<std::pair<std::string, std::string>> validate() const;
+  std::optional<base::Problem> validate() const;
 };
 
 struct LoadedObject {

@@ -40,6 +40,15 @@ constexpr const auto& enum_names(Objective) {
   return kObjectiveNames;
 }
 
+// Which evaluator a planning session makes: the CPU's, the GPU's, or a graphics card's where one
+// can be used and the CPU's otherwise (gpu::make_evaluator).
+enum class EvaluatorKind { cpu, gpu, automatic };
+inline constexpr std::pair<EvaluatorKind, std::string_view> kEvaluatorKindNames[] = {
+    {EvaluatorKind::cpu, "cpu"}, {EvaluatorKind::gpu, "gpu"}, {EvaluatorKind::automatic, "auto"}};
+constexpr const auto& enum_names(EvaluatorKind) {
+  return kEvaluatorKindNames;
+}
+
 struct EvaluatorOptions {
   UncertaintyOptions uncertainty;
   Objective objective = Objective::spatially_varying;

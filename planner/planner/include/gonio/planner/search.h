@@ -110,12 +110,24 @@ class ViewStrategy {
 // The random stream of view `index` of a scan seeded `seed` (splitmix64 of both).
 std::mt19937_64 view_rng(std::uint64_t seed, int index);
 
+// How the views of a scan are chosen: the planner, or a baseline (random, a uniform lattice,
+// the front half), or a list given in advance.
+enum class Strategy { planner, random, uniform, front, views };
+inline constexpr std::pair<Strategy, std::string_view> kStrategyNames[] = {{Strategy::planner, "planner"},
+                                                                           {Strategy::random, "random"},
+                                                                           {Strategy::uniform, "uniform"},
+                                                                           {Strategy::front, "front"},
+                                                                           {Strategy::views, "views"}};
+constexpr const auto& enum_names(Strategy) {
+  return kStrategyNames;
+}
+
 // "planner", "random", "uniform" (Fibonacci cameras, light at a fixed offset turning around
 // them) or "front" (views bunched at the object's front, light from above, as placed by hand;
-// the front is +x). Throws std::invalid_argument for another name.
+// the front is +x). Throws std::invalid_argument for Strategy::views (make_listed_strategy).
 // With `motion`, the planner chooses by gain per second of motion and capture from where the
 // rig stands, instead of by gain (the baselines ignore it).
-std::unique_ptr<ViewStrategy> make_strategy(std::string_view name, const SearchOptions& options,
+std::unique_ptr<ViewStrategy> make_strategy(Strategy strategy, const SearchOptions& options,
                                             std::shared_ptr<const Reachability> reach,
                                             std::shared_ptr<const MotionTime> motion = nullptr);
 // Takes the given views in order (their gains measured), then stops.
