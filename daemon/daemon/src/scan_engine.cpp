@@ -495,6 +495,25 @@ struct ScanEngine::Impl {
     return d;
   }
 
+  // A pause or an abort: the running scan is asked to end its run; a queued one leaves the
+  // queue, its place kept should its new state not be journalled.
+  struct Ended {
+    bool running = false;
+    std::optional<std::size_t> at;  // its place in the queue, where it was queued
+  };
+  Ended end_or_dequeue(const std::string& id, Request r) {
+    std::lock_guard lock(mutex);
+    if (active == id) {
+      request = r;
+      return {true, std::nullopt};
+    }
+    const auto it = std::find(queue.begin(), queue.end(), id);
+    if (it == queue.end()) return {};
+    const auto at = static_cast<std::size_t>(it - queue.begin());
+    queue.erase(it);
+    return {false, at};
+  }
+
   // One run of a scan (class Run, below): from the last committed view until the budget, a stop,
   // a fault or a request ends it.
   class Run;
@@ -529,7 +548,7 @@ struct ScanEngine::Impl {
         v.motion_seconds += rig->gantry().move_time(at, to);  // pure: the configuration's trapezoids
         at = to;
       };
-      if (spec.planner.strategy == "views") {
+      if (spec.planner.strategy == gp::Strategy::views) {
         for (std::size_t k = 0; k < spec.views.size(); ++k) {
           const gp::View view{distance * spec.views[k].camera, distance * spec.views[k].light};
           if (auto why = reach->why_unreachable(view); !why.empty()) {
@@ -607,7 +626,7 @@ class ScanEngine::Impl::Run {
     try {
       geometry::LoadedObject object = geometry::load_object(spec_.object);
       PlanningOptions po = spec_.planner;
-      if (po.evaluator == "auto" && !e_.options.evaluator.empty()) po.evaluator = e_.options.evaluator;
+      if (po.evaluator == gp::EvaluatorKind::automatic) po.evaluator = e_.options.evaluator;
       po.distance = e_.planning_distance(object);
       // Views are planned from the rig's centre; the planner's state holds them as the object
       // standing off it saw them (its candidates' gains are taken at the planned positions).
@@ -884,20 +903,11 @@ void ScanEngine::start(const std::string& id) {
 
 void ScanEngine::pause(const std::string& id) {
   std::lock_guard control(impl_->control_mutex);
-  std::unique_lock lock(impl_->mutex);
-  if (impl_->active == id) {
-    impl_->request = Impl::Request::pause;
-    return;  // the run ends after the view in flight
-  }
-  auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
-  if (it == impl_->queue.end()) {
-    lock.unlock();
+  const auto ended = impl_->end_or_dequeue(id, Impl::Request::pause);
+  if (ended.running) return;  // the run ends after the view in flight
+  if (!ended.at)
     throw ScanError("scan " + id + " is " + to_string(info(id).state) + ": only a running or queued scan pauses");
-  }
-  const std::size_t at = static_cast<std::size_t>(it - impl_->queue.begin());
-  impl_->queue.erase(it);
-  lock.unlock();
-  impl_->set_state_or_requeue(id, ScanState::paused, "paused", at);
+  impl_->set_state_or_requeue(id, ScanState::paused, "paused", ended.at);
 }
 
 void ScanEngine::resume(const std::string& id) {
@@ -909,22 +919,12 @@ void ScanEngine::resume(const std::string& id) {
 
 void ScanEngine::abort(const std::string& id) {
   std::lock_guard control(impl_->control_mutex);
-  std::unique_lock lock(impl_->mutex);
-  if (impl_->active == id) {
-    impl_->request = Impl::Request::abort;
-    return;
-  }
-  auto it = std::find(impl_->queue.begin(), impl_->queue.end(), id);
-  std::optional<std::size_t> at;
-  if (it != impl_->queue.end()) {
-    at = static_cast<std::size_t>(it - impl_->queue.begin());
-    impl_->queue.erase(it);
-  }
-  lock.unlock();
+  const auto ended = impl_->end_or_dequeue(id, Impl::Request::abort);
+  if (ended.running) return;  // the run ends after the move in flight
   const ScanState s = impl_->state_of(id);
   if (s == ScanState::completed || s == ScanState::aborted || s == ScanState::failed)
     throw ScanError("scan " + id + " is " + to_string(s) + " already");
-  impl_->set_state_or_requeue(id, ScanState::aborted, "aborted", at);
+  impl_->set_state_or_requeue(id, ScanState::aborted, "aborted", ended.at);
 }
 
 void ScanEngine::remove(const std::string& id) {
