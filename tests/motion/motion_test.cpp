@@ -24,7 +24,7 @@ namespace gonio::drivers {
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
-using gonio::planner::test::Contains;
+using gonio::test::Contains;
 
 RigConfig sim_rig() {
   return RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
@@ -178,7 +178,8 @@ TEST(RigConfig, RejectsBadFilesNamingLineAndKey) {
   EXPECT_TRUE(Contains(config_error(geometry + axes.substr(0, axes.rfind("[[axis]]"))),
                        "needs exactly one light_elevation axis"));
   EXPECT_TRUE(Contains(config_error(geometry + "[[axis]]\nname = \"x\"\nrole = \"spinner\"\n"),
-                       "axis[0].role: 'spinner' is not"));
+                       "rig.toml:6: axis[0].role: must be turntable, camera_elevation, light_azimuth or "
+                       "light_elevation, not 'spinner'"));
   EXPECT_TRUE(Contains(config_error("name = \n"), "rig.toml:1:"));
   EXPECT_TRUE(Contains(config_error(axes), "geometry: missing"));
   EXPECT_THROW(RigConfig::load("/no/such/rig.toml"), base::ConfigError);

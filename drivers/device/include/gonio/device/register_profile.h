@@ -34,7 +34,7 @@ struct RegisterProfile {
   std::uint16_t enabled = 1u << 0, homed = 1u << 1, moving = 1u << 2, in_position = 1u << 3, fault = 1u << 4,
                 limit_low = 1u << 5, limit_high = 1u << 6, quick_stopped = 1u << 7;
 
-  // gonio's own profile, which gonio-sim speaks (drivers/README.md documents every register).
+  // gonio's own profile, which gonio-sim speaks (docs/drivers.md documents every register).
   static RegisterProfile gonio();
   // Registers a value of `bits` (16 or 32) occupies; positions by default.
   static int words(int bits) { return bits == 32 ? 2 : 1; }

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "gonio/base/errors.h"
@@ -18,6 +19,14 @@ namespace gonio::drivers {
 // What an axis moves on the common BRDF gantry: a turntable under the object, a camera arm
 // that tilts in one vertical plane, a light arm that turns about the vertical and tilts.
 enum class AxisRole { turntable, camera_elevation, light_azimuth, light_elevation };
+inline constexpr std::pair<AxisRole, std::string_view> kAxisRoleNames[] = {
+    {AxisRole::turntable, "turntable"},
+    {AxisRole::camera_elevation, "camera_elevation"},
+    {AxisRole::light_azimuth, "light_azimuth"},
+    {AxisRole::light_elevation, "light_elevation"}};
+constexpr const auto& enum_names(AxisRole) {
+  return kAxisRoleNames;
+}
 const char* to_string(AxisRole role);
 
 struct AxisConfig {
