@@ -8,7 +8,7 @@
 
 #include <gtest/gtest.h>
 
-namespace gonio::planner::test {
+namespace gonio::test {
 
 inline const std::string kDuck = std::string(GONIO_TEST_DATA_DIR) + "/duck.obj";
 
@@ -29,4 +29,4 @@ inline ::testing::AssertionResult Contains(const std::string& haystack, const st
   return ::testing::AssertionFailure() << "'" << haystack << "' does not contain '" << needle << "'";
 }
 
-}  // namespace gonio::planner::test
+}  // namespace gonio::test

@@ -17,7 +17,7 @@
 #include "gonio/fit/sample_file.h"
 #include "gonio/planner/brdf.h"
 
-namespace gonio::planner {
+namespace gonio::fit {
 namespace {
 
 // A direction in the upper hemisphere within 75 degrees of the normal, from two uniforms.
@@ -31,20 +31,20 @@ void direction(double u, double v, float out[3]) {
 
 struct Truth {
   std::vector<std::array<double, 3>> rho;  // per texel, per channel
-  std::vector<fit::Lobe> lobe;             // per texel
+  std::vector<Lobe> lobe;                  // per texel
 };
 
 // `per_texel` samples for each texel: random light, and a camera near the mirror direction
 // one time in three (so the highlight is sampled, as a planned scan would), values with 1 %
 // relative noise.
-std::vector<fit::Sample> draw(const Truth& truth, int per_texel, int channels, std::uint64_t seed) {
+std::vector<Sample> draw(const Truth& truth, int per_texel, int channels, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   auto unit = [&] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
   std::normal_distribution<double> noise(0.0, 0.01);
-  std::vector<fit::Sample> out;
+  std::vector<Sample> out;
   for (std::size_t i = 0; i < truth.rho.size(); ++i)
     for (int k = 0; k < per_texel; ++k) {
-      fit::Sample s;
+      Sample s;
       s.texel = static_cast<std::uint32_t>(i);
       direction(unit(), unit(), s.wi);
       if (k % 3 == 0) {
@@ -57,7 +57,7 @@ std::vector<fit::Sample> draw(const Truth& truth, int per_texel, int channels, s
       } else {
         direction(unit(), unit(), s.wo);
       }
-      const double lobe = fit::lafortune_lobe(truth.lobe[i], s.wi, s.wo);
+      const double lobe = lafortune_lobe(truth.lobe[i], s.wi, s.wo);
       for (int c = 0; c < channels; ++c) s.value[c] = static_cast<float>((truth.rho[i][c] + lobe) * (1 + noise(rng)));
       s.weight = s.wi[2] * s.wo[2];
       out.push_back(s);
@@ -73,19 +73,19 @@ Truth two_materials(std::size_t texels) {
     const double shade = 1.0 + 0.1 * std::sin(0.37 * double(i));
     t.rho.push_back(paint ? std::array<double, 3>{0.30 * shade, 0.12 * shade, 0.08 * shade}
                           : std::array<double, 3>{0.20 * shade, 0.45 * shade, 0.25 * shade});
-    t.lobe.push_back(paint ? fit::Lobe{-1.0, 1.0, 60.0} : fit::Lobe{-0.4, 0.4, 4.0});
+    t.lobe.push_back(paint ? Lobe{-1.0, 1.0, 60.0} : Lobe{-0.4, 0.4, 4.0});
   }
   return t;
 }
 
 // Mean relative error of the fitted BRDF against the truth over fresh directions.
-double relative_brdf_error(const fit::SvbrdfFit& fit, const Truth& truth, int channels) {
+double relative_brdf_error(const SvbrdfFit& fit, const Truth& truth, int channels) {
   const auto probe = draw(truth, 30, channels, 99);
   double err = 0, sum = 0;
-  for (const fit::Sample& s : probe) {
-    const fit::Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[s.texel])].lobe;
-    const double lobe = fit.scale[s.texel] * fit::lafortune_lobe(l, s.wi, s.wo);
-    const double want = fit::lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo);
+  for (const Sample& s : probe) {
+    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[s.texel])].lobe;
+    const double lobe = fit.scale[s.texel] * lafortune_lobe(l, s.wi, s.wo);
+    const double want = lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo);
     for (int c = 0; c < channels; ++c) {
       err += std::abs(fit.rho(s.texel, c) + lobe - (truth.rho[s.texel][c] + want));
       sum += truth.rho[s.texel][c] + want;
@@ -97,7 +97,7 @@ double relative_brdf_error(const fit::SvbrdfFit& fit, const Truth& truth, int ch
 TEST(Fit, RecoversTwoRgbMaterialsPerTexel) {
   const Truth truth = two_materials(200);
   const auto samples = draw(truth, 60, 3, 1);
-  const fit::SvbrdfFit fit = fit::fit_svbrdf(samples, 200, 3, {});
+  const SvbrdfFit fit = fit_svbrdf(samples, 200, 3, {});
   ASSERT_EQ(fit.fitted(), 200u);
   ASSERT_GE(fit.clusters.size(), 2u);
   double worst_rho = 0;
@@ -120,17 +120,17 @@ TEST(Fit, RecoversTwoRgbMaterialsPerTexel) {
 TEST(Fit, WarmStartFromFewerSamplesReachesTheSameFit) {
   const Truth truth = two_materials(120);
   const auto samples = draw(truth, 60, 1, 2);
-  const std::vector<fit::Sample> first(samples.begin(), samples.begin() + static_cast<long>(samples.size() / 2));
-  const fit::SvbrdfFit cold = fit::fit_svbrdf(samples, 120, 1, {});
+  const std::vector<Sample> first(samples.begin(), samples.begin() + static_cast<long>(samples.size() / 2));
+  const SvbrdfFit cold = fit_svbrdf(samples, 120, 1, {});
   // The first half of the samples shows the first material alone: the second one's texels start
   // clusters of their own when they appear.
-  const fit::SvbrdfFit half = fit::fit_svbrdf(first, 120, 1, {});
+  const SvbrdfFit half = fit_svbrdf(first, 120, 1, {});
   ASSERT_EQ(half.fitted(), 60u);
-  const fit::SvbrdfFit warm = fit::fit_svbrdf(samples, 120, 1, {}, &half);
+  const SvbrdfFit warm = fit_svbrdf(samples, 120, 1, {}, &half);
   EXPECT_LT(relative_brdf_error(warm, truth, 1), 0.02);
   EXPECT_NEAR(relative_brdf_error(warm, truth, 1), relative_brdf_error(cold, truth, 1), 0.01);
   // Deterministic: the same samples, the same fit.
-  const fit::SvbrdfFit again = fit::fit_svbrdf(samples, 120, 1, {});
+  const SvbrdfFit again = fit_svbrdf(samples, 120, 1, {});
   EXPECT_EQ(again.diffuse, cold.diffuse);
   EXPECT_EQ(again.scale, cold.scale);
 }
@@ -145,13 +145,13 @@ TEST(Fit, TexelsThatNeverSawTheirHighlightTakeTheLobeOfTheirColour) {
     truth.lobe.push_back({-1.0, 1.0, 60.0});
   }
   auto samples = draw(truth, 60, 1, 3);
-  const auto unseen = [&](const fit::Sample& s) {
-    return s.texel >= 60 && fit::lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo) > 0.01 * truth.rho[s.texel][0];
+  const auto unseen = [&](const Sample& s) {
+    return s.texel >= 60 && lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo) > 0.01 * truth.rho[s.texel][0];
   };
   const auto before = samples.size();
   std::erase_if(samples, unseen);
   ASSERT_GT(before - samples.size(), 600u);
-  const fit::SvbrdfFit fit = fit::fit_svbrdf(samples, 120, 1, {});
+  const SvbrdfFit fit = fit_svbrdf(samples, 120, 1, {});
   ASSERT_EQ(fit.fitted(), 120u);
   EXPECT_LT(relative_brdf_error(fit, truth, 1), 0.03) << "the probes look at every texel's highlight";
   for (std::size_t i = 60; i < 120; ++i) {
@@ -170,27 +170,26 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
     truth.lobe.push_back({-1.0, 1.0, 57.0 + 2.0 * double(i / 40)});
   }
   const auto samples = draw(truth, 60, 1, 5);
-  fit::FitOptions cost_only;
+  FitOptions cost_only;
   cost_only.min_lobe_contrast = 0.0;
-  const fit::SvbrdfFit split = fit::fit_svbrdf(samples, 160, 1, cost_only);
-  const fit::SvbrdfFit one = fit::fit_svbrdf(samples, 160, 1, {});
+  const SvbrdfFit split = fit_svbrdf(samples, 160, 1, cost_only);
+  const SvbrdfFit one = fit_svbrdf(samples, 160, 1, {});
   std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(),
               one.clusters.size(), one.clusters.front().lobe.n);
   EXPECT_GE(split.clusters.size(), 2u);
   ASSERT_EQ(one.clusters.size(), 1u);
   EXPECT_NEAR(one.clusters.front().lobe.n, 60.0, 1.5);
-  EXPECT_LT(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 57.0}, fit::Lobe{-1.0, 1.0, 63.0}),
-            fit::FitOptions{}.min_lobe_contrast);
-  EXPECT_GT(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-0.4, 0.4, 4.0}), 1.0);
-  EXPECT_EQ(fit::lobe_contrast(fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-1.0, 1.0, 60.0}), 0.0);
+  EXPECT_LT(lobe_contrast(Lobe{-1.0, 1.0, 57.0}, Lobe{-1.0, 1.0, 63.0}), FitOptions{}.min_lobe_contrast);
+  EXPECT_GT(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}), 1.0);
+  EXPECT_EQ(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-1.0, 1.0, 60.0}), 0.0);
   // Symmetric, and finite where a lobe is 0 at some of the angles (c_z < 0: nothing at normal
   // incidence) or its value would under- or overflow a double.
-  const fit::Lobe grazing{-1.0, -0.5, 10.0}, other{-1.0, -0.5, 12.0}, huge{-2.0, 2.0, 500.0}, tiny{-0.1, 0.1, 500.0};
-  EXPECT_EQ(fit::lobe_contrast(grazing, other), fit::lobe_contrast(other, grazing));
-  EXPECT_NEAR(fit::lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)),
-              1e-9);                                                                        // at 60 degrees only
-  EXPECT_NEAR(fit::lobe_contrast(huge, fit::Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);  // values of 2^500 and 2^501
-  EXPECT_NEAR(fit::lobe_contrast(tiny, fit::Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
+  const Lobe grazing{-1.0, -0.5, 10.0}, other{-1.0, -0.5, 12.0}, huge{-2.0, 2.0, 500.0}, tiny{-0.1, 0.1, 500.0};
+  EXPECT_EQ(lobe_contrast(grazing, other), lobe_contrast(other, grazing));
+  EXPECT_NEAR(lobe_contrast(grazing, other), 2.0 * std::abs(std::log(0.75 + 0.25 * -0.5)),
+              1e-9);                                                               // at 60 degrees only
+  EXPECT_NEAR(lobe_contrast(huge, Lobe{-2.0, 2.0, 501.0}), std::log(2.0), 1e-9);   // values of 2^500 and 2^501
+  EXPECT_NEAR(lobe_contrast(tiny, Lobe{-0.1, 0.1, 501.0}), std::log(10.0), 1e-9);  // of 10^-500 and 10^-501
 }
 
 // Four colours, each its own lobe, 50 texels each, and five texels of a colour between two of
@@ -199,8 +198,8 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
 TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
   const std::array<std::array<double, 3>, 4> colour{
       {{0.30, 0.12, 0.08}, {0.20, 0.45, 0.25}, {0.10, 0.15, 0.50}, {0.45, 0.45, 0.40}}};
-  const std::array<fit::Lobe, 4> lobe{fit::Lobe{-1.0, 1.0, 60.0}, fit::Lobe{-0.4, 0.4, 4.0}, fit::Lobe{-0.8, 0.8, 20.0},
-                                      fit::Lobe{-0.6, 0.6, 8.0}};
+  const std::array<Lobe, 4> lobe{Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}, Lobe{-0.8, 0.8, 20.0},
+                                 Lobe{-0.6, 0.6, 8.0}};
   Truth truth;
   for (std::size_t i = 0; i < 205; ++i) {
     const std::size_t m = i / 50;
@@ -214,7 +213,7 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
     }
   }
   const auto samples = draw(truth, 40, 3, 5);
-  const fit::SvbrdfFit fit = fit::fit_svbrdf(samples, 205, 3, {});
+  const SvbrdfFit fit = fit_svbrdf(samples, 205, 3, {});
   ASSERT_EQ(fit.fitted(), 205u);
   EXPECT_EQ(fit.clusters.size(), 4u);
   for (std::size_t m = 0; m < 4; ++m) {
@@ -230,24 +229,24 @@ TEST(Fit, StartsOneClusterPerColourAndNoneForAFewStrayTexels) {
   for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(fit.cluster[i], fit.cluster[0]) << "texel " << i;
   // Refitted warm, the five (a colour no cluster has) are too few to start one: the clusters
   // there take them.
-  const fit::SvbrdfFit again = fit::fit_svbrdf(samples, 205, 3, {}, &fit);
+  const SvbrdfFit again = fit_svbrdf(samples, 205, 3, {}, &fit);
   EXPECT_EQ(again.clusters.size(), 4u);
   EXPECT_EQ(again.merges, 0);
   for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(again.cluster[i], again.cluster[0]) << "texel " << i;
   // Counted as a group of their own, the five start a cluster; the lobe they would fit pays
   // nothing over the one they share, and the merge joins them to it.
-  fit::FitOptions any_size;
+  FitOptions any_size;
   any_size.min_cluster_texels = 1;
-  const fit::SvbrdfFit alone = fit::fit_svbrdf(samples, 205, 3, any_size);
+  const SvbrdfFit alone = fit_svbrdf(samples, 205, 3, any_size);
   EXPECT_EQ(alone.clusters.size(), 4u);
   EXPECT_EQ(alone.merges, 1);
   for (std::size_t i = 200; i < 205; ++i) EXPECT_EQ(alone.cluster[i], alone.cluster[0]) << "texel " << i;
   any_size.min_cluster_texels = 0;
   EXPECT_EQ(any_size.validate(), "min_cluster_texels must be at least 1");
-  fit::FitOptions few;  // fewer clusters allowed than the k-means would start: it starts fewer
+  FitOptions few;  // fewer clusters allowed than the k-means would start: it starts fewer
   few.max_clusters = 3;
   EXPECT_EQ(few.validate(), "");
-  EXPECT_EQ(fit::fit_svbrdf(samples, 205, 3, few).clusters.size(), 3u);
+  EXPECT_EQ(fit_svbrdf(samples, 205, 3, few).clusters.size(), 3u);
 }
 
 // A weak, broad lobe (a tenth of the diffuse at its peak) on few texels: the cost test and the
@@ -262,10 +261,10 @@ TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
   int split_without = 0, split_with = 0;
   for (std::uint64_t seed = 1; seed <= 8; ++seed) {
     const auto samples = draw(truth, 12, 1, seed);
-    fit::FitOptions without;
+    FitOptions without;
     without.split_significance = 0.0;
-    split_without += fit::fit_svbrdf(samples, 40, 1, without).clusters.size() > 1;
-    split_with += fit::fit_svbrdf(samples, 40, 1, {}).clusters.size() > 1;
+    split_without += fit_svbrdf(samples, 40, 1, without).clusters.size() > 1;
+    split_with += fit_svbrdf(samples, 40, 1, {}).clusters.size() > 1;
   }
   std::printf("split in %d of 8 draws without the significance, %d with\n", split_without, split_with);
   EXPECT_GE(split_without, 1);
@@ -281,7 +280,7 @@ TEST(Fit, AnOffSpecularLobeIsFittedAsItsSamplesShowIt) {
     truth.rho.push_back({0.25, 0, 0});
     truth.lobe.push_back({-1.1, 1.0, 15.0});
   }
-  const fit::SvbrdfFit fit = fit::fit_svbrdf(draw(truth, 40, 1, 7), 100, 1, {});
+  const SvbrdfFit fit = fit_svbrdf(draw(truth, 40, 1, 7), 100, 1, {});
   ASSERT_EQ(fit.fitted(), 100u);
   const auto b = fit.beta(0);
   std::printf("c_xy / c_z %.4f, N %.2f\n", -b[1] / b[2], b[3]);
@@ -293,9 +292,9 @@ TEST(Fit, AnOffSpecularLobeIsFittedAsItsSamplesShowIt) {
 TEST(Fit, DegenerateDataGivesNoNaN) {
   // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one
   // texel with too few samples, one cluster of identical samples.
-  std::vector<fit::Sample> samples;
+  std::vector<Sample> samples;
   for (int k = 0; k < 40; ++k) {
-    fit::Sample s;
+    Sample s;
     s.texel = k % 4 == 3 ? 2u : static_cast<std::uint32_t>(k % 2);
     s.wi[0] = 0.6f, s.wi[2] = 0.8f;
     s.wo[0] = 0.6f, s.wo[2] = 0.8f;  // the same side as wi: c_xy < 0 makes base small or negative
@@ -304,29 +303,29 @@ TEST(Fit, DegenerateDataGivesNoNaN) {
     samples.push_back(s);
   }
   samples.resize(samples.size() - 5);  // texel 2: ten minus a few
-  fit::FitOptions o;
+  FitOptions o;
   o.min_samples = 8;
-  const fit::SvbrdfFit fit = fit::fit_svbrdf(samples, 4, 1, o);
+  const SvbrdfFit fit = fit_svbrdf(samples, 4, 1, o);
   EXPECT_FALSE(fit.is_fitted(3));
   for (std::size_t i = 0; i < 4; ++i) {
     if (!fit.is_fitted(i)) continue;
     for (double v : fit.beta(i)) EXPECT_TRUE(std::isfinite(v)) << i;
     // Identical samples cannot tell diffuse from lobe; their sum is what they show.
-    const fit::Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[i])].lobe;
-    EXPECT_NEAR(fit.rho(i, 0) + fit.scale[i] * fit::lafortune_lobe(l, samples[0].wi, samples[0].wo), 0.25, 1e-3);
+    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[i])].lobe;
+    EXPECT_NEAR(fit.rho(i, 0) + fit.scale[i] * lafortune_lobe(l, samples[0].wi, samples[0].wo), 0.25, 1e-3);
   }
-  const auto beta = fit.planner_beta(std::vector<double>(kPaperBeta, kPaperBeta + 4));
-  EXPECT_EQ(beta[3 * 4 + 3], kPaperBeta[3]);  // the unfitted texel keeps the fallback
+  const auto beta = fit.planner_beta(std::vector<double>(planner::kPaperBeta, planner::kPaperBeta + 4));
+  EXPECT_EQ(beta[3 * 4 + 3], planner::kPaperBeta[3]);  // the unfitted texel keeps the fallback
   for (double v : beta) EXPECT_TRUE(std::isfinite(v));
   // Bad input is refused by name.
   samples[0].value[0] = std::nanf("");
   try {
-    fit::fit_svbrdf(samples, 4, 1, o);
+    fit_svbrdf(samples, 4, 1, o);
     FAIL();
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("not finite"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(fit::fit_svbrdf(samples, 1, 1, o), std::invalid_argument);  // texel beyond the atlas
+  EXPECT_THROW(fit_svbrdf(samples, 1, 1, o), std::invalid_argument);  // texel beyond the atlas
 }
 
 TEST(SampleFile, AppendsReadsAndDropsATornTail) {
@@ -336,34 +335,34 @@ TEST(SampleFile, AppendsReadsAndDropsATornTail) {
   const auto file = dir / "samples.bin";
   const Truth truth = two_materials(10);
   const auto a = draw(truth, 5, 1, 3), b = draw(truth, 7, 1, 4);
-  fit::append_samples(file, 10, 1, 0, a);
-  fit::append_samples(file, 10, 1, 1, b);
-  fit::SampleSet set = fit::read_samples(file);
+  append_samples(file, 10, 1, 0, a);
+  append_samples(file, 10, 1, 1, b);
+  SampleSet set = read_samples(file);
   ASSERT_EQ(set.views, (std::vector<int>{0, 1}));
   EXPECT_EQ(set.of_view(1).size(), b.size());
   EXPECT_EQ(set.of_view(1)[3].value[0], b[3].value[0]);
   EXPECT_TRUE(set.note.empty());
   // A crash in the middle of the third record.
-  fit::append_samples(file, 10, 1, 2, a);
+  append_samples(file, 10, 1, 2, a);
   std::filesystem::resize_file(file, std::filesystem::file_size(file) - 30);
-  set = fit::read_samples(file);
+  set = read_samples(file);
   EXPECT_EQ(set.views.size(), 2u);
   EXPECT_NE(set.note.find("view 2"), std::string::npos) << set.note;
-  fit::append_samples(file, 10, 1, 2, b);  // lands after view 1, the torn bytes cut away
-  set = fit::read_samples(file);
+  append_samples(file, 10, 1, 2, b);  // lands after view 1, the torn bytes cut away
+  set = read_samples(file);
   ASSERT_EQ(set.views, (std::vector<int>{0, 1, 2}));
   EXPECT_EQ(set.of_view(2).size(), b.size());
   // Another atlas, garbage, a sample beyond the atlas: refused naming the file.
-  EXPECT_THROW(fit::append_samples(file, 11, 1, 3, b), fit::SampleFileError);
+  EXPECT_THROW(append_samples(file, 11, 1, 3, b), SampleFileError);
   std::ofstream(dir / "junk.bin") << "not samples at all, not even close";
   try {
-    fit::read_samples(dir / "junk.bin");
+    read_samples(dir / "junk.bin");
     FAIL();
-  } catch (const fit::SampleFileError& e) {
+  } catch (const SampleFileError& e) {
     EXPECT_NE(std::string(e.what()).find("junk.bin: is not a gonio sample file"), std::string::npos) << e.what();
   }
   std::filesystem::remove_all(dir);
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::fit

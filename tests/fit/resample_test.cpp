@@ -10,14 +10,14 @@
 
 #include <gtest/gtest.h>
 
-namespace gonio::planner {
+namespace gonio::fit {
 namespace {
 
 // A camera above the plane z = 0, a 64 x 64 frame of it, and texels at quarter-pixel steps
 // across its middle.
 struct FlatPatch {
   static constexpr int kSize = 64;
-  fit::ViewGeometry view;
+  ViewGeometry view;
   double footprint;  // plane units per pixel
   std::vector<geometry::Texel> texels;
 
@@ -36,8 +36,8 @@ struct FlatPatch {
       }
   }
   // The frame of a radiance given per pixel centre's point on the plane (or per pixel).
-  fit::RadianceImage frame(const std::function<double(const Eigen::Vector3d&, int, int)>& radiance) const {
-    fit::RadianceImage image;
+  RadianceImage frame(const std::function<double(const Eigen::Vector3d&, int, int)>& radiance) const {
+    RadianceImage image;
     image.width = image.height = kSize;
     for (int y = 0; y < kSize; ++y)
       for (int x = 0; x < kSize; ++x) {
@@ -48,15 +48,15 @@ struct FlatPatch {
     return image;
   }
   // A sample's radiance again (its BRDF value times the irradiance).
-  double radiance_of(const fit::Sample& s) const {
+  double radiance_of(const Sample& s) const {
     const Eigen::Vector3d to_light = view.light - texels[s.texel].position;
     return s.value[0] * view.intensity * to_light.normalized().z() / to_light.squaredNorm();
   }
-  std::vector<fit::Sample> resample(const fit::RadianceImage& image, bool cubic, double lookup_tolerance = 0.1) const {
-    fit::ResampleOptions o;
+  std::vector<Sample> resample(const RadianceImage& image, bool cubic, double lookup_tolerance = 0.1) const {
+    ResampleOptions o;
     o.cubic = cubic;
     o.lookup_tolerance = lookup_tolerance;
-    return fit::resample_view(texels, geometry::UnoccludedVisibility(texels), view, image, o);
+    return resample_view(texels, geometry::UnoccludedVisibility(texels), view, image, o);
   }
 };
 
@@ -67,12 +67,12 @@ TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
   auto radiance = [&](const Eigen::Vector3d& p) {
     return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma));
   };
-  const fit::RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
+  const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
   auto worst_error = [&](bool cubic) {
     const auto samples = patch.resample(image, cubic);
     EXPECT_EQ(samples.size(), patch.texels.size());
     double worst = 0;
-    for (const fit::Sample& s : samples)
+    for (const Sample& s : samples)
       worst = std::max(worst, std::abs(patch.radiance_of(s) / radiance(patch.texels[s.texel].position) - 1));
     return worst;
   };
@@ -87,12 +87,12 @@ TEST(Resample, ACubicLookupKeepsTheHeightOfAHighlightAFewPixelsWide) {
 // radiance negative (a dropped sample) or too low; it stays at least its nearest pixels' least.
 TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
   const FlatPatch patch;
-  const fit::RadianceImage image =
+  const RadianceImage image =
       patch.frame([](const Eigen::Vector3d&, int x, int y) { return x == 32 && y == 32 ? 1e4 : 1.0; });
   const auto samples = patch.resample(image, true);
   ASSERT_EQ(samples.size(), patch.texels.size());
   double least = 1e300, most = 0;
-  for (const fit::Sample& s : samples) {
+  for (const Sample& s : samples) {
     least = std::min(least, patch.radiance_of(s));
     most = std::max(most, patch.radiance_of(s));
   }
@@ -106,12 +106,12 @@ TEST(Resample, ACubicLookupNeverDipsBelowItsNearestPixels) {
 // on one side gives that side exactly.
 TEST(Resample, ALookupBesideAStepTakesNothingFromAcrossIt) {
   const FlatPatch patch;
-  const fit::RadianceImage image = patch.frame([](const Eigen::Vector3d&, int x, int) { return x < 33 ? 1.0 : 0.2; });
+  const RadianceImage image = patch.frame([](const Eigen::Vector3d&, int x, int) { return x < 33 ? 1.0 : 0.2; });
   const auto samples = patch.resample(image, true, 0.0);
   ASSERT_EQ(samples.size(), patch.texels.size());
   int one_side = 0;
   double worst = 0;
-  for (const fit::Sample& s : samples) {
+  for (const Sample& s : samples) {
     Eigen::Vector2d px;
     ASSERT_TRUE(patch.view.camera.project(patch.texels[s.texel].position, px));
     const int x0 = static_cast<int>(std::floor(px.x() - 0.5));
@@ -133,7 +133,7 @@ TEST(Resample, UncertainLookupsCountLess) {
   auto radiance = [&](const Eigen::Vector3d& p) {
     return 1.0 + 200.0 * std::exp(-(p.x() * p.x() + p.y() * p.y()) / (2 * sigma * sigma));
   };
-  const fit::RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
+  const RadianceImage image = patch.frame([&](const Eigen::Vector3d& p, int, int) { return radiance(p); });
   const auto full = patch.resample(image, true, 0.0), weighed = patch.resample(image, true, 0.1);
   ASSERT_EQ(full.size(), weighed.size());
   double least = 1.0, bias_full = 0, bias_weighed = 0, err_full = 0, err_weighed = 0, w_full = 0, w_weighed = 0;
@@ -163,10 +163,10 @@ TEST(Resample, UncertainLookupsCountLess) {
   EXPECT_LT(least, 0.5);  // the peak's worst lookups count less than half
   EXPECT_LT(rms_weighed, 0.92 * rms_full);
   EXPECT_LT(std::abs(bias_weighed), 0.8 * std::abs(bias_full));
-  fit::ResampleOptions bad;
+  ResampleOptions bad;
   bad.lookup_tolerance = -1;
   EXPECT_EQ(bad.validate(), "lookup_tolerance must be a finite number >= 0");
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::fit

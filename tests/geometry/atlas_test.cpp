@@ -10,15 +10,15 @@
 
 #include "../test_support.h"
 
-namespace gonio::planner {
+namespace gonio::geometry {
 namespace {
 
 using test::Contains;
 
-void expect_consistent(const geometry::SurfaceAtlas& a) {
+void expect_consistent(const SurfaceAtlas& a) {
   std::set<std::pair<int, int>> pixels;
   for (std::size_t i = 0; i < a.texels.size(); ++i) {
-    const geometry::Texel& t = a.texels[i];
+    const Texel& t = a.texels[i];
     EXPECT_TRUE(pixels.insert({t.x, t.y}).second) << "two points on one texel";
     EXPECT_EQ(a.texel_at[static_cast<std::size_t>(t.y) * a.resolution + t.x], static_cast<int>(i));
     EXPECT_NEAR(t.normal.norm(), 1.0, 1e-12);
@@ -29,8 +29,8 @@ void expect_consistent(const geometry::SurfaceAtlas& a) {
 }
 
 TEST(Atlas, GeneratedAtlasCoversTheSphereEvenly) {
-  geometry::Mesh sphere = geometry::make_sphere(4);
-  const geometry::SurfaceAtlas a = geometry::build_atlas(sphere, {.resolution = 256});
+  Mesh sphere = make_sphere(4);
+  const SurfaceAtlas a = build_atlas(sphere, {.resolution = 256});
   EXPECT_EQ(a.source, "generated; the mesh has no UVs");
   expect_consistent(a);
   EXPECT_GT(a.texels.size(), 256u * 256u / 2);  // at least half the atlas is surface
@@ -64,9 +64,8 @@ std::string grid_obj(double x0, double x1, int n, double (*uv_of_x)(double)) {
 }
 
 TEST(Atlas, UsesEvenMeshUvsExactly) {
-  geometry::Mesh plane =
-      geometry::load_mesh(test::write_temp("plane.obj", grid_obj(0, 1, 8, [](double x) { return x; })));
-  const geometry::SurfaceAtlas a = geometry::build_atlas(plane, {.resolution = 64});
+  Mesh plane = load_mesh(test::write_temp("plane.obj", grid_obj(0, 1, 8, [](double x) { return x; })));
+  const SurfaceAtlas a = build_atlas(plane, {.resolution = 64});
   EXPECT_EQ(a.source, "mesh UVs");
   expect_consistent(a);
   EXPECT_EQ(a.texels.size(), 64u * 64u);
@@ -80,9 +79,8 @@ TEST(Atlas, UsesEvenMeshUvsExactly) {
 
 TEST(Atlas, LaysMirroredUvHalvesSideBySide) {
   // u = |x|: the two halves of the plane share one texture, as symmetric models do.
-  geometry::Mesh plane =
-      geometry::load_mesh(test::write_temp("mirror.obj", grid_obj(-1, 1, 8, [](double x) { return std::abs(x); })));
-  const geometry::SurfaceAtlas a = geometry::build_atlas(plane, {.resolution = 64});
+  Mesh plane = load_mesh(test::write_temp("mirror.obj", grid_obj(-1, 1, 8, [](double x) { return std::abs(x); })));
+  const SurfaceAtlas a = build_atlas(plane, {.resolution = 64});
   EXPECT_EQ(a.source, "mesh UVs, mirrored halves side by side");
   expect_consistent(a);
   EXPECT_NEAR(a.area(), 2.0, 1e-12);
@@ -90,18 +88,17 @@ TEST(Atlas, LaysMirroredUvHalvesSideBySide) {
 }
 
 TEST(Atlas, RejectsTheDucksUnevenUvsUnlessAsked) {
-  geometry::Mesh duck = geometry::load_mesh(test::kDuck);
-  geometry::normalise_to_unit_sphere(duck);
+  Mesh duck = load_mesh(test::kDuck);
+  normalise_to_unit_sphere(duck);
   // The duck's texture gives most texels to a small part of it: planning on it would leave
   // most of the surface out, so the automatic choice generates an atlas and says why.
-  const geometry::SurfaceAtlas a = geometry::build_atlas(duck, {.resolution = 128});
+  const SurfaceAtlas a = build_atlas(duck, {.resolution = 128});
   EXPECT_TRUE(Contains(a.source, "generated; the mesh's UVs sample it unevenly: "));
   EXPECT_TRUE(Contains(a.source, "of the surface gets no texel"));
   expect_consistent(a);
   EXPECT_NEAR(a.area() / duck.area(), 1.0, 0.05);
 
-  const geometry::SurfaceAtlas forced =
-      geometry::build_atlas(duck, {.resolution = 1024, .uv = geometry::UvSource::mesh});
+  const SurfaceAtlas forced = build_atlas(duck, {.resolution = 1024, .uv = UvSource::mesh});
   EXPECT_TRUE(Contains(forced.source, "mesh UVs, mirrored halves side by side (uneven: "));
   expect_consistent(forced);
   int left = 0;
@@ -119,8 +116,8 @@ TEST(Atlas, RejectsTheDucksUnevenUvsUnlessAsked) {
 }
 
 TEST(Atlas, SamplesMeshesWithMoreTrianglesThanCells) {
-  const geometry::Mesh sphere = geometry::make_sphere(5);  // 20480 triangles in 4096 texels
-  const geometry::SurfaceAtlas a = geometry::build_atlas(sphere, {.resolution = 64});
+  const Mesh sphere = make_sphere(5);  // 20480 triangles in 4096 texels
+  const SurfaceAtlas a = build_atlas(sphere, {.resolution = 64});
   EXPECT_EQ(a.source, "generated, sampled (more triangles than cells); the mesh has no UVs");
   expect_consistent(a);
   EXPECT_EQ(a.texels.size(), 64u * 64u);
@@ -134,10 +131,9 @@ TEST(Atlas, SamplesMeshesWithMoreTrianglesThanCells) {
 // A chart atlas, for meshes whose UVs are missing or unusable: texels neighbouring on the atlas
 // are neighbours on the surface (no overlap, no fold, gutters between charts), and texels stand
 // for about equal areas.
-void expect_charts(const geometry::Mesh& mesh, int resolution, double max_spread) {
+void expect_charts(const Mesh& mesh, int resolution, double max_spread) {
   SCOPED_TRACE(resolution);
-  const geometry::SurfaceAtlas a =
-      geometry::build_atlas(mesh, {.resolution = resolution, .uv = geometry::UvSource::generated, .charts = true});
+  const SurfaceAtlas a = build_atlas(mesh, {.resolution = resolution, .uv = UvSource::generated, .charts = true});
   EXPECT_TRUE(Contains(a.source, "charts (")) << a.source;
   expect_consistent(a);
   // Chart boxes on a skyline: 49, 49 and 42 % of the atlas is surface on the torus, the duck and
@@ -178,23 +174,23 @@ void expect_charts(const geometry::Mesh& mesh, int resolution, double max_spread
 }
 
 TEST(Atlas, ChartsForMeshesWithoutUsableUvs) {
-  expect_charts(geometry::make_torus(), 256, 2.0);
-  geometry::Mesh duck = geometry::load_mesh(test::kDuck);  // its own UVs set aside
-  geometry::normalise_to_unit_sphere(duck);
+  expect_charts(make_torus(), 256, 2.0);
+  Mesh duck = load_mesh(test::kDuck);  // its own UVs set aside
+  normalise_to_unit_sphere(duck);
   expect_charts(duck, 512, 2.5);
 }
 
 TEST(Atlas, ChartsForAScannedMesh) {
   const char* bunny = "/usr/share/doc/opencv-doc/examples/viz/data/bunny.ply";  // Debian's opencv-doc
   if (!std::filesystem::exists(bunny)) GTEST_SKIP() << bunny << " is missing: run .ci/install-deps";
-  geometry::Mesh mesh = geometry::load_mesh(bunny);
-  geometry::normalise_to_unit_sphere(mesh);
+  Mesh mesh = load_mesh(bunny);
+  normalise_to_unit_sphere(mesh);
   expect_charts(mesh, 1024, 3.0);
 }
 
 // Separate triangles on a sphere, each a chart of its own.
-geometry::Mesh triangle_soup(int count) {
-  geometry::Mesh soup;
+Mesh triangle_soup(int count) {
+  Mesh soup;
   for (int k = 0; k < count; ++k) {
     const double z = 2.0 * (k + 0.5) / count - 1.0, r = std::sqrt(1 - z * z), phi = 2.399963 * k;  // a Fibonacci sphere
     const Eigen::Vector3d p(0.5 * r * std::cos(phi), 0.5 * r * std::sin(phi), 0.5 * z);
@@ -203,7 +199,7 @@ geometry::Mesh triangle_soup(int count) {
     soup.positions.insert(soup.positions.end(), {p, p + t, p + b});
     soup.triangles.push_back({first, first + 1, first + 2});
   }
-  geometry::compute_corner_normals(soup, 1.0);
+  compute_corner_normals(soup, 1.0);
   return soup;
 }
 
@@ -213,8 +209,8 @@ TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
   // but any chart of some size takes 4 x 4 (256 fit), so they do not either.
   for (int count : {3000, 300}) {
     SCOPED_TRACE(count);
-    const geometry::SurfaceAtlas a = geometry::build_atlas(
-        triangle_soup(count), {.resolution = 64, .uv = geometry::UvSource::generated, .charts = true});
+    const SurfaceAtlas a =
+        build_atlas(triangle_soup(count), {.resolution = 64, .uv = UvSource::generated, .charts = true});
     EXPECT_TRUE(Contains(a.source, "charts does not fit 64^2 texels")) << a.source;
     EXPECT_FALSE(Contains(a.source, "CGAL's LSCM)")) << a.source;
     expect_consistent(a);
@@ -223,28 +219,27 @@ TEST(Atlas, ChartsThatCannotFitFallBackToCells) {
 }
 
 TEST(Atlas, ClearErrors) {
-  const geometry::Mesh sphere = geometry::make_sphere(2);
+  const Mesh sphere = make_sphere(2);
   try {
-    geometry::build_atlas(sphere, {.resolution = 64, .uv = geometry::UvSource::mesh});
+    build_atlas(sphere, {.resolution = 64, .uv = UvSource::mesh});
     FAIL() << "no error";
-  } catch (const geometry::MeshError& e) {
+  } catch (const MeshError& e) {
     EXPECT_TRUE(Contains(e.what(), "cannot use the mesh's UVs: the mesh has no UVs"));
   }
   try {
-    geometry::build_atlas(sphere, {.resolution = 4});
+    build_atlas(sphere, {.resolution = 4});
     FAIL() << "no error";
-  } catch (const geometry::MeshError& e) {
+  } catch (const MeshError& e) {
     EXPECT_TRUE(Contains(e.what(), "resolution"));
   }
   try {
-    geometry::build_atlas(
-        geometry::load_mesh(test::write_temp("tiled.obj", grid_obj(0, 1, 2, [](double x) { return 3 * x; }))),
-        {.resolution = 64, .uv = geometry::UvSource::mesh});
+    build_atlas(load_mesh(test::write_temp("tiled.obj", grid_obj(0, 1, 2, [](double x) { return 3 * x; }))),
+                {.resolution = 64, .uv = UvSource::mesh});
     FAIL() << "no error";
-  } catch (const geometry::MeshError& e) {
+  } catch (const MeshError& e) {
     EXPECT_TRUE(Contains(e.what(), "cannot use the mesh's UVs: the mesh's UVs leave [0,1]"));
   }
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::geometry

@@ -12,7 +12,7 @@
 
 #include "gonio/geometry/mesh.h"
 
-namespace gonio::planner {
+namespace gonio::geometry {
 namespace {
 
 namespace fs = std::filesystem;
@@ -32,14 +32,14 @@ TEST(MeshCorpus, EveryInputLoadsOrIsRefusedByName) {
     const fs::path file = dir / ("input" + std::string(extensions[static_cast<unsigned char>(data[0]) & 3]));
     std::ofstream(file, std::ios::binary).write(data.data() + 1, static_cast<std::streamsize>(data.size() - 1));
     try {
-      const geometry::Mesh m = geometry::load_mesh(file);
+      const Mesh m = load_mesh(file);
       ++loaded;
       EXPECT_FALSE(m.triangles.empty()) << entry.path();
       EXPECT_EQ(m.corner_normals.size(), 3 * m.triangles.size()) << entry.path();
       for (const auto& t : m.triangles)
         for (int v : t) ASSERT_TRUE(v >= 0 && v < static_cast<int>(m.positions.size())) << entry.path();
       for (const auto& p : m.positions) ASSERT_TRUE(p.allFinite()) << entry.path();
-    } catch (const geometry::MeshError& e) {
+    } catch (const MeshError& e) {
       ++refused;
       EXPECT_EQ(std::string(e.what()).rfind("mesh '" + file.string() + "'", 0), 0u) << entry.path() << ": " << e.what();
     }
@@ -52,4 +52,4 @@ TEST(MeshCorpus, EveryInputLoadsOrIsRefusedByName) {
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::geometry

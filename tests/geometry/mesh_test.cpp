@@ -11,7 +11,7 @@
 
 #include "../test_support.h"
 
-namespace gonio::planner {
+namespace gonio::geometry {
 namespace {
 
 using test::Contains;
@@ -19,14 +19,14 @@ using test::write_temp;
 
 std::string message_of(const std::filesystem::path& p) {
   try {
-    geometry::load_mesh(p);
-  } catch (const geometry::MeshError& e) {
+    load_mesh(p);
+  } catch (const MeshError& e) {
     return e.what();
   }
   return "(no error)";
 }
 
-int euler_characteristic(const geometry::Mesh& m) {
+int euler_characteristic(const Mesh& m) {
   std::set<std::pair<int, int>> edges;
   for (const auto& t : m.triangles)
     for (int c = 0; c < 3; ++c) edges.insert(std::minmax(t[c], t[(c + 1) % 3]));
@@ -53,7 +53,7 @@ TEST(Mesh, ReadsEveryFormatAlike) {
   stl += "endsolid t\n";
   for (const auto& [name, text] : {std::pair{"t.obj", std::string(kTetraObj)}, std::pair{"t.off", off},
                                    std::pair{"t.ply", ply}, std::pair{"t.stl", stl}}) {
-    const geometry::Mesh m = geometry::load_mesh(write_temp(name, text));
+    const Mesh m = load_mesh(write_temp(name, text));
     EXPECT_EQ(m.triangles.size(), 4u) << name;
     EXPECT_NEAR(m.area(), expected, 1e-6) << name;
     EXPECT_FALSE(m.has_uvs()) << name;
@@ -63,7 +63,7 @@ TEST(Mesh, ReadsEveryFormatAlike) {
 }
 
 TEST(Mesh, ReadsUvsOfTheDuck) {
-  const geometry::Mesh m = geometry::load_mesh(test::kDuck);
+  const Mesh m = load_mesh(test::kDuck);
   EXPECT_EQ(m.triangles.size(), 4212u);
   ASSERT_TRUE(m.has_uvs());
   EXPECT_EQ(m.corner_uvs.size(), 3 * m.triangles.size());
@@ -75,16 +75,15 @@ TEST(Mesh, ReadsUvsOfTheDuck) {
 
 TEST(Mesh, KeepsNonManifoldEdgesAndOpenBoundaries) {
   // Three triangles on one edge (non-manifold) and nothing closing them (open).
-  const geometry::Mesh fin = geometry::load_mesh(write_temp("fin.obj",
-                                                            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
-                                                            "f 1 2 3\nf 2 1 4\nf 1 2 5\n"));
+  const Mesh fin = load_mesh(write_temp("fin.obj",
+                                        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
+                                        "f 1 2 3\nf 2 1 4\nf 1 2 5\n"));
   EXPECT_EQ(fin.triangles.size(), 3u);
   EXPECT_NEAR(fin.area(), 1.5, 1e-12);
 }
 
 TEST(Mesh, DropsDegenerateTriangles) {
-  const geometry::Mesh m =
-      geometry::load_mesh(write_temp("d.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n"));
+  const Mesh m = load_mesh(write_temp("d.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\n"));
   EXPECT_EQ(m.triangles.size(), 1u);
   EXPECT_EQ(m.degenerate_triangles, 1u);
   EXPECT_EQ(m.load_note(), "dropped 1 zero-area triangle");
@@ -109,7 +108,7 @@ TEST(Mesh, BadInputNamesTheFileAndTheProblem) {
   EXPECT_TRUE(
       Contains(message_of(write_temp("n.stl", stl)), "/n.stl': byte 84: triangle 0: coordinate nan is not a number"));
   EXPECT_TRUE(Contains(message_of(write_temp("z.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")), "zero area"));
-  EXPECT_THROW(geometry::load_mesh_or_builtin("cube-that-does-not-exist"), geometry::MeshError);
+  EXPECT_THROW(load_mesh_or_builtin("cube-that-does-not-exist"), MeshError);
 }
 
 // Bad files, as reported in issue 12 ("Meshes"): each is refused with one message naming the
@@ -148,7 +147,7 @@ TEST(MeshFiles, BinaryPlyCutShortIsRefused) {
                            ": face 0: the list vertex_indices declares 200 items, more than the 12 bytes left"));
   // Just right, it reads.
   body[36] = 3;
-  EXPECT_EQ(geometry::load_mesh(write_temp("ok.ply", header + body)).triangles.size(), 1u);
+  EXPECT_EQ(load_mesh(write_temp("ok.ply", header + body)).triangles.size(), 1u);
 }
 
 TEST(MeshFiles, CountThatIsNotANumberIsRefusedAtItsLine) {
@@ -290,7 +289,7 @@ TEST(MeshFiles, ReadersPrintNothingOfTheirOwn) {
         std::pair{"b.ply", std::string(kPlyTriangleHeader) + "property float q\nend_header\n"},
         std::pair{"c.off", std::string("OFF\n3 1\n0 0 0\n1 0 0\n0 1 0\n3 0 1 x\n")},
         std::pair{"d.obj", std::string("v 0 0 0\nf 1 2 3\n")}, std::pair{"e.stl", std::string("solid\nfacet\n")}})
-    EXPECT_THROW(geometry::load_mesh(write_temp(name, text)), geometry::MeshError) << name;
+    EXPECT_THROW(load_mesh(write_temp(name, text)), MeshError) << name;
   EXPECT_EQ(testing::internal::GetCapturedStdout(), "");
   EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
 }
@@ -306,26 +305,26 @@ TEST(MeshFiles, DuplicateTrianglesAreDroppedAndCounted) {
   }
   stl += "endsolid s\n";
   for (const auto& [name, text] : {std::pair{"c.off", off}, std::pair{"c.obj", obj}, std::pair{"c.stl", stl}}) {
-    const geometry::Mesh m = geometry::load_mesh(write_temp(name, text));
+    const Mesh m = load_mesh(write_temp(name, text));
     EXPECT_EQ(m.triangles.size(), 1u) << name;
     EXPECT_EQ(m.duplicate_triangles, 1999u) << name;
     EXPECT_EQ(m.load_note(), "dropped 1999 duplicate triangles") << name;
   }
   // The same corners in the other order are the other side of a sheet, and stay; a rotation of
   // the same order is the same triangle; a repeated corner is zero area.
-  const geometry::Mesh sheet = geometry::load_mesh(
-      write_temp("s.off", "OFF\n3 5 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n3 1 2 0\n3 0 0 1\n3 2 0 1\n"));
+  const Mesh sheet =
+      load_mesh(write_temp("s.off", "OFF\n3 5 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n3 1 2 0\n3 0 0 1\n3 2 0 1\n"));
   EXPECT_EQ(sheet.triangles.size(), 2u);
   EXPECT_EQ(sheet.duplicate_triangles, 2u);
   EXPECT_EQ(sheet.degenerate_triangles, 1u);
   EXPECT_EQ(sheet.load_note(), "dropped 1 zero-area triangle and 2 duplicate triangles");
-  EXPECT_EQ(geometry::load_mesh(write_temp("t.obj", kTetraObj)).load_note(), "");
+  EXPECT_EQ(load_mesh(write_temp("t.obj", kTetraObj)).load_note(), "");
 }
 
 TEST(MeshFiles, AcceptsTheFormatsVariants) {
   // Comments and counts on the keyword line (OFF), polygons, binary big-endian PLY with
   // per-corner texcoords, negative OBJ indices with UVs.
-  const geometry::Mesh quad = geometry::load_mesh(
+  const Mesh quad = load_mesh(
       write_temp("q.off", "# a quad\nOFF 4 1 0\n0 0 0\n1 0 0 # corner\n1 1 0\n0 1 0\n4 0 1 2 3 0.5 0.5 0.5\n"));
   EXPECT_EQ(quad.triangles.size(), 2u);
   EXPECT_NEAR(quad.area(), 1.0, 1e-12);
@@ -343,20 +342,19 @@ TEST(MeshFiles, AcceptsTheFormatsVariants) {
   for (int i : {0, 1, 2}) big(i);
   big(std::uint8_t{6});
   for (float t : {0.f, 0.f, 1.f, 0.f, 0.f, 1.f}) big(t);
-  const geometry::Mesh be = geometry::load_mesh(write_temp("be.ply", ply));
+  const Mesh be = load_mesh(write_temp("be.ply", ply));
   EXPECT_NEAR(be.area(), 2.0, 1e-12);
   ASSERT_TRUE(be.has_uvs());
   EXPECT_EQ(be.corner_uvs[1], Eigen::Vector2d(1, 0));
-  const geometry::Mesh uv =
-      geometry::load_mesh(write_temp("uv.obj",
-                                     "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n"
-                                     "f -3/-3/1 -2/-2/1 -1/-1/1\n"));
+  const Mesh uv = load_mesh(write_temp("uv.obj",
+                                       "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n"
+                                       "f -3/-3/1 -2/-2/1 -1/-1/1\n"));
   ASSERT_TRUE(uv.has_uvs());
   EXPECT_EQ(uv.corner_uvs[2], Eigen::Vector2d(0, 1));
 }
 
 // The rule compute_corner_normals implements, every pair of faces around a vertex.
-std::vector<Eigen::Vector3d> every_pair_normals(const geometry::Mesh& m, double crease) {
+std::vector<Eigen::Vector3d> every_pair_normals(const Mesh& m, double crease) {
   std::vector<Eigen::Vector3d> fn(m.triangles.size()), w(m.triangles.size());
   std::vector<std::vector<int>> faces_of(m.positions.size());
   for (std::size_t t = 0; t < m.triangles.size(); ++t) {
@@ -379,7 +377,7 @@ std::vector<Eigen::Vector3d> every_pair_normals(const geometry::Mesh& m, double 
 TEST(MeshFiles, NormalsAroundAManyFacedVertexFollowTheEveryPairRule) {
   // A fan of 600 faces around one vertex (where every pair made loading quadratic): a flat half,
   // whose normals are all alike, and a rough half whose normals straddle the crease angle.
-  geometry::Mesh fan;
+  Mesh fan;
   fan.positions.emplace_back(0, 0, 0);
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> height(-1.5, 1.5);
@@ -390,7 +388,7 @@ TEST(MeshFiles, NormalsAroundAManyFacedVertexFollowTheEveryPairRule) {
   }
   for (int i = 0; i < n; ++i) fan.triangles.push_back({0, 1 + i, 1 + (i + 1) % n});
   for (double crease : {0.3, 1.0}) {
-    geometry::compute_corner_normals(fan, crease);
+    compute_corner_normals(fan, crease);
     const auto expected = every_pair_normals(fan, crease);
     ASSERT_EQ(fan.corner_normals.size(), expected.size());
     for (std::size_t c = 0; c < expected.size(); ++c)
@@ -399,9 +397,9 @@ TEST(MeshFiles, NormalsAroundAManyFacedVertexFollowTheEveryPairRule) {
 }
 
 TEST(Mesh, NormalisesIntoTheUnitSphere) {
-  geometry::Mesh m = geometry::load_mesh(write_temp("t.obj", kTetraObj));
+  Mesh m = load_mesh(write_temp("t.obj", kTetraObj));
   for (auto& p : m.positions) p = 7.0 * p + Eigen::Vector3d(3, -2, 5);
-  const double radius = geometry::normalise_to_unit_sphere(m);
+  const double radius = normalise_to_unit_sphere(m);
   EXPECT_NEAR(radius, 7.0 * std::sqrt(0.75), 1e-12);
   double far = 0.0;
   for (const auto& p : m.positions) far = std::max(far, p.norm());
@@ -409,7 +407,7 @@ TEST(Mesh, NormalisesIntoTheUnitSphere) {
 }
 
 TEST(Mesh, ProceduralShapesAreClosedWithOutwardNormals) {
-  const geometry::Mesh sphere = geometry::make_sphere(3);
+  const Mesh sphere = make_sphere(3);
   EXPECT_EQ(sphere.triangles.size(), 20u * 64u);
   EXPECT_EQ(euler_characteristic(sphere), 2);
   for (std::size_t t = 0; t < sphere.triangles.size(); ++t)
@@ -418,7 +416,7 @@ TEST(Mesh, ProceduralShapesAreClosedWithOutwardNormals) {
       EXPECT_NEAR(p.norm(), 1.0, 1e-12);
       EXPECT_GT(sphere.corner_normals[3 * t + c].dot(p), 0.999);
     }
-  const geometry::Mesh torus = geometry::make_torus(1.0, 0.4, 32, 16);
+  const Mesh torus = make_torus(1.0, 0.4, 32, 16);
   EXPECT_EQ(euler_characteristic(torus), 0);
   for (std::size_t t = 0; t < torus.triangles.size(); ++t)
     for (int c = 0; c < 3; ++c) {
@@ -429,4 +427,4 @@ TEST(Mesh, ProceduralShapesAreClosedWithOutwardNormals) {
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::geometry

@@ -7,16 +7,15 @@
 
 #include "gonio/planner/search.h"
 
-namespace gonio::planner {
+namespace gonio::geometry {
 namespace {
 
-bool bit(const geometry::TexelBits& b, std::size_t i) {
+bool bit(const TexelBits& b, std::size_t i) {
   return (b[i >> 6] >> (i & 63)) & 1;
 }
 
 // Reference: is the segment from p (nudged along n) to eye free of every triangle?
-bool ray_clear(const geometry::Mesh& m, const Eigen::Vector3d& p, const Eigen::Vector3d& n,
-               const Eigen::Vector3d& eye) {
+bool ray_clear(const Mesh& m, const Eigen::Vector3d& p, const Eigen::Vector3d& n, const Eigen::Vector3d& eye) {
   const Eigen::Vector3d o = p + 1e-6 * n;
   const Eigen::Vector3d d = eye - o;
   for (const auto& t : m.triangles) {
@@ -41,14 +40,13 @@ struct Agreement {
   int facing = 0, occluded = 0, disagree = 0;
 };
 
-Agreement compare_with_rays(const geometry::Visibility& vis, const geometry::Mesh& mesh,
-                            const geometry::SurfaceAtlas& atlas, const Eigen::Vector3d& eye, double cos_max,
-                            int stride) {
-  geometry::TexelBits bits;
+Agreement compare_with_rays(const Visibility& vis, const Mesh& mesh, const SurfaceAtlas& atlas,
+                            const Eigen::Vector3d& eye, double cos_max, int stride) {
+  TexelBits bits;
   vis.reachable_from(eye, cos_max, bits);
   Agreement a;
   for (std::size_t i = 0; i < atlas.texels.size(); i += stride) {
-    const geometry::Texel& t = atlas.texels[i];
+    const Texel& t = atlas.texels[i];
     const Eigen::Vector3d to_eye = (eye - t.position).normalized();
     if (!(to_eye.dot(t.normal) > cos_max)) {
       EXPECT_FALSE(bit(bits, i)) << "a texel beyond the angle limit counted as reachable";
@@ -63,20 +61,20 @@ Agreement compare_with_rays(const geometry::Visibility& vis, const geometry::Mes
 }
 
 TEST(Visibility, ConvexSphereIsReachableWhereverItFaces) {
-  geometry::Mesh sphere = geometry::make_sphere(4);
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(sphere, {.resolution = 128});
+  Mesh sphere = make_sphere(4);
+  const SurfaceAtlas atlas = build_atlas(sphere, {.resolution = 128});
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
-  geometry::DepthMapVisibility shadow(sphere, atlas.texels, {});
-  geometry::UnoccludedVisibility exact(atlas.texels);
-  const geometry::RayVisibility rays(sphere, atlas.texels);
-  for (const auto& d : fibonacci_sphere(12)) {
-    geometry::TexelBits a, b;
+  DepthMapVisibility shadow(sphere, atlas.texels, {});
+  UnoccludedVisibility exact(atlas.texels);
+  const RayVisibility rays(sphere, atlas.texels);
+  for (const auto& d : planner::fibonacci_sphere(12)) {
+    TexelBits a, b;
     rays.reachable_from(3.0 * d, cos_max, a);
     exact.reachable_from(3.0 * d, cos_max, b);
     EXPECT_EQ(a, b) << "a ray from a convex surface towards where it faces hit it";
   }
-  for (const auto& d : fibonacci_sphere(12)) {
-    geometry::TexelBits a, b;
+  for (const auto& d : planner::fibonacci_sphere(12)) {
+    TexelBits a, b;
     shadow.reachable_from(3.0 * d, cos_max, a);
     exact.reachable_from(3.0 * d, cos_max, b);
     int facing = 0, missed = 0, extra = 0;
@@ -91,8 +89,7 @@ TEST(Visibility, ConvexSphereIsReachableWhereverItFaces) {
   }
 }
 
-Agreement torus_against_rays(const geometry::Visibility& vis, const geometry::Mesh& torus,
-                             const geometry::SurfaceAtlas& atlas) {
+Agreement torus_against_rays(const Visibility& vis, const Mesh& torus, const SurfaceAtlas& atlas) {
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
   Agreement total;
   for (const Eigen::Vector3d& eye : {Eigen::Vector3d(3, 0, 0.4), Eigen::Vector3d(0.5, 2.5, 1.2),
@@ -105,16 +102,16 @@ Agreement torus_against_rays(const geometry::Visibility& vis, const geometry::Me
   return total;
 }
 
-geometry::Mesh unit_torus() {
-  geometry::Mesh torus = geometry::make_torus(1.0, 0.4, 48, 24);
-  geometry::normalise_to_unit_sphere(torus);
+Mesh unit_torus() {
+  Mesh torus = make_torus(1.0, 0.4, 48, 24);
+  normalise_to_unit_sphere(torus);
   return torus;
 }
 
 TEST(Visibility, TorusShadowsItselfAsRayCastingSays) {
-  const geometry::Mesh torus = unit_torus();
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(torus, {.resolution = 128});
-  const Agreement total = torus_against_rays(geometry::DepthMapVisibility(torus, atlas.texels, {}), torus, atlas);
+  const Mesh torus = unit_torus();
+  const SurfaceAtlas atlas = build_atlas(torus, {.resolution = 128});
+  const Agreement total = torus_against_rays(DepthMapVisibility(torus, atlas.texels, {}), torus, atlas);
   EXPECT_GT(total.occluded, total.facing / 20) << "the views should show real self-shadowing";
   EXPECT_LE(total.disagree, total.facing / 50) << total.disagree << " of " << total.facing;
 }
@@ -122,9 +119,9 @@ TEST(Visibility, TorusShadowsItselfAsRayCastingSays) {
 // Embree's rays against the reference's: they differ only where a ray grazes an edge (float
 // against double, and the nudge off the triangle's plane rather than along the shading normal).
 TEST(Visibility, RaysShadowTheTorusAsTheReferenceDoes) {
-  const geometry::Mesh torus = unit_torus();
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(torus, {.resolution = 128});
-  const Agreement total = torus_against_rays(geometry::RayVisibility(torus, atlas.texels), torus, atlas);
+  const Mesh torus = unit_torus();
+  const SurfaceAtlas atlas = build_atlas(torus, {.resolution = 128});
+  const Agreement total = torus_against_rays(RayVisibility(torus, atlas.texels), torus, atlas);
   EXPECT_GT(total.occluded, total.facing / 20) << "the views should show real self-shadowing";
   EXPECT_LE(total.disagree, total.facing / 1000) << total.disagree << " of " << total.facing;
   RecordProperty("disagree", total.disagree);
@@ -134,22 +131,22 @@ TEST(Visibility, RaysShadowTheTorusAsTheReferenceDoes) {
 // Past the 250k triangles where the BVH is built at high quality: the subdivided torus has
 // the same surface, so the same texels shadowed.
 TEST(Visibility, RaysAgreeOnAFinelySubdividedTorus) {
-  const geometry::Mesh coarse = unit_torus();
-  const geometry::Mesh fine = [] {
-    geometry::Mesh t = geometry::make_torus(1.0, 0.4, 48 * 24, 24 * 12);  // 663,552 triangles
-    geometry::normalise_to_unit_sphere(t);
+  const Mesh coarse = unit_torus();
+  const Mesh fine = [] {
+    Mesh t = make_torus(1.0, 0.4, 48 * 24, 24 * 12);  // 663,552 triangles
+    normalise_to_unit_sphere(t);
     return t;
   }();
   ASSERT_GT(fine.triangles.size(), 250'000u);
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(fine, {.resolution = 64});
-  const geometry::RayVisibility vis(fine, atlas.texels);
+  const SurfaceAtlas atlas = build_atlas(fine, {.resolution = 64});
+  const RayVisibility vis(fine, atlas.texels);
   const double cos_max = std::cos(80.0 * std::numbers::pi / 180);
   int facing = 0, disagree = 0, occluded = 0;
   for (const Eigen::Vector3d& eye : {Eigen::Vector3d(3, 0, 0.4), Eigen::Vector3d(-2.2, -1.5, 0.2)}) {
-    geometry::TexelBits bits;
+    TexelBits bits;
     vis.reachable_from(eye, cos_max, bits);
     for (std::size_t i = 0; i < atlas.texels.size(); i += 3) {
-      const geometry::Texel& t = atlas.texels[i];
+      const Texel& t = atlas.texels[i];
       if (!((eye - t.position).normalized().dot(t.normal) > cos_max)) continue;
       ++facing;
       // Against the coarse torus: the fine one's texels lie within its chords' sagitta (1e-3).
@@ -165,12 +162,12 @@ TEST(Visibility, RaysAgreeOnAFinelySubdividedTorus) {
 }
 
 TEST(Visibility, FieldOfViewCutsTheImage) {
-  geometry::Mesh sphere = geometry::make_sphere(3);
-  const geometry::SurfaceAtlas atlas = geometry::build_atlas(sphere, {.resolution = 128});
+  Mesh sphere = make_sphere(3);
+  const SurfaceAtlas atlas = build_atlas(sphere, {.resolution = 128});
   const Eigen::Vector3d eye(0, 0, 3);
-  geometry::TexelBits wide, narrow;
-  geometry::inside_field_of_view(atlas.texels, eye, 2 * std::asin(1.0 / 3.0) + 1e-3, wide);
-  geometry::inside_field_of_view(atlas.texels, eye, 10.0 * std::numbers::pi / 180, narrow);
+  TexelBits wide, narrow;
+  inside_field_of_view(atlas.texels, eye, 2 * std::asin(1.0 / 3.0) + 1e-3, wide);
+  inside_field_of_view(atlas.texels, eye, 10.0 * std::numbers::pi / 180, narrow);
   int in_wide = 0, in_narrow = 0;
   for (std::size_t i = 0; i < atlas.texels.size(); ++i) {
     in_wide += bit(wide, i);
@@ -186,4 +183,4 @@ TEST(Visibility, FieldOfViewCutsTheImage) {
 }
 
 }  // namespace
-}  // namespace gonio::planner
+}  // namespace gonio::geometry

@@ -302,7 +302,7 @@ TEST(SimServer, AnswersPromptlyAtATimeScaleItCannotIntegrate) {
   EXPECT_LT(slowest, 0.05);
 }
 
-// Registers of gonio's profile (drivers/README.md) and the sim's camera arm (unit 2).
+// Registers of gonio's profile (docs/drivers.md) and the sim's camera arm (unit 2).
 constexpr int kTarget = 0, kVelocity = 4, kAcceleration = 6, kControl = 8, kStatus = 9;
 constexpr std::uint16_t kEnable = 1, kStart = 2, kHome = 4, kQuickStop = 16;
 constexpr std::uint16_t kMoving = 4, kQuickStopped = 128, kHomed = 2;
