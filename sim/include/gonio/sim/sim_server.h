@@ -1,6 +1,6 @@
 #pragma once
 // gonio-sim: the simulated gantry as a real Modbus TCP server on loopback. Every axis of the rig
-// configuration is one unit id speaking that axis's register profile (drivers/README.md), with
+// configuration is one unit id speaking that axis's register profile (docs/drivers.md), with
 // trapezoidal motion, homing, limit switches and drive faults; faults can be injected at run
 // time, in process or over Modbus (sim/README.md). A [light] with driver = "modbus" is simulated
 // on its unit too: the switch and intensity registers of the configuration.
