@@ -16,7 +16,7 @@ struct CaptureOptions {
 // a camera or light fault.
 int run_capture(rig::Rig& rig, const CaptureOptions& options);
 
-// Recovers the camera's response curve (see daemon::save_response) into `out`.
+// Recovers the camera's response curve (see rig::save_response) into `out`.
 int run_response(rig::Rig& rig, const std::string& out, double exposure);
 
 }  // namespace gonio::cli

@@ -90,7 +90,7 @@ int run_render(const RenderCommand& c);
 int run_replay(const ReplayCommand& c);
 int run_pixel(const PixelCommand& c);
 
-// The strict number readers (parse_number, parse_numbers, unit_direction) are gonio::daemon's.
+// The strict number readers (parse_number, parse_numbers, unit_direction) are gonio::base's.
 using base::parse_number;
 using base::parse_numbers;
 using base::unit_direction;

@@ -8,6 +8,7 @@ gonio_add_module(NAME fit
     src/radiometry.cpp
     src/report_plot.cpp
     src/resample.cpp
+    src/results.cpp
     src/sample_file.cpp
     src/uncertainty_png.cpp
   PUBLIC gonio::planner

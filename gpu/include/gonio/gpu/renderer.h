@@ -16,7 +16,7 @@
 
 namespace gonio::gpu {
 
-// The camera model (planner/camera.h): the resampler reads real frames with the same one.
+// The camera model (geometry/pinhole_camera.h): the resampler reads real frames with the same one.
 // Distortion is not rendered: the virtual camera's lens is ideal.
 using geometry::PinholeCamera;
 

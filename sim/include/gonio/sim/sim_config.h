@@ -35,7 +35,7 @@ struct SimConfig {
   double following_error = 0.0349;  // lag at which a simulated drive reports a stall, radians (2 deg)
   SceneConfig scene;
 
-  // The [sim] table of a rig file (defaults where it has none). Throws drivers::ConfigError.
+  // The [sim] table of a rig file (defaults where it has none). Throws base::ConfigError.
   static SimConfig load(const std::filesystem::path& rig_file);
   static SimConfig parse(const std::string& text, const std::string& source_name);
 };

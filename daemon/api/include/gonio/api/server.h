@@ -52,7 +52,7 @@ class ApiServer {
   int port() const;  // the TCP port bound; 0 without TCP
   const std::filesystem::path& socket() const;
 
-  // A listener's connections now and since start (docs/api.md, "Connections").
+  // A listener's connections now and since start (docs/api.md, "Connections, and what the e-stop is guaranteed").
   struct Load {
     int connections = 0, busy_workers = 0;
     long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0;

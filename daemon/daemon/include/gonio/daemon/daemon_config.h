@@ -47,7 +47,7 @@ struct DaemonConfig {
   double watchdog_stall_s = 600.0;
   ApiConfig api;
 
-  // Strict: throws drivers::ConfigError naming the file, line and key.
+  // Strict: throws base::ConfigError naming the file, line and key.
   static DaemonConfig load(const std::filesystem::path& path);
   static DaemonConfig parse(const std::string& text, const std::string& source_name,
                             const std::filesystem::path& base = {});

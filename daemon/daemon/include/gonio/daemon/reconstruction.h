@@ -2,10 +2,8 @@
 // A scan's reconstruction (the processing step of docs/engine.md, "A run of a scan"): each committed view
 // resampled from its files into the object's reconstruction atlas, the samples appended to
 // <scan>/fit/<atlas>/samples.bin, the SVBRDF refitted (warm), and the results a user takes away
-// written beside it: svbrdf.exr (rho_d, c_xy, c_z, N and a fitted mask on the atlas), diffuse.png,
-// object.obj + object.mtl (the mesh with the atlas's UVs, diffuse.png as its texture),
-// uncertainty.png and rank.png (what the samples taken say of each texel's parameters) and
-// report.json. goniod runs it after every view; `gonio fit` runs it on a journalled scan.
+// written beside it (fit/results.h). goniod runs it after every view; `gonio fit` runs it on a
+// journalled scan.
 
 #include <filesystem>
 #include <memory>

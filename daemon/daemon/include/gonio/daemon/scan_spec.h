@@ -43,7 +43,7 @@ struct ScanSpec {
   CaptureSpec capture;
   std::string text;  // the file as accepted
 
-  // Throws drivers::ConfigError ("file:line: key: what is wrong"). A relative mesh path is
+  // Throws base::ConfigError ("file:line: key: what is wrong"). A relative mesh path is
   // taken from `base` (the spec file's folder).
   static ScanSpec parse(const std::string& text, const std::string& source_name,
                         const std::filesystem::path& base = {});

@@ -1,7 +1,7 @@
 #pragma once
 // The object's placement on the turntable, measured on the rig (`gonio rig placement`): the gantry photographs the
 // object from views around it with the light beside the camera, each photograph's silhouette is cut from the
-// background, and the planner's estimate_placement matches the mesh to them. The result is [object] offset_mm and
+// background, and the fit's estimate_placement matches the mesh to them. The result is [object] offset_mm and
 // turn_deg.
 
 #include <string>

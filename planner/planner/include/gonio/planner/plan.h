@@ -1,5 +1,5 @@
 #pragma once
-// A planning session: the object prepared for the planner, views planned or replayed one after
+// Planning over an object: the object prepared for the planner, views planned or replayed one after
 // another, and what each view left behind.
 
 #include <functional>

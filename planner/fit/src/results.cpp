@@ -1,0 +1,200 @@
+#include "gonio/fit/results.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+
+#include <nlohmann/json.hpp>
+
+#include "gonio/base/input.h"
+#include "gonio/fit/image_files.h"
+#include "gonio/fit/report_plot.h"
+#include "gonio/fit/uncertainty_png.h"
+#include "gonio/planner/brdf.h"
+#include "gonio/planner/uncertainty.h"
+
+namespace gonio::fit {
+
+namespace fs = std::filesystem;
+namespace gp = gonio::planner;
+
+namespace {
+
+// Gutters: atlas pixels without a texel take a neighbouring texel's values, two pixels deep, so
+// a renderer's lookup near a triangle's edge (Blender's, the renderer's) does not fall off it.
+template <typename T>
+void dilate(std::vector<T>& image, int R, int channels, const std::vector<int>& texel_at) {
+  std::vector<char> filled(texel_at.size());
+  for (std::size_t i = 0; i < filled.size(); ++i) filled[i] = texel_at[i] >= 0;
+  for (int pass = 0; pass < 2; ++pass) {
+    std::vector<char> next = filled;
+    for (int y = 0; y < R; ++y)
+      for (int x = 0; x < R; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * R + x;
+        for (int d = 0; d < 8 && !next[i] && !filled[i]; ++d) {
+          static constexpr int dx[8] = {1, -1, 0, 0, 1, -1, 1, -1}, dy[8] = {0, 0, 1, -1, 1, 1, -1, -1};
+          const int nx = x + dx[d], ny = y + dy[d];
+          if (nx < 0 || ny < 0 || nx >= R || ny >= R) continue;
+          const std::size_t j = static_cast<std::size_t>(ny) * R + nx;
+          if (!filled[j]) continue;
+          for (int c = 0; c < channels; ++c) image[i * channels + c] = image[j * channels + c];
+          next[i] = 1;
+        }
+      }
+    filled = std::move(next);
+  }
+}
+
+// Written beside, then renamed over: a reader never sees half a file.
+template <typename Write>
+void replace_file(const fs::path& path, Write&& write) {
+  const fs::path tmp = path.string() + ".tmp";
+  write(tmp);
+  fs::rename(tmp, path);
+}
+
+// The mesh in the scan's length unit with the atlas's UVs, for Blender and the like.
+void write_mesh(const std::filesystem::path& dir, const planner::PreparedObject& object) {
+  const geometry::Mesh& m = object.mesh;
+  const double scale = object.radius;  // back to the mesh file's units
+  replace_file(dir / "object.mtl", [&](const fs::path& p) {
+    std::ofstream out(p);
+    out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 "
+           "0 0\nmap_Kd diffuse.png\n";
+    if (!out) throw std::runtime_error("cannot write " + p.string());
+  });
+  replace_file(dir / "object.obj", [&](const fs::path& p) {
+    std::ofstream out(p);
+    out << "# gonio: the scanned object with its reconstruction atlas\nmtllib object.mtl\nusemtl gonio_fit\n";
+    for (const auto& v : m.positions)
+      out << "v " << v.x() * scale << ' ' << v.y() * scale << ' ' << v.z() * scale << '\n';
+    for (const auto& uv : object.atlas.corner_uv) out << "vt " << uv.x() << ' ' << 1.0f - uv.y() << '\n';
+    for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+      out << 'f';
+      for (int c = 0; c < 3; ++c) out << ' ' << m.triangles[t][c] + 1 << '/' << 3 * t + c + 1;
+      out << '\n';
+    }
+    if (!out) throw std::runtime_error("cannot write " + p.string());
+  });
+}
+
+}  // namespace
+
+void write_results(const std::filesystem::path& dir, const planner::PreparedObject& object, const SvbrdfFit& f,
+                   const SampleSet& samples, std::span<const double> prior,
+                   const std::function<PlannedMetrics(int view)>& planned_metrics) {
+  const int R = object.atlas.resolution, C = f.channels;
+  const std::size_t n = static_cast<std::size_t>(R) * R;
+  std::vector<std::vector<float>> planes(C + 4, std::vector<float>(n, 0.0f));
+  std::vector<std::uint8_t> png(n * 3, 0);
+  for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+    if (!f.is_fitted(i)) continue;
+    const geometry::Texel& t = object.atlas.texels[i];
+    const std::size_t p = static_cast<std::size_t>(t.y) * R + t.x;
+    const auto b = f.beta(i);
+    for (int c = 0; c < C; ++c) planes[c][p] = static_cast<float>(f.rho(i, c));
+    planes[C][p] = static_cast<float>(b[1]);
+    planes[C + 1][p] = static_cast<float>(b[2]);
+    planes[C + 2][p] = static_cast<float>(b[3]);
+    planes[C + 3][p] = 1.0f;
+    for (int c = 0; c < 3; ++c) {
+      const double rho = f.rho(i, C == 3 ? c : 0);
+      png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
+    }
+  }
+  for (int k = 0; k < C + 3; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
+  dilate(png, R, 3, object.atlas.texel_at);
+  std::vector<std::string> names =
+      C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
+  for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
+  std::vector<std::pair<std::string, const float*>> channels;
+  for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
+  replace_file(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
+  replace_file(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
+  write_mesh(dir, object);
+
+  // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as
+  // the planner counts it, but from the samples actually taken, each with the weight the fit
+  // gives it (less where its lookup was uncertain).
+  const gp::LafortuneModel model;
+  const std::vector<double> beta = f.planner_beta(prior);
+  gp::UncertaintyField field(object.atlas.texels.size(), 4, {});
+  double g[4];
+  for (const Sample& smp : samples.samples) {
+    const Eigen::Vector3d wi(smp.wi[0], smp.wi[1], smp.wi[2]), wo(smp.wo[0], smp.wo[1], smp.wo[2]);
+    model.gradient(&beta[4 * smp.texel], wi, wo, g);
+    field.add_sample(smp.texel, g, smp.weight);
+  }
+  replace_file(dir / "uncertainty.png",
+               [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
+  std::vector<std::uint8_t> rank(n, 255);
+  std::array<std::size_t, 5> at_rank{};
+  for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+    const geometry::Texel& t = object.atlas.texels[i];
+    const int k = field.rank(i);
+    rank[static_cast<std::size_t>(t.y) * R + t.x] =
+        static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
+    ++at_rank[static_cast<std::size_t>(k)];
+  }
+  replace_file(dir / "rank.png", [&](const fs::path& p) { write_png(p.string(), R, R, 1, 8, rank.data()); });
+  std::vector<double> rank_fraction;
+  for (auto c : at_rank)
+    rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
+
+  nlohmann::json clusters = nlohmann::json::array();
+  for (const auto& c : f.clusters)
+    clusters.push_back(
+        {{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+  // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
+  // fitted texels), and what the planner expected of the surface after it (its view.json).
+  nlohmann::json per_view = nlohmann::json::array();
+  std::vector<double> residual, median_log_cov;
+  std::vector<std::vector<double>> rank_over_views(5);
+  for (std::size_t k = 0; k < samples.views.size(); ++k) {
+    double se = 0, sum = 0;
+    std::size_t terms = 0;
+    for (const Sample& smp : samples.of_view(k)) {
+      if (!f.is_fitted(smp.texel)) continue;
+      const double lobe =
+          f.scale[smp.texel] *
+          lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
+      for (int c = 0; c < C; ++c) {
+        se += std::pow(f.rho(smp.texel, c) + lobe - smp.value[c], 2);
+        sum += smp.value[c];
+        ++terms;
+      }
+    }
+    const double r = terms > 0 && sum > 0 ? std::sqrt(se / double(terms)) / (sum / double(terms)) : std::nan("");
+    residual.push_back(r);
+    nlohmann::json entry = {{"view", samples.views[k]}, {"samples", samples.of_view(k).size()}};
+    if (std::isfinite(r)) entry["residual"] = r;
+    per_view.push_back(entry);
+    const PlannedMetrics& planned = planned_metrics(samples.views[k]);
+    median_log_cov.push_back(planned.median_log10_cov);
+    for (std::size_t q = 0; q < 5; ++q)
+      rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
+  }
+  const double nan = std::nan("");
+  replace_file(dir / "report.png", [&](const fs::path& p) {
+    write_report_png(p.string(),
+                     {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
+                      {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
+                      {"fit residual of each view's samples (RMS / mean)", {residual}, nan, nan}});
+  });
+  const nlohmann::json report = {{"atlas", R},
+                                 {"texels", object.atlas.texels.size()},
+                                 {"fitted_texels", f.fitted()},
+                                 {"channels", C},
+                                 {"samples", samples.samples.size()},
+                                 {"views", per_view},
+                                 {"clusters", clusters},
+                                 {"splits", f.splits},
+                                 {"merges", f.merges},
+                                 {"rank_fraction", rank_fraction},
+                                 {"rms_normalised_residual", f.rms}};
+  replace_file(dir / "report.json", [&](const fs::path& p) { base::write_json_file(p.string(), report); });
+}
+
+}  // namespace gonio::fit
