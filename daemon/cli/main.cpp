@@ -68,8 +68,8 @@ void add_object_options(CLI::App* app, gonio::cli::ObjectCommand& c) {
   gonio::geometry::ObjectSpec& s = c.object;
   gonio::daemon::PlanningOptions& o = c.planning;
   app->add_option("--mesh", s.mesh, "object mesh (OBJ, PLY, OFF, STL) or built-in 'sphere' / 'torus'")->required();
-  app->add_option("--units", s.units, "the mesh file's length unit: mm, cm, m or in")->capture_default_str();
-  app->add_option("--up", s.up, "the mesh file's up axis: z or y (OBJ, glTF)")->capture_default_str();
+  add_choice(app, "--units", s.units, "the mesh file's length unit: mm, cm, m or in");
+  add_choice(app, "--up", s.up, "the mesh file's up axis: z or y (OBJ, glTF)");
   app->add_option_function<double>(
       "--radius-mm", [&s](double mm) { s.radius = mm / 1000.0; },
       "the object's bounding-sphere radius (default: from the mesh and --units)");

@@ -15,7 +15,7 @@ Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   impl_->sim = sim;
   const SceneConfig& scene = sim.scene;
   geometry::Mesh mesh = geometry::load_mesh_or_builtin(scene.mesh);
-  geometry::orient_mesh(mesh, base::parse_enum<geometry::UpAxis>(scene.up), scene.turn);
+  geometry::orient_mesh(mesh, scene.up, scene.turn);
   geometry::normalise_to_unit_sphere(mesh);
   const auto atlas = geometry::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);

@@ -6,6 +6,7 @@
 #include <system_error>
 
 #include "gonio/base/config_table.h"
+#include "gonio/geometry/mesh.h"
 #include "gonio/sim/materials.h"
 
 namespace gonio::sim {
@@ -34,7 +35,7 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
     if (!sn->is_table()) t.fail(sn, "scene", "must be a table");
     Table s(*sn->as_table(), "sim.scene", file);
     c.scene.mesh = s.text("mesh", c.scene.mesh);
-    if (c.scene.mesh != "sphere" && c.scene.mesh != "torus") {
+    if (!geometry::is_builtin_mesh(c.scene.mesh)) {
       // A file, relative to the rig file (as [camera] response): refused now, not at capture.
       const std::filesystem::path p(c.scene.mesh);
       const std::filesystem::path resolved = p.is_absolute() ? p : std::filesystem::path(file).parent_path() / p;
@@ -62,8 +63,7 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
     }
     c.scene.material_seed = static_cast<std::uint64_t>(s.integer("material_seed", 1, 0, 1'000'000'000));
     c.scene.radius = s.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
-    c.scene.up = s.text("up", "z");
-    if (c.scene.up != "z" && c.scene.up != "y") s.fail(s.find("up"), "up", "must be z or y, not '" + c.scene.up + "'");
+    c.scene.up = s.choice("up", c.scene.up);
     c.scene.turn = s.number("turn_deg", 0, -360, 360) * kDeg;
     const auto offset = s.triple("offset_mm", {0, 0, 0}, -1e4, 1e4);
     c.scene.offset = Eigen::Vector3d(offset[0], offset[1], offset[2]) / 1000.0;

@@ -48,7 +48,8 @@ int main(int argc, char** argv) {
   gonio::drivers::Joints home;
   for (const auto& a : rig.axes) home[a.role] = a.home_position;
   auto motion = std::make_shared<gonio::rig::RigMotionTime>(reach, home, capture);
-  const gonio::geometry::LoadedObject object = gonio::geometry::load_object({.mesh = kBunny, .units = "m", .up = "y"});
+  const gonio::geometry::LoadedObject object = gonio::geometry::load_object(
+      {.mesh = kBunny, .units = gonio::geometry::LengthUnit::m, .up = gonio::geometry::UpAxis::y});
 
   std::printf("bunny, 128² atlas, sim rig, %.2f s per capture: views / seconds to full rank on 10 %%, 25 %%, 50 %%\n",
               capture);

@@ -58,7 +58,7 @@ TEST(ScanSpec, TheBundledScanLoadsWithItsDocumentedDefaults) {
     EXPECT_STREQ(e.what(), "x.toml:5: capture.hdr_extend: 3 is out of range [0, 2]");
   }
   EXPECT_EQ(d.capture.step, s.capture.step);
-  EXPECT_EQ(d.object.units, "mm");
+  EXPECT_EQ(d.object.units, gonio::geometry::LengthUnit::mm);
   EXPECT_EQ(d.object.offset, s.object.offset);
   EXPECT_EQ(d.object.offset, Eigen::Vector3d::Zero());
   const ScanSpec placed = ScanSpec::parse("[object]\nmesh = \"torus\"\noffset_mm = [12, -3.5, 4]\n", "p.toml");
@@ -148,8 +148,8 @@ TEST(Placement, TheMeshAtATurnIsTheScansOwn) {
   for (double radius : {0.0, 0.15}) {
     gonio::geometry::ObjectSpec spec;
     spec.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
-    spec.units = "cm";
-    spec.up = "y";
+    spec.units = gonio::geometry::LengthUnit::cm;
+    spec.up = gonio::geometry::UpAxis::y;
     spec.radius = radius;
     const auto mesh_at_turn = gonio::rig::mesh_at_turn(spec);
     for (double turn : {0.0, 0.7, -2.0}) {

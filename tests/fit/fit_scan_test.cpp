@@ -368,13 +368,13 @@ TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   simc.scene.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
-  simc.scene.up = "y";
+  simc.scene.up = geometry::UpAxis::y;
   simc.scene.material = "clay";
   simc.scene.turn = 25 * kDeg;
   simc.scene.offset = Eigen::Vector3d(0.014, -0.009, 0.006);
   geometry::ObjectSpec duck;  // as a user first describes it: upright, centred, not turned
   duck.mesh = simc.scene.mesh;
-  duck.up = "y";
+  duck.up = geometry::UpAxis::y;
   duck.radius = simc.scene.radius;
   const rig::PlacementCalibration c = measure_placement(simc, duck);
   const fit::Placement& p = c.placement;

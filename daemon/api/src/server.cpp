@@ -536,7 +536,7 @@ struct ApiServer::Impl {
     const fs::path base = dirs.empty() ? fs::path() : dirs.front();
     const gdm::ScanSpec spec = gdm::ScanSpec::parse(c.req.body, "request", base);
     const std::string& mesh = spec.object.mesh;
-    if (mesh != "sphere" && mesh != "torus") {
+    if (!geometry::is_builtin_mesh(mesh)) {
       if (dirs.empty())
         throw HttpError(403, "mesh_not_allowed",
                         "[object] mesh: '" + mesh +

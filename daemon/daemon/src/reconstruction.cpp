@@ -109,8 +109,8 @@ Reconstruction::Reconstruction(const ScanSpec& spec, fs::path scan_dir, Reconstr
   const fit::ResampleOptions& ro = options.resample;
   const nlohmann::json key = {{"object",
                                {{"mesh", spec.object.mesh},
-                                {"units", spec.object.units},
-                                {"up", spec.object.up},
+                                {"units", base::enum_name(spec.object.units)},
+                                {"up", base::enum_name(spec.object.up)},
                                 {"turn_rad", spec.object.turn},
                                 {"radius_m", spec.object.radius},
                                 {"offset_m", to_json(spec.object.offset)}}},

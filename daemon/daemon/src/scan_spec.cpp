@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "gonio/base/config_table.h"
+#include "gonio/geometry/mesh.h"
 
 namespace gonio::daemon {
 
@@ -44,15 +45,15 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     Table t = subtable(top, "object", file);
     const toml::node* mesh = t.find("mesh");
     s.object.mesh = t.text("mesh", "", true);
-    if (s.object.mesh != "sphere" && s.object.mesh != "torus" && std::filesystem::path(s.object.mesh).is_relative() &&
+    if (!geometry::is_builtin_mesh(s.object.mesh) && std::filesystem::path(s.object.mesh).is_relative() &&
         !base.empty()) {
       // The spec as accepted names the mesh as found, wherever it is read again.
       s.object.mesh = std::filesystem::absolute(base / s.object.mesh).lexically_normal().string();
       root["object"].as_table()->insert_or_assign("mesh", s.object.mesh);
       resolved = true;
     }
-    s.object.units = t.text("units", s.object.units);
-    s.object.up = t.text("up", s.object.up);
+    s.object.units = t.choice("units", s.object.units);
+    s.object.up = t.choice("up", s.object.up);
     s.object.turn = t.number("turn_deg", 0, -360, 360) * kDeg;
     s.object.radius = t.number("radius_mm", 0, 0, 1e4) / 1000.0;
     const auto offset = t.triple("offset_mm", {0, 0, 0}, -1e4, 1e4);

@@ -279,6 +279,10 @@ Mesh make_torus(double major, double minor, int rings, int sides) {
   return m;
 }
 
+bool is_builtin_mesh(std::string_view name) {
+  return name == "sphere" || name == "torus";
+}
+
 Mesh load_mesh_or_builtin(std::string_view name) {
   if (name == "sphere") return make_sphere();
   if (name == "torus") return make_torus();

@@ -11,6 +11,8 @@
 
 #include <Eigen/Core>
 
+#include "gonio/geometry/mesh.h"
+
 namespace gonio::sim {
 
 // The object on the simulated turntable: a mesh (file or "sphere" / "torus"), its ground-truth
@@ -22,8 +24,8 @@ struct SceneConfig {
   std::vector<double> numbers;
   std::uint64_t material_seed = 1;  // "patches": which patches
   double radius = 0.1;              // metres
-  std::string up = "z";             // "z" or "y"
-  double turn = 0.0;                // radians
+  geometry::UpAxis up = geometry::UpAxis::z;
+  double turn = 0.0;  // radians
   // Where the object's centre stands from the rig's centre, in the turntable's frame, metres.
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
 };

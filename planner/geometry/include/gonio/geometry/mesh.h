@@ -53,6 +53,8 @@ class MeshError : public std::runtime_error {
 // numbers them (OFF, PLY from 0; OBJ from 1).
 Mesh load_mesh(const std::filesystem::path& path);
 
+// The built-in shapes' names ("sphere", "torus"): no file of such a name is ever read.
+bool is_builtin_mesh(std::string_view name);
 // "sphere" (an icosphere, convex), "torus" (non-convex, shadows itself), or a file path.
 Mesh load_mesh_or_builtin(std::string_view name);
 Mesh make_sphere(int subdivisions = 4);

@@ -12,14 +12,23 @@
 
 namespace gonio::geometry {
 
+// A mesh file's length unit.
+enum class LengthUnit { mm, cm, m, in };
+inline constexpr std::pair<LengthUnit, std::string_view> kLengthUnitNames[] = {
+    {LengthUnit::mm, "mm"}, {LengthUnit::cm, "cm"}, {LengthUnit::m, "m"}, {LengthUnit::in, "in"}};
+constexpr const auto& enum_names(LengthUnit) {
+  return kLengthUnitNames;
+}
+double metres_per(LengthUnit unit);
+
 // The object of a scan: its mesh, the mesh file's length unit and up axis, and how it stands on
 // the turntable (its bounding sphere's centre over the turntable's axis, at the arms' centre).
 struct ObjectSpec {
-  std::string mesh;          // a file (OBJ, PLY, OFF, STL) or a built-in shape (sphere, torus)
-  std::string units = "mm";  // mm | cm | m | in
-  std::string up = "z";      // z | y (the OBJ and glTF convention)
-  double turn = 0.0;         // about the turntable's axis at turntable angle 0, radians
-  double radius = 0.0;       // the bounding sphere's radius, metres; 0: from the mesh and its units
+  std::string mesh;  // a file (OBJ, PLY, OFF, STL) or a built-in shape (sphere, torus)
+  LengthUnit units = LengthUnit::mm;
+  UpAxis up = UpAxis::z;  // y: the OBJ and glTF convention
+  double turn = 0.0;      // about the turntable's axis at turntable angle 0, radians
+  double radius = 0.0;    // the bounding sphere's radius, metres; 0: from the mesh and its units
   // Where its centre (the centre of its bounding box, turned by `turn` and upright by `up`)
   // stands from the rig's centre (the arms' aim), in the turntable's frame, metres: it turns
   // with the turntable. `gonio rig placement` measures it with `turn`; a new turn moves the
