@@ -60,6 +60,12 @@ gonio_add_test(NAME gpu_tests
   LIBS gonio::gpu
   LABELS gpu)
 
+gonio_add_test(NAME device_tests
+  SOURCES device/rig_config_test.cpp
+  LIBS gonio::device
+  LABELS device)
+target_compile_definitions(device_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 gonio_add_test(NAME motion_tests
   SOURCES motion/motion_test.cpp
   LIBS gonio::sim
