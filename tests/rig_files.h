@@ -1,9 +1,17 @@
 #pragma once
-// Rig files for tests: the least a rig file needs, for tests to add to or break.
+// Rig files for tests: the simulated rig's, and the least a rig file needs, for tests to add to
+// or break. GONIO_SOURCE_DIR is the test target's.
 
 #include <string>
 
+#include "gonio/device/rig_config.h"
+
 namespace gonio::test {
+
+// config/sim.toml: the rig gonio-sim simulates.
+inline drivers::RigConfig sim_rig() {
+  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
+}
 
 // The least a rig file needs: geometry and one axis of each role.
 inline std::string minimal_geometry() {

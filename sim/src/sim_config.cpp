@@ -23,17 +23,15 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
   if (const toml::node* light = root.get("light"); light && light->is_table())
     if (auto i = light->as_table()->get("intensity_w_sr"); i && i->is_number() && i->value<double>().value_or(0) > 0)
       c.lamp_intensity = *i->value<double>();
-  const toml::node* n = root.get("sim");
-  if (!n) return c;
-  if (!n->is_table()) Table(root, "", file).fail(n, "sim", "must be a table");
-  Table t(*n->as_table(), "sim", file);
+  Table top(root, "", file);
+  if (!top.has("sim")) return c;
+  Table t = top.subtable("sim");
   c.time_scale = t.number("time_scale", 1.0, 1e-3, 1e4);
   c.camera_fov = t.number("camera_fov_deg", 30, 0.1, 170) * kDeg;
   c.lamp_intensity = t.number("lamp_intensity_w_sr", c.lamp_intensity, 0, 1e6);
   c.following_error = t.number("following_error_deg", 2, 1e-3, 360) * kDeg;
-  if (const toml::node* sn = t.find("scene")) {
-    if (!sn->is_table()) t.fail(sn, "scene", "must be a table");
-    Table s(*sn->as_table(), "sim.scene", file);
+  if (t.has("scene")) {
+    Table s = t.subtable("scene");
     c.scene.mesh = s.text("mesh", c.scene.mesh);
     if (!geometry::is_builtin_mesh(c.scene.mesh)) {
       // A file, relative to the rig file (as [camera] response): refused now, not at capture.

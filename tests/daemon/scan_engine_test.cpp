@@ -7,6 +7,7 @@
 // stands in for an event; the two waits on the simulator's state are bounded polls.
 
 #include "gonio/daemon/scan_engine.h"
+#include "../rig_files.h"
 
 #include <fcntl.h>
 #include <sys/mount.h>
@@ -63,9 +64,7 @@ bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
 
-gd::RigConfig sim_rig() {
-  return gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 // The scans below run the virtual camera, which renders through GL: without a context they
 // cannot run at all.

@@ -21,9 +21,7 @@ using gonio::test::Contains;
 using gonio::test::minimal_axes;
 using gonio::test::minimal_geometry;
 
-RigConfig sim_rig() {
-  return RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 TEST(RigConfig, LoadsTheSimulatedRigInSiUnits) {
   const RigConfig c = sim_rig();

@@ -29,9 +29,7 @@ using gonio::test::Contains;
 using gonio::test::minimal_axes;
 using gonio::test::minimal_geometry;
 
-RigConfig sim_rig() {
-  return RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 // A simulator on a free port, fast, and a gantry connected to it.
 struct Rig {

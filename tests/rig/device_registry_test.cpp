@@ -3,15 +3,14 @@
 
 #include <gtest/gtest.h>
 
+#include "../rig_files.h"
 #include "gonio/base/errors.h"
 #include "gonio/motion/gantry.h"
 
 namespace gonio::rig {
 namespace {
 
-drivers::RigConfig sim_rig() {
-  return drivers::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 TEST(DeviceRegistry, StartsWithTheRealDrivers) {
   const DeviceRegistry devices;

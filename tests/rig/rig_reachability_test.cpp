@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "../rig_files.h"
 #include "gonio/motion/modbus_axis.h"
 #include "gonio/planner/brdf.h"
 #include "gonio/planner/plan.h"
@@ -17,9 +18,7 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-drivers::RigConfig sim_rig() {
-  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
   const drivers::RigConfig rig = sim_rig();

@@ -21,6 +21,7 @@
 #include <gtest/gtest.h>
 #include <modbus/modbus.h>
 
+#include "../rig_files.h"
 #include "gonio/sim/sim_server.h"
 
 namespace gonio::sim {
@@ -31,9 +32,7 @@ double since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-drivers::RigConfig sim_rig() {
-  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 struct Server {
   std::unique_ptr<SimServer> server;

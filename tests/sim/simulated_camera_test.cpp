@@ -3,6 +3,7 @@
 // model.
 
 #include "gonio/sim/simulated_camera.h"
+#include "../rig_files.h"
 
 #include <unistd.h>
 
@@ -19,9 +20,7 @@
 namespace gonio::sim {
 namespace {
 
-drivers::RigConfig sim_rig() {
-  return drivers::RigConfig::load(std::string(GONIO_SOURCE_DIR) + "/config/sim.toml");
-}
+using gonio::test::sim_rig;
 
 drivers::ModbusLightConfig lamp_config(const drivers::RigConfig& rig) {
   return {rig.light.unit, rig.light.switch_register, rig.light.intensity_register, rig.light.intensity_full_scale};

@@ -16,12 +16,10 @@ namespace {
 
 using base::config::Table;
 
-void parse_api(Table& top, ApiConfig& a, const std::string& file,
+void parse_api(Table& top, ApiConfig& a,
                const std::function<std::filesystem::path(const std::filesystem::path&)>& resolve) {
-  const toml::node* n = top.find("api");
-  if (!n) return;
-  if (!n->is_table()) top.fail(n, "api", "must be a table");
-  Table t(*n->as_table(), "api", file);
+  if (!top.has("api")) return;
+  Table t = top.subtable("api");
   a.port = t.integer("port", a.port, 0, 65535);
   a.bind = t.text("bind", a.bind);
   if (a.bind.empty()) t.fail(t.find("bind"), "bind", "must be an address");
@@ -85,7 +83,7 @@ DaemonConfig DaemonConfig::parse(const std::string& text, const std::string& fil
     t.fail(t.find("log_level"), "log_level", "must be trace, debug, info, warn, error, critical or off");
   c.sim_time_scale = t.number("sim_time_scale", 0, 0, 1e4);
   c.watchdog_stall_s = t.number("watchdog_stall_s", c.watchdog_stall_s, 1, 1e6);
-  parse_api(t, c.api, file, resolve);
+  parse_api(t, c.api, resolve);
   t.no_unknown_keys();
   return c;
 }

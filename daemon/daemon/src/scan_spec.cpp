@@ -16,14 +16,6 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 using base::ConfigError;
 using base::config::Table;
 
-Table subtable(Table& top, const std::string& key, const std::string& file) {
-  const toml::node* n = top.find(key);
-  static const toml::table empty;
-  if (!n) return Table(empty, key, file);
-  if (!n->is_table()) top.fail(n, key, "must be a table");
-  return Table(*n->as_table(), key, file);
-}
-
 Eigen::Vector3d direction(Table& t, const std::string& key) {
   const toml::node* n = t.find(key);
   const auto v = t.numbers(key, {}, -1e6, 1e6);
@@ -42,7 +34,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
   Table top(root, "", file);
   s.name = top.text("name", "");
   {
-    Table t = subtable(top, "object", file);
+    Table t = top.subtable("object");
     const toml::node* mesh = t.find("mesh");
     s.object.mesh = t.text("mesh", "", true);
     if (!geometry::is_builtin_mesh(s.object.mesh) && std::filesystem::path(s.object.mesh).is_relative() &&
@@ -62,7 +54,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     t.no_unknown_keys();
   }
   {
-    Table t = subtable(top, "planner", file);
+    Table t = top.subtable("planner");
     PlanningOptions& o = s.planner;
     o.strategy = t.choice("strategy", o.strategy);
     o.seed = static_cast<std::uint64_t>(t.number("seed", 1, 0, 9.007199254740992e15));
@@ -88,7 +80,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
     t.no_unknown_keys();
   }
   {
-    Table t = subtable(top, "budget", file);
+    Table t = top.subtable("budget");
     s.budget.views = t.integer("views", s.budget.views, 1, 10000);
     s.budget.time = t.number("time_s", 0, 0, 1e7);
     s.budget.full_rank_fraction = t.number("full_rank_fraction", 0, 0, 1);
@@ -97,7 +89,7 @@ ScanSpec ScanSpec::parse(const std::string& text, const std::string& file, const
   }
   s.planner.views = s.budget.views;
   {
-    Table t = subtable(top, "capture", file);
+    Table t = top.subtable("capture");
     s.capture.exposure = t.number("exposure_ms", 0, 0, 1e6) / 1000.0;
     s.capture.frames = t.integer("hdr_frames", s.capture.frames, 1, 15);
     s.capture.step = t.number("hdr_step", s.capture.step, 1.001, 16);
