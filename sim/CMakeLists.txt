@@ -2,7 +2,7 @@
 # the virtual camera (in process, and at the gantry's pose over GigE Vision) and the
 # ground-truth materials.
 gonio_add_module(NAME sim
-  SOURCES src/virtual_devices.cpp src/in_process.cpp src/materials.cpp src/scene.cpp src/sim_config.cpp src/sim_server.cpp src/simulated_camera.cpp src/virtual_camera.cpp
+  SOURCES src/virtual_devices.cpp src/in_process.cpp src/materials.cpp src/material_config.cpp src/merl.cpp src/reflectance.cpp src/scene.cpp src/sim_config.cpp src/sim_server.cpp src/simulated_camera.cpp src/virtual_camera.cpp
           src/virtual_gige_camera.cpp
   PUBLIC gonio::rig gonio::planner
   PRIVATE gonio::gpu PkgConfig::ARAVIS tomlplusplus::tomlplusplus)

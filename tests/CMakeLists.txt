@@ -152,7 +152,7 @@ gonio_add_test(NAME v4l2_tests
   LABELS imaging)
 
 gonio_add_test(NAME materials_tests
-  SOURCES sim/materials_test.cpp
+  SOURCES sim/materials_test.cpp sim/reflectance_test.cpp
   LIBS gonio::sim gonio::gpu
   LABELS imaging)
 

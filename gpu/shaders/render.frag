@@ -7,6 +7,10 @@ in vec3 object_normal;
 in vec2 uv;
 layout(location = 0) out float radiance;
 layout(location = 1) out uvec2 masks;  // object, shadow
+// Where the pixel sees the surface and its shading normal (object frame), for truths that are
+// evaluated per pixel off the GPU.
+layout(location = 2) out vec4 surface_position;
+layout(location = 3) out vec4 surface_normal;
 
 uniform sampler2D parameters;  // atlas-sized, RGBA = rho_d, c_xy, c_z, N
 uniform isampler2D texel_triangle;  // atlas-sized: the triangle each texel lies on, -1 for none
@@ -83,4 +87,6 @@ void main() {
     radiance = f * light_intensity * cos_i / r2;
   }
   masks = uvec2(1u, dark ? 1u : 0u);
+  surface_position = vec4(object_position, 1.0);
+  surface_normal = vec4(n, 0.0);
 }

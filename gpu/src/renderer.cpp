@@ -27,19 +27,23 @@ struct Renderer::Impl {
   GLsizei vertex_count = 0;
   int atlas_resolution = 0;
   std::vector<int> texel_at;  // the atlas's pixels holding surface, for filling the gaps
-  Texture parameters, texel_triangle, shadow_color, image_color, image_masks;
+  Texture parameters, texel_triangle, shadow_color, image_color, image_masks, image_position, image_normal;
   Renderbuffer shadow_depth, image_depth;
   Framebuffer shadow_fb, image_fb;
   int image_w = 0, image_h = 0;
 
   void size_image(int w, int h) {
     if (w == image_w && h == image_h) return;
-    GLuint t[2], rb, fb;
-    glCreateTextures(GL_TEXTURE_2D, 2, t);
+    GLuint t[4], rb, fb;
+    glCreateTextures(GL_TEXTURE_2D, 4, t);
     image_color = Texture(t[0]);
     image_masks = Texture(t[1]);
+    image_position = Texture(t[2]);
+    image_normal = Texture(t[3]);
     glTextureStorage2D(t[0], 1, GL_R32F, w, h);
     glTextureStorage2D(t[1], 1, GL_RG8UI, w, h);
+    glTextureStorage2D(t[2], 1, GL_RGBA32F, w, h);
+    glTextureStorage2D(t[3], 1, GL_RGBA32F, w, h);
     glCreateRenderbuffers(1, &rb);
     image_depth = Renderbuffer(rb);
     glNamedRenderbufferStorage(rb, GL_DEPTH_COMPONENT32F, w, h);
@@ -47,9 +51,11 @@ struct Renderer::Impl {
     image_fb = Framebuffer(fb);
     glNamedFramebufferTexture(fb, GL_COLOR_ATTACHMENT0, t[0], 0);
     glNamedFramebufferTexture(fb, GL_COLOR_ATTACHMENT1, t[1], 0);
+    glNamedFramebufferTexture(fb, GL_COLOR_ATTACHMENT2, t[2], 0);
+    glNamedFramebufferTexture(fb, GL_COLOR_ATTACHMENT3, t[3], 0);
     glNamedFramebufferRenderbuffer(fb, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, rb);
-    const GLenum buffers[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
-    glNamedFramebufferDrawBuffers(fb, 2, buffers);
+    const GLenum buffers[4] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1, GL_COLOR_ATTACHMENT2, GL_COLOR_ATTACHMENT3};
+    glNamedFramebufferDrawBuffers(fb, 4, buffers);
     if (glCheckNamedFramebufferStatus(fb, GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
       throw GpuError("the image framebuffer is incomplete");
     image_w = w;
@@ -161,7 +167,7 @@ void Renderer::set_uniform_parameters(const double beta[4]) {
   set_parameters(p);
 }
 
-RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& light) {
+void Renderer::draw(const PinholeCamera& camera, const PointLight& light) {
   if (auto why = camera.validate(); !why.empty()) throw std::invalid_argument(why);
   if (camera.distorted()) throw std::invalid_argument("the renderer draws ideal lenses only (distortion all 0)");
   const double d = light.position.norm();
@@ -214,30 +220,63 @@ RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& li
   const GLuint zero_u[4] = {0, 0, 0, 0};
   glClearNamedFramebufferfv(m.image_fb.get(), GL_COLOR, 0, zero);
   glClearNamedFramebufferuiv(m.image_fb.get(), GL_COLOR, 1, zero_u);
+  glClearNamedFramebufferfv(m.image_fb.get(), GL_COLOR, 2, zero);
+  glClearNamedFramebufferfv(m.image_fb.get(), GL_COLOR, 3, zero);
   glClearNamedFramebufferfi(m.image_fb.get(), GL_DEPTH_STENCIL, 0, 1.0f, 0);
   glUseProgram(sp);
   glDrawArrays(GL_TRIANGLES, 0, m.vertex_count);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
   check_gl("rendering the image");
+}
 
+namespace {
+// The object and shadow masks of the image just drawn.
+void read_masks(GLuint texture, std::size_t n, std::vector<std::uint8_t>& object, std::vector<std::uint8_t>& shadow) {
+  std::vector<std::uint8_t> masks(2 * n);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glGetTextureImage(texture, 0, GL_RG_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(masks.size()), masks.data());
+  object.resize(n);
+  shadow.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    object[i] = masks[2 * i];
+    shadow[i] = masks[2 * i + 1];
+  }
+}
+
+// The first three of each pixel's four floats.
+std::vector<float> read_xyz(GLuint texture, std::size_t n) {
+  std::vector<float> rgba(4 * n), xyz(3 * n);
+  glGetTextureImage(texture, 0, GL_RGBA, GL_FLOAT, static_cast<GLsizei>(rgba.size() * sizeof(float)), rgba.data());
+  for (std::size_t i = 0; i < n; ++i) std::copy(&rgba[4 * i], &rgba[4 * i] + 3, &xyz[3 * i]);
+  return xyz;
+}
+}  // namespace
+
+RenderedImage Renderer::render(const PinholeCamera& camera, const PointLight& light) {
+  draw(camera, light);
   RenderedImage out;
   out.width = camera.width;
   out.height = camera.height;
   const std::size_t n = static_cast<std::size_t>(camera.width) * camera.height;
   out.radiance.resize(n);
-  std::vector<std::uint8_t> masks(2 * n);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
-  glGetTextureImage(m.image_color.get(), 0, GL_RED, GL_FLOAT, static_cast<GLsizei>(n * sizeof(float)),
+  glGetTextureImage(impl_->image_color.get(), 0, GL_RED, GL_FLOAT, static_cast<GLsizei>(n * sizeof(float)),
                     out.radiance.data());
-  glGetTextureImage(m.image_masks.get(), 0, GL_RG_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(masks.size()),
-                    masks.data());
+  read_masks(impl_->image_masks.get(), n, out.object, out.shadow);
   check_gl("reading the image back");
-  out.object.resize(n);
-  out.shadow.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    out.object[i] = masks[2 * i];
-    out.shadow[i] = masks[2 * i + 1];
-  }
+  return out;
+}
+
+SurfaceImage Renderer::surface(const PinholeCamera& camera, const PointLight& light) {
+  draw(camera, light);
+  SurfaceImage out;
+  out.width = camera.width;
+  out.height = camera.height;
+  const std::size_t n = static_cast<std::size_t>(camera.width) * camera.height;
+  read_masks(impl_->image_masks.get(), n, out.object, out.shadow);
+  out.position = read_xyz(impl_->image_position.get(), n);
+  out.normal = read_xyz(impl_->image_normal.get(), n);
+  check_gl("reading the surface back");
   return out;
 }
 

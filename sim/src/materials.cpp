@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 
 namespace gonio::sim {
@@ -15,69 +16,121 @@ const std::vector<Material>& bundled_materials() {
   return m;
 }
 
-bool is_scene_material(const std::string& name) {
-  if (name == "mixed" || name == "patches") return true;
-  for (const auto& m : bundled_materials())
-    if (m.name == name) return true;
-  return false;
-}
-
 namespace {
-const Material& named(const std::string& name) {
+std::shared_ptr<const Brdf> bundled(const std::string& name) {
   for (const auto& m : bundled_materials())
-    if (m.name == name) return m;
-  throw std::invalid_argument("no material '" + name + "' (clay, paint, metal, mixed, patches, or four numbers)");
+    if (m.name == name) return LafortuneBrdf::one_lobe(m.beta[0], m.beta[1], m.beta[2], m.beta[3]);
+  return nullptr;
 }
 
 // Uniform in [lo, hi) from the generator's raw bits (the same on every platform, unlike
 // std::uniform_real_distribution).
-double uniform(std::mt19937_64& rng, double lo, double hi) {
+double uniform_in(std::mt19937_64& rng, double lo, double hi) {
   return lo + (hi - lo) * static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
+
+Eigen::Vector3d random_direction(std::mt19937_64& rng) {
+  Eigen::Vector3d c;
+  do c = {uniform_in(rng, -1, 1), uniform_in(rng, -1, 1), uniform_in(rng, -1, 1)};
+  while (c.squaredNorm() > 1.0 || c.squaredNorm() < 1e-4);
+  return c.normalized();
 }
 }  // namespace
 
-SceneMaterial::SceneMaterial(std::string n, std::vector<double> numbers_, std::uint64_t s)
-    : name(std::move(n)), numbers(std::move(numbers_)), seed(s) {
-  if (name.empty()) {
-    if (numbers.size() != 4) throw std::invalid_argument("a material takes rho_d, c_xy, c_z, N");
-  } else if (name == "patches") {
-    // Distinct materials: diffuse from dark to bright, lobes from broad to sharp, each patch's
-    // centre a random direction.
-    std::mt19937_64 rng(seed);
-    for (int k = 0; k < kPatches; ++k) {
-      Eigen::Vector3d c;
-      do c = {uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1)};
-      while (c.squaredNorm() > 1.0 || c.squaredNorm() < 1e-4);
-      centres_.push_back(c.normalized());
-      // The lobe by its peak (c^N at the mirror direction, 0.1 to 2) and sharpness: every patch's
-      // highlight shows.
-      const double rho = uniform(rng, 0.05, 0.6), n = uniform(rng, 3.0, 80.0), peak = uniform(rng, 0.1, 2.0);
-      const double lobe = std::pow(peak, 1.0 / n);
-      patches_.push_back({rho, -lobe, lobe, n});
-    }
-  } else if (name != "mixed") {
-    named(name);  // throws for an unknown one
-  }
+SceneMaterial SceneMaterial::uniform(std::shared_ptr<const Brdf> brdf, std::string description) {
+  SceneMaterial m;
+  m.brdfs_ = {std::move(brdf)};
+  m.description_ = std::move(description);
+  return m;
 }
 
-std::array<double, 4> SceneMaterial::at(const Eigen::Vector3d& p) const {
-  if (name.empty()) return {numbers[0], numbers[1], numbers[2], numbers[3]};
-  if (name == "mixed") return named(p.z() >= 0 ? "paint" : "clay").beta;
+SceneMaterial SceneMaterial::mixed(std::shared_ptr<const Brdf> above, std::shared_ptr<const Brdf> below,
+                                   std::string description) {
+  SceneMaterial m;
+  m.brdfs_ = {std::move(above), std::move(below)};
+  m.description_ = std::move(description);
+  return m;
+}
+
+SceneMaterial SceneMaterial::patches(std::vector<std::shared_ptr<const Brdf>> brdfs, std::uint64_t seed,
+                                     std::string description) {
+  if (brdfs.empty()) throw std::invalid_argument("patches need one material at least");
+  SceneMaterial m;
+  std::mt19937_64 rng(seed);
+  for (std::size_t k = 0; k < brdfs.size(); ++k) m.centres_.push_back(random_direction(rng));
+  m.brdfs_ = std::move(brdfs);
+  m.description_ = std::move(description);
+  return m;
+}
+
+SceneMaterial SceneMaterial::named(const std::string& name, std::uint64_t seed) {
+  if (auto b = bundled(name)) return uniform(b, name);
+  if (name == "mixed") return mixed(bundled("paint"), bundled("clay"), name);
   if (name == "patches") {
+    // Distinct materials: diffuse from dark to bright, lobes from broad to sharp, each patch's
+    // centre a random direction; the lobe by its peak (c^N at the mirror direction, 0.1 to 2) and
+    // sharpness, so every patch's highlight shows.
+    std::mt19937_64 rng(seed);
+    SceneMaterial m;
+    for (int k = 0; k < kPatches; ++k) {
+      m.centres_.push_back(random_direction(rng));
+      const double rho = uniform_in(rng, 0.05, 0.6), n = uniform_in(rng, 3.0, 80.0), peak = uniform_in(rng, 0.1, 2.0);
+      const double lobe = std::pow(peak, 1.0 / n);
+      m.brdfs_.push_back(LafortuneBrdf::one_lobe(rho, -lobe, lobe, n));
+    }
+    m.description_ = name;
+    return m;
+  }
+  throw std::invalid_argument("no material '" + name + "' (clay, paint, metal, mixed, patches, or four numbers)");
+}
+
+std::shared_ptr<const LafortuneBrdf> one_lobe_material(const std::vector<double>& v) {
+  if (v.size() != 4) throw std::invalid_argument("a material takes rho_d, c_xy, c_z, N");
+  auto refuse = [](const std::string& what, double x, const std::string& rule) {
+    std::ostringstream s;
+    s << what << " " << x << " " << rule;
+    throw std::invalid_argument(s.str());
+  };
+  if (!(v[0] >= 0 && v[0] <= 1)) refuse("rho_d", v[0], "must lie in [0, 1]");
+  if (!std::isfinite(v[1])) refuse("c_xy", v[1], "must be a number");
+  if (!(v[2] >= 0) || !std::isfinite(v[2])) refuse("c_z", v[2], "must not be negative");
+  if (!(v[3] > 0) || v[3] > 10000) refuse("N", v[3], "must lie in (0, 10000]");
+  return LafortuneBrdf::one_lobe(v[0], v[1], v[2], v[3]);
+}
+
+SceneMaterial SceneMaterial::numbers(const std::vector<double>& v) {
+  auto brdf = one_lobe_material(v);
+  std::ostringstream d;
+  d << "[" << v[0] << ", " << v[1] << ", " << v[2] << ", " << v[3] << "]";
+  return uniform(std::move(brdf), d.str());
+}
+
+const Brdf& SceneMaterial::at(const Eigen::Vector3d& p) const {
+  if (!centres_.empty()) {
     std::size_t best = 0;
     for (std::size_t k = 1; k < centres_.size(); ++k)
       if (centres_[k].dot(p) > centres_[best].dot(p)) best = k;
-    return patches_[best];
+    return *brdfs_[best];
   }
-  return named(name).beta;
+  if (brdfs_.size() == 2) return *brdfs_[p.z() >= 0 ? 0 : 1];
+  return *brdfs_[0];
+}
+
+bool SceneMaterial::coloured() const {
+  for (const auto& b : brdfs_)
+    if (b->coloured()) return true;
+  return false;
 }
 
 std::vector<float> parameter_map(const geometry::SurfaceAtlas& atlas, const SceneMaterial& material) {
   const int R = atlas.resolution;
   std::vector<float> map(static_cast<std::size_t>(R) * R * 4, 0.0f);
   for (const auto& t : atlas.texels) {
-    const auto b = material.at(t.position);
-    for (int c = 0; c < 4; ++c) map[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] = static_cast<float>(b[c]);
+    const auto b = material.at(t.position).one_lobe();
+    if (!b)
+      throw std::invalid_argument("the material '" + material.description() +
+                                  "' is not the fit's one-lobe model everywhere: it has no parameter map");
+    for (int c = 0; c < 4; ++c) map[(static_cast<std::size_t>(t.y) * R + t.x) * 4 + c] = static_cast<float>((*b)[c]);
   }
   return map;
 }

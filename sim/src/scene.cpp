@@ -1,5 +1,7 @@
 #include "gonio/sim/scene.h"
 
+#include <cmath>
+
 #include "gonio/geometry/atlas.h"
 #include "gonio/gpu/renderer.h"
 #include "gonio/sim/materials.h"
@@ -11,6 +13,17 @@ struct Scene::Impl {
   std::unique_ptr<gpu::Renderer> renderer;
 };
 
+namespace {
+// The surface's tangent frame at a normal: the tangent along the lines of latitude about the
+// object's up axis (z), so an anisotropic truth's grain runs round the turntable's axis.
+void tangent_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t, Eigen::Vector3d& b) {
+  t = Eigen::Vector3d::UnitZ().cross(n);
+  if (t.squaredNorm() < 1e-12) t = n.cross(Eigen::Vector3d::UnitX()).cross(n);  // at a pole
+  t.normalize();
+  b = n.cross(t);
+}
+}  // namespace
+
 Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   impl_->sim = sim;
   const SceneConfig& scene = sim.scene;
@@ -19,15 +32,19 @@ Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   geometry::normalise_to_unit_sphere(mesh);
   const auto atlas = geometry::build_atlas(mesh, {.resolution = 256});
   impl_->renderer = std::make_unique<gpu::Renderer>(mesh, atlas);
-  impl_->renderer->set_parameters(
-      parameter_map(atlas, SceneMaterial(scene.material, scene.numbers, scene.material_seed)));
+}
+
+int Scene::channels() const {
+  return impl_->sim.scene.material->coloured() ? 3 : 1;
 }
 
 Scene::~Scene() = default;
 
 std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, int width, int height) {
   const SimConfig& sim = impl_->sim;
-  if (lamp <= 0.0) return std::vector<float>(static_cast<std::size_t>(width) * height, 0.0f);
+  const int ch = channels();
+  std::vector<float> out(static_cast<std::size_t>(width) * height * ch, 0.0f);
+  if (lamp <= 0.0) return out;
   // The rig works in metres, the renderer in bounding-sphere radii: scale the intensity so the
   // inverse-square falloff is the one in metres.
   const double R = sim.scene.radius;
@@ -35,8 +52,33 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
   const auto intrinsics =
       gpu::PinholeCamera::looking_at(pose.camera_in_object, sim.camera_fov, width, height);  // posed below
   const auto view = frame.camera(intrinsics, pose.camera_in_object);
-  return impl_->renderer->render(view, {frame.point(pose.light_in_object), lamp * sim.lamp_intensity / (R * R)})
-      .radiance;
+  const Eigen::Vector3d light = frame.point(pose.light_in_object), eye = view.centre();
+  const double intensity = lamp * sim.lamp_intensity / (R * R);
+  const gpu::SurfaceImage s = impl_->renderer->surface(view, {light, intensity});
+
+  // The truth at each pixel's own surface point: L = f(wi, wo) I cos(theta_i) / r^2.
+  const SceneMaterial& material = *sim.scene.material;
+  const std::size_t n = static_cast<std::size_t>(width) * height;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!s.object[i] || s.shadow[i]) continue;
+    const Eigen::Vector3d p(s.position[3 * i], s.position[3 * i + 1], s.position[3 * i + 2]);
+    const Eigen::Vector3d normal =
+        Eigen::Vector3d(s.normal[3 * i], s.normal[3 * i + 1], s.normal[3 * i + 2]).normalized();
+    const Eigen::Vector3d to_light = light - p;
+    const double r2 = to_light.squaredNorm();
+    const Eigen::Vector3d wi = to_light / std::sqrt(r2), wo = (eye - p).normalized();
+    const double cos_i = wi.dot(normal);
+    if (cos_i <= 0) continue;
+    Eigen::Vector3d t, b;
+    tangent_frame(normal, t, b);
+    const Rgb f = material.at(p).value({wi.dot(t), wi.dot(b), cos_i}, {wo.dot(t), wo.dot(b), wo.dot(normal)});
+    const double e = intensity * cos_i / r2;
+    if (ch == 1)
+      out[i] = static_cast<float>(f[0] * e);
+    else
+      for (int c = 0; c < 3; ++c) out[3 * i + c] = static_cast<float>(f[c] * e);
+  }
+  return out;
 }
 
 }  // namespace gonio::sim

@@ -7,7 +7,7 @@
 
 #include "gonio/base/config_table.h"
 #include "gonio/geometry/mesh.h"
-#include "gonio/sim/materials.h"
+#include "gonio/sim/material_config.h"
 
 namespace gonio::sim {
 
@@ -43,23 +43,9 @@ SimConfig SimConfig::parse(const std::string& text, const std::string& file) {
                "'" + c.scene.mesh + "' is neither sphere, torus nor a file (looked for " + resolved.string() + ")");
       c.scene.mesh = resolved.string();
     }
-    if (const toml::node* m = s.find("material"); m && m->is_array()) {
-      c.scene.material.clear();
-      c.scene.numbers = s.numbers("material", {}, -1e6, 1e6);
-      if (c.scene.numbers.size() != 4) s.fail(m, "material", "takes rho_d, c_xy, c_z, N");
-      // What a Lafortune lobe can mean: a diffuse part that reflects no more than it receives
-      // (rho_d in [0, 1]), a lobe that is not negative towards the normal (c_z >= 0), an exponent above 0.
-      const auto& v = c.scene.numbers;
-      if (v[0] < 0 || v[0] > 1) s.fail(m, "material", "rho_d " + std::to_string(v[0]) + " must lie in [0, 1]");
-      if (v[2] < 0) s.fail(m, "material", "c_z " + std::to_string(v[2]) + " must not be negative");
-      if (!(v[3] > 0) || v[3] > 10000) s.fail(m, "material", "N " + std::to_string(v[3]) + " must lie in (0, 10000]");
-    } else {
-      c.scene.material = s.text("material", c.scene.material);
-      if (!is_scene_material(c.scene.material))
-        s.fail(m, "material",
-               "'" + c.scene.material + "' is not clay, paint, metal, mixed, patches or [rho_d, c_xy, c_z, N]");
-    }
-    c.scene.material_seed = static_cast<std::uint64_t>(s.integer("material_seed", 1, 0, 1'000'000'000));
+    // material_seed: which patches "patches" draws.
+    const auto seed = static_cast<std::uint64_t>(s.integer("material_seed", 1, 0, 1'000'000'000));
+    c.scene.material = read_material(s, "material", seed);
     c.scene.radius = s.number("radius_mm", 100, 0.1, 1e5) / 1000.0;
     c.scene.up = s.choice("up", c.scene.up);
     c.scene.turn = s.number("turn_deg", 0, -360, 360) * kDeg;

@@ -51,8 +51,10 @@ double VirtualCamera::expected_counts(double radiance, int colour) const {
 
 drivers::Frame VirtualCamera::capture(double) {
   const std::vector<float> L = source_(s_.width, s_.height);
-  if (L.size() != static_cast<std::size_t>(s_.width) * s_.height)
+  const std::size_t pixels = static_cast<std::size_t>(s_.width) * s_.height;
+  if (L.size() != pixels && L.size() != 3 * pixels)
     throw drivers::CameraError("the virtual camera's source gave an image of the wrong size");
+  const bool colour_scene = L.size() == 3 * pixels;
   const double counts_per_e = std::pow(10.0, gain_db_ / 20.0) * (std::pow(2.0, s_.bits) - 1) / s_.full_well;
   const double top = std::pow(2.0, s_.bits) - 1;
   drivers::Frame f;
@@ -77,13 +79,20 @@ drivers::Frame VirtualCamera::capture(double) {
   const double per_radiance = s_.electrons_per_radiance_second * exposure_, dark = s_.dark_current * exposure_;
   f.pixels.resize(static_cast<std::size_t>(f.width) * f.height * ch);
   std::uint16_t* out = f.pixels.data();
+  // The radiance a value collects: its own channel's in a colour scene (a grey site: the
+  // channels' mean, a flat response over the three bands), the one grey value otherwise.
+  auto radiance_at = [&](int x, int y, int c) {
+    const std::size_t p = static_cast<std::size_t>(y + region_.y) * s_.width + region_.x + x;
+    if (!colour_scene) return std::max(0.0f, L[p]);
+    const float* rgb = &L[3 * p];
+    const int colour = bayer ? drivers::bayer_colour(format_, x & 1, y & 1) : ch == 3 ? c : -1;
+    return std::max(0.0f, colour < 0 ? (rgb[0] + rgb[1] + rgb[2]) / 3.0f : rgb[colour]);
+  };
   for (int y = 0; y < f.height; ++y) {
-    const float* row = &L[static_cast<std::size_t>(y + region_.y) * s_.width + region_.x];
     for (int x = 0; x < f.width; ++x) {
-      const double radiance = std::max(0.0f, row[x]);
       for (int c = 0; c < ch; ++c) {
         // Photo-electrons and dark electrons are Poisson (normal where large), the well fills up.
-        double e = filter[y & 1][x & 1][c] * radiance * per_radiance + dark;
+        double e = filter[y & 1][x & 1][c] * radiance_at(x, y, c) * per_radiance + dark;
         e += std::sqrt(e) * normal(rng_);
         e = std::clamp(e, 0.0, s_.full_well) + s_.read_noise * normal(rng_);
         double v = std::clamp(std::round(s_.black_level + counts_per_e * e), 0.0, top);

@@ -74,7 +74,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   fs::remove_all(state);
   gd::RigConfig rig = gd::RigConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  simc.scene.material = material;
+  simc.scene.material = std::make_shared<const sim::SceneMaterial>(sim::SceneMaterial::named(material));
   simc.scene.offset = s.offset;
   const Eigen::Vector3d told = s.told.value_or(s.offset);
   Figures f;
@@ -130,11 +130,11 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     EXPECT_EQ(head[20] << 24 | head[21] << 16 | head[22] << 8 | head[23], 3 * 322) << "height: three panels";
   }
 
-  const sim::SceneMaterial truth(material);
+  const sim::SceneMaterial truth = sim::SceneMaterial::named(material);
   std::vector<double> rho_err;
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
     if (!fit.is_fitted(i)) continue;
-    const double want = truth.at(obj.atlas.texels[i].position)[0];
+    const double want = (*truth.at(obj.atlas.texels[i].position).one_lobe())[0];
     rho_err.push_back(std::abs(fit.rho(i, 0) / want - 1));
   }
   f.fitted = rho_err.size();
@@ -180,11 +180,11 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
     const geometry::Texel& t = obj.atlas.texels[i];
     const double reach = 1.5 * std::sqrt(t.area);
-    const auto here = truth.at(t.position);
+    const sim::Brdf* here = &truth.at(t.position);
     bool boundary = false;
     for (int k = 0; k < 8 && !boundary; ++k) {
       const double a = k * std::numbers::pi / 4;
-      boundary = truth.at(t.position + reach * (std::cos(a) * t.tangent + std::sin(a) * t.bitangent)) != here;
+      boundary = &truth.at(t.position + reach * (std::cos(a) * t.tangent + std::sin(a) * t.bitangent)) != here;
     }
     if (boundary) interior_mask[(static_cast<std::size_t>(t.y) * R + t.x) * 4] = 0.0f;
   }
@@ -369,7 +369,7 @@ TEST(FitScanPlacement, TheRigFindsWhereTheDuckStands) {
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
   simc.scene.mesh = GONIO_TEST_DATA_DIR "/duck.obj";
   simc.scene.up = geometry::UpAxis::y;
-  simc.scene.material = "clay";
+  simc.scene.material = std::make_shared<const sim::SceneMaterial>(sim::SceneMaterial::named("clay"));
   simc.scene.turn = 25 * kDeg;
   simc.scene.offset = Eigen::Vector3d(0.014, -0.009, 0.006);
   geometry::ObjectSpec duck;  // as a user first describes it: upright, centred, not turned
@@ -410,7 +410,7 @@ TEST(FitScanPlacement, AMeshOfTheWrongSizeIsReported) {
 TEST(FitScanPlacement, AnObjectOffCentreFitsOnceItsPlacementIsMeasured) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  simc.scene.material = "clay";
+  simc.scene.material = std::make_shared<const sim::SceneMaterial>(sim::SceneMaterial::named("clay"));
   simc.scene.offset = Eigen::Vector3d(0.012, -0.010, 0.008);
   geometry::ObjectSpec torus;
   torus.mesh = "torus";
@@ -455,8 +455,8 @@ fit::RadiometryCalibration measure_radiometry(const sim::SimConfig& simc, const 
 TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  simc.scene.material.clear();
-  simc.scene.numbers = {0.25, 0.0, 0.0, 1.0};  // Lambertian: rho_d = albedo / pi
+  simc.scene.material = std::make_shared<const sim::SceneMaterial>(
+      sim::SceneMaterial::numbers({0.25, 0.0, 0.0, 1.0}));  // Lambertian: rho_d = albedo / pi
   simc.scene.offset = Eigen::Vector3d(0.006, 0.004, -0.003);
   geometry::ObjectSpec reference;
   reference.mesh = "torus";
@@ -482,7 +482,7 @@ TEST(FitScanRadiometry, ADiffuseReferenceGivesTheCamerasScale) {
 TEST(FitScanRadiometry, AReferenceNotWhereItsSpecSaysIsReported) {
   if (!have_gl()) GTEST_SKIP() << "no GL context";
   sim::SimConfig simc = sim::SimConfig::load(GONIO_SOURCE_DIR "/config/sim.toml");
-  simc.scene.material = "paint";
+  simc.scene.material = std::make_shared<const sim::SceneMaterial>(sim::SceneMaterial::named("paint"));
   geometry::ObjectSpec reference;
   reference.mesh = "torus";
   reference.radius = simc.scene.radius;

@@ -72,13 +72,14 @@ TEST(SimConfig, TheSimulatorReadsItsOwnTable) {
   EXPECT_NEAR(s.lamp_intensity, 5.0, 1e-12);
   EXPECT_NEAR(s.following_error, 2 * kDeg, 1e-12);
   EXPECT_EQ(s.scene.mesh, "torus");
-  EXPECT_EQ(s.scene.material, "mixed");
+  EXPECT_EQ(s.scene.material->description(), "mixed");
   EXPECT_NEAR(s.scene.radius, 0.12, 1e-12);
   const std::string rig = minimal_geometry() + minimal_axes();
   const sim::SimConfig numbered =
       sim::SimConfig::parse(rig + "[sim.scene]\nmaterial = [0.3, -0.8, 0.8, 10]\n", "n.toml");
-  EXPECT_EQ(numbered.scene.material, "");
-  EXPECT_EQ(numbered.scene.numbers, (std::vector<double>{0.3, -0.8, 0.8, 10}));
+  EXPECT_EQ(numbered.scene.material->description(), "[0.3, -0.8, 0.8, 10]");
+  EXPECT_EQ(numbered.scene.material->at(Eigen::Vector3d::UnitX()).one_lobe(),
+            (std::array<double, 4>{0.3, -0.8, 0.8, 10}));
   EXPECT_NO_THROW(RigConfig::parse(rig + "[sim]\nwhatever = 1\n", "r.toml"));    // not the drivers' to judge
   EXPECT_TRUE(sim::SimConfig::parse(rig, "plain.toml").scene.mesh == "sphere");  // a real rig: defaults
   auto refusal = [&](const std::string& table) {
@@ -118,10 +119,9 @@ TEST(SimConfig, RefusesAMaterialNoSurfaceHas) {
     }
     return std::string("(no error)");
   };
-  EXPECT_TRUE(
-      Contains(sim_refusal("[0.3, -0.8, 0.8, -10]"), "sim.scene.material: N -10.000000 must lie in (0, 10000]"));
-  EXPECT_TRUE(Contains(sim_refusal("[1.5, -0.8, 0.8, 10]"), "sim.scene.material: rho_d 1.500000 must lie in [0, 1]"));
-  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, -0.8, 10]"), "sim.scene.material: c_z -0.800000 must not be negative"));
+  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, 0.8, -10]"), "sim.scene.material: N -10 must lie in (0, 10000]"));
+  EXPECT_TRUE(Contains(sim_refusal("[1.5, -0.8, 0.8, 10]"), "sim.scene.material: rho_d 1.5 must lie in [0, 1]"));
+  EXPECT_TRUE(Contains(sim_refusal("[0.3, -0.8, -0.8, 10]"), "sim.scene.material: c_z -0.8 must not be negative"));
   EXPECT_EQ(sim_refusal("[0.3, -1.17, 1.0, 9]"), "(no error)") << "an off-mirror lobe is a lobe";
 }
 

@@ -22,7 +22,7 @@ float at(const std::vector<float>& map, const geometry::SurfaceAtlas& a, const g
 TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
   const geometry::Mesh sphere = geometry::make_sphere(3);
   const auto atlas = geometry::build_atlas(sphere, {.resolution = 64});
-  const auto map = parameter_map(atlas, SceneMaterial("mixed"));
+  const auto map = parameter_map(atlas, SceneMaterial::named("mixed"));
   const auto& clay = bundled_materials()[0];
   const auto& paint = bundled_materials()[1];
   ASSERT_EQ(clay.name, "clay");
@@ -39,12 +39,14 @@ TEST(Materials, MixedPutsPaintAboveTheEquatorAndClayBelow) {
 TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
   const geometry::Mesh sphere = geometry::make_sphere(3);
   const auto atlas = geometry::build_atlas(sphere, {.resolution = 64});
-  const SceneMaterial a("patches", {}, 7), b("patches", {}, 7), c("patches", {}, 8);
+  const SceneMaterial a = SceneMaterial::named("patches", 7), b = SceneMaterial::named("patches", 7),
+                      c = SceneMaterial::named("patches", 8);
+  auto beta = [](const SceneMaterial& m, const Eigen::Vector3d& p) { return *m.at(p).one_lobe(); };
   std::vector<std::array<double, 4>> seen;
   std::vector<int> count;
   for (const auto& t : atlas.texels) {
-    const auto p = a.at(t.position);
-    EXPECT_EQ(p, b.at(t.position));  // the same seed, the same material
+    const auto p = beta(a, t.position);
+    EXPECT_EQ(p, beta(b, t.position));  // the same seed, the same material
     auto it = std::find(seen.begin(), seen.end(), p);
     if (it == seen.end()) {
       seen.push_back(p);
@@ -65,25 +67,25 @@ TEST(Materials, PatchesAreDistinctSeededAndCoverTheSurface) {
     EXPECT_LE(std::pow(p[2], p[3]), 2.0 + 1e-9);
   }
   int differ = 0;
-  for (const auto& t : atlas.texels) differ += a.at(t.position) != c.at(t.position);
+  for (const auto& t : atlas.texels) differ += beta(a, t.position) != beta(c, t.position);
   EXPECT_GT(differ, static_cast<int>(atlas.texels.size() / 2));  // another seed, other patches
 }
 
 TEST(Materials, NamesNumbersAndErrors) {
   const geometry::Mesh sphere = geometry::make_sphere(2);
   const auto atlas = geometry::build_atlas(sphere, {.resolution = 32});
-  const auto metal = parameter_map(atlas, SceneMaterial("metal"));
+  const auto metal = parameter_map(atlas, SceneMaterial::named("metal"));
   EXPECT_FLOAT_EQ(at(metal, atlas, atlas.texels[0], 3), 120.0f);
-  const auto numbers = parameter_map(atlas, SceneMaterial("", {0.1, -0.5, 0.5, 7}));
+  const auto numbers = parameter_map(atlas, SceneMaterial::numbers({0.1, -0.5, 0.5, 7}));
   EXPECT_FLOAT_EQ(at(numbers, atlas, atlas.texels[5], 0), 0.1f);
   EXPECT_FLOAT_EQ(at(numbers, atlas, atlas.texels[5], 3), 7.0f);
   try {
-    SceneMaterial("velvet");
+    SceneMaterial::named("velvet");
     FAIL() << "no error";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("no material 'velvet'"), std::string::npos);
   }
-  EXPECT_THROW(SceneMaterial("", {1, 2}), std::invalid_argument);
+  EXPECT_THROW(SceneMaterial::numbers({1, 2}), std::invalid_argument);
 }
 
 // The simulated scene in a mixed material: every object pixel is one that the scene in paint or
@@ -101,7 +103,7 @@ TEST(Scene, MixedMaterialMakesNoPixelThatNeitherMaterialMakes) {
   sim.scene.radius = 0.12;
   auto scene_in = [&](const std::string& material) {
     SimConfig s = sim;
-    s.scene.material = material;
+    s.scene.material = std::make_shared<const SceneMaterial>(SceneMaterial::named(material));
     return std::make_unique<Scene>(s);
   };
   auto mixed = scene_in("mixed"), paint = scene_in("paint"), clay = scene_in("clay");

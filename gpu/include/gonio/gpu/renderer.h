@@ -32,6 +32,15 @@ struct RenderedImage {
   std::vector<std::uint8_t> shadow;  // 1 where the object is there but the light does not reach
 };
 
+// What each pixel sees, for shading off the GPU (a truth no shader holds): the surface point
+// and its shading normal, turned towards the camera (object frame, 3 floats a pixel, row 0 at
+// the top), and the masks as RenderedImage's.
+struct SurfaceImage {
+  int width = 0, height = 0;
+  std::vector<float> position, normal;
+  std::vector<std::uint8_t> object, shadow;
+};
+
 class GlContext;
 
 class Renderer {
@@ -48,8 +57,10 @@ class Renderer {
   void set_parameters(std::span<const float> atlas_parameters);
   void set_uniform_parameters(const double beta[4]);
   RenderedImage render(const PinholeCamera& camera, const PointLight& light);
+  SurfaceImage surface(const PinholeCamera& camera, const PointLight& light);
 
  private:
+  void draw(const PinholeCamera& camera, const PointLight& light);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

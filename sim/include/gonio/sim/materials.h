@@ -1,16 +1,19 @@
 #pragma once
-// Ground-truth materials of the simulated objects: named Lafortune parameters, and how a scene
-// spreads them over an object's surface — as a function of the surface point's position, so the
-// truth is known at any atlas's texels (the fit's check compares against it).
+// Ground-truth materials of the simulated objects: BRDFs (reflectance.h, merl.h) and how a scene
+// spreads them over an object's surface, as a function of the surface point's position, so the
+// truth is known exactly wherever the camera looks (a border is as sharp as the camera resolves)
+// and at any atlas's texels (the fit's checks compare against it).
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "gonio/geometry/atlas.h"
+#include "gonio/sim/reflectance.h"
 
 namespace gonio::sim {
 
@@ -20,33 +23,48 @@ struct Material {
 };
 
 // "clay" (matte, a faint broad lobe), "paint" (glossy: a sharp, strong highlight), "metal"
-// (little diffuse, a strong lobe).
+// (little diffuse, a strong lobe). All three are the fit's own model in its prior's shape
+// (|c_xy| = c_z): the truths the fit does not assume are the other forms below.
 const std::vector<Material>& bundled_materials();
-// The names a scene's material may take: the bundled ones, "mixed" and "patches".
-bool is_scene_material(const std::string& name);
 
-// A scene's material: a bundled name for the whole object, "mixed" (paint above the object's
-// equator, clay below), "patches" (kPatches distinct materials drawn from `seed`: rho_d in
-// [0.05, 0.6), N in [3, 80), the highlight's peak c^N in [0.1, 2); each on the part of the
-// surface nearest its random centre direction), or four numbers (`numbers`, with
-// an empty name).
-struct SceneMaterial {
+// The fit's own model from four numbers (rho_d, c_xy, c_z, N), each checked: rho_d in [0, 1]
+// (a diffuse part that reflects no more than it receives), c_z >= 0 (a lobe not negative towards
+// the normal), N in (0, 10000]. Throws std::invalid_argument naming the one out of range.
+std::shared_ptr<const LafortuneBrdf> one_lobe_material(const std::vector<double>& numbers);
+
+class SceneMaterial {
+ public:
   static constexpr int kPatches = 4;
-  std::string name = "mixed";
-  std::vector<double> numbers;
-  std::uint64_t seed = 1;
+  // One BRDF over the whole surface.
+  static SceneMaterial uniform(std::shared_ptr<const Brdf> brdf, std::string description);
+  // `above` where the object-frame z >= 0, `below` elsewhere.
+  static SceneMaterial mixed(std::shared_ptr<const Brdf> above, std::shared_ptr<const Brdf> below,
+                             std::string description);
+  // Each BRDF on the part of the surface nearest its centre, a random direction drawn from `seed`.
+  static SceneMaterial patches(std::vector<std::shared_ptr<const Brdf>> brdfs, std::uint64_t seed,
+                               std::string description);
+  // A bundled name; "mixed" (paint above the equator, clay below); "patches" (kPatches distinct
+  // one-lobe materials drawn from `seed`: rho_d in [0.05, 0.6), N in [3, 80), the highlight's peak
+  // c^N in [0.1, 2)). Throws std::invalid_argument for another name.
+  static SceneMaterial named(const std::string& name, std::uint64_t seed = 1);
+  // Four numbers (one_lobe_material) over the whole surface.
+  static SceneMaterial numbers(const std::vector<double>& numbers);
 
-  // Throws std::invalid_argument for an unknown name or numbers that are not four.
-  explicit SceneMaterial(std::string name, std::vector<double> numbers = {}, std::uint64_t seed = 1);
-  // The parameters at an object-frame point (unit bounding sphere).
-  std::array<double, 4> at(const Eigen::Vector3d& position) const;
+  // The BRDF at an object-frame point (unit bounding sphere).
+  const Brdf& at(const Eigen::Vector3d& position) const;
+  bool coloured() const;
+  // What the configuration said, for logs and reports ("mixed", "ggx", "[0.3, -0.8, 0.8, 10]").
+  const std::string& description() const { return description_; }
 
  private:
-  std::vector<Eigen::Vector3d> centres_;
-  std::vector<std::array<double, 4>> patches_;
+  SceneMaterial() = default;
+  std::vector<std::shared_ptr<const Brdf>> brdfs_;
+  std::vector<Eigen::Vector3d> centres_;  // patches: one per BRDF; mixed and uniform: none
+  std::string description_;
 };
 
-// Lafortune parameters per atlas pixel (resolution^2 x 4, row-major; 0 where no texel).
+// Lafortune parameters per atlas pixel (resolution^2 x 4, row-major; 0 where no texel), where
+// every region is the fit's one-lobe model; std::invalid_argument otherwise.
 std::vector<float> parameter_map(const geometry::SurfaceAtlas& atlas, const SceneMaterial& material);
 
 }  // namespace gonio::sim

@@ -21,8 +21,12 @@ class Scene {
   Scene& operator=(const Scene&) = delete;
 
   // Radiance (W m^-2 sr^-1) of a width x height image from the camera of `pose`, with the lamp at
-  // `lamp` (0 off ... 1 full) of its intensity; row 0 at the top.
+  // `lamp` (0 off ... 1 full) of its intensity; row 0 at the top, channels() values a pixel
+  // (red, green, blue where there are three). The material's truth is evaluated at each pixel's
+  // surface point.
   std::vector<float> radiance(const drivers::RigPose& pose, double lamp, int width, int height);
+  // 3 where the material is coloured, else 1.
+  int channels() const;
 
  private:
   struct Impl;

@@ -6,24 +6,24 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "gonio/geometry/mesh.h"
+#include "gonio/sim/materials.h"
 
 namespace gonio::sim {
 
 // The object on the simulated turntable: a mesh (file or "sphere" / "torus"), its ground-truth
-// material — a name (materials.h) or four Lafortune numbers — its bounding sphere's radius,
-// centred over the turntable, the file's up axis and its turn about the turntable's axis.
+// material (material_config.h has the forms), its bounding sphere's radius, centred over the
+// turntable, the file's up axis and its turn about the turntable's axis.
 struct SceneConfig {
   std::string mesh = "sphere";
-  std::string material = "mixed";  // empty: `numbers` (materials.h names the rest)
-  std::vector<double> numbers;
-  std::uint64_t material_seed = 1;  // "patches": which patches
-  double radius = 0.1;              // metres
+  std::shared_ptr<const SceneMaterial> material = std::make_shared<const SceneMaterial>(SceneMaterial::named("mixed"));
+  double radius = 0.1;  // metres
   geometry::UpAxis up = geometry::UpAxis::z;
   double turn = 0.0;  // radians
   // Where the object's centre stands from the rig's centre, in the turntable's frame, metres.

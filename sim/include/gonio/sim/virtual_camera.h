@@ -23,13 +23,14 @@ struct SensorModel {
   double dark_current = 5.0;                   // electrons per second
   int bits = 12;                               // converter resolution: full well maps to 2^bits - 1 at gain 0 dB
   double black_level = 64;                     // counts added to every value (before clipping)
-  // Colour frames: the red, green and blue filters' share of the light a bare site collects.
-  // The scene is grey, so colours differ by these alone.
+  // Colour frames: the red, green and blue filters' share of the light a bare site collects
+  // (a grey scene's colours differ by these alone).
   std::array<double, 3> colour_filters{0.45, 1.0, 0.7};
   std::uint64_t seed = 1;
 };
 
-// Radiance (W m^-2 sr^-1) per pixel of a width x height image, row 0 at the top.
+// Radiance (W m^-2 sr^-1) per pixel of a width x height image, row 0 at the top: one value a
+// pixel (grey), or three (red, green, blue, interleaved).
 using RadianceSource = std::function<std::vector<float>(int width, int height)>;
 
 class VirtualCamera final : public drivers::Camera {

@@ -100,9 +100,13 @@ class Table {
     s << file_;
     const auto& src = at ? at->source() : t_.source();
     if (src.begin.line) s << ":" << src.begin.line;
-    s << ": " << (path_.empty() ? key : path_ + "." + key) << ": " << why;
+    s << ": " << path(key) << ": " << why;
     throw ConfigError(s.str());
   }
+
+  const std::string& file() const { return file_; }
+  // How messages name `key` of this table: "sim.scene.key".
+  std::string path(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
 
   const toml::node* find(const std::string& key) {
     used_.insert(key);
@@ -115,7 +119,7 @@ class Table {
     static const toml::table empty;
     const toml::node* n = find(key);
     if (n && !n->is_table()) fail(n, key, "must be a table");
-    return Table(n ? *n->as_table() : empty, path_.empty() ? key : path_ + "." + key, file_);
+    return Table(n ? *n->as_table() : empty, path(key), file_);
   }
   bool has(const std::string& key) const { return t_.contains(key); }
 
