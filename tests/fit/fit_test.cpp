@@ -172,6 +172,7 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   const auto samples = draw(truth, 60, 1, 5);
   FitOptions cost_only;
   cost_only.min_lobe_contrast = 0.0;
+  cost_only.min_brdf_contrast = 0.0;
   const SvbrdfFit split = fit_svbrdf(samples, 160, 1, cost_only);
   const SvbrdfFit one = fit_svbrdf(samples, 160, 1, {});
   std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(),
@@ -258,17 +259,38 @@ TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
     truth.rho.push_back({0.55, 0, 0});
     truth.lobe.push_back({-0.25, 0.25, 2.0});
   }
-  int split_without = 0, split_with = 0;
+  // Each guard alone keeps it one: the split's significance, and the whole BRDFs' contrast
+  // (the lobe, 0.06 / sr at its peak on a diffuse of 0.55, is near the noise wherever it is).
+  int split_without = 0, split_with = 0, split_brdf = 0, split_default = 0;
   for (std::uint64_t seed = 1; seed <= 8; ++seed) {
     const auto samples = draw(truth, 12, 1, seed);
-    FitOptions without;
+    FitOptions without, significance, brdf;
     without.split_significance = 0.0;
+    without.min_brdf_contrast = 0.0;
+    significance.min_brdf_contrast = 0.0;
+    brdf.split_significance = 0.0;
     split_without += fit_svbrdf(samples, 40, 1, without).clusters.size() > 1;
-    split_with += fit_svbrdf(samples, 40, 1, {}).clusters.size() > 1;
+    split_with += fit_svbrdf(samples, 40, 1, significance).clusters.size() > 1;
+    split_brdf += fit_svbrdf(samples, 40, 1, brdf).clusters.size() > 1;
+    split_default += fit_svbrdf(samples, 40, 1, {}).clusters.size() > 1;
   }
-  std::printf("split in %d of 8 draws without the significance, %d with\n", split_without, split_with);
+  std::printf("split in %d of 8 draws without either guard, %d with the significance, %d with the BRDFs' contrast\n",
+              split_without, split_with, split_brdf);
   EXPECT_GE(split_without, 1);
   EXPECT_EQ(split_with, 0);
+  EXPECT_EQ(split_brdf, 0);
+  EXPECT_EQ(split_default, 0);
+  // The contrast itself: 1 % apart is one material, paint against clay is not.
+  ClusterFit clay, near, paint;
+  clay.diffuse = {0.55};
+  clay.lobe = {-0.25, 0.25, 2.0};
+  near = clay;
+  near.diffuse = {0.555};
+  paint.diffuse = {0.2};
+  paint.lobe = {-1.0, 1.0, 60.0};
+  EXPECT_NEAR(brdf_contrast(clay, near), std::log(0.555 / 0.55) + 0.0, 1e-3);
+  EXPECT_GT(brdf_contrast(clay, paint), 0.5);
+  EXPECT_DOUBLE_EQ(brdf_contrast(clay, paint), brdf_contrast(paint, clay));
 }
 
 // Forward scattering: c_xy beyond c_z, so that the peak at 60 degrees is three times the one at
@@ -288,6 +310,46 @@ TEST(Fit, AnOffSpecularLobeIsFittedAsItsSamplesShowIt) {
   EXPECT_NEAR(b[3], 15.0, 1.5);
   EXPECT_LT(relative_brdf_error(fit, truth, 1), 0.02);
 }
+
+// Lobes that rise towards grazing (|c_xy| / c_z above 1, as measured materials' do), broad to
+// sharp, each scaled so its mirror peak at 65 degrees is 3 / sr: the fit finds their shape, in
+// one cluster, from the samples, not from a prior's.
+struct OffMirror {
+  double ratio, n;
+};
+class FitOffMirror : public ::testing::TestWithParam<OffMirror> {};
+
+TEST_P(FitOffMirror, TheLobeComesOutAsTheSamplesShowIt) {
+  const auto [ratio, n] = GetParam();
+  const double s65 = std::pow(std::sin(65 * std::numbers::pi / 180), 2);
+  const double cz = std::pow(3.0, 1.0 / n) / (ratio * s65 + 1 - s65);
+  Truth truth;
+  for (std::size_t i = 0; i < 100; ++i) {
+    truth.rho.push_back({0.3, 0, 0});
+    truth.lobe.push_back({-ratio * cz, cz, n});
+  }
+  FitOptions o;
+  o.mirror_prior = getenv("MP") ? atof(getenv("MP")) : 1.0;
+  const SvbrdfFit fit = fit_svbrdf(draw(truth, 60, 1, 11), 100, 1, o);
+  ASSERT_EQ(fit.fitted(), 100u);
+  const auto b = fit.beta(0);
+  std::printf("truth |c_xy| / c_z %.2f, N %.0f: fitted %.4f, N %.2f, %zu clusters\n", ratio, n, -b[1] / b[2], b[3],
+              fit.clusters.size());
+  EXPECT_EQ(fit.clusters.size(), 1u);
+  EXPECT_FALSE(fit.clusters[0].lost);
+  EXPECT_NEAR(-b[1] / b[2], ratio, 0.02 * ratio);
+  EXPECT_NEAR(b[3], n, 0.1 * n);
+  EXPECT_LT(relative_brdf_error(fit, truth, 1), 0.02);
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes, FitOffMirror,
+                         ::testing::Values(OffMirror{1.2, 5}, OffMirror{1.2, 10}, OffMirror{1.2, 40},
+                                           OffMirror{1.2, 80}, OffMirror{1.5, 5}, OffMirror{1.5, 10},
+                                           OffMirror{1.5, 40}, OffMirror{1.5, 80}),
+                         [](const auto& info) {
+                           return "ratio" + std::to_string(static_cast<int>(info.param.ratio * 10)) + "_N" +
+                                  std::to_string(static_cast<int>(info.param.n));
+                         });
 
 TEST(Fit, DegenerateDataGivesNoNaN) {
   // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one

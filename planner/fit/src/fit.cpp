@@ -28,6 +28,8 @@ std::string FitOptions::validate() const {
   if (!(split_gain >= 0 && split_gain < 1)) return "split_gain must lie in [0, 1)";
   if (!(min_lobe_contrast >= 0) || !std::isfinite(min_lobe_contrast))
     return "min_lobe_contrast must be a finite number >= 0";
+  if (!(min_brdf_contrast >= 0) || !std::isfinite(min_brdf_contrast))
+    return "min_brdf_contrast must be a finite number >= 0";
   if (!(split_significance >= 0) || !std::isfinite(split_significance))
     return "split_significance must be a finite number >= 0";
   if (!(max_exponent > 1) || !std::isfinite(max_exponent)) return "max_exponent must be > 1";
@@ -55,6 +57,33 @@ double lobe_contrast(const Lobe& a, const Lobe& b) {
     if (!(base_a > 1e-12) && !(base_b > 1e-12)) continue;  // both 0 there
     contrast =
         std::max(contrast, std::abs(a.n * std::log(std::max(1e-12, base_a)) - b.n * std::log(std::max(1e-12, base_b))));
+  }
+  return contrast;
+}
+
+double brdf_contrast(const ClusterFit& a, const ClusterFit& b) {
+  // Mirror directions from the normal to grazing, back-scatter, and across the plane of incidence.
+  static const auto probes = [] {
+    std::vector<std::pair<std::array<float, 3>, std::array<float, 3>>> p;
+    auto dir = [](double theta_deg, double phi_deg) {
+      const double t = theta_deg * std::numbers::pi / 180, f = phi_deg * std::numbers::pi / 180;
+      return std::array<float, 3>{float(std::sin(t) * std::cos(f)), float(std::sin(t) * std::sin(f)),
+                                  float(std::cos(t))};
+    };
+    for (double t : {0.0, 30.0, 60.0, 75.0}) p.push_back({dir(t, 0), dir(t, 180)});
+    for (double t : {30.0, 60.0}) p.push_back({dir(t, 0), dir(t, 0)});
+    p.push_back({dir(45, 0), dir(45, 90)});
+    return p;
+  }();
+  const std::size_t channels = std::min(a.diffuse.size(), b.diffuse.size());
+  double contrast = 0;
+  for (const auto& [wi, wo] : probes) {
+    const double la = lafortune_lobe(a.lobe, wi.data(), wo.data()), lb = lafortune_lobe(b.lobe, wi.data(), wo.data());
+    for (std::size_t c = 0; c < channels; ++c) {
+      const double fa = a.diffuse[c] + la, fb = b.diffuse[c] + lb;
+      if (!(fa > 0) || !(fb > 0)) return fa == fb ? contrast : std::numeric_limits<double>::infinity();
+      contrast = std::max(contrast, std::abs(std::log(fa / fb)));
+    }
   }
   return contrast;
 }
@@ -119,19 +148,27 @@ struct DiffuseLobeResidual {
   }
 };
 // The prior on a lobe's shape: its mirror peak as high at grazing angles as at the normal
-// (c_xy = -c_z), within a tenth, weighted as `weight` samples. The ratio of the two is
-// (|c_xy| / c_z)^N, about e^(N (|c_xy| / c_z - 1)): the prior decides only what the samples
-// leave open, the lobe at angles no view measured, which a sharp lobe would otherwise take to
-// any height from a small excess of c_xy.
+// (c_xy = -c_z), within a tenth. The ratio of the two is (|c_xy| / c_z)^N, about
+// e^(N (|c_xy| / c_z - 1)): the residual is that exponent in tenths. It decides only what the
+// samples leave open, the lobe at angles no view measured, which a sharp lobe would otherwise
+// take to any height from a small excess of c_xy. Its loss (prior_loss) is Cauchy's: a lobe the
+// samples show far from the mirror shape (a Fresnel rise of e^30) costs some eighty samples'
+// worth, not the ninety thousand of a quadratic, which held such lobes to the mirror shape.
 struct MirrorPrior {
-  double weight;
   template <typename T>
   bool operator()(const T* lobe, T* r) const {
     using std::abs;
-    r[0] = sqrt(T(weight)) * lobe[2] * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
+    r[0] = lobe[2] * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
     return true;
   }
 };
+// The prior holds a lobe quadratically within e^(+-0.3) of the mirror shape (3 tenths), and by
+// a logarithm beyond.
+constexpr double kPriorReach = 3.0;
+// Weighted as `weight` samples near the mirror shape, a logarithm of the residual beyond it.
+ceres::ScaledLoss prior_loss(double weight) {
+  return ceres::ScaledLoss(new ceres::CauchyLoss(kPriorReach), weight, ceres::TAKE_OWNERSHIP);
+}
 
 // value ~ offset + scale * lobe: the lobe alone, each texel's diffuse and weight held.
 struct LobeResidual {
@@ -285,6 +322,7 @@ class Fitter {
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem p(po);
     ceres::HuberLoss loss(o_.huber);
+    ceres::ScaledLoss prior = prior_loss(o_.mirror_prior);
     double lobe[3] = {c.lobe.c_xy, c.lobe.c_z, c.lobe.n};
     c.diffuse.resize(channels_);
     for (std::size_t k : picked)
@@ -294,8 +332,7 @@ class Fitter {
                            &loss, &c.diffuse[ch], lobe);
     if (picked.empty()) return 0;
     if (o_.mirror_prior > 0)
-      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr,
-                         lobe);
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior), &prior, lobe);
     for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
@@ -319,6 +356,7 @@ class Fitter {
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem p(po);
     ceres::HuberLoss loss(o_.huber);
+    ceres::ScaledLoss prior = prior_loss(o_.mirror_prior);
     double lobe[3] = {l.c_xy, l.c_z, l.n};
     const auto picked = cluster_samples(texels);
     std::size_t added = 0;
@@ -337,33 +375,116 @@ class Fitter {
     }
     if (added < 3) return;
     if (o_.mirror_prior > 0)
-      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior{o_.mirror_prior}), nullptr,
-                         lobe);
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior), &prior, lobe);
     bound_lobe(p, lobe);
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options(), &p, &summary);
     l = {lobe[0], lobe[1], lobe[2]};
   }
 
-  // A cluster fitted to its texels (sorted): diffuse and lobe, then each texel's own diffuse
-  // and weight, the lobe again against those, the weights normalised to a median of 1.
-  double fit_cluster(const std::vector<std::size_t>& texels, ClusterFit& c, bool cold) const {
-    if (cold) {
-      // Several starting exponents: a sharp highlight is out of reach of a broad start.
-      ClusterFit best;
-      double best_cost = std::numeric_limits<double>::infinity();
-      for (double n : {3.0, 15.0, 60.0, 200.0}) {
-        ClusterFit trial = c;
-        trial.lobe = {-1.0, 1.0, n};
-        const double cost = fit_diffuse_lobe(texels, trial);
-        if (cost < best_cost) {
-          best_cost = cost;
-          best = trial;
+  // The lobe of shape (|c_xy| / c_z, n) scaled to the samples, each channel's diffuse with it,
+  // by linear least squares (the scale c_z^n and the diffuse enter linearly): its cost.
+  double shape_cost(const std::vector<std::size_t>& picked, double ratio, double n, ClusterFit& c) const {
+    const int C = channels_;
+    Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d b = Eigen::Vector4d::Zero();
+    for (std::size_t k : picked) {
+      const Sample& s = samples_[k];
+      const double u = -ratio * (s.wi[0] * s.wo[0] + s.wi[1] * s.wo[1]) + s.wi[2] * s.wo[2];
+      const double g = u > 0 ? std::pow(u, n) : 0.0;
+      for (int ch = 0; ch < C; ++ch) {
+        const double sg = sigma(s.value[ch]), a = s.weight / (sg * sg);
+        A(ch, ch) += a;
+        A(ch, C) += a * g;
+        A(C, C) += a * g * g;
+        b[ch] += a * s.value[ch];
+        b[C] += a * g * s.value[ch];
+      }
+    }
+    for (int ch = 0; ch < C; ++ch) A(C, ch) = A(ch, C);
+    const int m = C + 1;
+    Eigen::VectorXd x = A.topLeftCorner(m, m).ldlt().solve(b.head(m));
+    if (!x.allFinite() || x[C] <= 0) {  // no lobe of this shape: the diffuse alone
+      x.setZero();
+      for (int ch = 0; ch < C; ++ch) x[ch] = A(ch, ch) > 0 ? b[ch] / A(ch, ch) : 0.0;
+    }
+    for (int ch = 0; ch < C; ++ch) x[ch] = std::max(0.0, x[ch]);
+    const double cz = std::clamp(x[C] > 0 ? std::pow(x[C], 1.0 / n) : 1e-3, 1e-3, 10.0 / ratio);
+    c.diffuse.assign(x.data(), x.data() + C);
+    c.lobe = {-ratio * cz, cz, n};
+    double cost = 0;
+    for (std::size_t k : picked) {
+      const Sample& s = samples_[k];
+      const double l = lafortune_lobe(c.lobe, s.wi, s.wo);
+      for (int ch = 0; ch < C; ++ch) {
+        const double r = (c.diffuse[ch] + l - s.value[ch]) / sigma(s.value[ch]);
+        cost += s.weight * r * r;
+      }
+    }
+    return cost;
+  }
+
+  // A lobe the fit lost: N at a bound, or nowhere above the noise, while the samples hold a
+  // highlight (values far above the cluster's diffuse).
+  bool lost_highlight(const std::vector<std::size_t>& texels, const ClusterFit& c) const {
+    const auto picked = cluster_samples(texels);
+    std::size_t bright = 0, shown = 0;
+    for (std::size_t k : picked) {
+      const Sample& s = samples_[k];
+      const double l = lafortune_lobe(c.lobe, s.wi, s.wo);
+      for (int ch = 0; ch < channels_; ++ch) {
+        const double excess = s.value[ch] - c.diffuse[ch];
+        if (excess > 5 * sigma(s.value[ch])) {
+          ++bright;
+          shown += l > 0.5 * excess;
         }
       }
-      c = best;
+    }
+    const bool at_bound = c.lobe.n >= 0.999 * o_.max_exponent || c.lobe.n <= 1.001;
+    return bright >= std::max<std::size_t>(10, picked.size() / 200) && (at_bound || shown * 4 < bright);
+  }
+
+  // From lobe shapes broad to sharp, each as a mirror lobe and rising towards grazing
+  // (|c_xy| / c_z above 1, as Fresnel makes real lobes), each scaled to the samples: the three
+  // that fit best refined by Ceres, the best kept.
+  void fit_cold(const std::vector<std::size_t>& texels, ClusterFit& c) const {
+    static constexpr double kExponents[] = {2, 5, 12, 30, 80, 200};
+    static constexpr double kRatios[] = {1.0, 1.25, 1.5};
+    const auto picked = cluster_samples(texels);
+    std::vector<std::pair<double, ClusterFit>> shapes;
+    for (double n : kExponents)
+      for (double r : kRatios) {
+        ClusterFit trial = c;
+        const double cost = shape_cost(picked, r, std::min(n, o_.max_exponent), trial);
+        shapes.emplace_back(cost, trial);
+      }
+    std::stable_sort(shapes.begin(), shapes.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    double best_cost = std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < std::min<std::size_t>(3, shapes.size()); ++k) {
+      ClusterFit trial = shapes[k].second;
+      const Lobe start = trial.lobe;
+      const double cost = fit_diffuse_lobe(texels, trial);
+      if (cost < best_cost) {
+        best_cost = cost;
+        c = trial;
+        c.start = start;
+      }
+    }
+  }
+
+  // A cluster fitted to its texels (sorted): diffuse and lobe (cold: from the shapes of
+  // fit_cold; else from its lobe, and cold too where that lost the highlight), then each texel's
+  // own diffuse and weight, the lobe again against those, the weights normalised to a median of 1.
+  double fit_cluster(const std::vector<std::size_t>& texels, ClusterFit& c, bool cold) const {
+    if (cold) {
+      fit_cold(texels, c);
     } else {
-      fit_diffuse_lobe(texels, c);
+      const double warm_cost = fit_diffuse_lobe(texels, c);
+      if (lost_highlight(texels, c)) {
+        ClusterFit fresh = c;
+        fit_cold(texels, fresh);
+        if (fit_diffuse_lobe(texels, fresh) < warm_cost) c = fresh;
+      }
     }
     std::vector<std::vector<double>> rho(texels.size());
     std::vector<double> t(texels.size());
@@ -384,6 +505,7 @@ class Fitter {
     c.cost = 0;
     for (std::size_t j = 0; j < texels.size(); ++j) c.cost += texel_fit(texels[j], c.lobe, rho[j], t[j]);
     c.texels = texels.size();
+    c.lost = lost_highlight(texels, c);
     return c.cost;
   }
 
@@ -609,8 +731,7 @@ class Clustering {
         const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
         return d.dot((sa + sb).ldlt().solve(d)) >= o_.split_significance * o_.split_significance;
       };
-      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast ||
-          !significant()) {
+      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || one_material(a, b) || !significant()) {
         final_[static_cast<std::size_t>(worst)] = true;
         continue;
       }
@@ -655,8 +776,7 @@ class Clustering {
       for (std::size_t a = 0; a < n; ++a)
         for (std::size_t b = 0; b < n; ++b) {
           if (a == b) continue;
-          const bool distinct = !alike(clusters_[a].diffuse, clusters_[b].diffuse) ||
-                                !(lobe_contrast(clusters_[a].lobe, clusters_[b].lobe) < o_.min_lobe_contrast);
+          const bool distinct = !one_material(clusters_[a], clusters_[b]);
           // Were each cluster's cost quadratic about its lobe, one lobe for both would cost at
           // least e f / (e + f) more than the two apart: distinct pairs beyond twice the
           // merge's margin are not refitted.
@@ -728,6 +848,13 @@ class Clustering {
     for (int c = 0; c < channels_; ++c)
       if (std::abs(a[c] - b[c]) > o_.colour_tolerance * std::max(a[c], b[c]) + 10 * o_.absolute_noise) return false;
     return true;
+  }
+
+  // Two clusters the fit cannot tell apart: colours alike, and lobes alike or the whole BRDFs
+  // (a weak lobe on a bright diffuse, whose shape no sample pins down).
+  bool one_material(const ClusterFit& a, const ClusterFit& b) const {
+    return alike(a.diffuse, b.diffuse) &&
+           (lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast || brdf_contrast(a, b) < o_.min_brdf_contrast);
   }
 
   std::vector<std::size_t> members(int k) const {

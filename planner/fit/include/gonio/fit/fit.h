@@ -37,6 +37,10 @@ struct FitOptions {
   // and two such clusters of like colour merge. The split's cost test alone keeps splits that
   // fit the lookups' systematic errors, region by region, once samples are many.
   double min_lobe_contrast = 0.15;
+  // Clusters of alike colour whose whole BRDFs (diffuse and lobe, brdf_contrast) differ by less
+  // than this are one material too, whatever their lobes: a weak lobe on a bright diffuse is
+  // fitted to many shapes that the samples cannot tell apart.
+  double min_brdf_contrast = 0.03;
   // A split's two lobes must differ by this many standard deviations of their estimates
   // (Mahalanobis, ceres::Covariance; 0: not asked): a weak lobe on few texels is not split by
   // noise.
@@ -68,6 +72,10 @@ struct ClusterFit {
   Lobe lobe;
   std::size_t texels = 0;
   double cost = 0.0;  // of its texels, each with its own diffuse and weight
+  Lobe start;         // the shape its last cold fit began from
+  // The samples hold a highlight the lobe does not show (N at a bound, or the lobe below half
+  // the excess at most bright samples): a failed fit, not a material.
+  bool lost = false;
 };
 
 struct SvbrdfFit {
@@ -106,5 +114,10 @@ double lafortune_lobe(const Lobe& lobe, const float wi[3], const float wo[3]);
 // incidence 0, 30 and 60 degrees, and of their exponents (a width); infinite where one lobe is 0
 // and the other not.
 double lobe_contrast(const Lobe& a, const Lobe& b);
+
+// How far apart two clusters' BRDFs (diffuse and lobe) look: the largest |ln| ratio over the
+// channels, in the mirror direction from the normal to 75 degrees, back-scatter at 30 and 60
+// degrees and across the plane of incidence at 45; infinite where one is 0 and the other not.
+double brdf_contrast(const ClusterFit& a, const ClusterFit& b);
 
 }  // namespace gonio::fit
