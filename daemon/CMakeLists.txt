@@ -2,6 +2,7 @@
 add_subdirectory(rig)
 add_subdirectory(daemon)
 add_subdirectory(api)
+add_subdirectory(bench)
 
 # gonio: the offline command-line tool (planning, replay, the one-pixel object).
 add_executable(gonio
@@ -9,8 +10,10 @@ add_executable(gonio
   cli/commands.cpp
   cli/capture_command.cpp
   cli/rig_command.cpp
+  cli/bench_command.cpp
 )
-target_link_libraries(gonio PRIVATE gonio::daemon gonio::gpu gonio::sim CLI11::CLI11)
+target_link_libraries(gonio PRIVATE gonio::daemon gonio::gpu gonio::sim gonio::bench CLI11::CLI11)
+target_compile_definitions(gonio PRIVATE GONIO_DEFAULT_SIM_RIG="${PROJECT_SOURCE_DIR}/config/sim.toml")
 gonio_target_warnings(gonio)
 install(TARGETS gonio RUNTIME DESTINATION bin)
 

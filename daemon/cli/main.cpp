@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <numbers>
 
+#include "bench_command.h"
 #include "commands.h"
 
 namespace {
@@ -156,6 +157,29 @@ int main(int argc, char** argv) {
   fit_cmd->add_option("--max-clusters", fit.options.fit.max_clusters, "materials the fit may tell apart")
       ->capture_default_str();
 
+  gonio::cli::BenchCommand bench;
+  bench.options.rig_file = GONIO_DEFAULT_SIM_RIG;
+  auto* bench_cmd = app.add_subcommand(
+      "bench", "simulated scans of materials, fitted and re-rendered at held-out views against the truth");
+  bench_cmd->add_option("--mesh", bench.options.mesh, "sphere, torus or a mesh file")->capture_default_str();
+  add_choice(bench_cmd, "--up", bench.options.up, "the mesh file's up axis: z or y");
+  bench_cmd
+      ->add_option("--material", bench.options.materials,
+                   "a bundled name, rho_d,c_xy,c_z,N, or a TOML file holding a material table (repeatable)")
+      ->required();
+  bench_cmd->add_option("--strategy", bench.strategies, "planner, uniform, random, front (comma-separated)")
+      ->capture_default_str();
+  bench_cmd->add_option("--views", bench.views, "view counts (comma-separated)")->capture_default_str();
+  bench_cmd->add_option("--seeds", bench.seeds, "scan seeds (comma-separated)")->capture_default_str();
+  bench_cmd->add_option("--held-out", bench.options.held_out, "held-out (camera, light) pairs")->capture_default_str();
+  bench_cmd->add_option("--atlas", bench.options.atlas, "reconstruction atlas, texels per side")->capture_default_str();
+  bench_cmd->add_option("--jobs", bench.options.jobs, "cells at once")->capture_default_str();
+  bench_cmd->add_option("--time-scale", bench.options.time_scale, "the simulated rig's seconds per second")
+      ->capture_default_str();
+  bench_cmd->add_flag("--keep", bench.options.keep_scans, "keep each cell's scan and fit under OUT/cells/");
+  bench_cmd->add_option("--rig", bench.options.rig_file, "the simulated rig's file")->capture_default_str();
+  bench_cmd->add_option("--out", bench.options.out, "the folder for bench.json and bench.png")->required();
+
   gonio::cli::RigCommand rig;
   auto* rig_cmd = app.add_subcommand("rig", "bring-up and manual control of the gantry");
   rig_cmd->add_option("--config", rig.config, "rig configuration (TOML)")->capture_default_str();
@@ -252,6 +276,7 @@ int main(int argc, char** argv) {
     if (*render_cmd) return gonio::cli::run_render(render);
     if (*rig_cmd) return gonio::cli::run_rig(rig);
     if (*fit_cmd) return gonio::cli::run_fit(fit);
+    if (*bench_cmd) return gonio::cli::run_bench(bench);
   } catch (const std::exception& e) {
     std::cerr << "gonio: error: " << e.what() << "\n";
     return 1;

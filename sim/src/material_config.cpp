@@ -151,11 +151,9 @@ std::shared_ptr<const Brdf> read_brdf(Table& t, const toml::node& n, const std::
   return brdf;
 }
 
-}  // namespace
-
-std::shared_ptr<const SceneMaterial> read_material(Table& t, const std::string& key, std::uint64_t seed) {
-  const toml::node* n = t.find(key);
-  if (!n) return std::make_shared<const SceneMaterial>(SceneMaterial::named("mixed", seed));
+// The material `n`, the value of `key` of `t` (for messages).
+std::shared_ptr<const SceneMaterial> read_material_node(Table& t, const toml::node* n, const std::string& key,
+                                                        std::uint64_t seed) {
   if (n->is_string()) {
     const std::string name = *n->value<std::string>();
     if (name == "mixed" || name == "patches")
@@ -197,6 +195,13 @@ std::shared_ptr<const SceneMaterial> read_material(Table& t, const std::string& 
   }
   return std::make_shared<const SceneMaterial>(SceneMaterial::uniform(std::move(brdf), description));
 }
+}  // namespace
+
+std::shared_ptr<const SceneMaterial> read_material(Table& t, const std::string& key, std::uint64_t seed) {
+  const toml::node* n = t.find(key);
+  if (!n) return std::make_shared<const SceneMaterial>(SceneMaterial::named("mixed", seed));
+  return read_material_node(t, n, key, seed);
+}
 
 std::shared_ptr<const SceneMaterial> material_from_spec(const std::string& spec, std::uint64_t seed) {
   // Four numbers, comma-separated.
@@ -226,13 +231,9 @@ std::shared_ptr<const SceneMaterial> material_from_spec(const std::string& spec,
   std::error_code ec;
   if (std::filesystem::is_regular_file(spec, ec)) {
     const toml::table root = base::config::parse(base::config::read_file(spec, "material file"), spec);
-    // The file's top-level table is the material: read it as the value of one key.
-    toml::table holder;
-    holder.insert("material", root);
-    Table t(holder, "", spec);
-    auto m = read_material(t, "material", seed);
-    t.no_unknown_keys();
-    return m;
+    // The file's top-level table is the material, named "material" in messages.
+    Table file(root, "", spec);
+    return read_material_node(file, &root, "material", seed);
   }
   toml::table holder;
   holder.insert("material", spec);

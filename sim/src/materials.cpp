@@ -84,6 +84,13 @@ SceneMaterial SceneMaterial::named(const std::string& name, std::uint64_t seed) 
   throw std::invalid_argument("no material '" + name + "' (clay, paint, metal, mixed, patches, or four numbers)");
 }
 
+void surface_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t, Eigen::Vector3d& b) {
+  t = Eigen::Vector3d::UnitZ().cross(n);
+  if (t.squaredNorm() < 1e-12) t = n.cross(Eigen::Vector3d::UnitX()).cross(n);
+  t.normalize();
+  b = n.cross(t);
+}
+
 std::shared_ptr<const LafortuneBrdf> one_lobe_material(const std::vector<double>& v) {
   if (v.size() != 4) throw std::invalid_argument("a material takes rho_d, c_xy, c_z, N");
   auto refuse = [](const std::string& what, double x, const std::string& rule) {

@@ -134,6 +134,11 @@ Rgb MicrofacetBrdf::value(const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) 
   return f;
 }
 
+std::optional<Rgb> MicrofacetBrdf::diffuse_term() const {
+  if (m_.base == Microfacet::Base::oren_nayar && m_.sigma > 0) return std::nullopt;
+  return Rgb{m_.albedo[0] / kPi, m_.albedo[1] / kPi, m_.albedo[2] / kPi};
+}
+
 bool MicrofacetBrdf::coloured() const {
   return !grey(m_.albedo) || (m_.conductor && (!grey(m_.eta) || !grey(m_.k)));
 }

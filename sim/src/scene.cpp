@@ -13,17 +13,6 @@ struct Scene::Impl {
   std::unique_ptr<gpu::Renderer> renderer;
 };
 
-namespace {
-// The surface's tangent frame at a normal: the tangent along the lines of latitude about the
-// object's up axis (z), so an anisotropic truth's grain runs round the turntable's axis.
-void tangent_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t, Eigen::Vector3d& b) {
-  t = Eigen::Vector3d::UnitZ().cross(n);
-  if (t.squaredNorm() < 1e-12) t = n.cross(Eigen::Vector3d::UnitX()).cross(n);  // at a pole
-  t.normalize();
-  b = n.cross(t);
-}
-}  // namespace
-
 Scene::Scene(const SimConfig& sim) : impl_(std::make_unique<Impl>()) {
   impl_->sim = sim;
   const SceneConfig& scene = sim.scene;
@@ -70,7 +59,7 @@ std::vector<float> Scene::radiance(const drivers::RigPose& pose, double lamp, in
     const double cos_i = wi.dot(normal);
     if (cos_i <= 0) continue;
     Eigen::Vector3d t, b;
-    tangent_frame(normal, t, b);
+    surface_frame(normal, t, b);
     const Rgb f = material.at(p).value({wi.dot(t), wi.dot(b), cos_i}, {wo.dot(t), wo.dot(b), wo.dot(normal)});
     const double e = intensity * cos_i / r2;
     if (ch == 1)

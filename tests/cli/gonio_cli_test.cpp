@@ -1,9 +1,11 @@
 // The `gonio` tool as a user runs it: a real process, real files, exit codes and messages.
 
 #include <sys/wait.h>
+#include <unistd.h>
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <string>
 
@@ -252,6 +254,62 @@ TEST(GonioCli, ParsesCommandLineNumbersStrictly) {
   expect_refused(cmd + "+-3,0,3", "--camera: '+-3' is not a finite number: a sign must be followed by digits");
   expect_refused(cmd + "'3 ,0,3'", "--camera: '3 ' is not a finite number: it has spaces around it");
   expect_refused(cmd + "3m,0,3", "--camera: '3m' is not a finite number: 'm' follows the number 3");
+}
+
+// gonio bench: a grid it cannot run is refused naming the flag, the file or the key.
+TEST(GonioCli, BenchRefusesAGridItCannotRun) {
+  const std::string out = " --out " + (std::filesystem::temp_directory_path() / "bench-refused").string();
+  expect_refused("bench --material clay --strategy best" + out,
+                 "--strategy must be planner, random, uniform, front or views, not 'best'");
+  expect_refused("bench --material clay --strategy views" + out, "--strategy: 'views' replays a list");
+  expect_refused("bench --material clay --views 0" + out, "--views: 0 is out of range [1, 200]");
+  expect_refused("bench --material clay --views 12.5" + out, "--views: 12.500000 is not a whole number");
+  expect_refused("bench --material velvet" + out, "material: 'velvet' is not clay, paint, metal");
+  expect_refused("bench --material 0.3,-1,1" + out, "material '0.3,-1,1': a material takes rho_d, c_xy, c_z, N");
+  const std::string bad = write_temp("bad-material.toml", "model = \"ggx\"\nroughness = 0.2\nshine = 1\n").string();
+  expect_refused("bench --material " + bad + out, bad + ":3: material.shine: unknown key");
+  const std::string merl = write_temp("short.toml", "model = \"merl\"\nfile = \"short.binary\"\n").string();
+  write_temp("short.binary", "not a table");
+  expect_refused("bench --material " + merl + out, "material.file: MERL file '");
+}
+
+// A grid of two materials (one off the fit's prior shape) and two strategies, end to end: every
+// cell in bench.json, the table on stdout, the plot, and the same figures for the same seeds.
+TEST(GonioCli, BenchMeasuresHeldOutErrorAgainstTheFloor) {
+  const auto dir = std::filesystem::temp_directory_path() / ("bench-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const std::string grid =
+      "bench --material clay --material 0.3,-1.08,0.9,10 --strategy planner,uniform --views 12 --held-out 6 --atlas 64 "
+      "--jobs 2 --out ";
+  const Result r = gonio(grid + (dir / "a").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "material ")) << r.out;
+  EXPECT_EQ(lines(r.out), 1 + 4 + 1) << r.out;  // the header, a row per material and strategy, where it wrote
+  EXPECT_TRUE(Contains(r.err, "4/4 cells")) << r.err;
+  const json a = read_json(dir / "a" / "bench.json");
+  ASSERT_EQ(a.at("cells").size(), 4u);
+  EXPECT_EQ(a.at("held_out").size(), 6u);
+  for (const auto& c : a.at("cells")) {
+    EXPECT_FALSE(c.contains("failure")) << c;
+    EXPECT_EQ(c.at("clusters"), 1) << c;  // each material is homogeneous
+    EXPECT_GT(c.at("pixels").get<double>(), 10000) << c;
+    EXPECT_LT(c.at("error_fitted").get<double>(), 0.02) << c;
+    EXPECT_LT(c.at("floor_fitted").get<double>(), 0.005) << c;  // both are the fit's own model
+    EXPECT_LT(c.at("rho").at("median").get<double>(), 0.02) << c;
+    for (const auto& m : c.at("mirror")) EXPECT_LT(std::abs(m.at("error").get<double>()), 0.05) << c;
+  }
+  std::ifstream png(dir / "a" / "bench.png", std::ios::binary);
+  char head[8] = {};
+  png.read(head, 8);
+  EXPECT_EQ(std::string(head + 1, 3), "PNG");
+  // The same seeds, the same figures (but the seconds).
+  ASSERT_EQ(gonio(grid + (dir / "b").string()).code, 0);
+  const json b = read_json(dir / "b" / "bench.json");
+  EXPECT_EQ(a.at("held_out"), b.at("held_out"));
+  for (std::size_t k = 0; k < 4; ++k)
+    for (const char* key : {"error_all", "error_fitted", "floor_all", "floor_fitted", "fitted_share", "mirror"})
+      EXPECT_EQ(a.at("cells")[k].at(key), b.at("cells")[k].at(key)) << key << " of cell " << k;
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -27,6 +27,11 @@ struct Material {
 // (|c_xy| = c_z): the truths the fit does not assume are the other forms below.
 const std::vector<Material>& bundled_materials();
 
+// The tangent frame a truth is evaluated in at a unit normal (object frame): the tangent along
+// the lines of latitude about the object's up axis (z), so an anisotropic truth's grain runs
+// round the turntable's axis; at the poles, along x.
+void surface_frame(const Eigen::Vector3d& normal, Eigen::Vector3d& tangent, Eigen::Vector3d& bitangent);
+
 // The fit's own model from four numbers (rho_d, c_xy, c_z, N), each checked: rho_d in [0, 1]
 // (a diffuse part that reflects no more than it receives), c_z >= 0 (a lobe not negative towards
 // the normal), N in (0, 10000]. Throws std::invalid_argument naming the one out of range.

@@ -29,6 +29,9 @@ class Brdf {
   // (rho_d, c_xy, c_z, N) where this BRDF is exactly the fit's own model, one grey isotropic
   // Lafortune lobe: the form a parameter map can hold.
   virtual std::optional<std::array<double, 4>> one_lobe() const { return std::nullopt; }
+  // The constant part of f per channel (1/sr), where the model has one: what a fit's rho_d is
+  // compared with.
+  virtual std::optional<Rgb> diffuse_term() const { return std::nullopt; }
 };
 
 // One lobe of the general Lafortune model, per channel c:
@@ -51,6 +54,7 @@ class LafortuneBrdf final : public Brdf {
   Rgb value(const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const override;
   bool coloured() const override;
   std::optional<std::array<double, 4>> one_lobe() const override;
+  std::optional<Rgb> diffuse_term() const override { return diffuse_; }
   const Rgb& diffuse() const { return diffuse_; }
   const std::vector<LafortuneLobe>& lobes() const { return lobes_; }
 
@@ -90,6 +94,8 @@ class MicrofacetBrdf final : public Brdf {
   explicit MicrofacetBrdf(const Microfacet& m);
   Rgb value(const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const override;
   bool coloured() const override;
+  // Lambert's albedo / pi (Oren-Nayar's base varies with the directions: none).
+  std::optional<Rgb> diffuse_term() const override;
   const Microfacet& parameters() const { return m_; }
 
  private:
