@@ -109,6 +109,9 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   EXPECT_EQ(r.add_views(), 0) << "every view was sampled as it was committed";
   EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
   const fit::SvbrdfFit& fit = r.refit();
+  for (const auto& k : fit.clusters)
+    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.2f%s\n", k.texels, k.diffuse[0],
+                k.lobe.c_xy, k.lobe.c_z, k.lobe.n, k.lost ? " (lost its highlight)" : "");
   const gp::PreparedObject& obj = r.object();
   for (const char* file :
        {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
@@ -133,7 +136,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   const sim::SceneMaterial truth = sim::SceneMaterial::named(material);
   std::vector<double> rho_err;
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
-    if (!fit.is_fitted(i)) continue;
+    if (!fit.fitted_alone(i)) continue;
     const double want = (*truth.at(obj.atlas.texels[i].position).one_lobe())[0];
     rho_err.push_back(std::abs(fit.rho(i, 0) / want - 1));
   }
@@ -170,7 +173,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4 +
                 3] = 1.0f,
                 fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4] =
-                    fit.is_fitted(i) ? 1.0f : 0.0f;
+                    fit.fitted_alone(i) ? 1.0f : 0.0f;
   // The truth's parameters in the fit's own atlas re-render what a perfect fit at this
   // resolution would: the comparison's floor.
   const std::vector<float> truth_maps = sim::parameter_map(obj.atlas, truth);

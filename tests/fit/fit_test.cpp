@@ -351,6 +351,45 @@ INSTANTIATE_TEST_SUITE_P(Shapes, FitOffMirror,
                                   std::to_string(static_cast<int>(info.param.n));
                          });
 
+// Texels seen once or twice, among texels seen often, of the same two materials: each takes the
+// cluster its samples and colour fit best, and its diffuse colour from its own samples under that
+// cluster's lobe; said apart from the texels fitted alone, in `how`. Off, they stay unfitted.
+TEST(Fit, TexelsWithFewSamplesAreFittedThroughTheirCluster) {
+  const Truth truth = two_materials(240);
+  std::vector<Sample> samples = draw(truth, 40, 3, 3);
+  // Texels 0-19 and 120-139 keep 1 or 2 of their samples, away from their highlight (where the
+  // lobe is a tenth of the diffuse at most). On the highlight one sample cannot tell the diffuse
+  // from the lobe's error: a 3 % error in paint's peak is a third of its blue diffuse.
+  std::vector<int> kept(240, 0);
+  std::erase_if(samples, [&](const Sample& s) {
+    const bool sparse = s.texel < 20 || (s.texel >= 120 && s.texel < 140);
+    if (!sparse) return false;
+    if (lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo) > 0.1 * truth.rho[s.texel][2]) return true;
+    return ++kept[s.texel] > static_cast<int>(1 + s.texel % 2);
+  });
+  const SvbrdfFit fit = fit_svbrdf(samples, 240, 3, {});
+  ASSERT_EQ(fit.clusters.size(), 2u);
+  EXPECT_EQ(fit.fitted(), 240u);
+  EXPECT_EQ(fit.fitted_alone(), 200u);
+  double worst = 0;
+  for (std::size_t i = 0; i < 240; ++i) {
+    const bool sparse = i < 20 || (i >= 120 && i < 140);
+    EXPECT_EQ(fit.how[i], sparse ? TexelFit::cluster : TexelFit::own) << i;
+    if (!sparse) continue;
+    EXPECT_EQ(fit.cluster[i], fit.cluster[i < 120 ? 60 : 180]) << "texel " << i << " in its material's cluster";
+    EXPECT_EQ(fit.scale[i], 1.0f);
+    for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(fit.rho(i, c) / truth.rho[i][c] - 1));
+  }
+  std::printf("diffuse of texels seen once or twice: worst %.2f %% off\n", 100 * worst);
+  EXPECT_LT(worst, 0.05);  // 1 % noise on one or two samples, and the lobe where they saw it
+
+  FitOptions alone;
+  alone.through_clusters = false;
+  const SvbrdfFit without = fit_svbrdf(samples, 240, 3, alone);
+  EXPECT_EQ(without.fitted(), 200u);
+  EXPECT_EQ(without.how[0], TexelFit::none);
+}
+
 TEST(Fit, DegenerateDataGivesNoNaN) {
   // Every sample far from any highlight (base <= 0: the lobe and its derivatives vanish), one
   // texel with too few samples, one cluster of identical samples.

@@ -274,7 +274,7 @@ class Bench {
     std::vector<float> fitted_mask(static_cast<std::size_t>(A) * A * 4, 0.0f);
     for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i)
       fitted_mask[(static_cast<std::size_t>(obj.atlas.texels[i].y) * A + obj.atlas.texels[i].x) * 4] =
-          f.is_fitted(i) ? 1.0f : 0.0f;
+          f.fitted_alone(i) ? 1.0f : 0.0f;
     struct Sums {
       double se = 0, se_floor = 0, sum = 0;
       std::size_t n = 0;
@@ -309,7 +309,8 @@ class Bench {
     cell.error_fitted = relative(fitted.se, fitted);
     cell.floor_fitted = relative(fitted.se_floor, fitted);
     cell.pixels = all.n;
-    cell.fitted_share = static_cast<double>(f.fitted()) / std::max<std::size_t>(1, f.texels());
+    cell.fitted_share = static_cast<double>(f.fitted_alone()) / std::max<std::size_t>(1, f.texels());
+    cell.through_share = static_cast<double>(f.fitted() - f.fitted_alone()) / std::max<std::size_t>(1, f.texels());
     cell.clusters = f.clusters.size();
     std::size_t largest = 0;
     for (std::size_t k = 0; k < f.clusters.size(); ++k)
@@ -321,7 +322,7 @@ class Bench {
     std::vector<std::vector<double>> mirror_fit(std::size(kMirrorDegrees)), mirror_truth(std::size(kMirrorDegrees)),
         mirror_err(std::size(kMirrorDegrees));
     for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
-      if (!f.is_fitted(i)) continue;
+      if (!f.fitted_alone(i)) continue;
       const sim::Brdf& b = truth.material->at(obj.atlas.texels[i].position);
       double fit_rho = 0;
       for (int c = 0; c < ch; ++c) fit_rho += f.rho(i, c) / ch;

@@ -286,8 +286,9 @@ const fit::SvbrdfFit& Reconstruction::refit() {
                                         m.fit ? &*m.fit : nullptr);
   m.fit = std::move(next);
   m.write_results();
-  m.log->info("fitted {} of {} texels to {} clusters from {} samples in {:.2f} s", m.fit->fitted(),
-              m.object.atlas.texels.size(), m.fit->clusters.size(), m.samples.samples.size(),
+  m.log->info("fitted {} of {} texels ({} through their clusters) to {} clusters from {} samples in {:.2f} s",
+              m.fit->fitted(), m.object.atlas.texels.size(), m.fit->fitted() - m.fit->fitted_alone(),
+              m.fit->clusters.size(), m.samples.samples.size(),
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
   return *m.fit;
 }

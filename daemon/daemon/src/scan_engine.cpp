@@ -99,6 +99,9 @@ class Feedback {
     // The planner needs the material roughly and soon: fewer clusters and one reassignment.
     o.fit.max_clusters = 3;
     o.fit.rounds = 1;
+    // Only texels fitted on their own count as known: a texel seen once or twice stays at the
+    // prior, so the views go on to measure it rather than plan around a guess.
+    o.fit.through_clusters = false;
     try {
       fit_ = std::make_unique<Reconstruction>(spec, scan_dir, o);
       const auto& mine = fit_->object().atlas.texels;

@@ -92,6 +92,10 @@ std::size_t SvbrdfFit::fitted() const {
   return static_cast<std::size_t>(std::count_if(cluster.begin(), cluster.end(), [](int k) { return k >= 0; }));
 }
 
+std::size_t SvbrdfFit::fitted_alone() const {
+  return static_cast<std::size_t>(std::count(how.begin(), how.end(), TexelFit::own));
+}
+
 std::array<double, 4> SvbrdfFit::beta(std::size_t i) const {
   const Lobe& l = clusters[static_cast<std::size_t>(cluster[i])].lobe;
   double rho = 0;
@@ -269,6 +273,38 @@ class Fitter {
     rho.assign(x_best.data(), x_best.data() + C);
     t = x_best[C];
     return std::max(0.0, best);
+  }
+
+  // A texel's diffuse colour under `lobe` at weight 1 (too few samples for the weight too): each
+  // channel's weighted mean of value - lobe, not below 0. Returns the cost, with the colour's
+  // distance from `colour` (a cluster's diffuse) in units of colour_tolerance, weighted as
+  // colour_prior samples.
+  double texel_diffuse(std::size_t i, const Lobe& lobe, const std::vector<double>& colour,
+                       std::vector<double>& rho) const {
+    std::vector<double> sw(channels_, 0.0), swr(channels_, 0.0);
+    for_samples(i, [&](const Sample& s) {
+      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      for (int c = 0; c < channels_; ++c) {
+        const double sg = sigma(s.value[c]), a = s.weight / (sg * sg);
+        sw[c] += a;
+        swr[c] += a * (s.value[c] - l);
+      }
+    });
+    rho.assign(channels_, 0.0);
+    for (int c = 0; c < channels_; ++c) rho[c] = sw[c] > 0 ? std::max(0.0, swr[c] / sw[c]) : 0.0;
+    double cost = 0;
+    for_samples(i, [&](const Sample& s) {
+      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      for (int c = 0; c < channels_; ++c) {
+        const double r = (rho[c] + l - s.value[c]) / sigma(s.value[c]);
+        cost += s.weight * r * r;
+      }
+    });
+    for (int c = 0; c < channels_; ++c) {
+      const double tolerance = o_.colour_tolerance * colour[c] + 10 * o_.absolute_noise;
+      cost += o_.colour_prior * std::pow((rho[c] - colour[c]) / tolerance, 2);
+    }
+    return cost;
   }
 
   // Samples of a cluster's texels, at most max_cluster_samples, evenly strided (deterministic).
@@ -808,6 +844,43 @@ class Clustering {
     }
   }
 
+  // A cluster whose lobe lost the samples' highlight with its exponent at the bound is a failed
+  // fit, not a material: its texels go to the other clusters that fit them best, which are
+  // fitted again. (A few texels along a border, of a colour between two materials, fitted a lobe
+  // at N = 500 with c_z above 1: a peak of 10^20 in directions none of their samples saw.) One
+  // that lost it otherwise (two materials in one cluster, where max_clusters allows no more)
+  // stays, flagged; so does a degenerate one where every cluster is.
+  void drop_lost() {
+    auto degenerate = [&](const ClusterFit& c) { return c.lost && c.lobe.n >= 0.999 * o_.max_exponent; };
+    std::vector<int> kept;
+    for (std::size_t k = 0; k < clusters_.size(); ++k)
+      if (!degenerate(clusters_[k])) kept.push_back(static_cast<int>(k));
+    if (kept.empty() || kept.size() == clusters_.size()) return;
+    std::vector<double> rho;
+    double t;
+    std::vector<bool> touched(clusters_.size(), false);
+    for (std::size_t j = 0; j < fitted_.size(); ++j) {
+      if (!degenerate(clusters_[static_cast<std::size_t>(label_[j])])) continue;
+      double best = std::numeric_limits<double>::infinity();
+      for (int k : kept) {
+        const auto& c = clusters_[static_cast<std::size_t>(k)];
+        const double cost = fitter_.texel_fit(fitted_[j], c.lobe, rho, t) + colour_cost(j, c);
+        if (cost < best) {
+          best = cost;
+          label_[j] = k;
+        }
+      }
+      touched[static_cast<std::size_t>(label_[j])] = true;
+    }
+    compact();
+    for (std::size_t k = 0, old = 0; old < touched.size(); ++old)
+      if (std::find(kept.begin(), kept.end(), static_cast<int>(old)) != kept.end()) {
+        if (touched[old]) fitter_.fit_cluster(members(static_cast<int>(k)), clusters_[k], false);
+        ++k;
+      }
+    ++dropped_;
+  }
+
   // Rounds of reassignment, refit and merge.
   void refine() {
     for (int round = 0; round < o_.rounds; ++round) {
@@ -840,6 +913,7 @@ class Clustering {
     out.rms = std::sqrt(cost / std::max<std::size_t>(1, terms));
     out.splits = splits_;
     out.merges = merges_;
+    out.dropped = dropped_;
   }
 
  private:
@@ -910,8 +984,34 @@ class Clustering {
   std::vector<std::vector<double>> colour_;  // per fitted texel, its median colour
   std::vector<int> label_;                   // per fitted texel, its cluster
   std::vector<ClusterFit> clusters_;
-  int splits_ = 0, merges_ = 0;
+  int splits_ = 0, merges_ = 0, dropped_ = 0;
 };
+
+// Texels with samples too few to fit alone: each its diffuse colour under the lobe of the
+// cluster that fits its samples and colour best. Not a cluster whose lobe lost its highlight: at
+// weight 1 a lobe no sample holds would put its peak where these texels' samples never looked.
+void fit_through_clusters(const Fitter& fitter, SvbrdfFit& out) {
+  std::vector<double> rho, best_rho;
+  for (std::size_t i = 0; i < out.texels(); ++i) {
+    if (out.cluster[i] >= 0 || fitter.count(i) == 0) continue;
+    double best = std::numeric_limits<double>::infinity();
+    int into = -1;
+    for (std::size_t k = 0; k < out.clusters.size(); ++k) {
+      if (out.clusters[k].lost) continue;
+      const double cost = fitter.texel_diffuse(i, out.clusters[k].lobe, out.clusters[k].diffuse, rho);
+      if (cost < best) {
+        best = cost;
+        into = static_cast<int>(k);
+        best_rho = rho;
+      }
+    }
+    if (into < 0) return;  // no cluster to fit through
+    out.cluster[i] = into;
+    out.how[i] = TexelFit::cluster;
+    out.scale[i] = 1.0f;
+    for (int c = 0; c < out.channels; ++c) out.diffuse[i * out.channels + c] = static_cast<float>(best_rho[c]);
+  }
+}
 
 }  // namespace
 
@@ -939,6 +1039,7 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   SvbrdfFit out;
   out.channels = channels;
   out.cluster.assign(texels, -1);
+  out.how.assign(texels, TexelFit::none);
   out.diffuse.assign(texels * channels, 0.0f);
   out.scale.assign(texels, 0.0f);
   out.samples.resize(texels);
@@ -950,7 +1051,11 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
   clustering.split();
   clustering.merge();
   clustering.refine();
+  clustering.drop_lost();
   clustering.write(out);
+  for (std::size_t i = 0; i < texels; ++i)
+    if (out.cluster[i] >= 0) out.how[i] = TexelFit::own;
+  if (options.through_clusters) fit_through_clusters(fitter, out);
   return out;
 }
 

@@ -98,7 +98,7 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
     planes[C][p] = static_cast<float>(b[1]);
     planes[C + 1][p] = static_cast<float>(b[2]);
     planes[C + 2][p] = static_cast<float>(b[3]);
-    planes[C + 3][p] = 1.0f;
+    planes[C + 3][p] = f.fitted_alone(i) ? 1.0f : 0.5f;  // fitted alone, through its cluster (0: not at all)
     for (int c = 0; c < 3; ++c) {
       const double rho = f.rho(i, C == 3 ? c : 0);
       png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
@@ -185,13 +185,15 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
   });
   const nlohmann::json report = {{"atlas", R},
                                  {"texels", object.atlas.texels.size()},
-                                 {"fitted_texels", f.fitted()},
+                                 {"fitted_texels", f.fitted_alone()},
+                                 {"fitted_through_clusters", f.fitted() - f.fitted_alone()},
                                  {"channels", C},
                                  {"samples", samples.samples.size()},
                                  {"views", per_view},
                                  {"clusters", clusters},
                                  {"splits", f.splits},
                                  {"merges", f.merges},
+                                 {"dropped", f.dropped},
                                  {"rank_fraction", rank_fraction},
                                  {"rms_normalised_residual", f.rms}};
   replace_file(dir / "report.json", [&](const fs::path& p) { base::write_json_file(p.string(), report); });

@@ -42,8 +42,8 @@ struct BenchOptions {
 // The fit's BRDF against the truth's in the mirror direction at one incidence.
 struct MirrorError {
   double degrees = 0;
-  double truth = 0, fit = 0;  // 1/sr, the medians over fitted texels, the channels' mean
-  double error = 0;           // the median over fitted texels of fit / truth - 1
+  double truth = 0, fit = 0;  // 1/sr, the medians over texels fitted on their own, the channels' mean
+  double error = 0;           // the median over those texels of fit / truth - 1
 };
 
 struct Cell {
@@ -52,12 +52,14 @@ struct Cell {
   int views = 0;
   std::uint64_t seed = 1;
   // Held-out re-render RMSE over the mean radiance: every valid pixel (texels the scan left
-  // unfitted at the planner's default), and only pixels on fitted texels; the floor's on the same.
+  // unfitted at the planner's default), and only pixels on texels fitted on their own; the
+  // floor's on the same.
   double error_all = 0, error_fitted = 0, floor_all = 0, floor_fitted = 0;
-  std::size_t pixels = 0;   // valid held-out pixels
-  double fitted_share = 0;  // texels fitted
-  double rho_median = -1,
-         rho_p90 = -1;              // relative rho_d errors over fitted texels; -1 where the truth has no constant term
+  std::size_t pixels = 0;    // valid held-out pixels
+  double fitted_share = 0;   // texels fitted on their own
+  double through_share = 0;  // texels fitted through their cluster (fewer samples)
+  // Relative rho_d errors over texels fitted on their own; -1 where the truth has no constant term.
+  double rho_median = -1, rho_p90 = -1;
   std::vector<MirrorError> mirror;  // at 10, 30, 50 and 65 degrees
   std::size_t clusters = 0;
   double lobe_n = 0;  // the largest cluster's exponent

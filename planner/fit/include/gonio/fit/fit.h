@@ -27,8 +27,12 @@ struct FitOptions {
   // A cluster's lobe is fitted to this many texels at least: a smaller colour group joins the
   // nearest, and a split leaving fewer on one side is refused.
   int min_cluster_texels = 10;
-  int rounds = 2;                   // reassignments after the splits
-  int min_samples = 3;              // a texel with fewer is not fitted (it has 1 + channels unknowns)
+  int rounds = 2;       // reassignments after the splits
+  int min_samples = 3;  // a texel with fewer is not fitted alone (it has 1 + channels unknowns)
+  // A texel with fewer samples (one at least) is fitted through its cluster: its diffuse colour
+  // from its own samples under the lobe of the cluster that fits them best, its weight 1 (one
+  // sample leaves one unknown per channel).
+  bool through_clusters = true;
   int max_cluster_samples = 20000;  // a cluster's lobe is fitted to at most this many
   // A sample's standard deviation: relative_noise * value + absolute_noise (1/sr).
   double relative_noise = 0.02, absolute_noise = 1e-3;
@@ -78,20 +82,32 @@ struct ClusterFit {
   bool lost = false;
 };
 
+// How a texel was fitted.
+enum class TexelFit : std::uint8_t {
+  none,     // not at all: no samples (or through_clusters off and too few)
+  cluster,  // through its cluster: fewer than min_samples
+  own,      // on its own: its diffuse colour and lobe weight from min_samples or more
+};
+
 struct SvbrdfFit {
   int channels = 1;
   std::vector<ClusterFit> clusters;
-  std::vector<int> cluster;    // per texel; -1: too few samples to fit
+  std::vector<int> cluster;    // per texel; -1: not fitted
+  std::vector<TexelFit> how;   // per texel
   std::vector<float> diffuse;  // per texel x channels
   std::vector<float> scale;    // per texel, its cluster lobe's weight t >= 0
   std::vector<int> samples;    // per texel
   double rms = 0.0;            // of the normalised residuals (model - value) / sigma
   int splits = 0;
-  int merges = 0;  // clusters merged into one whose lobe fits them as well
+  int merges = 0;   // clusters merged into one whose lobe fits them as well
+  int dropped = 0;  // clusters whose lobe lost the samples' highlight, their texels given to the others
 
   std::size_t texels() const { return cluster.size(); }
+  // Texels with parameters, on their own or through their cluster.
   std::size_t fitted() const;
+  std::size_t fitted_alone() const;
   bool is_fitted(std::size_t texel) const { return cluster[texel] >= 0; }
+  bool fitted_alone(std::size_t texel) const { return how[texel] == TexelFit::own; }
   // One-lobe Lafortune parameters of a fitted texel (rho_d the channels' mean; the weight folded
   // into the lobe: c t^(1/N)).
   std::array<double, 4> beta(std::size_t texel) const;
