@@ -55,6 +55,34 @@ TEST(RigReachability, AgreesWithTheKinematicsAndLimits) {
   EXPECT_NE(close.find("apart, less than the minimum 8 deg"), std::string::npos) << close;
 }
 
+// Each strategy's plan of 24 views, taken in order as the engine takes them (each view's joints
+// the turn nearest the last view's), is reachable view by view. (The uniform lattice's 17th view
+// was not: the turn nearest the 16th's would pass a soft limit that another turn of the same pose
+// keeps within, and the scan failed there.)
+TEST(RigReachability, EveryStrategysPlanIsReachableInTheOrderTaken) {
+  const drivers::RigConfig rig = sim_rig();
+  auto reach = std::make_shared<RigReachability>(rig);
+  const auto o = planner::prepare_object("sphere", {.resolution = 16}, std::make_shared<planner::LafortuneModel>(),
+                                         planner::kPaperBeta);
+  for (const std::string strategy : {"uniform", "random", "front"}) {
+    auto ev = planner::make_cpu_evaluator(o.surface, {});
+    planner::SearchOptions so;
+    so.views = 24;
+    so.distance = rig.camera_radius / 0.12;
+    auto s = planner::make_strategy(base::parse_enum<planner::Strategy>(strategy), so, reach);
+    const auto views = planner::plan_views(*ev, *s, 24);
+    ASSERT_EQ(views.size(), 24u) << strategy;
+    drivers::Joints near;
+    for (std::size_t k = 0; k < views.size(); ++k) {
+      const auto j = reach->joints(views[k].view, near);
+      ASSERT_TRUE(j.has_value()) << strategy << " view " << k << ": " << reach->why_unreachable(views[k].view)
+                                 << " camera " << views[k].view.camera.transpose() << " light "
+                                 << views[k].view.light.transpose();
+      near = *j;
+    }
+  }
+}
+
 TEST(RigReachability, ThePlannerKeepsToTheRig) {
   const drivers::RigConfig rig = sim_rig();
   auto reach = std::make_shared<RigReachability>(rig);

@@ -34,10 +34,18 @@ std::variant<drivers::Joints, std::string> RigReachability::solve(const planner:
                                                                   const drivers::Joints& near) const {
   if (!v.camera.allFinite() || !v.light.allFinite() || !(v.camera.norm() > 0) || !(v.light.norm() > 0))
     return std::string("a position is not a finite, non-zero direction");
-  const auto j = kinematics_.inverse(kinematics_.camera_along(v.camera), kinematics_.light_along(v.light), near);
+  const Eigen::Vector3d camera = kinematics_.camera_along(v.camera), light = kinematics_.light_along(v.light);
+  const auto j = kinematics_.inverse(camera, light, near);
   if (std::holds_alternative<std::string>(j)) return j;
   const drivers::Joints& joints = std::get<drivers::Joints>(j);
-  if (auto why = drivers::why_unsafe(rig_, kinematics_, joints); !why.empty()) return why;
+  if (auto why = drivers::why_unsafe(rig_, kinematics_, joints); !why.empty()) {
+    // The turn nearest `near` may lie past a soft limit that another turn of the same pose keeps
+    // within (a turntable wound towards its end): that one, then.
+    const auto plain = kinematics_.inverse(camera, light);
+    if (const auto* other = std::get_if<drivers::Joints>(&plain))
+      if (drivers::why_unsafe(rig_, kinematics_, *other).empty()) return *other;
+    return why;
+  }
   return joints;
 }
 
