@@ -844,41 +844,55 @@ class Clustering {
     }
   }
 
-  // A cluster whose lobe lost the samples' highlight with its exponent at the bound is a failed
-  // fit, not a material: its texels go to the other clusters that fit them best, which are
-  // fitted again. (A few texels along a border, of a colour between two materials, fitted a lobe
-  // at N = 500 with c_z above 1: a peak of 10^20 in directions none of their samples saw.) One
-  // that lost it otherwise (two materials in one cluster, where max_clusters allows no more)
-  // stays, flagged; so does a degenerate one where every cluster is.
+  // A cluster whose lobe lost the samples' highlight is a failed fit, not a material: where the
+  // other clusters fit its texels (their samples and colours) within split_gain of what it does,
+  // or its exponent is at the bound, its texels go to the ones that fit each best, which are
+  // fitted again. (A few texels along a border fitted a lobe at N = 500 with c_z above 1, a peak
+  // of 10^20 in directions none of their samples saw; sixteen of paint's, a retro-reflective lobe
+  // at N = 1 beside paint's own.) One that holds what no other cluster does (two materials in
+  // one, where max_clusters allows no more) stays, flagged.
   void drop_lost() {
-    auto degenerate = [&](const ClusterFit& c) { return c.lost && c.lobe.n >= 0.999 * o_.max_exponent; };
-    std::vector<int> kept;
-    for (std::size_t k = 0; k < clusters_.size(); ++k)
-      if (!degenerate(clusters_[k])) kept.push_back(static_cast<int>(k));
-    if (kept.empty() || kept.size() == clusters_.size()) return;
     std::vector<double> rho;
     double t;
-    std::vector<bool> touched(clusters_.size(), false);
-    for (std::size_t j = 0; j < fitted_.size(); ++j) {
-      if (!degenerate(clusters_[static_cast<std::size_t>(label_[j])])) continue;
-      double best = std::numeric_limits<double>::infinity();
-      for (int k : kept) {
-        const auto& c = clusters_[static_cast<std::size_t>(k)];
-        const double cost = fitter_.texel_fit(fitted_[j], c.lobe, rho, t) + colour_cost(j, c);
-        if (cost < best) {
-          best = cost;
-          label_[j] = k;
+    for (bool dropped = true; dropped;) {
+      dropped = false;
+      for (std::size_t k = 0; k < clusters_.size() && !dropped; ++k) {
+        const ClusterFit& lost = clusters_[k];
+        if (!lost.lost || clusters_.size() < 2) continue;
+        double own = 0, elsewhere = 0;
+        std::vector<std::pair<std::size_t, int>> moves;
+        for (std::size_t j = 0; j < fitted_.size(); ++j) {
+          if (label_[j] != static_cast<int>(k)) continue;
+          own += fitter_.texel_fit(fitted_[j], lost.lobe, rho, t) + colour_cost(j, lost);
+          double best = std::numeric_limits<double>::infinity();
+          int into = -1;
+          for (std::size_t o = 0; o < clusters_.size(); ++o) {
+            if (o == k || clusters_[o].lost) continue;
+            const double cost = fitter_.texel_fit(fitted_[j], clusters_[o].lobe, rho, t) + colour_cost(j, clusters_[o]);
+            if (cost < best) {
+              best = cost;
+              into = static_cast<int>(o);
+            }
+          }
+          if (into < 0) break;
+          elsewhere += best;
+          moves.emplace_back(j, into);
         }
+        const bool degenerate = lost.lobe.n >= 0.999 * o_.max_exponent;
+        if (moves.empty() || (!degenerate && !(elsewhere <= (1.0 + o_.split_gain) * own))) continue;
+        std::vector<int> touched;
+        for (const auto& [j, into] : moves) {
+          label_[j] = into;
+          touched.push_back(into);
+        }
+        std::sort(touched.begin(), touched.end());
+        touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+        for (int o : touched) fitter_.fit_cluster(members(o), clusters_[static_cast<std::size_t>(o)], false);
+        compact();
+        ++dropped_;
+        dropped = true;
       }
-      touched[static_cast<std::size_t>(label_[j])] = true;
     }
-    compact();
-    for (std::size_t k = 0, old = 0; old < touched.size(); ++old)
-      if (std::find(kept.begin(), kept.end(), static_cast<int>(old)) != kept.end()) {
-        if (touched[old]) fitter_.fit_cluster(members(static_cast<int>(k)), clusters_[k], false);
-        ++k;
-      }
-    ++dropped_;
   }
 
   // Rounds of reassignment, refit and merge.
