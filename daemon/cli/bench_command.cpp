@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -23,8 +24,8 @@ template <class T>
 std::vector<T> whole_numbers(const std::string& list, const std::string& flag) {
   std::vector<T> out;
   for (double v : base::parse_numbers(list, flag)) {
-    if (v != static_cast<double>(static_cast<T>(v)) || v < 0)
-      throw base::ConfigError(flag + ": " + std::to_string(v) + " is not a whole number");
+    if (!(v >= 0 && v <= 1e9) || v != std::floor(v))
+      throw base::ConfigError(flag + ": " + std::to_string(v) + " is not a whole number in [0, 1e9]");
     out.push_back(static_cast<T>(v));
   }
   return out;

@@ -133,7 +133,8 @@ Rgb MerlTable::lookup(const HalfDiff& a, Lookup how) const {
         continue;
       }
     }
-    double sum = 0, weight = 0;
+    double sum = 0, weight = 0, plain = 0;
+    int valid = 0;
     for (int corner = 0; corner < 8; ++corner) {
       const int di = corner & 1, dj = (corner >> 1) & 1, dk = (corner >> 2) & 1;
       const double s = stored(c, i0 + di, j0 + dj, (k0 + dk) % kPhiD);
@@ -141,8 +142,11 @@ Rgb MerlTable::lookup(const HalfDiff& a, Lookup how) const {
       const double wgt = (di ? fu : 1 - fu) * (dj ? fv : 1 - fv) * (dk ? fw : 1 - fw);
       sum += wgt * s;
       weight += wgt;
+      plain += s;
+      ++valid;
     }
-    f[c] = weight > 1e-12 ? sum / weight * kScale[c] : 0.0;
+    // Where the weight lies on missing corners alone (at a missing node), the others' mean.
+    f[c] = (weight > 1e-12 ? sum / weight : valid ? plain / valid : 0.0) * kScale[c];
   }
   return f;
 }

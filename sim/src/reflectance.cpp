@@ -80,7 +80,9 @@ double fresnel(double cos_theta, double eta, double k) {
   const std::complex<double> n(eta, k);
   // Snell with a complex index: cos of the transmitted angle on the principal branch.
   const std::complex<double> cos_t = std::sqrt(1.0 - (1.0 - c * c) / (n * n));
-  const std::complex<double> rs = (c - n * cos_t) / (c + n * cos_t), rp = (n * c - cos_t) / (n * c + cos_t);
+  const std::complex<double> ds = c + n * cos_t, dp = n * c + cos_t;
+  if (std::abs(ds) < 1e-300 || std::abs(dp) < 1e-300) return 1.0;  // grazing on an index of 1: all of it
+  const std::complex<double> rs = (c - n * cos_t) / ds, rp = (n * c - cos_t) / dp;
   return 0.5 * (std::norm(rs) + std::norm(rp));
 }
 

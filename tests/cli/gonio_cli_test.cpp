@@ -263,7 +263,9 @@ TEST(GonioCli, BenchRefusesAGridItCannotRun) {
                  "--strategy must be planner, random, uniform, front or views, not 'best'");
   expect_refused("bench --material clay --strategy views" + out, "--strategy: 'views' replays a list");
   expect_refused("bench --material clay --views 0" + out, "--views: 0 is out of range [1, 200]");
-  expect_refused("bench --material clay --views 12.5" + out, "--views: 12.500000 is not a whole number");
+  expect_refused("bench --material clay --views 12,12" + out, "--views: a view count is named twice");
+  expect_refused("bench --material clay --seeds -1" + out, "--seeds: -1.000000 is not a whole number in [0, 1e9]");
+  expect_refused("bench --material clay --views 12.5" + out, "--views: 12.500000 is not a whole number in [0, 1e9]");
   expect_refused("bench --material velvet" + out, "material: 'velvet' is not clay, paint, metal");
   expect_refused("bench --material 0.3,-1,1" + out, "material '0.3,-1,1': a material takes rho_d, c_xy, c_z, N");
   const std::string bad = write_temp("bad-material.toml", "model = \"ggx\"\nroughness = 0.2\nshine = 1\n").string();

@@ -328,9 +328,7 @@ TEST_P(FitOffMirror, TheLobeComesOutAsTheSamplesShowIt) {
     truth.rho.push_back({0.3, 0, 0});
     truth.lobe.push_back({-ratio * cz, cz, n});
   }
-  FitOptions o;
-  o.mirror_prior = getenv("MP") ? atof(getenv("MP")) : 1.0;
-  const SvbrdfFit fit = fit_svbrdf(draw(truth, 60, 1, 11), 100, 1, o);
+  const SvbrdfFit fit = fit_svbrdf(draw(truth, 60, 1, 11), 100, 1, {});
   ASSERT_EQ(fit.fitted(), 100u);
   const auto b = fit.beta(0);
   std::printf("truth |c_xy| / c_z %.2f, N %.0f: fitted %.4f, N %.2f, %zu clusters\n", ratio, n, -b[1] / b[2], b[3],

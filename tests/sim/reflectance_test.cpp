@@ -249,8 +249,9 @@ TEST(Merl, MissingEntriesAreLeftOutAndBadFilesRefusedByName) {
   const Rgb want = ggx.value(wi, wo);
   for (auto how : {MerlTable::Lookup::nearest, MerlTable::Lookup::trilinear}) {
     const Rgb got = t.lookup(at, how);
-    // Exactly at a missing node every neighbour weighs 0: the lookup leans on the nodes beside it.
-    for (int c = 0; c < 3; ++c) EXPECT_GE(got[c], 0.0);
+    // Exactly at a missing node the weight is all on it: the lookup takes the nodes beside it,
+    // which this smooth BRDF keeps within a few per cent.
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], want[c], 0.05 * want[c]) << c;
   }
   MerlTable::HalfDiff near = at;
   near.phi_d += 0.3 * kPi / 180;  // 0.3 of a phi_d step towards the next node
@@ -289,6 +290,32 @@ TEST(Merl, MissingEntriesAreLeftOutAndBadFilesRefusedByName) {
   EXPECT_EQ(refusal(f.path),
             "MERL file '" + f.path.string() + "' has dimensions 90 x 90 x 360, not MERL's 90 x 90 x 180");
   EXPECT_TRUE(Contains(refusal("/no/such.binary"), "cannot read the MERL file '/no/such.binary'"));
+}
+
+// MERL's index mapping, against its reference reader: theta_h = pi/8 is row 45 (90 sqrt(1/4)),
+// theta_d = pi/4 row 45, and phi_d = -pi/4 folds by reciprocity to 3 pi/4, column 135. A file
+// whose every entry is its own index says where a lookup reads.
+TEST(Merl, ReadsTheEntryMerlsOwnIndexingNames) {
+  MerlFile f;
+  {
+    std::ofstream o(f.path, std::ios::binary);
+    const std::int32_t dims[3] = {90, 90, 180};
+    o.write(reinterpret_cast<const char*>(dims), sizeof dims);
+    for (int c = 0; c < 3; ++c)
+      for (std::size_t e = 0; e < MerlTable::kEntries; ++e) {
+        const double v = static_cast<double>(e);
+        o.write(reinterpret_cast<const char*>(&v), 8);
+      }
+  }
+  const MerlTable t = MerlTable::read(f.path);
+  auto entry = [&](double theta_h, double theta_d, double phi_d) {
+    return t.lookup({theta_h, theta_d, phi_d}, MerlTable::Lookup::nearest)[1] / MerlTable::kScale[1];
+  };
+  EXPECT_NEAR(entry(kPi / 8, kPi / 4, -kPi / 4), (45.0 * 90 + 45) * 180 + 135, 1e-6);
+  EXPECT_NEAR(entry(0, 0, 0), 0, 1e-9);
+  EXPECT_NEAR(entry(kPi / 2 * (10.0 / 90) * (10.0 / 90), kPi / 2 * 30.0 / 90, kPi * 100.0 / 180),
+              (10.0 * 90 + 30) * 180 + 100, 1e-6);
+  EXPECT_NEAR(t.stored(2, 1, 2, 3), (1.0 * 90 + 2) * 180 + 3, 0.0);
 }
 
 std::string refusal(const std::string& material, const std::string& file = "s.toml") {

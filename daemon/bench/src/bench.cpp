@@ -378,6 +378,7 @@ nlohmann::json to_json(const Cell& c) {
       {"floor_fitted", c.floor_fitted},
       {"pixels", c.pixels},
       {"fitted_share", c.fitted_share},
+      {"through_clusters_share", c.through_share},
       {"clusters", c.clusters},
       {"lobe_n", c.lobe_n},
       {"mirror", mirror},
@@ -398,6 +399,15 @@ std::string BenchOptions::validate() const {
   for (int v : views)
     if (v < 1 || v > 200) return "--views: " + std::to_string(v) + " is out of range [1, 200]";
   if (seeds.empty()) return "--seeds: name one seed at least";
+  // Two cells of one grid would share a folder.
+  auto repeated = [](auto list) {
+    std::sort(list.begin(), list.end());
+    return std::adjacent_find(list.begin(), list.end()) != list.end();
+  };
+  if (repeated(materials)) return "--material: a material is named twice";
+  if (repeated(strategies)) return "--strategy: a strategy is named twice";
+  if (repeated(views)) return "--views: a view count is named twice";
+  if (repeated(seeds)) return "--seeds: a seed is named twice";
   if (held_out < 1 || held_out > 256) return "--held-out: " + std::to_string(held_out) + " is out of range [1, 256]";
   if (atlas < 16 || atlas > 2048) return "--atlas: " + std::to_string(atlas) + " is out of range [16, 2048]";
   if (jobs < 1 || jobs > 64) return "--jobs: " + std::to_string(jobs) + " is out of range [1, 64]";

@@ -81,7 +81,8 @@ double brdf_contrast(const ClusterFit& a, const ClusterFit& b) {
     const double la = lafortune_lobe(a.lobe, wi.data(), wo.data()), lb = lafortune_lobe(b.lobe, wi.data(), wo.data());
     for (std::size_t c = 0; c < channels; ++c) {
       const double fa = a.diffuse[c] + la, fb = b.diffuse[c] + lb;
-      if (!(fa > 0) || !(fb > 0)) return fa == fb ? contrast : std::numeric_limits<double>::infinity();
+      if (fa == fb) continue;  // both 0 there, say
+      if (!(fa > 0) || !(fb > 0)) return std::numeric_limits<double>::infinity();
       contrast = std::max(contrast, std::abs(std::log(fa / fb)));
     }
   }
@@ -483,7 +484,7 @@ class Fitter {
   // From lobe shapes broad to sharp, each as a mirror lobe and rising towards grazing
   // (|c_xy| / c_z above 1, as Fresnel makes real lobes), each scaled to the samples: the three
   // that fit best refined by Ceres, the best kept.
-  void fit_cold(const std::vector<std::size_t>& texels, ClusterFit& c) const {
+  double fit_cold(const std::vector<std::size_t>& texels, ClusterFit& c) const {
     static constexpr double kExponents[] = {2, 5, 12, 30, 80, 200};
     static constexpr double kRatios[] = {1.0, 1.25, 1.5};
     const auto picked = cluster_samples(texels);
@@ -506,6 +507,7 @@ class Fitter {
         c.start = start;
       }
     }
+    return best_cost;
   }
 
   // A cluster fitted to its texels (sorted): diffuse and lobe (cold: from the shapes of
@@ -518,8 +520,7 @@ class Fitter {
       const double warm_cost = fit_diffuse_lobe(texels, c);
       if (lost_highlight(texels, c)) {
         ClusterFit fresh = c;
-        fit_cold(texels, fresh);
-        if (fit_diffuse_lobe(texels, fresh) < warm_cost) c = fresh;
+        if (fit_cold(texels, fresh) < warm_cost) c = fresh;
       }
     }
     std::vector<std::vector<double>> rho(texels.size());
@@ -767,7 +768,8 @@ class Clustering {
         const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
         return d.dot((sa + sb).ldlt().solve(d)) >= o_.split_significance * o_.split_significance;
       };
-      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || one_material(a, b) || !significant()) {
+      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast ||
+          one_material(a, b) || !significant()) {
         final_[static_cast<std::size_t>(worst)] = true;
         continue;
       }

@@ -33,8 +33,9 @@ const std::vector<Material>& bundled_materials();
 void surface_frame(const Eigen::Vector3d& normal, Eigen::Vector3d& tangent, Eigen::Vector3d& bitangent);
 
 // The fit's own model from four numbers (rho_d, c_xy, c_z, N), each checked: rho_d in [0, 1]
-// (a diffuse part that reflects no more than it receives), c_z >= 0 (a lobe not negative towards
-// the normal), N in (0, 10000]. Throws std::invalid_argument naming the one out of range.
+// (f's constant term in 1/sr; the bound is the project's convention for its parameters, not an
+// albedo's: clay's 0.55 reflects 1.73 times an albedo of 1), c_z >= 0 (a lobe not negative
+// towards the normal), N in (0, 10000]. Throws std::invalid_argument naming the one out of range.
 std::shared_ptr<const LafortuneBrdf> one_lobe_material(const std::vector<double>& numbers);
 
 class SceneMaterial {

@@ -44,7 +44,8 @@ class MerlTable {
   static HalfDiff node(int i, int j, int k);
 
   // BRDF per channel (1/sr) at half and difference angles: the nearest node, or trilinear
-  // between the eight around; missing entries are left out of either, and 0 where all are.
+  // between the eight around; missing entries are left out of either (where the weight is all on
+  // missing ones, the others' mean), and 0 where all eight are.
   enum class Lookup { nearest, trilinear };
   Rgb lookup(const HalfDiff& a, Lookup how) const;
   // The stored value (not scaled) of channel c at node (i, j, k).

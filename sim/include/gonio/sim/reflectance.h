@@ -90,7 +90,7 @@ constexpr const auto& enum_names(Microfacet::Base) {
 class MicrofacetBrdf final : public Brdf {
  public:
   // Throws std::invalid_argument: a roughness outside [0.01, 1], an ior outside (1, 10], a
-  // conductor's eta or k not positive, an albedo outside [0, 1], sigma outside [0, pi/2].
+  // conductor's eta not positive or k negative, an albedo outside [0, 1], sigma outside [0, pi/2].
   explicit MicrofacetBrdf(const Microfacet& m);
   Rgb value(const Eigen::Vector3d& wi, const Eigen::Vector3d& wo) const override;
   bool coloured() const override;

@@ -38,7 +38,7 @@ struct FitOptions {
   double relative_noise = 0.02, absolute_noise = 1e-3;
   double split_gain = 0.05;  // a split stays when it lowers its cluster's cost by this share (a merge: raises by less)
   // Lobes closer than this are one material (lobe_contrast): a split into two such is refused,
-  // and two such clusters of like colour merge. The split's cost test alone keeps splits that
+  // whatever their colours, and two such clusters of like colour merge. The split's cost test alone keeps splits that
   // fit the lookups' systematic errors, region by region, once samples are many.
   double min_lobe_contrast = 0.15;
   // Clusters of alike colour whose whole BRDFs (diffuse and lobe, brdf_contrast) differ by less
@@ -55,10 +55,11 @@ struct FitOptions {
   // own samples: a texel never seen near its highlight keeps the cluster's lobe instead of an
   // unconstrained one.
   double lobe_prior = 1.0;
-  // A cluster's lobe is drawn towards a mirror lobe, its peak at grazing angles within a tenth of
-  // the one at the normal ((|c_xy| / c_z)^N within e^±0.1), as strongly as this many samples:
-  // where no view measured grazing angles, the lobe stays as high there as where views did,
-  // instead of wherever (c_xy / c_z)^N happens to cost least.
+  // A cluster's lobe is drawn towards a mirror lobe, its peak at grazing angles as high as the one
+  // at the normal ((|c_xy| / c_z)^N), as strongly as this many samples within e^±0.3 of that shape
+  // and by a logarithm of the distance beyond (Cauchy's loss): where no view measured grazing
+  // angles, the lobe stays as high there as where views did; where the samples show it rising
+  // towards grazing, it rises.
   double mirror_prior = 1.0;
   // Texels go to the cluster that fits them best, counting the distance of their diffuse colour
   // from the cluster's in units of colour_tolerance (relative), weighted as colour_prior samples.
