@@ -459,7 +459,11 @@ std::vector<Cell> run_bench(const BenchOptions& o, const std::function<void(cons
   for (const auto& c : cells) all.push_back(to_json(c));
   const nlohmann::json doc = {
       {"mesh", o.mesh}, {"atlas", o.atlas}, {"held_out", poses}, {"seconds", seconds_since(start)}, {"cells", all}};
-  std::ofstream(o.out / "bench.json") << doc.dump(2) << "\n";
+  {
+    std::ofstream out(o.out / "bench.json");
+    out << doc.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+    if (!out) throw std::runtime_error("cannot write " + (o.out / "bench.json").string());
+  }
   write_bench_png((o.out / "bench.png").string(), cells);
   return cells;
 }

@@ -53,6 +53,7 @@ class MerlTable {
   std::size_t missing() const;  // entries < 0, over the three channels
 
  private:
+  MerlTable() = default;  // read() or tabulate() make one
   static std::size_t index(int i, int j, int k) { return (static_cast<std::size_t>(i) * kThetaD + j) * kPhiD + k; }
   std::vector<double> values_;  // 3 x kEntries, as stored
 };
