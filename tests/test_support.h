@@ -23,6 +23,17 @@ inline std::filesystem::path write_temp(const std::string& name, const std::stri
   return path;
 }
 
+// What `fn` throws as E (its what()), or "accepted" where it throws nothing.
+template <class E, class F>
+std::string refusal_of(F&& fn) {
+  try {
+    fn();
+  } catch (const E& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
 // Contains `needle`, with a readable failure.
 inline ::testing::AssertionResult Contains(const std::string& haystack, const std::string& needle) {
   if (haystack.find(needle) != std::string::npos) return ::testing::AssertionSuccess();

@@ -20,6 +20,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "../gl_support.h"
 #include "gonio/daemon/reconstruction.h"
 #include "gonio/daemon/scan_engine.h"
 #include "gonio/gpu/context.h"
@@ -121,6 +122,11 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     std::ifstream in(r.fit_dir() / "report.json");
     const nlohmann::json report = nlohmann::json::parse(in);
     EXPECT_EQ(report.at("views").size(), static_cast<std::size_t>(views));
+    EXPECT_EQ(report.at("clusters").size(), fit.clusters.size());
+    for (const auto& k : report.at("clusters")) {  // every cluster says where its fit began
+      EXPECT_GE(k.at("start").at("N").get<double>(), 1.0) << k;
+      EXPECT_TRUE(k.at("lost").is_boolean()) << k;
+    }
     for (const auto& v : report.at("views")) {
       EXPECT_GT(v.value("residual", 0.0), 0.0) << v;
       EXPECT_LT(v.value("residual", 0.0), 2.0) << v;
@@ -265,14 +271,7 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   return f;
 }
 
-bool have_gl() {
-  try {
-    gpu::GlContext::create();
-    return true;
-  } catch (const gpu::GpuError&) {
-    return false;
-  }
-}
+using gonio::test::have_gl;
 
 // A material and the held-out re-render error its 12-view scan is held to: as measured (docs/fit.md),
 // with a margin, to catch regressions. Every material is also held to the fit's

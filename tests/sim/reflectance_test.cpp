@@ -12,9 +12,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "../gl_support.h"
 #include "../test_support.h"
 #include "gonio/base/errors.h"
-#include "gonio/gpu/context.h"
 #include "gonio/motion/kinematics.h"
 #include "gonio/sim/material_config.h"
 #include "gonio/sim/merl.h"
@@ -65,12 +65,7 @@ TEST(Reflectance, TheGeneralLafortuneFormHoldsTheFitsModelAndMore) {
   EXPECT_EQ(three.value(direction(20, 0), direction(95, 0))[0], 0.0) << "below the surface";
 
   auto refusal = [](Rgb d, std::vector<LafortuneLobe> l) {
-    try {
-      LafortuneBrdf b(d, std::move(l));
-    } catch (const std::invalid_argument& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
+    return test::refusal_of<std::invalid_argument>([&] { LafortuneBrdf(d, std::move(l)); });
   };
   const LafortuneLobe ok{{-1, -1, -1}, {-1, -1, -1}, {1, 1, 1}, {10, 10, 10}};
   EXPECT_EQ(refusal({0.1, 0.1, 0.1}, {ok, ok, ok, ok}), "a Lafortune material has at most 3 lobes, not 4");
@@ -157,14 +152,7 @@ TEST(Reflectance, GgxIsReciprocalNormalisedAndAnisotropicWhereAsked) {
   const double across = b.value(direction(30, 90), direction(45, 270))[0];
   EXPECT_GT(across / along, 5.0) << along << " " << across;
 
-  auto refusal = [](Microfacet f) {
-    try {
-      MicrofacetBrdf x(f);
-    } catch (const std::invalid_argument& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
-  };
+  auto refusal = [](Microfacet f) { return test::refusal_of<std::invalid_argument>([&] { MicrofacetBrdf{f}; }); };
   Microfacet f;
   f.alpha_x = 0;
   EXPECT_EQ(refusal(f), "roughness 0 must lie in [0.01, 1]");
@@ -260,14 +248,7 @@ TEST(Merl, MissingEntriesAreLeftOutAndBadFilesRefusedByName) {
                              MerlTable::directions(MerlTable::node(10, 20, 31)).second);
   for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], next[c], 0.02 * next[c] + 0.05 * std::abs(next[c] - want[c]));
 
-  auto refusal = [](const fs::path& p) {
-    try {
-      MerlTable::read(p);
-    } catch (const std::runtime_error& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
-  };
+  auto refusal = [](const fs::path& p) { return test::refusal_of<std::runtime_error>([&] { MerlTable::read(p); }); };
   // A NaN entry.
   {
     std::fstream io(f.path, std::ios::in | std::ios::out | std::ios::binary);
@@ -319,12 +300,8 @@ TEST(Merl, ReadsTheEntryMerlsOwnIndexingNames) {
 }
 
 std::string refusal(const std::string& material, const std::string& file = "s.toml") {
-  try {
-    SimConfig::parse("[sim.scene]\nmaterial = " + material + "\n", file);
-  } catch (const base::ConfigError& e) {
-    return e.what();
-  }
-  return "accepted";
+  return test::refusal_of<base::ConfigError>(
+      [&] { SimConfig::parse("[sim.scene]\nmaterial = " + material + "\n", file); });
 }
 
 TEST(MaterialConfig, EveryFormReadsAndEveryMistakeIsNamed) {
@@ -398,12 +375,7 @@ TEST(MaterialConfig, ACommandLineNamesNumbersOrAFile) {
   EXPECT_EQ(material_from_spec("0.3,-1.17,1,9")->at(Eigen::Vector3d::UnitX()).one_lobe(),
             (std::array<double, 4>{0.3, -1.17, 1, 9}));
   auto refusal = [](const std::string& spec) {
-    try {
-      material_from_spec(spec);
-    } catch (const base::ConfigError& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
+    return test::refusal_of<base::ConfigError>([&] { material_from_spec(spec); });
   };
   EXPECT_EQ(refusal("0.3,x,1,9"), "material '0.3,x,1,9': 'x' is not a number");
   EXPECT_EQ(refusal("0.3,-1,1"), "material '0.3,-1,1': a material takes rho_d, c_xy, c_z, N");
@@ -420,14 +392,7 @@ TEST(MaterialConfig, ACommandLineNamesNumbersOrAFile) {
   fs::remove(file);
 }
 
-bool have_gl() {
-  try {
-    gpu::GlContext::create();
-    return true;
-  } catch (const gpu::GpuError&) {
-    return false;
-  }
-}
+using gonio::test::have_gl;
 
 SimConfig scene_config(std::shared_ptr<const SceneMaterial> material) {
   SimConfig s;

@@ -145,8 +145,14 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
 
   nlohmann::json clusters = nlohmann::json::array();
   for (const auto& c : f.clusters)
-    clusters.push_back(
-        {{"diffuse", c.diffuse}, {"c_xy", c.lobe.c_xy}, {"c_z", c.lobe.c_z}, {"N", c.lobe.n}, {"texels", c.texels}});
+    clusters.push_back({{"diffuse", c.diffuse},
+                        {"c_xy", c.lobe.c_xy},
+                        {"c_z", c.lobe.c_z},
+                        {"N", c.lobe.n},
+                        {"texels", c.texels},
+                        // Where its last cold fit began, and whether its lobe lost the samples' highlight.
+                        {"start", {{"c_xy", c.start.c_xy}, {"c_z", c.start.c_z}, {"N", c.start.n}}},
+                        {"lost", c.lost}});
   // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
   // fitted texels), and what the planner expected of the surface after it (its view.json).
   nlohmann::json per_view = nlohmann::json::array();
