@@ -241,7 +241,11 @@ set_tests_properties(ApiOpenApi.ValidatesAgainstTheSchema PROPERTIES LABELS api)
 find_program(GONIO_SYSTEMD_ANALYZE systemd-analyze REQUIRED)
 add_test(NAME Systemd.UnitVerifies
          COMMAND ${GONIO_SYSTEMD_ANALYZE} verify ${PROJECT_BINARY_DIR}/systemd/verify/goniod.service)
-set_tests_properties(Systemd.UnitVerifies PROPERTIES LABELS api)
+# The unit as installed, rated by systemd's own exposure score: at most 2.5 (25 on the threshold's scale).
+add_test(NAME Systemd.UnitExposureAtMost2.5
+         COMMAND ${GONIO_SYSTEMD_ANALYZE} security --offline=yes --threshold=25 --no-pager
+                 ${PROJECT_BINARY_DIR}/systemd/goniod.service)
+set_tests_properties(Systemd.UnitVerifies Systemd.UnitExposureAtMost2.5 PROPERTIES LABELS api)
 
 if(GONIO_FUZZ)
   function(gonio_add_fuzz name)
