@@ -214,7 +214,7 @@ if(GONIO_NPM)
 endif()
 gonio_add_test(NAME api_tests
   SOURCES api/api_test.cpp api/connections_test.cpp api/hostile_test.cpp api/openapi_test.cpp api/gonioctl_test.cpp api/notify_test.cpp
-          api/upload_test.cpp api/dashboard_test.cpp
+          api/upload_test.cpp api/dashboard_test.cpp api/access_test.cpp api/tls_test.cpp
   LIBS gonio::api gonio::sim gonio::gpu PNG::PNG
   LABELS api)
 target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -224,6 +224,9 @@ target_compile_definitions(api_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_
                                              GONIO_NODE="${GONIO_NODE}"
                                              GONIO_NODE_PATH="${GONIO_NODE_PATH}")
 add_dependencies(api_tests goniod gonioctl)
+# The TLS tests make their CA and certificates at run time (nothing committed) with openssl.
+find_program(GONIO_OPENSSL openssl REQUIRED)
+target_compile_definitions(api_tests PRIVATE GONIO_OPENSSL="${GONIO_OPENSSL}")
 # The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
 # which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.
 find_program(GONIO_VALIDATE_API validate-api)

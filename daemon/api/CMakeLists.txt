@@ -3,6 +3,7 @@
 # the defines its pkg-config file gives, so every user of httplib.h must take them from there.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)  # sd_notify: service.h
+find_package(OpenSSL 3 REQUIRED)  # TLS on goniod's listeners (src/connections.cpp)
 
 # The OpenAPI document, embedded: a change to openapi.json re-runs CMake and rebuilds.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json GONIO_OPENAPI_JSON)
@@ -19,8 +20,8 @@ gonio_embed_files(HEADER ${dashboard_header} NAMESPACE gonio::api::dashboard FIL
                   COMMENT "Embedding the dashboard")
 
 gonio_add_module(NAME api
-  SOURCES src/event_bus.cpp src/connections.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
+  SOURCES src/access.cpp src/event_bus.cpp src/connections.cpp src/server.cpp src/client.cpp src/ctl.cpp src/service.cpp ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp
           ${dashboard_header}
   PUBLIC gonio::daemon nlohmann_json::nlohmann_json
-  PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
+  PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD OpenSSL::SSL)
 target_include_directories(gonio_api PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -27,6 +27,9 @@ int main(int argc, char** argv) {
   app.add_option("--socket", socket, "goniod's Unix socket (no token needed) instead of TCP");
   app.add_option("--host", e.host, "goniod's address (default 127.0.0.1)");
   app.add_option("--port", e.port, "goniod's port (default 7341)")->check(CLI::Range(1, 65535));
+  app.add_flag("--tls", e.tls, "TCP over TLS (https), verifying goniod's certificate and name");
+  app.add_option("--ca-file", e.ca_file, "with --tls: the CA certificate(s) to trust (PEM; default: the system's)")
+      ->check(CLI::ExistingFile);
   app.add_option("--token-file", token_file,
                  "the bearer token's file (default: $GONIO_TOKEN, else the state directory's api-token)");
   app.add_flag("--json", json_output, "print goniod's JSON replies, one a line, for scripts");
@@ -42,6 +45,15 @@ int main(int argc, char** argv) {
   events->add_option("--last-event-id", last_event_id, "replay from after this event id");
   events->add_option("--count", count, "stop after this many events (0: never)");
   auto* openapi = app.add_subcommand("openapi", "print the API's OpenAPI document");
+  auto* audit = app.add_subcommand("audit", "the audit trail, newest first: who called what, and how it ended (admin)");
+  std::string audit_route;
+  long long audit_before = 0;
+  double audit_since = 0;
+  int audit_limit = 50;
+  audit->add_option("--route", audit_route, "only this route, as the OpenAPI document names it (/v1/scans/{id}/start)");
+  audit->add_option("--since", audit_since, "only entries from this time on (seconds since the epoch)");
+  audit->add_option("--before", audit_before, "entries older than this entry id (the next page)");
+  audit->add_option("--limit", audit_limit, "entries at most")->check(CLI::Range(1, 1000));
 
   auto* rig = app.add_subcommand("rig", "the rig by hand (refused while a scan runs, except estop)");
   rig->require_subcommand(1);
@@ -85,6 +97,7 @@ int main(int argc, char** argv) {
     return app.exit(err) == 0 ? 0 : ga::kUsage;
   }
 
+  if (!e.ca_file.empty()) e.tls = true;
   try {
     if (!socket.empty()) {
       e.socket = socket;
@@ -106,6 +119,13 @@ int main(int argc, char** argv) {
 
     if (*status) return ctl.call("GET", "/v1/status");
     if (*openapi) return ctl.call("GET", "/v1/openapi.json");
+    if (*audit) {
+      std::string q = "/v1/audit?limit=" + std::to_string(audit_limit);
+      if (audit_before > 0) q += "&before=" + std::to_string(audit_before);
+      if (audit_since > 0) q += "&since=" + std::to_string(audit_since);
+      if (!audit_route.empty()) q += "&route=" + gonio::api::query_escaped(audit_route);
+      return ctl.call("GET", q);
+    }
     if (*events) return ctl.events(last_event_id, count);
     if (*home) return ctl.call("POST", "/v1/rig/home");
     if (*estop) return ctl.call("POST", "/v1/rig/estop");

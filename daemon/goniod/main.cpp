@@ -135,13 +135,14 @@ int main(int argc, char** argv) {
     api.socket = !config.api.socket.empty() ? config.api.socket : gonio::api::default_socket(dir);
     api.fit_atlas = fit_atlas;
     api.uploads = dir / "uploads";
-    const std::filesystem::path token_file =
-        !config.api.token_file.empty() ? config.api.token_file : gonio::api::default_token_file(dir);
-    if (api.tcp) api.token = gonio::api::load_or_create_token(token_file);
+    api.tls_cert = config.api.tls_cert;
+    api.tls_key = config.api.tls_key;
+    std::string tokens;
+    if (api.tcp) api.tokens = gonio::api::configured_tokens(config.api, dir, tokens);
     gonio::api::ApiServer server(engine, bus, api);
     if (api.tcp)
-      std::printf("goniod: API on http://%s:%d (token in %s) and %s\n", api.config.bind.c_str(), server.port(),
-                  token_file.c_str(), api.socket.c_str());
+      std::printf("goniod: API on %s://%s:%d (%s) and %s\n", api.tls_cert.empty() ? "http" : "https",
+                  api.config.bind.c_str(), server.port(), tokens.c_str(), api.socket.c_str());
     else
       std::printf("goniod: API on %s\n", api.socket.c_str());
     std::fflush(stdout);

@@ -7,11 +7,13 @@
 // processing thread inside on_view of one view until released; no sleep stands in for an event.
 
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <filesystem>
 #include <mutex>
 #include <sstream>
@@ -36,7 +38,14 @@ namespace gdm = gonio::daemon;
 
 constexpr double kTimeScale = 40.0;  // simulated seconds per wall-clock second
 constexpr auto kDeadline = std::chrono::seconds(60);
-inline const std::string kToken = "test-token-0123456789abcdef0123456789abcdef";
+inline const std::string kToken = "test-token-0123456789abcdef0123456789abcdef";  // an operator's
+inline const std::string kObserverToken = "observer-token-0123456789abcdef0123456789";
+inline const std::string kAdminToken = "admin-token-0123456789abcdef0123456789abcd";
+// One token of each role: "olive" observes, "oscar" operates, "ada" administers.
+inline std::vector<ApiToken> test_tokens() {
+  return {
+      {"olive", Role::observer, kObserverToken}, {"oscar", Role::operator_, kToken}, {"ada", Role::admin, kAdminToken}};
+}
 
 inline bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
@@ -119,7 +128,11 @@ struct Harness {
   std::unique_ptr<ApiServer> server;
 
   // state: the state directory; empty: dir/state.
-  explicit Harness(gdm::ApiConfig config = small_config(), std::size_t window = 4096, fs::path state = {})
+  // tls: the listener's certificate and key (PEM); empty: plain HTTP.
+  struct Tls {
+    fs::path cert, key;
+  };
+  explicit Harness(gdm::ApiConfig config = small_config(), std::size_t window = 4096, fs::path state = {}, Tls tls = {})
       : sim(GONIO_SOURCE_DIR "/config/sim.toml", kTimeScale), bus(window) {
     if (state.empty()) state = dir.path / "state";
     gdm::EngineOptions o;
@@ -133,10 +146,12 @@ struct Harness {
     ServerOptions s;
     s.config = std::move(config);
     s.config.port = 0;
-    s.token = kToken;
+    s.tokens = test_tokens();
     s.socket = dir.path / "goniod.sock";
     s.fit_atlas = kFitAtlas;
     s.uploads = state / "uploads";
+    s.tls_cert = tls.cert;
+    s.tls_key = tls.key;
     server = std::make_unique<ApiServer>(*engine, bus, s);
   }
   ~Harness() {
@@ -167,6 +182,25 @@ struct Harness {
     return e;
   }
 };
+
+// What a process printed (stdout and stderr) and its exit code.
+struct Outcome {
+  int code = -1;
+  std::string out;
+};
+
+// Runs gonioctl with `args`.
+inline Outcome gonioctl(const std::string& args) {
+  Outcome r;
+  const std::string command = std::string(GONIOCTL_BINARY) + " " + args + " 2>&1";
+  FILE* p = ::popen(command.c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
+  const int status = ::pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
 
 // A small planned scan of the simulator's own object.
 inline std::string planned_spec(int views) {

@@ -66,7 +66,7 @@ void RunScanLife(Harness& h, const Endpoint& e) {
   const json st = c.get("/v1/status").json();
   EXPECT_EQ(st["active"]["id"], id);
   EXPECT_FALSE(st["rig"]["available"].get<bool>());
-  EXPECT_ERROR(c.del("/v1/scans/" + id), 409, "conflict", "pause or abort it first");
+  EXPECT_ERROR(Client(h.tcp(kAdminToken)).del("/v1/scans/" + id), 409, "conflict", "pause or abort it first");
   r = c.post("/v1/scans/" + id + "/abort");
   EXPECT_EQ(r.status, 200) << r.body;
   h.gate.release();
@@ -141,7 +141,9 @@ void RunScanLife(Harness& h, const Endpoint& e) {
   EXPECT_ERROR(c.get("/v1/scans/" + id + "/fit/samples.bin"), 404, "no_file", "no fitted result 'samples.bin'");
   EXPECT_ERROR(c.get("/v1/scans/" + id + "/fit/.."), 404, "no_file", "no fitted result '..'");
 
-  r = c.del("/v1/scans/" + id);
+  if (e.socket.empty())  // over TCP an operator may not delete; over the socket anyone may
+    EXPECT_ERROR(c.del("/v1/scans/" + id), 403, "forbidden", "DELETE /v1/scans/{id} needs the role admin or higher");
+  r = Client(h.tcp(kAdminToken)).del("/v1/scans/" + id);
   EXPECT_EQ(r.status, 200) << r.body;
   EXPECT_ERROR(c.get("/v1/scans/" + id), 404, "no_scan", "there is no scan '" + id + "'");
 }
@@ -339,18 +341,41 @@ TEST(Api, TheTokenFileIsMadeOnceWithMode0600AndRefusedWhenOthersMayReadIt) {
   EXPECT_THROW(load_or_create_token(short_one), ApiError);
 }
 
-TEST(Api, ANonLoopbackBindWithoutATokenFileIsRefusedAtLoad) {
+TEST(Api, ANonLoopbackBindWithoutTokensOrTlsIsRefusedAtLoad) {
   try {
     gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\n", "goniod.toml");
     FAIL() << "accepted";
   } catch (const base::ConfigError& e) {
-    EXPECT_TRUE(
-        Contains(e.what(), "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs token_file"))
+    EXPECT_TRUE(Contains(e.what(),
+                         "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs tokens_file "
+                         "(or token_file) set"))
         << e.what();
   }
-  const auto ok =
-      gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\ntoken_file = \"/etc/gonio/token\"\n", "goniod.toml");
+  try {
+    gdm::DaemonConfig::parse("[api]\nbind = \"0.0.0.0\"\ntoken_file = \"/etc/gonio/token\"\n", "goniod.toml");
+    FAIL() << "accepted";
+  } catch (const base::ConfigError& e) {
+    EXPECT_TRUE(Contains(e.what(),
+                         "goniod.toml:2: api.bind: '0.0.0.0' is not a loopback address: serving it needs "
+                         "tls_cert and tls_key, or insecure_plaintext = true"))
+        << e.what();
+  }
+  try {
+    gdm::DaemonConfig::parse("[api]\ntls_cert = \"c.pem\"\n", "goniod.toml");
+    FAIL() << "accepted";
+  } catch (const base::ConfigError& e) {
+    EXPECT_TRUE(Contains(e.what(), "goniod.toml:2: api.tls_cert: tls_cert and tls_key go together")) << e.what();
+  }
+  const auto ok = gdm::DaemonConfig::parse(
+      "[api]\nbind = \"0.0.0.0\"\ntoken_file = \"/etc/gonio/token\"\ninsecure_plaintext = true\n", "goniod.toml");
   EXPECT_EQ(ok.api.token_file, "/etc/gonio/token");
+  EXPECT_TRUE(ok.api.insecure_plaintext);
+  const auto tls = gdm::DaemonConfig::parse(
+      "[api]\nbind = \"::\"\ntokens_file = \"/etc/gonio/tokens.toml\"\ntls_cert = \"/etc/gonio/c.pem\"\n"
+      "tls_key = \"/etc/gonio/k.pem\"\n",
+      "goniod.toml");
+  EXPECT_EQ(tls.api.tls_key, "/etc/gonio/k.pem");
+  EXPECT_EQ(tls.api.tokens_file, "/etc/gonio/tokens.toml");
   EXPECT_EQ(gdm::DaemonConfig::parse("[api]\nbind = \"127.0.0.2\"\n", "g.toml").api.bind, "127.0.0.2");
   EXPECT_FALSE(gdm::is_loopback("127.evil.example"));
   EXPECT_TRUE(gdm::is_loopback("::1"));
@@ -548,7 +573,10 @@ TEST(Api, AFullDiskPausesTheScanWhileGoniodGoesOnServing) {
   const nlohmann::json status = c.get("/v1/status").json();
   EXPECT_EQ(status["storage"]["ok"], false) << status;
   EXPECT_TRUE(Contains(status["storage"].value("message", ""), "database or disk is full")) << status;
-  EXPECT_ERROR(c.post("/v1/scans/" + id + "/resume"), 500, "storage", "database or disk is full");
+  // Refused before it acts: not even its audit entry can be written.
+  EXPECT_ERROR(c.post("/v1/scans/" + id + "/resume"), 503, "storage",
+               "cannot record this call in its audit trail, so did nothing: journal: database or disk is full");
+  EXPECT_EQ(h.engine->info(id).state, gdm::ScanState::paused);
 
   disk.free();
   // The held state is written again every second.

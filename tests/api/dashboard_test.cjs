@@ -1,6 +1,8 @@
 // Drives goniod's dashboard in headless Chromium (puppeteer-core, the system's chromium) for
 // dashboard_test.cpp, which serves goniod and checks what this reports:
-//   node dashboard_test.cjs URL TOKEN SCAN VIEWS OUT_DIR
+//   node dashboard_test.cjs URL TOKEN SCAN VIEWS OUT_DIR [SPKI]
+// SPKI: over https, the base64 SHA-256 of the server key's SubjectPublicKeyInfo, the one key
+// Chromium is to trust.
 // Pastes the token, clicks the scan's start button, and waits (on DOM conditions, each bounded)
 // until the page shows one committed view: screenshots OUT_DIR/first.png (the surface picture)
 // and prints "held {json}". The test then lets the scan go on; once the page shows all VIEWS
@@ -11,7 +13,7 @@
 const path = require('path');
 const puppeteer = require('puppeteer-core');
 
-const [url, token, scan, views, out] = process.argv.slice(2);
+const [url, token, scan, views, out, spki] = process.argv.slice(2);
 const total = Number(views);
 const WAIT_MS = 60000;
 
@@ -39,6 +41,8 @@ async function shown(page) {
       rig: document.getElementById('rig-axes').textContent,
       message: document.getElementById('message').textContent,
       scan_rows: document.querySelectorAll('#scans tbody tr').length,
+      protocol: location.protocol,
+      audit: [...document.querySelectorAll('#audit li')].map((li) => li.textContent),
     };
   });
 }
@@ -47,7 +51,8 @@ async function main() {
   const browser = await puppeteer.launch({
     executablePath: process.env.GONIO_CHROMIUM || '/usr/bin/chromium',
     headless: true,
-    args: ['--no-sandbox', '--disable-gpu', '--window-size=1400,1800'],
+    args: ['--no-sandbox', '--disable-gpu', '--window-size=1400,1800',
+      ...(spki ? [`--ignore-certificate-errors-spki-list=${spki}`] : [])],
     defaultViewport: { width: 1400, height: 1800 },
   });
   try {

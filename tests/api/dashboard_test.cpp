@@ -13,6 +13,7 @@
 #include <cstring>
 
 #include "api_harness.h"
+#include "test_pki.h"
 
 extern char** environ;
 
@@ -170,8 +171,15 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   ASSERT_TRUE(fs::exists(GONIO_NODE_PATH "/puppeteer-core"))
       << "no puppeteer-core under '" GONIO_NODE_PATH "': run .ci/install-deps (npm puppeteer-core)";
   constexpr int kViews = 8;
-  Harness h;
-  Client c(h.tcp());
+  // Over https, as a lab reaches goniod off loopback: Chromium trusts the test certificate's
+  // key alone (pinned by its hash), not every certificate.
+  Pki pki;
+  ASSERT_TRUE(pki.made) << "openssl could not make the test certificates";
+  Harness h(Harness::small_config(), 4096, {}, {pki.cert, pki.key});
+  Endpoint tls = h.tcp();
+  tls.tls = true;
+  tls.ca_file = pki.ca;
+  Client c(tls);
   Reply r = c.post("/v1/scans", planned_spec(kViews), "application/toml");
   ASSERT_EQ(r.status, 201) << r.body;
   const std::string id = r.json()["id"];
@@ -188,8 +196,8 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   h.gate.arm(1);  // held once the second view is committed: the page has seen exactly one
   const auto t0 = std::chrono::steady_clock::now();
   Driver driver({GONIO_NODE, GONIO_SOURCE_DIR "/tests/api/dashboard_test.cjs",
-                 "http://127.0.0.1:" + std::to_string(h.server->port()) + "/", kToken, id, std::to_string(kViews),
-                 out.path.string()});
+                 "https://127.0.0.1:" + std::to_string(h.server->port()) + "/", kAdminToken, id, std::to_string(kViews),
+                 out.path.string(), pki.spki_hash()});
   ASSERT_TRUE(driver.started());
 
   const json held = report(driver.line(std::chrono::seconds(120)), "held");
@@ -200,6 +208,11 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   EXPECT_EQ(held["before"]["views"], 0);
   EXPECT_TRUE(Contains(held["before"]["state"].get<std::string>(), "created")) << held.dump();
   const json& first = held["first"];
+  EXPECT_EQ(first["protocol"], "https:");
+  // The audit, for the admin's token: the click that started the scan, by 'ada', newest first.
+  ASSERT_FALSE(first["audit"].empty()) << first.dump();
+  EXPECT_TRUE(Contains(first["audit"][0].get<std::string>(), "ada POST /v1/scans/{id}/start " + id + " → ok"))
+      << first["audit"].dump();
   EXPECT_EQ(first["views"], 1);
   EXPECT_EQ(first["view_count_text"], "1 / " + std::to_string(kViews));
   EXPECT_TRUE(Contains(first["state"].get<std::string>(), "running")) << first.dump();

@@ -16,41 +16,25 @@ extern char** environ;
 namespace gonio::api::test {
 namespace {
 
-struct Outcome {
-  int code = -1;
-  std::string out;
-};
-
-// Runs gonioctl with `args`; its stdout and exit code.
-Outcome gonioctl(const std::string& args) {
-  Outcome r;
-  const std::string command = std::string(GONIOCTL_BINARY) + " " + args + " 2>&1";
-  FILE* p = ::popen(command.c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-// goniod --sim on a fresh state directory, its API on any free port; stopped with SIGTERM.
+// goniod --sim on a fresh state directory (or `state`), its API on any free port, simulated
+// time `time_scale` times as fast as the wall clock; stopped with SIGTERM.
 struct Goniod {
   TempDir dir;
+  fs::path state;
   pid_t pid = -1;
   int port = 0;
   std::string first_line;
 
-  Goniod() {
+  explicit Goniod(fs::path state_dir = {}, const std::string& time_scale = "40")
+      : state(state_dir.empty() ? dir.path / "state" : state_dir) {
     int out[2];
     if (::pipe(out) != 0) return;
     posix_spawn_file_actions_t fa;
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
-    const std::string state = (dir.path / "state").string();
-    std::vector<std::string> args = {GONIOD_BINARY, "--sim",        "--state-dir", state,         "--api-port",
-                                     "0",           "--time-scale", "40",          "--log-level", "warn"};
+    std::vector<std::string> args = {GONIOD_BINARY, "--sim",        "--state-dir", state.string(), "--api-port",
+                                     "0",           "--time-scale", time_scale,    "--log-level",  "warn"};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -71,9 +55,64 @@ struct Goniod {
       ::waitpid(pid, &status, 0);
     }
   }
-  std::string socket() const { return (dir.path / "state" / "goniod.sock").string(); }
-  std::string token_file() const { return (dir.path / "state" / "api-token").string(); }
+  // Killed at once: nothing it holds is written on its way out.
+  void kill_now() {
+    ::kill(pid, SIGKILL);
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    pid = -1;
+  }
+  std::string socket() const { return (state / "goniod.sock").string(); }
+  std::string token_file() const { return (state / "api-token").string(); }
 };
+
+TEST(GoniodAudit, ACallCutShortBySigkillStaysOnRecordAsInterrupted) {
+  TempDir keep;
+  const fs::path state = keep.path / "state";
+  nlohmann::json entry;
+  {
+    Goniod g(state, "0.1");  // homing takes some 20 s of the wall clock
+    ASSERT_GT(g.port, 0) << "goniod printed: " << g.first_line;
+    Endpoint e;
+    e.socket = g.socket();
+    std::thread homing([e] {
+      try {
+        Client(e).post("/v1/rig/home");
+      } catch (const TransportError&) {  // goniod is killed under it: expected
+      }
+    });
+    Client c(e);
+    // The entry is written before the rig moves: it is there, without an outcome, while it homes.
+    ASSERT_TRUE(poll_until(
+        [&] {
+          const auto j = c.get("/v1/audit").json();
+          if (!j.is_object() || j["entries"].empty()) return false;
+          entry = j["entries"][0];
+          return true;
+        },
+        std::chrono::milliseconds(10)));
+    EXPECT_EQ(entry["route"], "/v1/rig/home");
+    EXPECT_TRUE(entry["status"].is_null()) << entry.dump();
+    EXPECT_TRUE(entry["outcome"].is_null()) << entry.dump();
+    g.kill_now();
+    homing.join();
+  }
+  Goniod again(state);
+  ASSERT_GT(again.port, 0) << "goniod printed: " << again.first_line;
+  const Outcome r = gonioctl("--socket " + again.socket() + " --json audit");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json after = nlohmann::json::parse(r.out);
+  ASSERT_EQ(after["entries"].size(), 1u) << r.out;
+  const nlohmann::json& e = after["entries"][0];
+  EXPECT_EQ(e["id"], entry["id"]);
+  EXPECT_EQ(e["route"], "/v1/rig/home");
+  EXPECT_EQ(e["who"], "socket (uid " + std::to_string(::getuid()) + ")");
+  EXPECT_TRUE(e["status"].is_null()) << e.dump();
+  EXPECT_EQ(e["outcome"], "interrupted: goniod stopped before the call ended");
+  const Outcome people = gonioctl("--socket " + again.socket() + " audit");
+  EXPECT_TRUE(Contains(people.out, "POST /v1/rig/home {}  -> interrupted: goniod stopped before the call ended"))
+      << people.out;
+}
 
 TEST(Gonioctl, DrivesAScanOfGoniodSimAndExitsWithCodesScriptsCanTrust) {
   REQUIRE_GL();

@@ -32,12 +32,14 @@ TEST(ApiOpenApi, EveryRouteIsDocumentedAndEveryDocumentedRouteServed) {
   const auto docs = documented(doc);
   for (const auto& s : served) EXPECT_TRUE(docs.count(s)) << s.first << " " << s.second << " is served, not documented";
   for (const auto& d : docs) EXPECT_TRUE(served.count(d)) << d.first << " " << d.second << " is documented, not served";
-  EXPECT_EQ(served.size(), 28u);
-  // Mutating routes say so: they need the bearer token over TCP.
+  EXPECT_EQ(served.size(), 29u);
+  // Each route names the role it needs, and those that need a token over TCP say so.
   for (const auto& r : ApiServer::routes()) {
     std::string m = r.method;
     for (auto& ch : m) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-    EXPECT_EQ(doc["paths"][r.path][m].contains("security"), r.mutating) << r.method << " " << r.path;
+    const json& op = doc["paths"][r.path][m];
+    EXPECT_EQ(op.contains("security"), r.mutating() || r.role == Role::admin) << r.method << " " << r.path;
+    EXPECT_EQ(op.value("x-gonio-role", ""), to_string(r.role)) << r.method << " " << r.path;
   }
 
   // Asked over HTTP, each documented route is matched. Mutating ones without the token (401:

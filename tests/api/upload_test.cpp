@@ -118,7 +118,7 @@ TEST(Api, UploadsGoWithTheirScansAndOrphansAtStart) {
     gone = c.post("/v1/scans", multipart({{"spec", "", spec("b.obj")}, {"mesh", "b.obj", cube}}, boundary), type)
                .json()["id"];
     ASSERT_EQ(entries(uploads), 2u);
-    ASSERT_EQ(c.del("/v1/scans/" + gone).status, 200);
+    ASSERT_EQ(Client(h->tcp(kAdminToken)).del("/v1/scans/" + gone).status, 200);
     EXPECT_EQ(entries(uploads), 1u) << "the deleted scan's upload stayed";
   }
   // Debris of an upload cut short, and of a scan the journal no longer has.
@@ -129,7 +129,7 @@ TEST(Api, UploadsGoWithTheirScansAndOrphansAtStart) {
     ServerOptions s;
     s.config = Harness::small_config();
     s.config.port = 0;
-    s.token = kToken;
+    s.tokens = test_tokens();
     s.socket = h->dir.path / "goniod.sock";
     s.uploads = uploads;
     return s;

@@ -38,7 +38,7 @@ struct Daemon {
         std::make_unique<gdm::ScanEngine>(std::make_unique<gonio::rig::Rig>(sim.rig(), sim.devices()), std::move(o));
     ga::ServerOptions s;
     s.config.port = 0;
-    s.token = kToken;
+    s.tokens = {ga::legacy_token(kToken)};
     server = std::make_unique<ga::ApiServer>(*engine, bus, s);
   }
   ~Daemon() {

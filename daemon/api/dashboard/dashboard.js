@@ -28,9 +28,10 @@ function token() { return sessionStorage.getItem(TOKEN_KEY) || ''; }
 
 function say(text) { $('message').textContent = text; }
 
-async function api(method, path) {
+// `signed`: a GET that needs a token too (the audit).
+async function api(method, path, signed = false) {
   const init = { method, headers: {} };
-  if (method !== 'GET') init.headers.Authorization = 'Bearer ' + token();
+  if (method !== 'GET' || signed) init.headers.Authorization = 'Bearer ' + token();
   const res = await fetch(path, init);
   const body = res.headers.get('Content-Type')?.startsWith('application/json') ? await res.json() : null;
   if (!res.ok) {
@@ -177,7 +178,7 @@ function connect() {
     renderProgress();
     document.body.dataset.ready = 'true';
   });
-  on('scan', (d) => { logEvent('scan', `${d.id} ${d.state} ${d.message}`); scanChanged(d); });
+  on('scan', (d) => { logEvent('scan', `${d.id} ${d.state} ${d.message}`); scanChanged(d); loadAudit(); });
   for (const stage of ['planned', 'moving', 'captured'])
     on('view_' + stage, (d) => {
       if (d.scan !== state.selected) return;
@@ -187,6 +188,7 @@ function connect() {
     });
   on('view', (d) => {
     logEvent('view', `${d.scan} ${d.index + 1}/${d.total}`);
+    loadAudit();
     const s = state.scans.get(d.scan);
     if (s) { s.views_done = Math.max(s.views_done, d.index + 1); renderScans(); }
     if (d.scan !== state.selected) return;
@@ -203,8 +205,8 @@ function connect() {
     showJoints(d.joints_deg);
   });
   on('fault', (d) => { logEvent('fault', d.message); say('fault: ' + d.message); });
-  on('estop', (d) => { logEvent('estop', d.source || ''); say('e-stop'); loadStatus(); });
-  on('rig', (d) => { logEvent('rig', d.action); loadStatus(); });
+  on('estop', (d) => { logEvent('estop', d.source || ''); say('e-stop'); loadStatus(); loadAudit(); });
+  on('rig', (d) => { logEvent('rig', d.action); loadStatus(); loadAudit(); });
 }
 
 // --- progress, rig, frame -------------------------------------------------------------------
@@ -274,6 +276,29 @@ async function loadStatus() {
     else if (!state.views.length) $('rig-axes').textContent = st.rig.message;
   } catch (e) {
     $('rig-axes').textContent = e.message;
+  }
+}
+
+// The audit trail's last entries, where the token is an admin's; one request at a time.
+let auditLoading = false;
+async function loadAudit() {
+  if (auditLoading) return;
+  const list = $('audit');
+  if (!token()) { list.textContent = "an admin's token shows the last calls here"; return; }
+  auditLoading = true;
+  try {
+    const { entries } = await api('GET', '/v1/audit?limit=8', true);
+    list.replaceChildren(...entries.map((e) => {
+      const li = document.createElement('li');
+      const when = new Date(e.time * 1000).toLocaleTimeString();
+      const who = e.who || '(no token)';
+      li.textContent = `${when} ${who} ${e.method} ${e.route}${e.params.id ? ' ' + e.params.id : ''} → ${e.outcome ?? '(running)'}`;
+      return li;
+    }));
+  } catch (e) {
+    list.textContent = e.message.startsWith('forbidden') ? "an admin's token shows the last calls here" : e.message;
+  } finally {
+    auditLoading = false;
   }
 }
 
@@ -514,11 +539,13 @@ function init() {
   const field = $('token');
   field.value = token();
   field.addEventListener('input', () => sessionStorage.setItem(TOKEN_KEY, field.value.trim()));
+  field.addEventListener('change', loadAudit);  // once pasted or typed, not at each key
   $('frame').addEventListener('load', drawFrame);
   $('estop').addEventListener('click', () => act('e-stop', () => api('POST', '/v1/rig/estop')));
   renderLegend();
   renderAll();
   loadStatus();
+  loadAudit();
   connect();
 }
 

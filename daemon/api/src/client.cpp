@@ -3,9 +3,11 @@
 #include <sys/socket.h>
 
 #include <atomic>
+#include <cctype>
 #include <cmath>
 
 #include <httplib.h>
+#include <openssl/x509.h>
 
 namespace gonio::api {
 
@@ -18,6 +20,22 @@ std::string Reply::error() const {
   if (j.is_object() && j.contains("error") && j["error"].is_object())
     return j["error"].value("code", "") + ": " + j["error"].value("message", "");
   return "HTTP " + std::to_string(status);
+}
+
+std::string query_escaped(std::string_view text) {
+  static const char* hex = "0123456789ABCDEF";
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~') {
+      out += ch;
+    } else {
+      out += '%';
+      out += hex[c >> 4];
+      out += hex[c & 15];
+    }
+  }
+  return out;
 }
 
 bool SseParser::feed(std::string_view chunk, const std::function<bool(const SseEvent&)>& on_event) {
@@ -56,10 +74,12 @@ struct Client::Impl {
   Endpoint e;
   httplib::Client http;
   std::atomic<bool> cancelled{false};
-  explicit Impl(Endpoint ep)
-      : e(std::move(ep)),
-        http(e.socket.empty() ? httplib::Client(e.host, e.port) : httplib::Client(e.socket.string(), 80)) {
+  explicit Impl(Endpoint ep) : e(std::move(ep)), http(base_url(e)) {
     if (!e.socket.empty()) http.set_address_family(AF_UNIX);
+    if (e.socket.empty() && e.tls) {
+      if (!e.ca_file.empty()) http.set_ca_cert_path(e.ca_file.string());
+      http.enable_server_certificate_verification(true);  // the certificate, and that it names e.host
+    }
     const auto t = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::duration<double>(e.timeout_s));
     http.set_read_timeout(t);
     http.set_write_timeout(t);
@@ -67,14 +87,31 @@ struct Client::Impl {
     http.set_keep_alive(true);
     http.set_tcp_nodelay(true);
   }
+  static httplib::Client base_url(const Endpoint& e) {
+    if (!e.socket.empty()) return httplib::Client(e.socket.string(), 80);
+    if (!e.tls) return httplib::Client(e.host, e.port);
+    const std::string host = e.host.find(':') != std::string::npos ? "[" + e.host + "]" : e.host;
+    return httplib::Client("https://" + host + ":" + std::to_string(e.port));
+  }
   httplib::Headers headers() const {
     httplib::Headers h;
     if (!e.token.empty()) h.emplace("Authorization", "Bearer " + e.token);
     return h;
   }
-  std::string where() const { return e.socket.empty() ? e.host + ":" + std::to_string(e.port) : e.socket.string(); }
+  std::string where() const {
+    return e.socket.empty() ? (e.tls ? "https://" : "") + e.host + ":" + std::to_string(e.port) : e.socket.string();
+  }
   Reply reply(const httplib::Result& r) const {
-    if (!r) throw TransportError("no answer from goniod at " + where() + ": " + httplib::to_string(r.error()));
+    if (!r) {
+      std::string why = httplib::to_string(r.error());
+      if (r.error() == httplib::Error::SSLServerVerification) {
+        const long v = http.get_openssl_verify_result();
+        why += v != X509_V_OK ? " (goniod's certificate is not signed by a CA this client trusts: " +
+                                    std::string(X509_verify_cert_error_string(v)) + "; give its CA, --ca-file)"
+                              : " (goniod's certificate does not name '" + e.host + "')";
+      }
+      throw TransportError("no answer from goniod at " + where() + ": " + why);
+    }
     Reply out{r->status, r->body, r->get_header_value("Content-Type"), {}};
     for (const auto& [k, v] : r->headers) out.headers.emplace(k, v);
     return out;

@@ -3,7 +3,11 @@
 #include "gonio/base/log.h"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <netinet/in.h>
+#include <openssl/err.h>
+#include <openssl/pem.h>
+#include <openssl/ssl.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -13,6 +17,7 @@
 #include <cctype>
 #include <cerrno>
 #include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <map>
@@ -68,13 +73,17 @@ void address_of(const sockaddr_storage& a, std::string& ip, int& port) {
   }
 }
 
-// A whole reply on a connection goniod will not serve, sent without waiting.
-void refuse(int fd, int status, const char* reason, const std::string& code, const std::string& message) {
+// A whole reply on a connection goniod will not serve.
+std::string refusal(int status, const char* reason, const std::string& code, const std::string& message) {
   const std::string body = R"({"error": {"code": ")" + code + R"(", "message": ")" + message + R"("}})";
-  const std::string reply =
-      "HTTP/1.1 " + std::to_string(status) + " " + reason +
-      "\r\nContent-Type: application/json\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) +
-      "\r\n\r\n" + body;
+  return "HTTP/1.1 " + std::to_string(status) + " " + reason +
+         "\r\nContent-Type: application/json\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) +
+         "\r\n\r\n" + body;
+}
+
+// Sent on a plain connection without waiting.
+void refuse(int fd, int status, const char* reason, const std::string& code, const std::string& message) {
+  const std::string reply = refusal(status, reason, code, message);
   [[maybe_unused]] const ssize_t sent = ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
 }
 
@@ -83,6 +92,24 @@ void refuse(int fd, int status, const char* reason, const std::string& code, con
 class ConnectionStream final : public httplib::Stream {
  public:
   ConnectionStream(int fd, const ConnectionLimits& l) : fd_(fd), limits_(l) {}
+  ~ConnectionStream() override {
+    if (ssl_) {
+      SSL_shutdown(ssl_);  // one close_notify, not waited on
+      SSL_free(ssl_);
+    }
+  }
+
+  // Speaks TLS from here on: the handshake, done by `deadline`. False where it fails (a client
+  // that is not TLS, one that does not trust the certificate, or no handshake in time).
+  bool accept_tls(SSL_CTX* ctx, Clock::time_point deadline) {
+    ssl_ = SSL_new(ctx);
+    const int flags = ::fcntl(fd_, F_GETFL);
+    if (!ssl_ || flags < 0 || ::fcntl(fd_, F_SETFL, flags | O_NONBLOCK) != 0 || SSL_set_fd(ssl_, fd_) != 1)
+      return false;
+    const bool done = tls_io([&] { return SSL_accept(ssl_); }, deadline) > 0;
+    ERR_clear_error();  // what a failed handshake left is this connection's alone
+    return done;
+  }
 
   enum class Head { complete, closed, timed_out, too_large };
 
@@ -98,11 +125,17 @@ class ConnectionStream final : public httplib::Stream {
         return Head::complete;
       }
       if (buf_.size() > kMaxHead) return Head::too_large;
-      const int wait = millis_until(deadline);
-      if (wait <= 0 || !wait_for(fd_, POLLIN, wait)) return Head::timed_out;
       char chunk[4096];
-      const ssize_t r = ::recv(fd_, chunk, sizeof chunk, 0);
-      if (r < 0 && errno == EINTR) continue;
+      ssize_t r;
+      if (ssl_) {
+        r = tls_io([&] { return SSL_read(ssl_, chunk, sizeof chunk); }, deadline);
+        if (r == kTimedOut) return Head::timed_out;
+      } else {
+        const int wait = millis_until(deadline);
+        if (wait <= 0 || !wait_for(fd_, POLLIN, wait)) return Head::timed_out;
+        r = ::recv(fd_, chunk, sizeof chunk, 0);
+        if (r < 0 && errno == EINTR) continue;
+      }
       if (r <= 0) return Head::closed;
       buf_.append(chunk, static_cast<std::size_t>(r));
     }
@@ -128,9 +161,9 @@ class ConnectionStream final : public httplib::Stream {
   }
   bool slow() const { return slow_; }
   bool over() const { return over_; }
-  bool wait_request(double seconds) const { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(seconds)); }
+  bool wait_request(double seconds) const { return buffered() || wait_for(fd_, POLLIN, millis(seconds)); }
 
-  bool is_readable() const override { return pos_ < buf_.size() || wait_for(fd_, POLLIN, millis(limits_.timeout_s)); }
+  bool is_readable() const override { return buffered() || wait_for(fd_, POLLIN, millis(limits_.timeout_s)); }
   bool is_writable() const override { return wait_for(fd_, POLLOUT, millis(limits_.timeout_s)) && !peer_gone(fd_); }
   ssize_t read(char* ptr, size_t size) override {
     if (taken_ >= cap_) {
@@ -150,10 +183,15 @@ class ConnectionStream final : public httplib::Stream {
       slow_ = true;
       return -1;
     }
-    if (!wait_for(fd_, POLLIN, millis(limits_.timeout_s))) return -1;
     ssize_t r;
-    do r = ::recv(fd_, ptr, size, 0);
-    while (r < 0 && errno == EINTR);
+    if (ssl_) {
+      r = tls_io([&] { return SSL_read(ssl_, ptr, static_cast<int>(std::min<size_t>(size, 1 << 30))); },
+                 after(limits_.timeout_s));
+    } else {
+      if (!wait_for(fd_, POLLIN, millis(limits_.timeout_s))) return -1;
+      do r = ::recv(fd_, ptr, size, 0);
+      while (r < 0 && errno == EINTR);
+    }
     if (r > 0) {
       body_bytes_ += static_cast<std::size_t>(r);
       taken_ += static_cast<std::size_t>(r);
@@ -161,6 +199,11 @@ class ConnectionStream final : public httplib::Stream {
     return r;
   }
   ssize_t write(const char* ptr, size_t size) override {
+    if (ssl_) {
+      const ssize_t r = tls_io([&] { return SSL_write(ssl_, ptr, static_cast<int>(std::min<size_t>(size, 1 << 30))); },
+                               after(limits_.timeout_s));
+      return r > 0 ? r : -1;
+    }
     if (!wait_for(fd_, POLLOUT, millis(limits_.timeout_s))) return -1;
     ssize_t r;
     do r = ::send(fd_, ptr, size, MSG_NOSIGNAL);
@@ -187,7 +230,29 @@ class ConnectionStream final : public httplib::Stream {
     return at == std::string::npos ? at : at + 3;
   }
 
+  static constexpr ssize_t kTimedOut = -2;
+  static Clock::time_point after(double seconds) {
+    return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  }
+  bool buffered() const { return pos_ < buf_.size() || (ssl_ && SSL_pending(ssl_) > 0); }
+
+  // One OpenSSL call on the non-blocking socket, retried as it asks, by `deadline`: what it
+  // returns where positive; 0 where the peer closed; -1 on an error; kTimedOut.
+  template <class Op>
+  ssize_t tls_io(Op op, Clock::time_point deadline) {
+    for (;;) {
+      const int r = op();
+      if (r > 0) return r;
+      const int e = SSL_get_error(ssl_, r);
+      if (e == SSL_ERROR_ZERO_RETURN) return 0;
+      if (e != SSL_ERROR_WANT_READ && e != SSL_ERROR_WANT_WRITE) return -1;
+      const int wait = millis_until(deadline);
+      if (wait <= 0 || !wait_for(fd_, e == SSL_ERROR_WANT_READ ? POLLIN : POLLOUT, wait)) return kTimedOut;
+    }
+  }
+
   int fd_;
+  SSL* ssl_ = nullptr;
   const ConnectionLimits& limits_;
   std::string buf_;
   std::size_t pos_ = 0;   // what httplib has read of buf_
@@ -232,6 +297,57 @@ bool is_estop(const RequestHead& h) {
   return h.method == "POST" && h.path == "/v1/rig/estop";
 }
 
+namespace {
+thread_local Peer this_peer;
+}  // namespace
+
+const Peer& current_peer() {
+  return this_peer;
+}
+
+TlsContext::TlsContext(const std::filesystem::path& cert, const std::filesystem::path& key) {
+  // OpenSSL's reason for the first error on its queue, which is then emptied.
+  auto why = [] {
+    char text[256] = "unknown error";
+    if (const unsigned long e = ERR_get_error()) ERR_error_string_n(e, text, sizeof text);
+    ERR_clear_error();
+    return std::string(text);
+  };
+  SSL_CTX* ctx = SSL_CTX_new(TLS_server_method());
+  if (!ctx) throw std::runtime_error("TLS: " + why());
+  ctx_ = ctx;
+  SSL_CTX_set_min_proto_version(ctx, TLS1_2_VERSION);
+  SSL_CTX_set_mode(ctx, SSL_MODE_ENABLE_PARTIAL_WRITE | SSL_MODE_ACCEPT_MOVING_WRITE_BUFFER);
+  SSL_CTX_set_options(ctx, SSL_OP_NO_RENEGOTIATION);
+  if (SSL_CTX_use_certificate_chain_file(ctx, cert.c_str()) != 1) {
+    SSL_CTX_free(ctx);
+    throw std::runtime_error("[api] tls_cert '" + cert.string() +
+                             "' is not a PEM certificate goniod can read: " + why());
+  }
+  EVP_PKEY* pkey = nullptr;
+  if (FILE* f = std::fopen(key.c_str(), "r")) {
+    pkey = PEM_read_PrivateKey(f, nullptr, nullptr, nullptr);
+    std::fclose(f);
+  }
+  if (!pkey) {
+    SSL_CTX_free(ctx);
+    throw std::runtime_error("[api] tls_key '" + key.string() + "' is not a PEM private key goniod can read: " + why());
+  }
+  const bool pair = X509_check_private_key(SSL_CTX_get0_certificate(ctx), pkey) == 1;
+  const bool used = pair && SSL_CTX_use_PrivateKey(ctx, pkey) == 1;
+  EVP_PKEY_free(pkey);
+  if (!used) {
+    SSL_CTX_free(ctx);
+    throw std::runtime_error("[api] tls_key '" + key.string() + "' is not the key of the certificate '" +
+                             cert.string() + "'");
+  }
+  ERR_clear_error();
+}
+
+TlsContext::~TlsContext() {
+  SSL_CTX_free(static_cast<SSL_CTX*>(ctx_));
+}
+
 struct GuardedServer::Gate {
   ConnectionLimits limits;
   std::mutex mutex;  // guards what follows
@@ -241,7 +357,7 @@ struct GuardedServer::Gate {
   int busy = 0;                           // workers serving a request
   int large = 0;                          // of those, reading a large body
   bool stopping = false;
-  std::atomic<long> refused{0}, head_timeouts{0}, slow_bodies{0}, abandoned{0};
+  std::atomic<long> refused{0}, head_timeouts{0}, slow_bodies{0}, abandoned{0}, failed_handshakes{0};
 
   explicit Gate(ConnectionLimits l) : limits(l) {}
 
@@ -357,6 +473,17 @@ GuardedServer::GuardedServer(ConnectionLimits limits) : gate_(std::make_shared<G
 
 GuardedServer::~GuardedServer() = default;
 
+void GuardedServer::use_tls(std::shared_ptr<TlsContext> tls) {
+  tls_ = std::move(tls);
+}
+
+void GuardedServer::halt() {
+  const socket_t s = svr_sock_.exchange(INVALID_SOCKET);
+  if (s == INVALID_SOCKET) return;
+  ::shutdown(s, SHUT_RDWR);
+  ::close(s);
+}
+
 bool GuardedServer::widen_backlog() {
   return ::listen(svr_sock_, SOMAXCONN) == 0;
 }
@@ -368,18 +495,14 @@ GuardedServer::Counts GuardedServer::counts() const {
           gate_->refused,
           gate_->head_timeouts,
           gate_->slow_bodies,
-          gate_->abandoned};
+          gate_->abandoned,
+          gate_->failed_handshakes};
 }
 
 bool GuardedServer::process_and_close_socket(socket_t sock) {
   Gate& g = *gate_;
   const ConnectionLimits& l = g.limits;
   const Clock::time_point accepted = Clock::now();
-  ConnectionStream stream(sock, l);
-  std::string client;
-  int port = 0;
-  stream.get_remote_ip_and_port(client, port);
-  if (client.empty()) client = "local";
   struct Close {  // last, whatever httplib throws: after the gate has let the socket go
     int fd;
     ~Close() {
@@ -387,11 +510,28 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
       ::close(fd);
     }
   } close_at_end{sock};
+  ConnectionStream stream(sock, l);
+  std::string client;
+  int port = 0;
+  stream.get_remote_ip_and_port(client, port);
+  this_peer = {client.empty(), -1, client};
+  if (client.empty()) {
+    client = "local";
+    ucred cred{};
+    socklen_t n = sizeof cred;
+    if (::getsockopt(sock, SOL_SOCKET, SO_PEERCRED, &cred, &n) == 0) this_peer.uid = static_cast<int>(cred.uid);
+  }
   bool ret = false;
   if (!g.admit(sock, client)) {
     ++g.refused;
-    refuse(sock, 503, "Service Unavailable", "too_many_connections",
-           "goniod has as many connections open as it takes ([api] max_connections, max_client_connections)");
+    if (!tls_)  // a TLS client would take a plain reply for a broken handshake: it is closed instead
+      refuse(sock, 503, "Service Unavailable", "too_many_connections",
+             "goniod has as many connections open as it takes ([api] max_connections, max_client_connections)");
+  } else if (tls_ && !stream.accept_tls(static_cast<SSL_CTX*>(tls_->native()),
+                                        accepted + std::chrono::duration_cast<Clock::duration>(
+                                                       std::chrono::duration<double>(l.header_timeout_s)))) {
+    g.leave(sock, client);
+    ++g.failed_handshakes;
   } else {
     struct Leave {
       Gate& g;
@@ -409,9 +549,11 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
       }
       const ConnectionStream::Head got = stream.read_head(deadline);
       if (got == ConnectionStream::Head::timed_out) ++g.head_timeouts;
-      if (got == ConnectionStream::Head::too_large)
-        refuse(sock, 431, "Request Header Fields Too Large", "head_too_large",
-               "the request's line and headers are over 64 KiB");
+      if (got == ConnectionStream::Head::too_large) {
+        const std::string reply = refusal(431, "Request Header Fields Too Large", "head_too_large",
+                                          "the request's line and headers are over 64 KiB");
+        [[maybe_unused]] const ssize_t sent = stream.write(reply.data(), reply.size());
+      }
       if (got != ConnectionStream::Head::complete) break;
       const std::optional<RequestHead> head = parse_request_head(stream.head());
       if (head && !head->has_length) stream.declare_empty_body();

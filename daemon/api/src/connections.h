@@ -8,6 +8,7 @@
 // Private to gonio::api: it includes httplib.h.
 
 #include <chrono>
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
@@ -50,12 +51,43 @@ std::optional<RequestHead> parse_request_head(std::string_view head);
 // Whether a request is the e-stop, which no worker limit holds back.
 bool is_estop(const RequestHead& h);
 
+// Who is on the other end of the connection whose request this thread serves: httplib hands a
+// route no socket, and each connection is served on a thread of its own.
+struct Peer {
+  bool local = false;  // the Unix socket
+  int uid = -1;        // the socket's peer (SO_PEERCRED); -1 over TCP
+  std::string address;
+};
+const Peer& current_peer();
+
+// TLS for a listener: the certificate chain and private key (PEM). Throws std::runtime_error
+// naming the file where either cannot be read or they are not a pair.
+class TlsContext {
+ public:
+  TlsContext(const std::filesystem::path& cert, const std::filesystem::path& key);
+  ~TlsContext();
+  TlsContext(const TlsContext&) = delete;
+  TlsContext& operator=(const TlsContext&) = delete;
+  void* native() const { return ctx_; }  // SSL_CTX*: no OpenSSL header here
+
+ private:
+  void* ctx_ = nullptr;
+};
+
 class GuardedServer : public httplib::Server {
  public:
   explicit GuardedServer(ConnectionLimits limits);
   ~GuardedServer() override;
   GuardedServer(const GuardedServer&) = delete;
   GuardedServer& operator=(const GuardedServer&) = delete;
+
+  // Every connection speaks TLS from its first byte (a handshake within header_timeout_s);
+  // before listening.
+  void use_tls(std::shared_ptr<TlsContext> tls);
+
+  // Stops listening, from any thread, whether or not listen_after_bind has begun (httplib's
+  // stop() does nothing before it has, and a listener then waits in accept for ever).
+  void halt();
 
   // httplib listens with a backlog of 5: a burst of clients beyond it, while the accepting
   // thread is slow, finds a Unix socket refusing them (TCP's retries hide it). After binding.
@@ -66,7 +98,7 @@ class GuardedServer : public httplib::Server {
   // their client left while they waited for a worker.
   struct Counts {
     int open = 0, busy = 0;
-    long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0;
+    long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0, failed_handshakes = 0;
   };
   Counts counts() const;
 
@@ -75,6 +107,7 @@ class GuardedServer : public httplib::Server {
  private:
   bool process_and_close_socket(socket_t sock) override;
   std::shared_ptr<Gate> gate_;
+  std::shared_ptr<TlsContext> tls_;
 };
 
 }  // namespace gonio::api

@@ -1,5 +1,6 @@
 #include "gonio/api/ctl.h"
 
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -57,6 +58,21 @@ void describe(std::ostream& out, const json& j) {
       out << std::setw(4) << v.value("index", 0) << "  camera " << r.value("camera", json::array()).dump() << "  light "
           << r.value("light", json::array()).dump() << "\n";
     }
+  } else if (j.contains("entries") && j.contains("next")) {  // the audit trail
+    for (const auto& e : j["entries"]) {
+      const std::time_t t = static_cast<std::time_t>(e.value("time", 0.0));
+      std::tm tm{};
+      gmtime_r(&t, &tm);
+      const std::string who = e.value("who", "");
+      out << std::setw(6) << e.value("id", 0) << "  " << std::put_time(&tm, "%Y-%m-%dT%H:%M:%SZ") << "  "
+          << (who.empty() ? "(no token)" : who)
+          << (e["role"].is_string() ? " (" + e["role"].get<std::string>() + ")" : "")
+          << (e.value("address", "").empty() ? "" : " from " + e.value("address", "")) << "  " << e.value("method", "")
+          << " " << e.value("route", "") << " " << e["params"].dump() << "  -> "
+          << (e["status"].is_number() ? std::to_string(e["status"].get<int>()) + " " : "")
+          << (e["outcome"].is_string() ? e["outcome"].get<std::string>() : "(no outcome yet)") << "\n";
+    }
+    if (j["next"].is_string()) out << "more: gonioctl audit --before " << j["entries"].back().value("id", 0) << "\n";
   } else if (j.contains("ok") && j.contains("problems")) {
     out << (j["ok"].get<bool>() ? "valid" : "not valid") << ", predicted " << std::fixed << std::setprecision(0)
         << j.value("predicted_s", 0.0) << " s\n";

@@ -14,14 +14,18 @@
 #include <cstring>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <set>
 #include <sstream>
+#include <string_view>
 #include <thread>
 
 #include <httplib.h>
 
 #include "connections.h"
 #include "gonio_dashboard.h"
+
+#include "gonio/api/client.h"
 
 #include "gonio/base/input.h"
 #include "gonio/base/log.h"
@@ -165,14 +169,6 @@ int path_index(const std::string& s, int hi, const std::string& what) {
   return v;
 }
 
-// In time independent of where the strings differ (a token's length is no secret).
-bool constant_time_equal(const std::string& a, const std::string& b) {
-  if (a.size() != b.size() || b.empty()) return false;
-  unsigned char diff = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
-
 // `p` lies inside the folder `dir` (both made canonical: no "..", no symbolic link out).
 bool inside(const fs::path& p, const fs::path& dir) {
   std::error_code ec;
@@ -253,8 +249,9 @@ struct ApiServer::Impl {
   struct Def {
     const char* method;
     const char* path;
-    bool mutating;
+    Role role;
     Handler handler;
+    bool mutating() const { return std::string_view(method) != "GET"; }
   };
   static const std::vector<Def>& table();
 
@@ -341,6 +338,8 @@ struct ApiServer::Impl {
     const Def* found = nullptr;
     std::vector<std::string> params;
     std::string allowed;
+    const Caller caller = identify(req, tcp);
+    std::optional<std::int64_t> entry;  // this call's audit entry
     for (const auto& d : table()) {
       if (!match(d.path, req.path, params)) continue;
       if (req.method == d.method || (req.method == "HEAD" && std::string(d.method) == "GET")) {
@@ -358,7 +357,10 @@ struct ApiServer::Impl {
         }
         throw HttpError(404, "no_route", "no route " + req.method + " " + req.path);
       }
-      if (tcp && found->mutating) authorise(req, res);
+      const bool estop = found->handler == &Impl::estop;
+      // Written before the call acts (the e-stop's after: nothing goes before it).
+      if (found->mutating() && !estop) entry = audit_begin(*found, params, caller, req);
+      if (tcp) authorise(*found, caller, res);
       if (req.body.size() > options.config.max_body_bytes &&
           !(req.is_multipart_form_data() && found->handler == &Impl::create))
         throw HttpError(413, "body_too_large",
@@ -399,22 +401,173 @@ struct ApiServer::Impl {
       log->error("{} {}: {}", req.method, req.path, e.what());
       send_error(res, 500, "internal", e.what());
     }
+    if (found && found->handler == &Impl::estop) entry = audit_begin(*found, params, caller, req);
+    if (entry) audit_end(*entry, res);
     log->debug("{} {} {} {}", tcp ? "tcp" : "unix", req.method, req.path, res.status);
   }
 
-  void authorise(const httplib::Request& req, httplib::Response& res) const {
+  // --- who calls, and what they may do ------------------------------------------------------
+
+  struct Caller {
+    std::string who;  // the token's name, "socket (uid N)", or "" where no token came
+    std::optional<Role> role;
+    std::string address;
+    bool bad_token = false;  // an Authorization header that names no token
+  };
+
+  Caller identify(const httplib::Request& req, bool tcp) const {
+    const Peer& peer = current_peer();
+    if (!tcp) return {"socket (uid " + std::to_string(peer.uid) + ")", Role::admin, "", false};
+    Caller c{"", std::nullopt, peer.address, false};
     const std::string h = req.get_header_value("Authorization");
-    if (h.empty()) {
-      res.set_header("WWW-Authenticate", "Bearer");
-      throw HttpError(
-          401, "unauthorized",
-          "this call needs the header 'Authorization: Bearer <token>' (the token is in the api token file)");
-    }
+    if (h.empty()) return c;
     const std::string prefix = "Bearer ";
-    if (h.rfind(prefix, 0) != 0 || !constant_time_equal(h.substr(prefix.size()), options.token)) {
+    const ApiToken* t = h.rfind(prefix, 0) == 0 ? find_token(options.tokens, h.substr(prefix.size())) : nullptr;
+    if (!t) {
+      c.bad_token = true;
+      return c;
+    }
+    c.who = t->name;
+    c.role = t->role;
+    return c;
+  }
+
+  // Over TCP: a wrong token is refused anywhere; a POST or DELETE needs one; a role lower than
+  // the route's is refused naming both.
+  static void authorise(const Def& d, const Caller& c, httplib::Response& res) {
+    if (c.bad_token) {
       res.set_header("WWW-Authenticate", "Bearer error=\"invalid_token\"");
       throw HttpError(401, "unauthorized", "the bearer token is wrong");
     }
+    const bool anyone = !d.mutating() && d.role < Role::admin;
+    if (anyone) return;
+    if (!c.role) {
+      res.set_header("WWW-Authenticate", "Bearer");
+      throw HttpError(401, "unauthorized",
+                      "this call needs the header 'Authorization: Bearer <token>' of a token with the role " +
+                          std::string(to_string(d.role)) + " or higher (the tokens file, or the api token file)");
+    }
+    if (*c.role < d.role)
+      throw HttpError(403, "forbidden",
+                      std::string(d.method) + " " + d.path + " needs the role " + to_string(d.role) +
+                          " or higher; the token '" + c.who + "' is an " + to_string(*c.role));
+  }
+
+  // --- the audit trail ---------------------------------------------------------------------
+
+  // The route's parameters by their names, and what the body asked (long text cut short; never
+  // a header: the token stays out).
+  static json audit_params(const Def& d, const std::vector<std::string>& params, const httplib::Request& req) {
+    constexpr std::size_t kMaxText = 4096;
+    auto cut = [](const std::string& t) { return t.size() <= kMaxText ? t : t.substr(0, kMaxText) + "…"; };
+    json out = json::object();
+    std::size_t k = 0;
+    for (std::size_t at = 0; (at = std::string_view(d.path).find('{', at)) != std::string_view::npos; ++at) {
+      const std::size_t close = std::string_view(d.path).find('}', at);
+      if (k < params.size()) out[std::string(d.path + at + 1, close - at - 1)] = params[k++];
+    }
+    if (req.is_multipart_form_data()) {
+      if (auto f = req.files.find("spec"); f != req.files.end()) out["spec"] = cut(f->second.content);
+      if (auto f = req.files.find("mesh"); f != req.files.end())
+        out["mesh"] = {{"file", f->second.filename}, {"bytes", f->second.content.size()}};
+    } else if (!req.body.empty()) {
+      const json body = json::parse(req.body, nullptr, false);
+      if (body.is_object() && body.dump().size() <= kMaxText)
+        out["body"] = body;
+      else
+        out["body"] = cut(req.body);
+    }
+    return out;
+  }
+
+  // Throws HttpError 503 where the entry cannot be written and the call is not one that stops
+  // the rig (those go on: stopping must not wait on a disk).
+  std::optional<std::int64_t> audit_begin(const Def& d, const std::vector<std::string>& params, const Caller& c,
+                                          const httplib::Request& req) {
+    gdm::AuditEntry e;
+    e.who = c.who;
+    e.role = c.role ? to_string(*c.role) : "";
+    e.address = c.address;
+    e.method = d.method;
+    e.route = d.path;
+    e.params = audit_params(d, params, req);
+    try {
+      return engine.journal().audit_begin(e);
+    } catch (const gdm::JournalError& err) {
+      const bool stops = d.handler == &Impl::estop || d.handler == &Impl::transition<&gdm::ScanEngine::abort> ||
+                         d.handler == &Impl::transition<&gdm::ScanEngine::pause>;
+      log->error("{} {}: cannot write the audit trail: {}", d.method, req.path, err.what());
+      if (stops) return std::nullopt;
+      throw HttpError(503, "storage",
+                      std::string("goniod cannot record this call in its audit trail, so did nothing: ") + err.what());
+    }
+  }
+
+  void audit_end(std::int64_t id, const httplib::Response& res) {
+    std::string outcome = "ok";
+    if (res.status >= 400) {
+      const json body = json::parse(res.body, nullptr, false);
+      outcome = body.contains("error") ? body["error"].value("code", "") + ": " + body["error"].value("message", "")
+                                       : "HTTP " + std::to_string(res.status);
+    }
+    try {
+      engine.journal().audit_end(id, res.status, outcome);
+    } catch (const gdm::JournalError& e) {
+      log->error("audit entry {}: cannot write its outcome ({}): {}", id, outcome, e.what());
+    }
+  }
+
+  // GET /v1/audit?since=&until=&route=&before=&limit=: newest first, a page at a time.
+  void audit(Call& c) {
+    gdm::AuditQuery q;
+    auto number = [&](const char* key, double lo, double hi) -> std::optional<double> {
+      if (!c.req.has_param(key)) return std::nullopt;
+      const std::string v = c.req.get_param_value(key);
+      double x = 0;
+      const auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), x);
+      if (v.empty() || ec != std::errc() || p != v.data() + v.size() || !std::isfinite(x) || x < lo || x > hi)
+        throw HttpError(400, "bad_request", std::string(key) + ": '" + v + "' is not a number in its range");
+      return x;
+    };
+    for (const auto& [k, v] : c.req.params)
+      if (k != "since" && k != "until" && k != "route" && k != "before" && k != "limit")
+        throw HttpError(400, "bad_request", k + ": unknown parameter (since, until, route, before, limit)");
+    q.since = number("since", 0, 1e11).value_or(0);
+    q.until = number("until", 0, 1e11).value_or(0);
+    q.before = static_cast<std::int64_t>(number("before", 1, 9e15).value_or(0));
+    q.limit = static_cast<int>(number("limit", 1, 1000).value_or(100));
+    if (c.req.has_param("route")) {
+      q.route = c.req.get_param_value("route");
+      const bool known =
+          std::any_of(table().begin(), table().end(), [&](const Def& d) { return d.mutating() && q.route == d.path; });
+      if (!known)
+        throw HttpError(
+            400, "bad_request",
+            "route: '" + q.route + "' is no audited route (a POST or DELETE path as the OpenAPI document names it)");
+    }
+    const auto entries = engine.journal().audit(q);
+    json all = json::array();
+    for (const auto& e : entries)
+      all.push_back({{"id", e.id},
+                     {"time", e.time},
+                     {"who", e.who},
+                     {"role", e.role.empty() ? json(nullptr) : json(e.role)},
+                     {"address", e.address},
+                     {"method", e.method},
+                     {"route", e.route},
+                     {"params", e.params},
+                     {"status", e.status ? json(*e.status) : json(nullptr)},
+                     {"outcome", e.outcome.empty() ? json(nullptr) : json(e.outcome)},
+                     {"finished", e.finished > 0 ? json(e.finished) : json(nullptr)}});
+    json next = nullptr;
+    if (static_cast<int>(entries.size()) == q.limit && !entries.empty()) {
+      std::string link = "/v1/audit?before=" + std::to_string(entries.back().id) + "&limit=" + std::to_string(q.limit);
+      if (q.since > 0) link += "&since=" + c.req.get_param_value("since");
+      if (q.until > 0) link += "&until=" + c.req.get_param_value("until");
+      if (!q.route.empty()) link += "&route=" + query_escaped(q.route);
+      next = link;
+    }
+    send_json(c.res, {{"entries", all}, {"next", next}});
   }
 
   static void no_body(const Call& c) {
@@ -867,35 +1020,37 @@ struct ApiServer::Impl {
 
 const std::vector<ApiServer::Impl::Def>& ApiServer::Impl::table() {
   using I = Impl;
+  constexpr Role observer = Role::observer, operator_ = Role::operator_, admin = Role::admin;
   static const std::vector<Def> t = {
-      {"GET", "/", false, &I::page},
-      {"GET", "/dashboard.js", false, &I::script},
-      {"GET", "/dashboard.css", false, &I::style},
-      {"GET", "/v1/status", false, &I::status},
-      {"GET", "/v1/openapi.json", false, &I::document},
-      {"GET", "/v1/events", false, &I::events},
-      {"POST", "/v1/rig/home", true, &I::home},
-      {"POST", "/v1/rig/jog", true, &I::jog},
-      {"POST", "/v1/rig/move", true, &I::move},
-      {"POST", "/v1/rig/capture", true, &I::capture},
-      {"POST", "/v1/rig/estop", true, &I::estop},
-      {"POST", "/v1/rig/clear", true, &I::clear},
-      {"POST", "/v1/scans", true, &I::create},
-      {"GET", "/v1/scans", false, &I::list},
-      {"GET", "/v1/scans/{id}", false, &I::show},
-      {"DELETE", "/v1/scans/{id}", true, &I::remove},
-      {"POST", "/v1/scans/{id}/validate", true, &I::validate},
-      {"POST", "/v1/scans/{id}/start", true, &I::transition<&gdm::ScanEngine::start>},
-      {"POST", "/v1/scans/{id}/pause", true, &I::transition<&gdm::ScanEngine::pause>},
-      {"POST", "/v1/scans/{id}/resume", true, &I::transition<&gdm::ScanEngine::resume>},
-      {"POST", "/v1/scans/{id}/abort", true, &I::transition<&gdm::ScanEngine::abort>},
-      {"GET", "/v1/scans/{id}/views", false, &I::views},
-      {"GET", "/v1/scans/{id}/surface", false, &I::surface},
-      {"GET", "/v1/scans/{id}/views/{n}/frame.png", false, &I::frame_png},
-      {"GET", "/v1/scans/{id}/views/{n}/frame.exr", false, &I::frame_exr},
-      {"GET", "/v1/scans/{id}/maps/uncertainty.png", false, &I::uncertainty_map},
-      {"GET", "/v1/scans/{id}/maps/rank.png", false, &I::rank_map},
-      {"GET", "/v1/scans/{id}/fit/{file}", false, &I::fit_result},
+      {"GET", "/", observer, &I::page},
+      {"GET", "/dashboard.js", observer, &I::script},
+      {"GET", "/dashboard.css", observer, &I::style},
+      {"GET", "/v1/status", observer, &I::status},
+      {"GET", "/v1/openapi.json", observer, &I::document},
+      {"GET", "/v1/events", observer, &I::events},
+      {"POST", "/v1/rig/home", operator_, &I::home},
+      {"POST", "/v1/rig/jog", operator_, &I::jog},
+      {"POST", "/v1/rig/move", operator_, &I::move},
+      {"POST", "/v1/rig/capture", operator_, &I::capture},
+      {"POST", "/v1/rig/estop", observer, &I::estop},
+      {"POST", "/v1/rig/clear", operator_, &I::clear},
+      {"POST", "/v1/scans", operator_, &I::create},
+      {"GET", "/v1/scans", observer, &I::list},
+      {"GET", "/v1/scans/{id}", observer, &I::show},
+      {"DELETE", "/v1/scans/{id}", admin, &I::remove},
+      {"POST", "/v1/scans/{id}/validate", operator_, &I::validate},
+      {"POST", "/v1/scans/{id}/start", operator_, &I::transition<&gdm::ScanEngine::start>},
+      {"POST", "/v1/scans/{id}/pause", operator_, &I::transition<&gdm::ScanEngine::pause>},
+      {"POST", "/v1/scans/{id}/resume", operator_, &I::transition<&gdm::ScanEngine::resume>},
+      {"POST", "/v1/scans/{id}/abort", operator_, &I::transition<&gdm::ScanEngine::abort>},
+      {"GET", "/v1/scans/{id}/views", observer, &I::views},
+      {"GET", "/v1/scans/{id}/surface", observer, &I::surface},
+      {"GET", "/v1/scans/{id}/views/{n}/frame.png", observer, &I::frame_png},
+      {"GET", "/v1/scans/{id}/views/{n}/frame.exr", observer, &I::frame_exr},
+      {"GET", "/v1/scans/{id}/maps/uncertainty.png", observer, &I::uncertainty_map},
+      {"GET", "/v1/scans/{id}/maps/rank.png", observer, &I::rank_map},
+      {"GET", "/v1/scans/{id}/fit/{file}", observer, &I::fit_result},
+      {"GET", "/v1/audit", admin, &I::audit},
   };
   return t;
 }
@@ -930,11 +1085,24 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
   Impl& m = *impl_;
   const auto& c = m.options.config;
   m.remove_orphaned_uploads();
+  if (const int n = engine.journal().audit_interrupted("interrupted: goniod stopped before the call ended"))
+    m.log->warn("{} call(s) in the audit trail never ended: goniod stopped while they ran", n);
   if (m.options.tcp) {
-    if (m.options.token.empty()) throw ApiError("the API over TCP needs a token");
+    if (m.options.tokens.empty()) throw ApiError("the API over TCP needs a token");
     auto l = std::make_unique<Impl::Listener>(c);
     l->tcp = true;
     m.configure(l->http, true);
+    if (m.options.tls_cert.empty() && !gdm::is_loopback(c.bind))
+      m.log->warn("the API on {} is plain HTTP (insecure_plaintext): tokens and frames cross the network unencrypted",
+                  c.bind);
+    if (!m.options.tls_cert.empty() || !m.options.tls_key.empty()) {
+      check_tls_files(m.options.tls_cert, m.options.tls_key);
+      try {
+        l->http.use_tls(std::make_shared<TlsContext>(m.options.tls_cert, m.options.tls_key));
+      } catch (const std::runtime_error& e) {
+        throw ApiError(e.what());
+      }
+    }
     if (c.port == 0) {
       m.port = l->http.bind_to_any_port(c.bind);
       if (m.port <= 0) throw ApiError("cannot listen on " + c.bind + " (any port): " + std::strerror(errno));
@@ -966,7 +1134,7 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
       if (!raw->http.listen_after_bind() && !impl_->stopped) impl_->log->error("the API listener ended unexpectedly");
     });
   }
-  if (m.port) m.log->info("API on http://{}:{}", c.bind, m.port);
+  if (m.port) m.log->info("API on {}://{}:{}", m.options.tls_cert.empty() ? "http" : "https", c.bind, m.port);
   if (!m.options.socket.empty()) m.log->info("API on the socket {}", m.options.socket.string());
 }
 
@@ -978,7 +1146,7 @@ void ApiServer::stop() {
   Impl& m = *impl_;
   if (m.stopped.exchange(true)) return;
   m.bus.close();
-  for (auto& l : m.listeners) l->http.stop();
+  for (auto& l : m.listeners) l->http.halt();
   for (auto& l : m.listeners)
     if (l->thread.joinable()) l->thread.join();
   if (!m.options.socket.empty()) ::unlink(m.options.socket.c_str());
@@ -992,7 +1160,7 @@ ApiServer::Load ApiServer::load(bool tcp) const {
   for (const auto& l : impl_->listeners)
     if (l->tcp == tcp) {
       const GuardedServer::Counts c = l->http.counts();
-      return {c.open, c.busy, c.refused, c.head_timeouts, c.slow_bodies, c.abandoned};
+      return {c.open, c.busy, c.refused, c.head_timeouts, c.slow_bodies, c.abandoned, c.failed_handshakes};
     }
   return {};
 }
@@ -1003,7 +1171,7 @@ const fs::path& ApiServer::socket() const {
 const std::vector<ApiServer::Route>& ApiServer::routes() {
   static const std::vector<Route> r = [] {
     std::vector<Route> out;
-    for (const auto& d : Impl::table()) out.push_back({d.method, d.path, d.mutating});
+    for (const auto& d : Impl::table()) out.push_back({d.method, d.path, d.role});
     return out;
   }();
   return r;
@@ -1042,6 +1210,43 @@ std::string load_or_create_token(const fs::path& file) {
   if (!ok) throw ApiError("cannot write the API token file '" + file.string() + "'");
   base::logger("api")->info("made the API token file {}", file.string());
   return token;
+}
+
+std::vector<ApiToken> configured_tokens(const daemon::ApiConfig& c, const fs::path& state_dir, std::string& described) {
+  std::vector<ApiToken> tokens;
+  described.clear();
+  if (!c.tokens_file.empty()) {
+    tokens = load_tokens(c.tokens_file);
+    described = "tokens in " + c.tokens_file.string();
+  }
+  if (c.tokens_file.empty() || !c.token_file.empty()) {
+    const fs::path file = !c.token_file.empty() ? c.token_file : default_token_file(state_dir);
+    ApiToken t = legacy_token(load_or_create_token(file));
+    if (find_token(tokens, t.secret))
+      throw ApiError("the API token file '" + file.string() + "' holds a secret that the tokens file '" +
+                     c.tokens_file.string() + "' gives too");
+    tokens.push_back(std::move(t));
+    described += (described.empty() ? "token in " : ", token in ") + file.string();
+  }
+  return tokens;
+}
+
+void check_tls_files(const fs::path& cert, const fs::path& key) {
+  if (cert.empty() || key.empty())
+    throw ApiError("[api] tls_cert and tls_key go together: give both (PEM files) or neither");
+  for (const auto& [file, what] : {std::pair{cert, "tls_cert"}, std::pair{key, "tls_key"}}) {
+    struct stat st {};
+    if (::stat(file.c_str(), &st) != 0)
+      throw ApiError(std::string("[api] ") + what + " '" + file.string() + "': " + std::strerror(errno));
+    if (!S_ISREG(st.st_mode)) throw ApiError(std::string("[api] ") + what + " '" + file.string() + "' is not a file");
+    if (::access(file.c_str(), R_OK) != 0)
+      throw ApiError(std::string("[api] ") + what + " '" + file.string() +
+                     "' cannot be read by goniod: " + std::strerror(errno));
+  }
+  struct stat st {};
+  ::stat(key.c_str(), &st);
+  if (st.st_mode & 007)
+    throw ApiError("[api] tls_key '" + key.string() + "' may be read by others: chmod o-rwx it (640 or 600)");
 }
 
 fs::path default_socket(const fs::path& state_dir) {

@@ -25,9 +25,21 @@ void parse_api(Table& top, ApiConfig& a,
   if (a.bind.empty()) t.fail(t.find("bind"), "bind", "must be an address");
   a.socket = resolve(t.text("socket", ""));
   a.token_file = resolve(t.text("token_file", ""));
-  if (!is_loopback(a.bind) && a.token_file.empty())
+  a.tokens_file = resolve(t.text("tokens_file", ""));
+  a.tls_cert = resolve(t.text("tls_cert", ""));
+  a.tls_key = resolve(t.text("tls_key", ""));
+  if (a.tls_cert.empty() != a.tls_key.empty())
+    t.fail(t.find(a.tls_cert.empty() ? "tls_key" : "tls_cert"), a.tls_cert.empty() ? "tls_key" : "tls_cert",
+           "tls_cert and tls_key go together: give both (PEM files) or neither");
+  a.insecure_plaintext = t.flag("insecure_plaintext", false);
+  if (!is_loopback(a.bind) && a.token_file.empty() && a.tokens_file.empty())
     t.fail(t.find("bind"), "bind",
-           "'" + a.bind + "' is not a loopback address: serving it needs token_file set to the bearer token's file");
+           "'" + a.bind + "' is not a loopback address: serving it needs tokens_file (or token_file) set");
+  if (!is_loopback(a.bind) && a.tls_cert.empty() && !a.insecure_plaintext)
+    t.fail(t.find("bind"), "bind",
+           "'" + a.bind +
+               "' is not a loopback address: serving it needs tls_cert and tls_key, or insecure_plaintext = true "
+               "(tokens and frames then cross the network in plain text)");
   if (const toml::node* dirs = t.find("mesh_dirs")) {
     if (!dirs->is_array()) t.fail(dirs, "mesh_dirs", "must be an array of folders");
     for (const auto& d : *dirs->as_array()) {

@@ -51,6 +51,10 @@ class Statement {
     sqlite3_bind_int(s_, i, v);
     return *this;
   }
+  Statement& bind(int i, std::int64_t v) {
+    sqlite3_bind_int64(s_, i, v);
+    return *this;
+  }
   bool step() {
     const int rc = sqlite3_step(s_);
     if (rc == SQLITE_ROW) return true;
@@ -63,6 +67,8 @@ class Statement {
   }
   double number(int c) const { return sqlite3_column_double(s_, c); }
   int integer(int c) const { return sqlite3_column_int(s_, c); }
+  std::int64_t integer64(int c) const { return sqlite3_column_int64(s_, c); }
+  bool null(int c) const { return sqlite3_column_type(s_, c) == SQLITE_NULL; }
 
  private:
   sqlite3* db_;
@@ -91,6 +97,11 @@ Journal::Journal(fs::path state_dir) : dir_(std::move(state_dir)) {
   exec(
       "CREATE TABLE IF NOT EXISTS views (scan TEXT NOT NULL, n INTEGER NOT NULL, record TEXT NOT NULL, "
       "committed REAL, PRIMARY KEY (scan, n))");
+  exec(
+      "CREATE TABLE IF NOT EXISTS audit (id INTEGER PRIMARY KEY AUTOINCREMENT, time REAL NOT NULL, "
+      "who TEXT NOT NULL, role TEXT NOT NULL, address TEXT NOT NULL, method TEXT NOT NULL, route TEXT NOT NULL, "
+      "params TEXT NOT NULL, status INTEGER, outcome TEXT NOT NULL DEFAULT '', finished REAL)");
+  exec("CREATE INDEX IF NOT EXISTS audit_time ON audit (time)");
 }
 
 Journal::~Journal() {
@@ -246,6 +257,66 @@ int Journal::discard_uncommitted(const std::string& id) {
   }
   for (const auto& p : debris) removed += fs::remove_all(p, ec) > 0;
   return removed;
+}
+
+std::int64_t Journal::audit_begin(const AuditEntry& e) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "INSERT INTO audit (time, who, role, address, method, route, params) VALUES (?, ?, ?, ?, ?, ?, ?)")
+      .bind(1, e.time > 0 ? e.time : now())
+      .bind(2, e.who)
+      .bind(3, e.role)
+      .bind(4, e.address)
+      .bind(5, e.method)
+      .bind(6, e.route)
+      .bind(7, e.params.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
+      .step();
+  return sqlite3_last_insert_rowid(db_);
+}
+
+void Journal::audit_end(std::int64_t id, int status, const std::string& outcome) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "UPDATE audit SET status = ?, outcome = ?, finished = ? WHERE id = ?")
+      .bind(1, status)
+      .bind(2, outcome)
+      .bind(3, now())
+      .bind(4, id)
+      .step();
+}
+
+int Journal::audit_interrupted(const std::string& outcome) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "UPDATE audit SET outcome = ?, finished = ? WHERE status IS NULL AND outcome = ''")
+      .bind(1, outcome)
+      .bind(2, now())
+      .step();
+  return sqlite3_changes(db_);
+}
+
+std::vector<AuditEntry> Journal::audit(const AuditQuery& q) const {
+  std::lock_guard lock(mutex_);
+  Statement s(db_,
+              "SELECT id, time, who, role, address, method, route, params, status, outcome, finished FROM audit "
+              "WHERE time >= ? AND (? = 0 OR time < ?) AND (? = '' OR route = ?) AND (? = 0 OR id < ?) "
+              "ORDER BY id DESC LIMIT ?");
+  s.bind(1, q.since).bind(2, q.until).bind(3, q.until).bind(4, q.route).bind(5, q.route);
+  s.bind(6, q.before).bind(7, q.before).bind(8, q.limit);
+  std::vector<AuditEntry> out;
+  while (s.step()) {
+    AuditEntry e;
+    e.id = s.integer64(0);
+    e.time = s.number(1);
+    e.who = s.text(2);
+    e.role = s.text(3);
+    e.address = s.text(4);
+    e.method = s.text(5);
+    e.route = s.text(6);
+    e.params = nlohmann::json::parse(s.text(7), nullptr, false);
+    if (!s.null(8)) e.status = s.integer(8);
+    e.outcome = s.text(9);
+    e.finished = s.number(10);
+    out.push_back(std::move(e));
+  }
+  return out;
 }
 
 }  // namespace gonio::daemon

@@ -23,8 +23,10 @@ struct Endpoint {
   std::filesystem::path socket;  // non-empty: the Unix socket, else TCP host:port
   std::string host = "127.0.0.1";
   int port = 7341;
-  std::string token;        // sent as a bearer token where non-empty
-  double timeout_s = 30.0;  // reading a reply (an event stream sends a comment every 10 s)
+  bool tls = false;               // TCP over TLS (https): the server's certificate and name verified
+  std::filesystem::path ca_file;  // with tls: the CA certificates to trust (PEM); empty: the system's
+  std::string token;              // sent as a bearer token where non-empty
+  double timeout_s = 30.0;        // reading a reply (an event stream sends a comment every 10 s)
 };
 
 struct Reply {
@@ -36,6 +38,9 @@ struct Reply {
   // "code: message" of an error body, or the status where the body holds none.
   std::string error() const;
 };
+
+// `text` as one value of a URL's query (percent-encoded, RFC 3986 unreserved kept).
+std::string query_escaped(std::string_view text);
 
 struct SseEvent {
   std::string id, type = "message", data;

@@ -10,14 +10,23 @@
 // max_mesh_bytes) whose file name the spec's [object] mesh names; kept in its own folder under
 // ServerOptions::uploads, read before the scan is created (a bad mesh: 422 naming the problem).
 //
-// Auth: over TCP every POST and DELETE needs "Authorization: Bearer <token>"; GETs do not. The
+// Auth (access.h): over TCP every POST and DELETE needs "Authorization: Bearer <token>" of a
+// token whose role the route needs (401 without one, 403 naming the role with too low a one);
+// a GET needs none, but a token it brings must be valid, and GET /v1/audit needs an admin's. The
 // Unix socket is guarded by its file mode (0660) and group instead. No CORS headers are sent.
+//
+// Audit: every POST and DELETE is written to the journal's audit trail before it acts, its
+// outcome after (journal.h, AuditEntry). The e-stop acts first and is written after; it, abort
+// and pause act even when the trail cannot be written (a full disk), which is then logged.
+//
+// TLS: with ServerOptions::tls, TCP speaks only TLS (1.2 or later).
 
 #include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "gonio/api/access.h"
 #include "gonio/api/event_bus.h"
 #include "gonio/daemon/daemon_config.h"
 #include "gonio/daemon/scan_engine.h"
@@ -33,9 +42,10 @@ class ApiError : public std::runtime_error {
 
 struct ServerOptions {
   daemon::ApiConfig config;
-  bool tcp = true;                // serve config.bind:config.port
-  std::filesystem::path socket;   // serve this Unix socket; empty: none
-  std::string token;              // what TCP's mutating calls must bear
+  bool tcp = true;                          // serve config.bind:config.port
+  std::filesystem::path socket;             // serve this Unix socket; empty: none
+  std::vector<ApiToken> tokens;             // what TCP's calls may bear; TCP needs one at least
+  std::filesystem::path tls_cert, tls_key;  // both: TCP is TLS (check_tls_files first); neither: plain
   int fit_atlas = 0;              // the reconstruction's atlas: its results under scans/<id>/fit/<atlas>/; 0: none
   std::filesystem::path uploads;  // meshes uploaded with their scans are kept here; empty: uploads refused
 };
@@ -55,7 +65,7 @@ class ApiServer {
   // A listener's connections now and since start (docs/api.md, "Connections, and what the e-stop is guaranteed").
   struct Load {
     int connections = 0, busy_workers = 0;
-    long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0;
+    long refused = 0, head_timeouts = 0, slow_bodies = 0, abandoned = 0, failed_handshakes = 0;
   };
   Load load(bool tcp) const;  // of the TCP listener, or of the socket's
   // Closes the bus (ending every event stream), stops listening and joins. Idempotent.
@@ -64,7 +74,8 @@ class ApiServer {
   struct Route {
     std::string method;  // GET | POST | DELETE
     std::string path;    // as in the OpenAPI document: /v1/scans/{id}
-    bool mutating;       // needs the token over TCP
+    Role role;           // the least role that may call it over TCP (a GET below admin: anyone)
+    bool mutating() const { return method != "GET"; }  // needs a token, and is audited
   };
   static const std::vector<Route>& routes();
   static const std::string& openapi();  // the OpenAPI 3.1 document served at /v1/openapi.json
@@ -78,6 +89,17 @@ class ApiServer {
 // with mode 0600 where the file does not exist. Refuses a file that others may read, or that
 // holds no usable token. Throws ApiError.
 std::string load_or_create_token(const std::filesystem::path& file);
+
+// The tokens TCP takes as `c` says: tokens_file's, and the single operator token of token_file
+// (made at first start, default_token_file where empty) unless tokens_file is given alone. Sets
+// `described` to where they came from. Throws ApiError.
+std::vector<ApiToken> configured_tokens(const daemon::ApiConfig& c, const std::filesystem::path& state_dir,
+                                        std::string& described);
+
+// Refuses TLS files goniod should not serve from: missing, unreadable, or a key others may read
+// (a certificate is public; its key is not). Throws ApiError naming the file. The pair is
+// checked when the server loads them.
+void check_tls_files(const std::filesystem::path& cert, const std::filesystem::path& key);
 
 // Where goniod serves its socket unless configured: $RUNTIME_DIRECTORY/goniod.sock (systemd's
 // RuntimeDirectory=), else <state_dir>/goniod.sock.

@@ -13,10 +13,14 @@ namespace gonio::daemon {
 
 // The [api] table: where goniod's HTTP API listens and what it accepts (daemon/api/).
 struct ApiConfig {
-  int port = 7341;                               // TCP port on `bind`; 0: any free port
-  std::string bind = "127.0.0.1";                // another address than loopback needs token_file
-  std::filesystem::path socket;                  // empty: $RUNTIME_DIRECTORY/goniod.sock, else <state_dir>/goniod.sock
-  std::filesystem::path token_file;              // empty: <state_dir>/api-token, made at first start
+  int port = 7341;                   // TCP port on `bind`; 0: any free port
+  std::string bind = "127.0.0.1";    // another address than loopback needs a token file and TLS
+  std::filesystem::path socket;      // empty: $RUNTIME_DIRECTORY/goniod.sock, else <state_dir>/goniod.sock
+  std::filesystem::path token_file;  // one operator token; empty: <state_dir>/api-token, made at first start
+  std::filesystem::path
+      tokens_file;  // named tokens with roles (gonio/api/access.h); replaces token_file unless both are given
+  std::filesystem::path tls_cert, tls_key;       // PEM: TCP speaks TLS; both or neither
+  bool insecure_plaintext = false;               // off loopback without TLS, said in so many words
   std::vector<std::filesystem::path> mesh_dirs;  // the only folders a scan's mesh may come from
   std::size_t max_body_bytes = 1 << 20;
   std::size_t max_mesh_bytes = 64 << 20;  // a mesh uploaded with POST /v1/scans

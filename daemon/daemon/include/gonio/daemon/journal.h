@@ -5,6 +5,7 @@
 // written under a temporary name, fsynced and renamed into place: after a crash, a folder
 // without a row is debris and a row always has its files.
 
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <mutex>
@@ -37,6 +38,28 @@ struct ViewRow {
   nlohmann::json record;  // what the view was and what it took (docs/engine.md)
 };
 
+// One call that would change something (goniod's audit trail, docs/api.md "Audit"): written
+// before the call acts, its outcome after, each in a transaction of its own.
+struct AuditEntry {
+  std::int64_t id = 0;        // in the order written, from 1
+  double time = 0.0;          // seconds since the epoch, when the call came
+  std::string who;            // the token's name; "socket (uid N)"; "" where none was given
+  std::string role;           // the bearer's role; "" where it has none
+  std::string address;        // the caller's IP address; "" over the socket
+  std::string method, route;  // "POST", "/v1/scans/{id}/start"
+  nlohmann::json params;      // the path's parameters and the body (long text cut short)
+  std::optional<int> status;  // the reply's HTTP status; none: the outcome never came
+  std::string outcome;        // "ok", or the refusal's "code: message"
+  double finished = 0.0;      // when the outcome was written
+};
+
+struct AuditQuery {
+  double since = 0.0, until = 0.0;  // time bounds (until 0: none)
+  std::string route;                // only entries of this route (as the OpenAPI document names it); empty: all
+  std::int64_t before = 0;          // entries older than this id (the next page); 0: from the newest
+  int limit = 100;
+};
+
 class Journal {
  public:
   // Opens (making them where missing) the state directory and its database. Throws JournalError.
@@ -64,6 +87,16 @@ class Journal {
                    const std::function<void(const std::filesystem::path&)>& write);
   // Removes view folders and temporaries that have no row (debris of a crash). Returns how many.
   int discard_uncommitted(const std::string& id);
+
+  // The audit trail. audit_begin writes `e` (its id, status and outcome ignored) and returns
+  // its id; audit_end writes the outcome. Throws JournalError.
+  std::int64_t audit_begin(const AuditEntry& e);
+  void audit_end(std::int64_t id, int status, const std::string& outcome);
+  // Entries whose outcome never came (goniod stopped between) get `outcome`, status none.
+  // Returns how many.
+  int audit_interrupted(const std::string& outcome);
+  // Newest first.
+  std::vector<AuditEntry> audit(const AuditQuery& q) const;
 
  private:
   void exec(const std::string& sql) const;
