@@ -227,6 +227,23 @@ add_dependencies(api_tests goniod gonioctl)
 # The TLS tests make their CA and certificates at run time (nothing committed) with openssl.
 find_program(GONIO_OPENSSL openssl REQUIRED)
 target_compile_definitions(api_tests PRIVATE GONIO_OPENSSL="${GONIO_OPENSSL}")
+
+# The Python client (daemon/api/python) against goniod --sim as a process, with Debian's
+# python3 and pytest (.ci/install-deps); numpy and matplotlib for the frames as arrays.
+find_program(GONIO_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT GONIO_PYTHON)
+  find_program(GONIO_PYTHON python3 REQUIRED)
+endif()
+add_test(NAME PythonClient.Pytest
+         COMMAND ${GONIO_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+add_test(NAME PythonClient.ExampleRuns
+         COMMAND ${GONIO_PYTHON} ${PROJECT_SOURCE_DIR}/daemon/api/python/examples/scan_and_plot.py
+                 --goniod $<TARGET_FILE:goniod> --views 4 --out ${CMAKE_CURRENT_BINARY_DIR}/python-example)
+set_tests_properties(PythonClient.ExampleRuns PROPERTIES LABELS api ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1"
+  PASS_REGULAR_EXPRESSION "completed\nwrote .*rank-over-views.png and .*diffuse.png")
+set_tests_properties(PythonClient.Pytest PROPERTIES
+  LABELS api
+  ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1;GONIO_SOURCE_DIR=${PROJECT_SOURCE_DIR};GONIOD_BINARY=$<TARGET_FILE:goniod>;GONIO_OPENSSL=${GONIO_OPENSSL}")
 # The OpenAPI document against the OpenAPI 3.1 schema: npm's @seriousme/openapi-schema-validator,
 # which .ci/install-deps installs. Missing, the test fails saying so rather than passing unseen.
 find_program(GONIO_VALIDATE_API validate-api)

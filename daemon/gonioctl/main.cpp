@@ -30,6 +30,8 @@ int main(int argc, char** argv) {
   app.add_flag("--tls", e.tls, "TCP over TLS (https), verifying goniod's certificate and name");
   app.add_option("--ca-file", e.ca_file, "with --tls: the CA certificate(s) to trust (PEM; default: the system's)")
       ->check(CLI::ExistingFile);
+  app.add_flag("--insecure-plaintext", e.insecure_plaintext,
+               "send the token over plain HTTP to an address off loopback (refused otherwise)");
   app.add_option("--token-file", token_file,
                  "the bearer token's file (default: $GONIO_TOKEN, else the state directory's api-token)");
   app.add_flag("--json", json_output, "print goniod's JSON replies, one a line, for scripts");

@@ -151,7 +151,14 @@ TEST(ApiTokens, TheTokensFileIsCheckedNamingTheLineAndKey) {
   };
   std::ofstream(d.path / "readable.toml") << "[[token]]\n";
   fs::permissions(d.path / "readable.toml", owner | fs::perms::group_read);
-  EXPECT_TRUE(Contains(refused(d.path / "readable.toml"), "may be read by others: chmod 600 it"));
+  // Readable by a group that is not goniod's own: refused (its own group may read it).
+  ASSERT_EQ(::chown((d.path / "readable.toml").c_str(), static_cast<uid_t>(-1), ::getegid() + 1), 0)
+      << "cannot change the test file's group (the test needs to own it)";
+  EXPECT_TRUE(Contains(refused(d.path / "readable.toml"), "may be read by others: chmod 600 it"))
+      << refused(d.path / "readable.toml");
+  fs::permissions(d.path / "readable.toml", owner | fs::perms::others_read);
+  EXPECT_TRUE(Contains(refused(d.path / "readable.toml"), "may be read by others"))
+      << refused(d.path / "readable.toml");
   EXPECT_TRUE(Contains(refused(d.path / "missing.toml"), "cannot read the API tokens file"));
   const std::map<std::string, std::string> bad = {
       {"[[token]]\nname = \"a\"\nrole = \"root\"\nsecret = \"" + secret + "\"\n",
@@ -194,6 +201,7 @@ std::vector<json> whole_audit(Client& admin, const std::string& query = "") {
 TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
   Harness h;
   Client admin(h.tcp(kAdminToken)), op(h.tcp(kToken)), anonymous(h.tcp("")), socket(h.unix_socket());
+  Client wrong(h.tcp("not-a-token-of-this-goniod-0123456789abcdef"));
   struct Made {
     std::string who, method, route;
     int status;
@@ -214,9 +222,17 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
     }
     ++mutating;
     record(admin, "ada", r);
-    record(anonymous, "", r);  // refused (401) but on record
+    // Without a valid token: refused (401) before anything is written, so nobody without one
+    // can fill the trail.
+    EXPECT_EQ(ask(anonymous, r).status, 401);
+    EXPECT_EQ(ask(wrong, r).status, 401);
   }
   EXPECT_EQ(mutating, 13);
+  // A token's holder is on record, refused or not.
+  record(op, "oscar",
+         *std::find_if(ApiServer::routes().begin(), ApiServer::routes().end(),
+                       [](const ApiServer::Route& r) { return r.method == "DELETE"; }));
+  EXPECT_EQ(made.back().status, 403);
   // Calls that act, with what they asked.
   const Reply created = op.post("/v1/scans", planned_spec(2), "application/toml");
   ASSERT_EQ(created.status, 201) << created.body;
@@ -229,11 +245,16 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
   made.push_back({"socket (uid " + std::to_string(::getuid()) + ")", "DELETE", "/v1/scans/{id}", 200});
   const std::size_t clears =
       std::count_if(made.begin(), made.end(), [](const Made& m) { return m.route == "/v1/rig/estop"; });
+  // The e-stop's entry is written by the audit's own thread, after its reply.
+  ASSERT_TRUE(
+      poll_until([&] { return whole_audit(admin).size() == made.size() + clears; }, std::chrono::milliseconds(10)));
 
   // Exactly one entry for each call (the socket's clears after each e-stop too), in order.
   std::vector<json> entries = whole_audit(admin);
-  std::erase_if(entries,
-                [&](const json& e) { return e["route"] == "/v1/rig/clear" && e["who"] != "ada" && e["who"] != ""; });
+  std::erase_if(entries, [&](const json& e) { return e["route"] == "/v1/rig/clear" && e["who"] != "ada"; });
+  // In the order the calls came (the e-stop's entry is written after the calls that follow it).
+  std::stable_sort(entries.begin(), entries.end(),
+                   [](const json& a, const json& b) { return a["time"].get<double>() < b["time"].get<double>(); });
   ASSERT_EQ(entries.size(), made.size()) << json(entries).dump(1);
   EXPECT_EQ(whole_audit(admin).size(), made.size() + clears);
   for (std::size_t i = 0; i < made.size(); ++i) {
@@ -247,8 +268,9 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
     EXPECT_TRUE(e["outcome"].is_string()) << what;
     EXPECT_EQ(e["outcome"] == "ok", made[i].status < 400) << what;
     EXPECT_GE(e["finished"].get<double>(), e["time"].get<double>()) << what;
-    if (made[i].status == 401) {
-      EXPECT_TRUE(Contains(e["outcome"].get<std::string>(), "unauthorized: ")) << what;
+    if (made[i].status == 403) {
+      EXPECT_TRUE(Contains(e["outcome"].get<std::string>(), "forbidden: DELETE /v1/scans/{id} needs the role admin"))
+          << what;
     }
     EXPECT_FALSE(Contains(what, kAdminToken) || Contains(what, kToken)) << "a token in the audit: " << what;
   }
@@ -265,9 +287,9 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
 
   // Filtered by route and by time, paged the same.
   const auto starts = whole_audit(admin, "&route=%2Fv1%2Fscans%2F%7Bid%7D%2Fstart");
-  EXPECT_EQ(starts.size(), 2u);
+  EXPECT_EQ(starts.size(), 1u);  // ada's (the anonymous one left none)
   for (const auto& e : starts) EXPECT_EQ(e["route"], "/v1/scans/{id}/start");
-  // Between the last refused call's time and the scan's creation.
+  // Between the refused delete's time and the scan's creation.
   char split[32];
   std::snprintf(
       split, sizeof split, "%.6f",
@@ -279,6 +301,47 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
   EXPECT_ERROR(admin.get("/v1/audit?who=ada"), 400, "bad_request", "who: unknown parameter");
   EXPECT_ERROR(op.get("/v1/audit"), 403, "forbidden", "GET /v1/audit needs the role admin or higher");
   EXPECT_ERROR(anonymous.get("/v1/audit"), 401, "unauthorized", "with the role admin");
+}
+
+TEST(ApiIdempotency, AKeyHoldsItsReplyForItsWindowAndIsFreedByAFailure) {
+  TempDir d;
+  gdm::Journal j(d.path / "state");
+  EXPECT_FALSE(j.idempotency_claim("k1", "digest-a", 3600)) << "a new key is claimed";
+  auto pending = j.idempotency_claim("k1", "digest-a", 3600);
+  ASSERT_TRUE(pending);
+  EXPECT_FALSE(pending->status) << "its first call has not ended";
+  j.idempotency_finish("k1", 201, R"({"id":"scan-0001"})", "/v1/scans/scan-0001");
+  const auto done = j.idempotency_claim("k1", "digest-b", 3600);
+  ASSERT_TRUE(done);
+  EXPECT_EQ(done->request, "digest-a");  // the caller compares: another request is refused
+  EXPECT_EQ(done->status, 201);
+  EXPECT_EQ(done->location, "/v1/scans/scan-0001");
+  {
+    gdm::Journal again(d.path / "state");  // goniod started again: the key holds
+    EXPECT_EQ(again.idempotency_claim("k1", "digest-a", 3600)->body, R"({"id":"scan-0001"})");
+  }
+  EXPECT_FALSE(j.idempotency_claim("k1", "digest-a", 0)) << "past its window the key is free";
+  j.idempotency_release("k1");
+  EXPECT_FALSE(j.idempotency_claim("k1", "digest-c", 3600)) << "released, the key is free";
+}
+
+TEST(ApiIdempotency, AKeyOnARouteThatTakesNoneOrMalformedIsRefused) {
+  Harness h;
+  Client c(h.tcp());
+  auto with_key = [&](const std::string& path, const std::string& key) {
+    return c.post(path, "", "application/json", {{"Idempotency-Key", key}});
+  };
+  EXPECT_ERROR(with_key("/v1/rig/home", "k"), 400, "bad_request", "Idempotency-Key: POST /v1/rig/home takes none");
+  EXPECT_ERROR(with_key("/v1/scans/scan-9999/start", std::string(256, 'k')), 400, "bad_request",
+               "must be 1 to 255 visible ASCII characters");
+  EXPECT_ERROR(with_key("/v1/scans/scan-9999/start", "two words"), 400, "bad_request", "visible ASCII");
+  // A refusal is a reply too: the same call again gets it, replayed.
+  const Reply first = with_key("/v1/scans/scan-9999/start", "start-1");
+  EXPECT_EQ(first.status, 404);
+  const Reply again = with_key("/v1/scans/scan-9999/start", "start-1");
+  EXPECT_EQ(again.status, 404);
+  EXPECT_EQ(again.body, first.body);
+  EXPECT_EQ(again.headers.count("Idempotent-Replayed"), 1u);
 }
 
 }  // namespace

@@ -74,6 +74,11 @@ async function main() {
                 document.getElementById('surface').dataset.index !== '-1' &&
                 document.getElementById('frame-view').dataset.src === `/v1/scans/${scan}/views/0/frame.png`,
       { timeout: WAIT_MS }, scan);
+    // The audit shows the click's start once its outcome is written (after the events it caused).
+    await page.waitForFunction(
+      () => [...document.querySelectorAll('#audit li')].some((li) => li.textContent.includes('/start') &&
+                                                                     li.textContent.includes('→ ok')),
+      { timeout: WAIT_MS });
     const surface = await page.$('#surface');
     await surface.screenshot({ path: path.join(out, 'first.png') });
     const first = await shown(page);

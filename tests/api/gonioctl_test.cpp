@@ -75,12 +75,23 @@ TEST(GoniodAudit, ACallCutShortBySigkillStaysOnRecordAsInterrupted) {
     ASSERT_GT(g.port, 0) << "goniod printed: " << g.first_line;
     Endpoint e;
     e.socket = g.socket();
+    ASSERT_TRUE(poll_until([&] { return Client(e).get("/v1/status").json()["rig"].value("available", false); },
+                           std::chrono::milliseconds(20)))
+        << "the simulated rig never answered";
     std::thread homing([e] {
       try {
         Client(e).post("/v1/rig/home");
       } catch (const TransportError&) {  // goniod is killed under it: expected
       }
     });
+    struct Join {  // whatever fails below: goniod killed, the thread joined
+      Goniod& g;
+      std::thread& t;
+      ~Join() {
+        if (g.pid > 0) g.kill_now();
+        if (t.joinable()) t.join();
+      }
+    } join{g, homing};
     Client c(e);
     // The entry is written before the rig moves: it is there, without an outcome, while it homes.
     ASSERT_TRUE(poll_until(
@@ -95,7 +106,6 @@ TEST(GoniodAudit, ACallCutShortBySigkillStaysOnRecordAsInterrupted) {
     EXPECT_TRUE(entry["status"].is_null()) << entry.dump();
     EXPECT_TRUE(entry["outcome"].is_null()) << entry.dump();
     g.kill_now();
-    homing.join();
   }
   Goniod again(state);
   ASSERT_GT(again.port, 0) << "goniod printed: " << again.first_line;

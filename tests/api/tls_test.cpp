@@ -125,6 +125,10 @@ TEST(ApiTls, CertificatesAreCheckedWhereTheyMustBe) {
   EXPECT_TRUE(poll_until([&] { return h.server->load(true).failed_handshakes == failed + 1; }))
       << h.server->load(true).failed_handshakes << " after " << failed;
   EXPECT_TRUE(Contains(refusal(h.tcp()), "no answer from goniod")) << refusal(h.tcp());
+  // A token is not sent in plain text off loopback (TEST-NET-1: nothing is reached).
+  Endpoint far = h.tcp();
+  far.host = "192.0.2.1";
+  EXPECT_TRUE(Contains(refusal(far), "the token would cross the network to 192.0.2.1 in plain text")) << refusal(far);
   EXPECT_EQ(Client(https(h, pki.ca)).get("/v1/status").status, 200) << "the refusals left it serving";
 }
 

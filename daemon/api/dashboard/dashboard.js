@@ -279,10 +279,11 @@ async function loadStatus() {
   }
 }
 
-// The audit trail's last entries, where the token is an admin's; one request at a time.
-let auditLoading = false;
+// The audit trail's last entries, where the token is an admin's; one request at a time, and
+// one more after it where it was asked for meanwhile (an outcome is written after its events).
+let auditLoading = false, auditAgain = false;
 async function loadAudit() {
-  if (auditLoading) return;
+  if (auditLoading) { auditAgain = true; return; }
   const list = $('audit');
   if (!token()) { list.textContent = "an admin's token shows the last calls here"; return; }
   auditLoading = true;
@@ -299,6 +300,7 @@ async function loadAudit() {
     list.textContent = e.message.startsWith('forbidden') ? "an admin's token shows the last calls here" : e.message;
   } finally {
     auditLoading = false;
+    if (auditAgain) { auditAgain = false; setTimeout(loadAudit, 200); }
   }
 }
 

@@ -1,13 +1,18 @@
 #include "gonio/api/access.h"
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
 #include <set>
 
 #include "gonio/api/server.h"
+// GCC 12 warns falsely (its bug 105329) on std::string's operator+ as inlined here from Table.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wrestrict"
 #include "gonio/base/config_table.h"
+#pragma GCC diagnostic pop
 
 namespace gonio::api {
 
@@ -31,13 +36,18 @@ std::optional<Role> role_named(const std::string& name) {
   return std::nullopt;
 }
 
-std::vector<ApiToken> load_tokens(const fs::path& file) {
+void check_secret_file(const fs::path& file, const std::string& what) {
+  const std::string named = what + " '" + file.string() + "'";
   struct stat st {};
   if (::stat(file.c_str(), &st) != 0)
-    throw ApiError("cannot read the API tokens file '" + file.string() + "': " + std::strerror(errno));
-  if (!S_ISREG(st.st_mode)) throw ApiError("the API tokens file '" + file.string() + "' is not a file");
-  if (st.st_mode & 077)
-    throw ApiError("the API tokens file '" + file.string() + "' may be read by others: chmod 600 it");
+    throw ApiError(std::string("cannot read ").append(named).append(": ") + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) throw ApiError(named + " is not a file");
+  if ((st.st_mode & 007) || ((st.st_mode & 070) && st.st_gid != ::getegid()))
+    throw ApiError(named + " may be read by others: chmod 600 it (or 640 with goniod's own group)");
+}
+
+std::vector<ApiToken> load_tokens(const fs::path& file) {
+  check_secret_file(file, "the API tokens file");
   std::vector<ApiToken> out;
   try {
     const std::string name = file.string();

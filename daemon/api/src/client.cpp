@@ -1,5 +1,7 @@
 #include "gonio/api/client.h"
 
+#include "gonio/daemon/daemon_config.h"
+
 #include <sys/socket.h>
 
 #include <atomic>
@@ -75,6 +77,9 @@ struct Client::Impl {
   httplib::Client http;
   std::atomic<bool> cancelled{false};
   explicit Impl(Endpoint ep) : e(std::move(ep)), http(base_url(e)) {
+    if (e.socket.empty() && !e.tls && !e.token.empty() && !e.insecure_plaintext && !daemon::is_loopback(e.host))
+      throw TransportError("the token would cross the network to " + e.host +
+                           " in plain text: use TLS (--tls, --ca-file), or say --insecure-plaintext");
     if (!e.socket.empty()) http.set_address_family(AF_UNIX);
     if (e.socket.empty() && e.tls) {
       if (!e.ca_file.empty()) http.set_ca_cert_path(e.ca_file.string());
@@ -125,8 +130,11 @@ Reply Client::get(const std::string& path) {
   return impl_->reply(impl_->http.Get(path.c_str(), impl_->headers()));
 }
 
-Reply Client::post(const std::string& path, const std::string& body, const std::string& content_type) {
-  return impl_->reply(impl_->http.Post(path.c_str(), impl_->headers(), body, content_type.c_str()));
+Reply Client::post(const std::string& path, const std::string& body, const std::string& content_type,
+                   const std::map<std::string, std::string>& headers) {
+  httplib::Headers h = impl_->headers();
+  for (const auto& [k, v] : headers) h.emplace(k, v);
+  return impl_->reply(impl_->http.Post(path.c_str(), h, body, content_type.c_str()));
 }
 
 Reply Client::del(const std::string& path) {

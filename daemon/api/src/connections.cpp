@@ -94,8 +94,9 @@ class ConnectionStream final : public httplib::Stream {
   ConnectionStream(int fd, const ConnectionLimits& l) : fd_(fd), limits_(l) {}
   ~ConnectionStream() override {
     if (ssl_) {
-      SSL_shutdown(ssl_);  // one close_notify, not waited on
+      if (!tls_failed_) SSL_shutdown(ssl_);  // one close_notify, not waited on; none after a fatal error
       SSL_free(ssl_);
+      ERR_clear_error();
     }
   }
 
@@ -241,11 +242,15 @@ class ConnectionStream final : public httplib::Stream {
   template <class Op>
   ssize_t tls_io(Op op, Clock::time_point deadline) {
     for (;;) {
+      ERR_clear_error();  // SSL_get_error reads the queue: only this call's errors may be on it
       const int r = op();
       if (r > 0) return r;
       const int e = SSL_get_error(ssl_, r);
       if (e == SSL_ERROR_ZERO_RETURN) return 0;
-      if (e != SSL_ERROR_WANT_READ && e != SSL_ERROR_WANT_WRITE) return -1;
+      if (e != SSL_ERROR_WANT_READ && e != SSL_ERROR_WANT_WRITE) {
+        tls_failed_ = true;
+        return -1;
+      }
       const int wait = millis_until(deadline);
       if (wait <= 0 || !wait_for(fd_, e == SSL_ERROR_WANT_READ ? POLLIN : POLLOUT, wait)) return kTimedOut;
     }
@@ -253,6 +258,7 @@ class ConnectionStream final : public httplib::Stream {
 
   int fd_;
   SSL* ssl_ = nullptr;
+  bool tls_failed_ = false;  // a fatal TLS error: no close_notify may follow
   const ConnectionLimits& limits_;
   std::string buf_;
   std::size_t pos_ = 0;   // what httplib has read of buf_

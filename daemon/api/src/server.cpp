@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -21,6 +22,7 @@
 #include <thread>
 
 #include <httplib.h>
+#include <openssl/sha.h>
 
 #include "connections.h"
 #include "gonio_dashboard.h"
@@ -29,6 +31,7 @@
 
 #include "gonio/base/input.h"
 #include "gonio/base/log.h"
+#include "gonio/daemon/bounded_queue.h"
 #include "gonio/daemon/scan_spec.h"
 #include "gonio/geometry/mesh.h"
 #include "gonio/imaging/camera.h"
@@ -237,6 +240,9 @@ struct ApiServer::Impl {
     bool tcp = false;
   };
   std::vector<std::unique_ptr<Listener>> listeners;
+  // Audit writes that must not hold up a reply (the e-stop's), done in order on one thread.
+  gdm::BoundedQueue<std::function<void()>> deferred{256};
+  std::thread deferred_writer;
   int port = 0;
   std::atomic<bool> stopped{false};
 
@@ -338,8 +344,11 @@ struct ApiServer::Impl {
     const Def* found = nullptr;
     std::vector<std::string> params;
     std::string allowed;
+    const double when = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
     const Caller caller = identify(req, tcp);
-    std::optional<std::int64_t> entry;  // this call's audit entry
+    std::optional<std::int64_t> entry;   // this call's audit entry
+    std::optional<std::string> claimed;  // the Idempotency-Key this call claimed
+    bool replayed = false;               // the reply is the one recorded for its Idempotency-Key
     for (const auto& d : table()) {
       if (!match(d.path, req.path, params)) continue;
       if (req.method == d.method || (req.method == "HEAD" && std::string(d.method) == "GET")) {
@@ -358,16 +367,26 @@ struct ApiServer::Impl {
         throw HttpError(404, "no_route", "no route " + req.method + " " + req.path);
       }
       const bool estop = found->handler == &Impl::estop;
-      // Written before the call acts (the e-stop's after: nothing goes before it).
-      if (found->mutating() && !estop) entry = audit_begin(*found, params, caller, req);
-      if (tcp) authorise(*found, caller, res);
       if (req.body.size() > options.config.max_body_bytes &&
           !(req.is_multipart_form_data() && found->handler == &Impl::create))
         throw HttpError(413, "body_too_large",
                         "the request body is over the size limit ([api] max_body_bytes, " +
                             std::to_string(options.config.max_body_bytes) + " bytes)");
-      Call call{req, res, params};
-      (this->*found->handler)(call);
+      // A call without a valid token is refused before anything is written: nobody without
+      // one can fill the trail. A token's holder is on record, refused or not.
+      if (tcp && !caller.role && (caller.bad_token || found->mutating() || found->role == Role::admin))
+        authorise(*found, caller, res);
+      // Written before the call acts (the e-stop's after: nothing goes before it).
+      if (found->mutating() && !estop) entry = audit_begin(*found, params, caller, req);
+      if (tcp) authorise(*found, caller, res);
+      if (req.has_header("Idempotency-Key")) {
+        claimed = claim_idempotency(*found, req, res);
+        if (!claimed) replayed = true;
+      }
+      if (!replayed) {
+        Call call{req, res, params};
+        (this->*found->handler)(call);
+      }
     } catch (const HttpError& e) {
       send_error(res, e.status, e.code, e.what());
     } catch (const gdm::ScanError& e) {
@@ -401,8 +420,20 @@ struct ApiServer::Impl {
       log->error("{} {}: {}", req.method, req.path, e.what());
       send_error(res, 500, "internal", e.what());
     }
-    if (found && found->handler == &Impl::estop) entry = audit_begin(*found, params, caller, req);
+    if (claimed) finish_idempotency(*claimed, res);
     if (entry) audit_end(*entry, res);
+    // The e-stop's entry is written by the audit's own thread: its reply waits on no disk.
+    if (found && found->handler == &Impl::estop && (caller.role || !tcp)) {
+      gdm::AuditEntry e = audit_entry(*found, params, caller, req);
+      e.time = when;
+      deferred.push([this, e = std::move(e), status = res.status, outcome = outcome_of(res)] {
+        try {
+          engine.journal().audit_end(engine.journal().audit_begin(e), status, outcome);
+        } catch (const std::exception& err) {
+          log->error("the e-stop at {:.3f} was done but is not in the audit trail: {}", e.time, err.what());
+        }
+      });
+    }
     log->debug("{} {} {} {}", tcp ? "tcp" : "unix", req.method, req.path, res.status);
   }
 
@@ -453,6 +484,70 @@ struct ApiServer::Impl {
                           " or higher; the token '" + c.who + "' is an " + to_string(*c.role));
   }
 
+  // --- Idempotency-Key ---------------------------------------------------------------------
+
+  // The routes that take one: creating a scan, and its transitions.
+  static bool takes_idempotency_key(const Def& d) {
+    return d.handler == &Impl::create || d.handler == &Impl::transition<&gdm::ScanEngine::start> ||
+           d.handler == &Impl::transition<&gdm::ScanEngine::pause> ||
+           d.handler == &Impl::transition<&gdm::ScanEngine::resume> ||
+           d.handler == &Impl::transition<&gdm::ScanEngine::abort>;
+  }
+
+  // SHA-256 of what the call asks: its method, path, content type and body, in hex.
+  static std::string request_digest(const httplib::Request& req) {
+    const std::string text =
+        req.method + "\n" + req.path + "\n" + req.get_header_value("Content-Type") + "\n" + req.body;
+    unsigned char d[SHA256_DIGEST_LENGTH];
+    SHA256(reinterpret_cast<const unsigned char*>(text.data()), text.size(), d);
+    static const char* hex = "0123456789abcdef";
+    std::string out;
+    for (unsigned char b : d) out += {hex[b >> 4], hex[b & 15]};
+    return out;
+  }
+
+  // The key claimed for this call; or nothing, the reply recorded for the key having been put
+  // in `res` (the call is not done again). Throws HttpError for a key goniod cannot take.
+  std::optional<std::string> claim_idempotency(const Def& d, const httplib::Request& req, httplib::Response& res) {
+    const std::string key = req.get_header_value("Idempotency-Key");
+    if (!takes_idempotency_key(d))
+      throw HttpError(400, "bad_request",
+                      "Idempotency-Key: " + std::string(d.method) + " " + d.path +
+                          " takes none (POST /v1/scans and a scan's start, pause, resume and abort do)");
+    const bool visible = std::all_of(key.begin(), key.end(), [](char ch) { return ch > 0x20 && ch < 0x7f; });
+    if (key.empty() || key.size() > 255 || !visible)
+      throw HttpError(400, "bad_request", "Idempotency-Key: must be 1 to 255 visible ASCII characters");
+    const std::string digest = request_digest(req);
+    const auto prior = engine.journal().idempotency_claim(key, digest, options.config.idempotency_window_s);
+    if (!prior) return key;
+    if (prior->request != digest)
+      throw HttpError(422, "idempotency_key_reused",
+                      "Idempotency-Key '" + key + "' was given with another request: a retry must repeat the call");
+    if (!prior->status)
+      throw HttpError(409, "idempotency_pending",
+                      "Idempotency-Key '" + key +
+                          "': its first call has not ended (or goniod stopped while serving it, so whether it acted "
+                          "is unknown: see GET /v1/scans)");
+    res.status = *prior->status;
+    res.set_content(prior->body, "application/json");
+    if (!prior->location.empty()) res.set_header("Location", prior->location);
+    res.set_header("Idempotent-Replayed", "true");
+    return std::nullopt;
+  }
+
+  // Records the reply for the key; a failure of goniod's own (5xx) frees the key for a retry.
+  void finish_idempotency(const std::string& key, const httplib::Response& res) {
+    try {
+      if (res.status >= 500)
+        engine.journal().idempotency_release(key);
+      else
+        engine.journal().idempotency_finish(key, res.status, res.body, res.get_header_value("Location"));
+    } catch (const gdm::JournalError& e) {
+      log->error("Idempotency-Key '{}': cannot record the reply ({}): a retry will be refused as pending", key,
+                 e.what());
+    }
+  }
+
   // --- the audit trail ---------------------------------------------------------------------
 
   // The route's parameters by their names, and what the body asked (long text cut short; never
@@ -471,19 +566,23 @@ struct ApiServer::Impl {
       if (auto f = req.files.find("mesh"); f != req.files.end())
         out["mesh"] = {{"file", f->second.filename}, {"bytes", f->second.content.size()}};
     } else if (!req.body.empty()) {
-      const json body = json::parse(req.body, nullptr, false);
-      if (body.is_object() && body.dump().size() <= kMaxText)
-        out["body"] = body;
-      else
-        out["body"] = cut(req.body);
+      json body;  // short JSON kept as JSON; anything else as (cut) text
+      if (req.body.size() <= kMaxText) {
+        try {
+          body = parse_body(req.body);
+        } catch (const HttpError&) {
+          body = nullptr;
+        }
+      }
+      out["body"] = body.is_object() ? body : json(cut(req.body));
     }
     return out;
   }
 
   // Throws HttpError 503 where the entry cannot be written and the call is not one that stops
   // the rig (those go on: stopping must not wait on a disk).
-  std::optional<std::int64_t> audit_begin(const Def& d, const std::vector<std::string>& params, const Caller& c,
-                                          const httplib::Request& req) {
+  static gdm::AuditEntry audit_entry(const Def& d, const std::vector<std::string>& params, const Caller& c,
+                                     const httplib::Request& req) {
     gdm::AuditEntry e;
     e.who = c.who;
     e.role = c.role ? to_string(*c.role) : "";
@@ -491,6 +590,12 @@ struct ApiServer::Impl {
     e.method = d.method;
     e.route = d.path;
     e.params = audit_params(d, params, req);
+    return e;
+  }
+
+  std::optional<std::int64_t> audit_begin(const Def& d, const std::vector<std::string>& params, const Caller& c,
+                                          const httplib::Request& req) {
+    const gdm::AuditEntry e = audit_entry(d, params, c, req);
     try {
       return engine.journal().audit_begin(e);
     } catch (const gdm::JournalError& err) {
@@ -503,13 +608,17 @@ struct ApiServer::Impl {
     }
   }
 
+  // "ok", or the refusal's "code: message".
+  static std::string outcome_of(const httplib::Response& res) {
+    if (res.status < 400) return "ok";
+    const json body = json::parse(res.body, nullptr, false);
+    return body.is_object() && body.contains("error") && body["error"].is_object()
+               ? body["error"].value("code", "") + ": " + body["error"].value("message", "")
+               : "HTTP " + std::to_string(res.status);
+  }
+
   void audit_end(std::int64_t id, const httplib::Response& res) {
-    std::string outcome = "ok";
-    if (res.status >= 400) {
-      const json body = json::parse(res.body, nullptr, false);
-      outcome = body.contains("error") ? body["error"].value("code", "") + ": " + body["error"].value("message", "")
-                                       : "HTTP " + std::to_string(res.status);
-    }
+    const std::string outcome = outcome_of(res);
     try {
       engine.journal().audit_end(id, res.status, outcome);
     } catch (const gdm::JournalError& e) {
@@ -1089,6 +1198,12 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
     m.log->warn("{} call(s) in the audit trail never ended: goniod stopped while they ran", n);
   if (m.options.tcp) {
     if (m.options.tokens.empty()) throw ApiError("the API over TCP needs a token");
+    std::set<std::string> names, secrets;
+    for (const auto& t : m.options.tokens) {
+      if (t.secret.size() < 32) throw ApiError("the API token '" + t.name + "' is shorter than 32 characters");
+      if (!names.insert(t.name).second) throw ApiError("two API tokens are named '" + t.name + "'");
+      if (!secrets.insert(t.secret).second) throw ApiError("two API tokens share a secret");
+    }
     auto l = std::make_unique<Impl::Listener>(c);
     l->tcp = true;
     m.configure(l->http, true);
@@ -1128,6 +1243,9 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
       throw ApiError("cannot set the mode of '" + m.options.socket.string() + "': " + std::strerror(errno));
     m.listeners.push_back(std::move(l));
   }
+  m.deferred_writer = std::thread([&m] {
+    while (auto job = m.deferred.pop()) (*job)();
+  });
   for (auto& l : m.listeners) {
     Impl::Listener* raw = l.get();
     l->thread = std::thread([raw, this] {
@@ -1149,6 +1267,8 @@ void ApiServer::stop() {
   for (auto& l : m.listeners) l->http.halt();
   for (auto& l : m.listeners)
     if (l->thread.joinable()) l->thread.join();
+  m.deferred.close();  // what is queued is still written
+  if (m.deferred_writer.joinable()) m.deferred_writer.join();
   if (!m.options.socket.empty()) ::unlink(m.options.socket.c_str());
 }
 
@@ -1222,6 +1342,9 @@ std::vector<ApiToken> configured_tokens(const daemon::ApiConfig& c, const fs::pa
   if (c.tokens_file.empty() || !c.token_file.empty()) {
     const fs::path file = !c.token_file.empty() ? c.token_file : default_token_file(state_dir);
     ApiToken t = legacy_token(load_or_create_token(file));
+    if (std::any_of(tokens.begin(), tokens.end(), [&](const ApiToken& o) { return o.name == t.name; }))
+      throw ApiError("the tokens file '" + c.tokens_file.string() + "' names a token '" + t.name +
+                     "', the name of the API token file's: the audit could not tell them apart");
     if (find_token(tokens, t.secret))
       throw ApiError("the API token file '" + file.string() + "' holds a secret that the tokens file '" +
                      c.tokens_file.string() + "' gives too");
@@ -1243,10 +1366,7 @@ void check_tls_files(const fs::path& cert, const fs::path& key) {
       throw ApiError(std::string("[api] ") + what + " '" + file.string() +
                      "' cannot be read by goniod: " + std::strerror(errno));
   }
-  struct stat st {};
-  ::stat(key.c_str(), &st);
-  if (st.st_mode & 007)
-    throw ApiError("[api] tls_key '" + key.string() + "' may be read by others: chmod o-rwx it (640 or 600)");
+  check_secret_file(key, "[api] tls_key");
 }
 
 fs::path default_socket(const fs::path& state_dir) {

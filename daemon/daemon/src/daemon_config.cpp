@@ -66,6 +66,7 @@ void parse_api(Table& top, ApiConfig& a,
     t.fail(t.find("max_client_connections"), "max_client_connections",
            "must be at most max_connections (" + std::to_string(a.max_connections) + ")");
   a.event_window = t.integer("event_window", a.event_window, 1, 1 << 20);
+  a.idempotency_window_s = t.number("idempotency_window_s", a.idempotency_window_s, 1, 365 * 86400.0);
   t.no_unknown_keys();
 }
 

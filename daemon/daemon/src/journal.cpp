@@ -102,6 +102,9 @@ Journal::Journal(fs::path state_dir) : dir_(std::move(state_dir)) {
       "who TEXT NOT NULL, role TEXT NOT NULL, address TEXT NOT NULL, method TEXT NOT NULL, route TEXT NOT NULL, "
       "params TEXT NOT NULL, status INTEGER, outcome TEXT NOT NULL DEFAULT '', finished REAL)");
   exec("CREATE INDEX IF NOT EXISTS audit_time ON audit (time)");
+  exec(
+      "CREATE TABLE IF NOT EXISTS idempotency (key TEXT PRIMARY KEY, request TEXT NOT NULL, status INTEGER, "
+      "body TEXT NOT NULL DEFAULT '', location TEXT NOT NULL DEFAULT '', created REAL NOT NULL)");
 }
 
 Journal::~Journal() {
@@ -317,6 +320,50 @@ std::vector<AuditEntry> Journal::audit(const AuditQuery& q) const {
     out.push_back(std::move(e));
   }
   return out;
+}
+
+std::optional<IdempotentReply> Journal::idempotency_claim(const std::string& key, const std::string& request,
+                                                          double window_s) {
+  std::lock_guard lock(mutex_);
+  exec("BEGIN IMMEDIATE");
+  try {
+    const double t = now();
+    Statement(db_, "DELETE FROM idempotency WHERE created < ?").bind(1, t - window_s).step();
+    Statement q(db_, "SELECT request, status, body, location FROM idempotency WHERE key = ?");
+    q.bind(1, key);
+    std::optional<IdempotentReply> found;
+    if (q.step()) {
+      found = IdempotentReply{q.text(0), std::nullopt, q.text(2), q.text(3)};
+      if (!q.null(1)) found->status = q.integer(1);
+    } else {
+      Statement(db_, "INSERT INTO idempotency (key, request, created) VALUES (?, ?, ?)")
+          .bind(1, key)
+          .bind(2, request)
+          .bind(3, t)
+          .step();
+    }
+    exec("COMMIT");
+    return found;
+  } catch (...) {
+    exec("ROLLBACK");
+    throw;
+  }
+}
+
+void Journal::idempotency_finish(const std::string& key, int status, const std::string& body,
+                                 const std::string& location) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "UPDATE idempotency SET status = ?, body = ?, location = ? WHERE key = ?")
+      .bind(1, status)
+      .bind(2, body)
+      .bind(3, location)
+      .bind(4, key)
+      .step();
+}
+
+void Journal::idempotency_release(const std::string& key) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "DELETE FROM idempotency WHERE key = ?").bind(1, key).step();
 }
 
 }  // namespace gonio::daemon

@@ -25,13 +25,18 @@ struct ApiToken {
   std::string secret;  // at least 32 characters
 };
 
-// The tokens file: TOML, mode 0600 (nobody else may read it), one [[token]] table per token:
+// The tokens file: TOML, readable by nobody else (check_secret_file), one [[token]] table per token:
 //   [[token]]
 //   name = "alice"
 //   role = "operator"
 //   secret = "…"        # at least 32 characters, no spaces
 // Names and secrets unique. Throws ApiError naming the file, line and key.
 std::vector<ApiToken> load_tokens(const std::filesystem::path& file);
+
+// Refuses a file that holds a secret (a tokens file, a TLS key) where others may read it: no
+// permission for others, and for its group only where that is goniod's own group (0640 root:gonio
+// under systemd). `what` names it in the message. Throws ApiError.
+void check_secret_file(const std::filesystem::path& file, const std::string& what);
 
 // The single-token file (load_or_create_token in server.h) as one operator token.
 ApiToken legacy_token(std::string secret);

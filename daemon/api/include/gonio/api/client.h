@@ -23,10 +23,11 @@ struct Endpoint {
   std::filesystem::path socket;  // non-empty: the Unix socket, else TCP host:port
   std::string host = "127.0.0.1";
   int port = 7341;
-  bool tls = false;               // TCP over TLS (https): the server's certificate and name verified
-  std::filesystem::path ca_file;  // with tls: the CA certificates to trust (PEM); empty: the system's
-  std::string token;              // sent as a bearer token where non-empty
-  double timeout_s = 30.0;        // reading a reply (an event stream sends a comment every 10 s)
+  bool tls = false;                 // TCP over TLS (https): the server's certificate and name verified
+  std::filesystem::path ca_file;    // with tls: the CA certificates to trust (PEM); empty: the system's
+  std::string token;                // sent as a bearer token where non-empty
+  bool insecure_plaintext = false;  // send the token over plain TCP to an address off loopback
+  double timeout_s = 30.0;          // reading a reply (an event stream sends a comment every 10 s)
 };
 
 struct Reply {
@@ -67,8 +68,10 @@ class Client {
   Client& operator=(const Client&) = delete;
 
   Reply get(const std::string& path);
+  // `headers`: more of them (an Idempotency-Key).
   Reply post(const std::string& path, const std::string& body = {},
-             const std::string& content_type = "application/json");
+             const std::string& content_type = "application/json",
+             const std::map<std::string, std::string>& headers = {});
   Reply del(const std::string& path);
   // GET /v1/events until `on_event` returns false (or the stream ends). `last_event_id` empty:
   // the stream begins with a snapshot. Throws TransportError; returns the reply's status.

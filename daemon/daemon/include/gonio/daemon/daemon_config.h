@@ -31,10 +31,11 @@ struct ApiConfig {
   // Slow clients: a request's head must be whole within header_timeout_s of its connection (or,
   // kept alive, of its first byte), and its body average min_body_rate once that long has passed.
   double header_timeout_s = 2.0;
-  double min_body_rate = 4096;       // bytes per second
-  int max_connections = 256;         // connections open at once on each listener; more: 503
-  int max_client_connections = 128;  // of those, from one address (the Unix socket is one)
-  int event_window = 4096;           // events kept for clients that reconnect with Last-Event-ID
+  double min_body_rate = 4096;          // bytes per second
+  int max_connections = 256;            // connections open at once on each listener; more: 503
+  int max_client_connections = 128;     // of those, from one address (the Unix socket is one)
+  int event_window = 4096;              // events kept for clients that reconnect with Last-Event-ID
+  double idempotency_window_s = 86400;  // an Idempotency-Key's reply is kept this long
 };
 
 // Whether `address` is a loopback address (127.0.0.0/8, ::1, localhost).

@@ -60,6 +60,13 @@ struct AuditQuery {
   int limit = 100;
 };
 
+// The reply recorded for an Idempotency-Key (journal.h, Journal::idempotency_claim).
+struct IdempotentReply {
+  std::string request;        // the digest of the call that claimed the key
+  std::optional<int> status;  // none: that call has not ended (or goniod stopped before it did)
+  std::string body, location;
+};
+
 class Journal {
  public:
   // Opens (making them where missing) the state directory and its database. Throws JournalError.
@@ -97,6 +104,13 @@ class Journal {
   int audit_interrupted(const std::string& outcome);
   // Newest first.
   std::vector<AuditEntry> audit(const AuditQuery& q) const;
+
+  // Idempotency keys, kept for `window_s` seconds. Claims `key` for the call whose digest is
+  // `request` and returns nothing where no live claim had it; else what that claim recorded.
+  std::optional<IdempotentReply> idempotency_claim(const std::string& key, const std::string& request, double window_s);
+  // The claimed call's reply; or, released, the key is free again (the call failed on goniod's side).
+  void idempotency_finish(const std::string& key, int status, const std::string& body, const std::string& location);
+  void idempotency_release(const std::string& key);
 
  private:
   void exec(const std::string& sql) const;
