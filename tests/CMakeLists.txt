@@ -235,7 +235,15 @@ if(NOT GONIO_PYTHON)
   find_program(GONIO_PYTHON python3 REQUIRED)
 endif()
 add_test(NAME PythonClient.Pytest
-         COMMAND ${GONIO_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+         COMMAND ${GONIO_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/test_client.py)
+# Refits as Slurm array tasks: munged, slurmctld and slurmd started by the test on loopback
+# (Debian's slurm-wlm and munge); skipped, saying why, where they cannot start.
+add_test(NAME Batch.SlurmArrayRefitsScans
+         COMMAND ${GONIO_PYTHON} -m pytest -q -rs -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/test_slurm.py)
+set_tests_properties(Batch.SlurmArrayRefitsScans PROPERTIES
+  LABELS batch RUN_SERIAL ON
+  SKIP_REGULAR_EXPRESSION "SKIPPED"
+  ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1;GONIO_SOURCE_DIR=${PROJECT_SOURCE_DIR};GONIOD_BINARY=$<TARGET_FILE:goniod>;GONIO_BINARY=$<TARGET_FILE:gonio>;GONIO_OPENSSL=${GONIO_OPENSSL}")
 add_test(NAME PythonClient.ExampleRuns
          COMMAND ${GONIO_PYTHON} ${PROJECT_SOURCE_DIR}/daemon/api/python/examples/scan_and_plot.py
                  --goniod $<TARGET_FILE:goniod> --views 4 --out ${CMAKE_CURRENT_BINARY_DIR}/python-example)

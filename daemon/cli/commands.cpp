@@ -312,7 +312,22 @@ int run_fit(const FitCommand& c) {
   const std::filesystem::path dir(c.scan_dir);
   gonio::daemon::Reconstruction r(gonio::daemon::ScanSpec::load(dir / "scan.toml"), dir, c.options);
   const int added = r.add_views();
+  // What the results were fitted from: the same views with the same options need no new fit.
+  const nlohmann::json current = {
+      {"views", r.sampled_views()},
+      {"options",
+       {{"atlas", c.options.atlas}, {"charts", c.options.charts}, {"max_clusters", c.options.fit.max_clusters}}}};
+  const std::filesystem::path stamp = r.fit_dir() / "fitted-from.json";
+  if (added == 0 && std::filesystem::exists(r.fit_dir() / "report.json")) {
+    std::ifstream in(stamp);
+    if (nlohmann::json::parse(in, nullptr, false) == current) {
+      std::printf("the fit in %s is current for these %zu views and options: nothing to do\n", r.fit_dir().c_str(),
+                  r.sampled_views().size());
+      return kFitNothingToDo;
+    }
+  }
   const auto& fit = r.refit();
+  write_json_file(stamp.string(), current);  // after the results: a fit cut short is done again
   std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",
               r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
   for (const auto& k : fit.clusters)

@@ -44,6 +44,10 @@ struct FitCommand {
   std::string scan_dir;
   daemon::ReconstructionOptions options;  // --atlas, --max-clusters
 };
+// Exit codes: 0 fitted and written; kFitNothingToDo where the results are current for the
+// scan's views and these options (nothing written); 1 (main's) where it failed. The results are
+// renamed into place together once all are written: a run killed midway leaves the last fit.
+constexpr int kFitNothingToDo = 3;
 int run_fit(const FitCommand& c);
 
 struct RenderCommand {

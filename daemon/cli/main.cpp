@@ -151,7 +151,8 @@ int main(int argc, char** argv) {
       ->required();
 
   gonio::cli::FitCommand fit;
-  auto* fit_cmd = app.add_subcommand("fit", "fit the SVBRDF of a journalled scan (STATE_DIR/scans/ID)");
+  auto* fit_cmd = app.add_subcommand(
+      "fit", "fit the SVBRDF of a journalled scan (STATE_DIR/scans/ID); exit 0 fitted, 3 nothing to do, 1 failed");
   fit_cmd->add_option("scan_dir", fit.scan_dir, "the scan's folder")->required();
   fit_cmd->add_option("--atlas", fit.options.atlas, "reconstruction atlas, texels per side")->capture_default_str();
   fit_cmd->add_option("--max-clusters", fit.options.fit.max_clusters, "materials the fit may tell apart")

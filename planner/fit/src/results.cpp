@@ -47,25 +47,37 @@ void dilate(std::vector<T>& image, int R, int channels, const std::vector<int>& 
   }
 }
 
-// Written beside, then renamed over: a reader never sees half a file.
-template <typename Write>
-void replace_file(const fs::path& path, Write&& write) {
-  const fs::path tmp = path.string() + ".tmp";
-  write(tmp);
-  fs::rename(tmp, path);
-}
+// The results of one fit, each written beside its file (NAME.tmp) and renamed over it only once
+// every one is written, report.json last: a writer killed while writing (a batch task cancelled)
+// leaves the previous results whole, and a reader never sees half a file.
+class StagedFiles {
+ public:
+  template <typename Write>
+  void add(const fs::path& path, Write&& write) {
+    const fs::path tmp = path.string() + ".tmp";
+    write(tmp);
+    staged_.push_back(path);
+  }
+  void commit() {
+    for (const auto& p : staged_) fs::rename(p.string() + ".tmp", p);
+    staged_.clear();
+  }
+
+ private:
+  std::vector<fs::path> staged_;
+};
 
 // The mesh in the scan's length unit with the atlas's UVs, for Blender and the like.
-void write_mesh(const std::filesystem::path& dir, const planner::PreparedObject& object) {
+void write_mesh(StagedFiles& files, const std::filesystem::path& dir, const planner::PreparedObject& object) {
   const geometry::Mesh& m = object.mesh;
   const double scale = object.radius;  // back to the mesh file's units
-  replace_file(dir / "object.mtl", [&](const fs::path& p) {
+  files.add(dir / "object.mtl", [&](const fs::path& p) {
     std::ofstream out(p);
     out << "# gonio: the fitted diffuse colour (svbrdf.exr holds every parameter)\nnewmtl gonio_fit\nKd 1 1 1\nKs 0 "
            "0 0\nmap_Kd diffuse.png\n";
     if (!out) throw std::runtime_error("cannot write " + p.string());
   });
-  replace_file(dir / "object.obj", [&](const fs::path& p) {
+  files.add(dir / "object.obj", [&](const fs::path& p) {
     std::ofstream out(p);
     out << "# gonio: the scanned object with its reconstruction atlas\nmtllib object.mtl\nusemtl gonio_fit\n";
     for (const auto& v : m.positions)
@@ -87,6 +99,7 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
                    const std::function<PlannedMetrics(int view)>& planned_metrics) {
   const int R = object.atlas.resolution, C = f.channels;
   const std::size_t n = static_cast<std::size_t>(R) * R;
+  StagedFiles files;
   std::vector<std::vector<float>> planes(C + 4, std::vector<float>(n, 0.0f));
   std::vector<std::uint8_t> png(n * 3, 0);
   for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
@@ -111,9 +124,9 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
   for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
   std::vector<std::pair<std::string, const float*>> channels;
   for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
-  replace_file(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
-  replace_file(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
-  write_mesh(dir, object);
+  files.add(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
+  files.add(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
+  write_mesh(files, dir, object);
 
   // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as
   // the planner counts it, but from the samples actually taken, each with the weight the fit
@@ -127,8 +140,8 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
     model.gradient(&beta[4 * smp.texel], wi, wo, g);
     field.add_sample(smp.texel, g, smp.weight);
   }
-  replace_file(dir / "uncertainty.png",
-               [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
+  files.add(dir / "uncertainty.png",
+            [&](const fs::path& p) { write_uncertainty_png(p.string(), object.atlas, field); });
   std::vector<std::uint8_t> rank(n, 255);
   std::array<std::size_t, 5> at_rank{};
   for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
@@ -138,7 +151,7 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
         static_cast<std::uint8_t>(k * 255 / 4 * 3 / 4);  // 0 .. 191; white: no surface
     ++at_rank[static_cast<std::size_t>(k)];
   }
-  replace_file(dir / "rank.png", [&](const fs::path& p) { write_png(p.string(), R, R, 1, 8, rank.data()); });
+  files.add(dir / "rank.png", [&](const fs::path& p) { write_png(p.string(), R, R, 1, 8, rank.data()); });
   std::vector<double> rank_fraction;
   for (auto c : at_rank)
     rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
@@ -183,7 +196,7 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
       rank_over_views[q].push_back(q < planned.rank_fraction.size() ? planned.rank_fraction[q] : std::nan(""));
   }
   const double nan = std::nan("");
-  replace_file(dir / "report.png", [&](const fs::path& p) {
+  files.add(dir / "report.png", [&](const fs::path& p) {
     write_report_png(p.string(),
                      {{"rank shares, planned: 0 grey, 1 blue, 2 green, 3 orange, 4 purple", rank_over_views, 0.0, 1.0},
                       {"median log10 ||CoV||, planned", {median_log_cov}, nan, nan},
@@ -202,7 +215,8 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
                                  {"dropped", f.dropped},
                                  {"rank_fraction", rank_fraction},
                                  {"rms_normalised_residual", f.rms}};
-  replace_file(dir / "report.json", [&](const fs::path& p) { base::write_json_file(p.string(), report); });
+  files.add(dir / "report.json", [&](const fs::path& p) { base::write_json_file(p.string(), report); });
+  files.commit();
 }
 
 }  // namespace gonio::fit
