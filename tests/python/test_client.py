@@ -114,6 +114,26 @@ def test_every_route_through_the_client(goniod, transport):
     assert len(audit) > 15  # every page followed
 
 
+CUBE = "".join(f"v {x} {y} {z}\n" for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)) + (
+    "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n")
+
+
+def test_a_scan_from_a_spec_file_with_its_mesh_uploaded(goniod, tmp_path):
+    c = Client(goniod.url, token=TOKENS["operator"])
+    mesh = tmp_path / "cube.obj"
+    mesh.write_text(CUBE)
+    spec_file = tmp_path / "scan.toml"
+    spec_file.write_text(spec(2).replace('mesh = "torus"', 'mesh = "cube.obj"'))
+    s = c.create_scan(spec_file, mesh=mesh)
+    assert s["state"] == "created"
+    assert c.validate(s["id"])["ok"]
+    broken = tmp_path / "broken.obj"
+    broken.write_text("v 0 0 0\nf 1 2 3\n")
+    with pytest.raises(BadRequest, match="broken.obj") as e:
+        c.create_scan(spec(2).replace('mesh = "torus"', 'mesh = "broken.obj"'), mesh=broken)
+    assert e.value.status == 422 and e.value.code == "bad_mesh"
+
+
 def test_frames_as_arrays_match_another_decoder(goniod):
     np = pytest.importorskip("numpy")
     image = pytest.importorskip("matplotlib.image")
