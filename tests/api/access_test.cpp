@@ -303,6 +303,26 @@ TEST(ApiAudit, EveryCallThatWouldChangeSomethingLeavesOneEntryWithItsOutcome) {
   EXPECT_ERROR(anonymous.get("/v1/audit"), 401, "unauthorized", "with the role admin");
 }
 
+TEST(ApiAudit, EntriesPastTheirDaysAreRemovedAtStart) {
+  TempDir d;
+  const fs::path state = d.path / "state";
+  {
+    gdm::Journal j(state);
+    gdm::AuditEntry old_one, recent;
+    old_one.time = 1000.0;  // 1970
+    old_one.method = recent.method = "POST";
+    old_one.route = recent.route = "/v1/rig/home";
+    j.audit_end(j.audit_begin(old_one), 200, "ok");
+    j.audit_end(j.audit_begin(recent), 200, "ok");
+  }
+  gdm::ApiConfig config = Harness::small_config();
+  config.audit_days = 30;
+  Harness h(config, 4096, state);
+  const auto left = h.engine->journal().audit({});
+  ASSERT_EQ(left.size(), 1u);
+  EXPECT_GT(left[0].time, 1e9);
+}
+
 TEST(ApiIdempotency, AKeyHoldsItsReplyForItsWindowAndIsFreedByAFailure) {
   TempDir d;
   gdm::Journal j(d.path / "state");

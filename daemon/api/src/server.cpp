@@ -1194,6 +1194,9 @@ ApiServer::ApiServer(gdm::ScanEngine& engine, EventBus& bus, ServerOptions optio
   Impl& m = *impl_;
   const auto& c = m.options.config;
   m.remove_orphaned_uploads();
+  const double now_s = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  if (const int n = engine.journal().audit_prune(now_s - c.audit_days * 86400.0))
+    m.log->info("removed {} audit entries older than {} days ([api] audit_days)", n, c.audit_days);
   if (const int n = engine.journal().audit_interrupted("interrupted: goniod stopped before the call ended"))
     m.log->warn("{} call(s) in the audit trail never ended: goniod stopped while they ran", n);
   if (m.options.tcp) {

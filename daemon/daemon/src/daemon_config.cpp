@@ -67,6 +67,7 @@ void parse_api(Table& top, ApiConfig& a,
            "must be at most max_connections (" + std::to_string(a.max_connections) + ")");
   a.event_window = t.integer("event_window", a.event_window, 1, 1 << 20);
   a.idempotency_window_s = t.number("idempotency_window_s", a.idempotency_window_s, 1, 365 * 86400.0);
+  a.audit_days = t.number("audit_days", a.audit_days, 1, 36500);
   t.no_unknown_keys();
 }
 

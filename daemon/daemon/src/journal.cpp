@@ -295,6 +295,12 @@ int Journal::audit_interrupted(const std::string& outcome) {
   return sqlite3_changes(db_);
 }
 
+int Journal::audit_prune(double before) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "DELETE FROM audit WHERE time < ?").bind(1, before).step();
+  return sqlite3_changes(db_);
+}
+
 std::vector<AuditEntry> Journal::audit(const AuditQuery& q) const {
   std::lock_guard lock(mutex_);
   Statement s(db_,

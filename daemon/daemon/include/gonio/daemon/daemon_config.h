@@ -36,6 +36,7 @@ struct ApiConfig {
   int max_client_connections = 128;     // of those, from one address (the Unix socket is one)
   int event_window = 4096;              // events kept for clients that reconnect with Last-Event-ID
   double idempotency_window_s = 86400;  // an Idempotency-Key's reply is kept this long
+  double audit_days = 365;              // audit entries older than this are removed at each start
 };
 
 // Whether `address` is a loopback address (127.0.0.0/8, ::1, localhost).

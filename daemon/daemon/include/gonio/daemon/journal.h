@@ -102,6 +102,8 @@ class Journal {
   // Entries whose outcome never came (goniod stopped between) get `outcome`, status none.
   // Returns how many.
   int audit_interrupted(const std::string& outcome);
+  // Removes the entries that came before `before` (seconds since the epoch); returns how many.
+  int audit_prune(double before);
   // Newest first.
   std::vector<AuditEntry> audit(const AuditQuery& q) const;
 
