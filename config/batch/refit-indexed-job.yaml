@@ -1,5 +1,6 @@
 # Refits journalled scans as a Kubernetes Indexed Job: pod i runs `gonio fit` on line i+1 of
 # scans.txt in the volume that holds the state directory (README.md beside this file).
+# backoffLimitPerIndex and FailIndex need Kubernetes 1.29 or later (1.28 with its feature gate).
 #   kubectl create configmap gonio-refit-scans --from-file=scans.txt
 #   kubectl apply -f config/batch/refit-indexed-job.yaml   # set completions to the number of lines
 apiVersion: batch/v1
@@ -10,7 +11,14 @@ spec:
   completionMode: Indexed
   completions: 3        # the lines of scans.txt
   parallelism: 4        # pods at once (Slurm's %4)
-  backoffLimit: 6
+  # A scan that cannot be fitted fails its own index, not the Job (as a Slurm task fails alone):
+  # gonio fit's exit 1 is not retried; a pod lost otherwise is, once.
+  backoffLimitPerIndex: 1
+  maxFailedIndexes: 1000000
+  podFailurePolicy:
+    rules:
+      - action: FailIndex
+        onExitCodes: { containerName: refit, operator: In, values: [1] }
   template:
     spec:
       restartPolicy: Never

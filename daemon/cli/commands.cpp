@@ -1,10 +1,14 @@
 #include "commands.h"
 
+#include <signal.h>
+
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -326,8 +330,19 @@ int run_fit(const FitCommand& c) {
       return kFitNothingToDo;
     }
   }
+  // Gone before the results change, written after they all have: a fit cut short anywhere
+  // between is done again, never taken for current.
+  std::filesystem::remove(stamp);
+  // What a fit killed while writing left staged (NAME.tmp.PID of a process gone) goes.
+  for (const auto& e : std::filesystem::directory_iterator(r.fit_dir())) {
+    const std::string name = e.path().filename().string();
+    const std::size_t at = name.rfind(".tmp.");
+    if (at == std::string::npos) continue;
+    const int pid = std::atoi(name.c_str() + at + 5);
+    if (pid > 0 && ::kill(pid, 0) != 0 && errno == ESRCH) std::filesystem::remove(e.path());
+  }
   const auto& fit = r.refit();
-  write_json_file(stamp.string(), current);  // after the results: a fit cut short is done again
+  write_json_file(stamp.string(), current);
   std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",
               r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
   for (const auto& k : fit.clusters)

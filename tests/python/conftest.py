@@ -67,12 +67,18 @@ class Goniod:
              str(self.port), "--time-scale", self.time_scale, "--fit-atlas", "32", "--log-level", "warn"],
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         self.first_line = self.proc.stdout.readline()  # once its listeners are bound
-        assert "API on" in self.first_line, f"goniod did not start: {self.first_line!r}"
+        if "API on" not in self.first_line:
+            self.stop(signal.SIGKILL)
+            raise AssertionError(f"goniod did not start: {self.first_line!r}")
 
     def stop(self, sig: int = signal.SIGTERM) -> None:
         if self.proc and self.proc.poll() is None:
             self.proc.send_signal(sig)
-            self.proc.wait(60)
+            try:
+                self.proc.wait(60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
         self.proc = None
 
 

@@ -124,9 +124,15 @@ def test_a_scan_from_a_spec_file_with_its_mesh_uploaded(goniod, tmp_path):
     mesh.write_text(CUBE)
     spec_file = tmp_path / "scan.toml"
     spec_file.write_text(spec(2).replace('mesh = "torus"', 'mesh = "cube.obj"'))
-    s = c.create_scan(spec_file, mesh=mesh)
+    key = str(uuid.uuid4())
+    s = c.create_scan(spec_file, mesh=mesh, idempotency_key=key)
     assert s["state"] == "created"
     assert c.validate(s["id"])["ok"]
+    # Retried (another multipart boundary, the same parts): the same scan; other parts: refused.
+    assert c.create_scan(spec_file, mesh=mesh, idempotency_key=key)["id"] == s["id"]
+    with pytest.raises(BadRequest, match="was given with another request"):
+        c.create_scan(spec(3).replace('mesh = "torus"', 'mesh = "cube.obj"'), mesh=mesh, idempotency_key=key)
+    assert len(c.scans()) == 1
     broken = tmp_path / "broken.obj"
     broken.write_text("v 0 0 0\nf 1 2 3\n")
     with pytest.raises(BadRequest, match="broken.obj") as e:
@@ -139,10 +145,10 @@ def test_frames_as_arrays_match_another_decoder(goniod):
     image = pytest.importorskip("matplotlib.image")
     c = Client(socket=goniod.socket)
     s = c.create_scan(spec(2))
+    events = c.events()
+    next(events)  # connected (the snapshot) before the start: no state change is missed
     c.start(s["id"])
-    for e in c.events():
-        if e.type == "scan" and e.data["id"] == s["id"] and e.data["state"] == "completed":
-            break
+    wait_state(events, s["id"], "completed")
     for png in (c.frame(s["id"], 1, as_array=False), c.map(s["id"], "rank", as_array=False),
                 c.map(s["id"], "uncertainty", as_array=False)):
         ours = c.frame.__globals__["decode_png"](png)
@@ -181,11 +187,12 @@ def test_refusals_are_typed_with_goniods_messages(goniod):
 def test_the_event_iterator_goes_on_through_a_restart_with_each_event_once(goniod):
     c = Client(goniod.url, token=TOKENS["operator"])
     seen, last = [], {}
-    restarted, ended = threading.Event(), threading.Event()
+    connected, restarted, ended = threading.Event(), threading.Event(), threading.Event()
 
     def follow():
         for e in c.events(give_up_s=60):
             seen.append(e)
+            connected.set()
             if e.type == "snapshot" and e.data.get("gap"):
                 restarted.set()
             if e.type == "scan" and e.data["state"] == "completed" and e.data["id"] == last.get("id"):
@@ -194,6 +201,7 @@ def test_the_event_iterator_goes_on_through_a_restart_with_each_event_once(gonio
 
     t = threading.Thread(target=follow, daemon=True)
     t.start()
+    assert connected.wait(30), "the iterator never connected"
     first = c.create_scan(spec(2))
     c.start(first["id"])
     goniod.stop()
@@ -243,10 +251,10 @@ def test_over_tls_the_certificate_and_its_name_are_checked(pki):
             c = Client(g.url, token=TOKENS["operator"], ca_file=pki / "ca.pem")
             assert c.status()["daemon"]["api"] == "v1"
             s = c.create_scan(spec(2))
+            events = c.events()
+            next(events)
             c.start(s["id"])
-            for e in c.events():
-                if e.type == "scan" and e.data["id"] == s["id"] and e.data["state"] == "completed":
-                    break
+            wait_state(events, s["id"], "completed")
             assert len(c.views(s["id"])) == 2
             with pytest.raises(Unreachable, match="certificate is refused: unable to get local issuer certificate"):
                 Client(g.url, ca_file=pki / "other.pem").status()
@@ -279,6 +287,14 @@ def test_the_flyer_runs_a_scan_with_an_event_document_per_committed_view(goniod)
         assert d["data"]["gonio_camera"] == v["record"]["camera"]
         assert d["data"]["gonio_light"] == v["record"]["light"]
         assert set(d["timestamps"]) == set(d["data"])
+    # Run again (a second plan, a rewind): a scan of its own, a fresh completion.
+    first_scan = flyer.scan_id
+    flyer.kickoff().wait(30)
+    assert flyer.scan_id != first_scan
+    flyer.complete().wait(120)
+    assert [d["data"]["gonio_view"] for d in flyer.collect()] == [0, 1, 2, 3]
+    flyer.pause()  # the RunEngine pauses every object: an ended scan has nothing to pause
+    flyer.resume()
     late = Status()
     late.set_finished()
     got = []

@@ -19,7 +19,7 @@ from gonio_client import Client
 
 GONIO = os.environ.get("GONIO_BINARY", str(Path(GONIOD).with_name("gonio")))
 SCRIPT = SOURCE / "config" / "batch" / "refit-array.sbatch"
-NEEDED = ["munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel"]
+NEEDED = ["munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "sinfo"]
 
 
 def memory_mb() -> int:
@@ -125,8 +125,8 @@ def slurm():
         pytest.skip("slurmd runs jobs as their users only when started as root: run the batch test as root")
     with tempfile.TemporaryDirectory(prefix="gonio-slurm-") as d:
         s = Slurm(Path(d))
-        why = s.start()
         try:
+            why = s.start()
             if why:
                 pytest.skip(f"Slurm does not start on this machine: {why}")
             yield s
@@ -143,6 +143,7 @@ def journalled_scans(root: Path, n: int) -> list[Path]:
         c = Client(socket=g.socket)
         ids = [c.create_scan(spec(3, seed=k + 1))["id"] for k in range(n)]
         events = c.events()
+        next(events)  # connected before the starts: no end is missed
         for i in ids:
             c.start(i)
         ended = set()
@@ -194,24 +195,28 @@ def test_three_scans_refit_as_an_array_each_as_a_local_fit_and_a_killed_task_kee
         assert r.returncode == 0, r.stderr
         assert "is current, nothing to do" in (root / "again-1.out").read_text()
 
-        # Other options, a task killed as soon as it runs: the previous fit stays whole. At 1024
-        # texels a side a fit takes seconds, so the kill lands while it works.
+        # Other options, a task killed while it writes its results (its first staged file seen):
+        # the previous fit stays whole. At 1024 texels a side that is a second into the task.
         subprocess.run([GONIO, "fit", str(scans[0]), "--atlas", "1024"], check=True, capture_output=True)
         fit_dir = scans[0] / "fit" / "1024"
-        before = {p.name: p.read_bytes() for p in fit_dir.iterdir() if p.suffix != ".tmp"}
+        before = {p.name: p.read_bytes() for p in fit_dir.iterdir() if ".tmp." not in p.name}
         r = slurm.sbatch("--array=0", f"--output={root}/killed-%a.out", str(SCRIPT), str(listing),
                          options="--atlas 1024 --max-clusters 1")
         assert r.returncode == 0, r.stderr
         job = r.stdout.strip().split(";")[0]
         deadline = time.monotonic() + 120
-        while slurm.state(job) != "RUNNING":
-            assert time.monotonic() < deadline and slurm.state(job) in ("PENDING", "CONFIGURING", "RUNNING"), (
-                f"job {job}: {slurm.state(job)!r}")
-            time.sleep(0.05)
+        while not list(fit_dir.glob("*.tmp.*")):
+            assert time.monotonic() < deadline, f"job {job} wrote no staged file: {slurm.state(job)!r}"
+            assert "gonio-refit:" not in ((root / "killed-0.out").read_text() if (root / "killed-0.out").exists()
+                                          else ""), "the task ended before any staged file was seen"
+            time.sleep(0.005)  # nothing announces the file: looked for
         subprocess.run(["scancel", "--signal=KILL", "--full", job], env=slurm.env, check=True)
         wait_done(slurm, job)
         assert "gonio-refit: fitted" not in (root / "killed-0.out").read_text(), "the task ended before its kill"
-        after = {p.name: p.read_bytes() for p in fit_dir.iterdir() if p.suffix != ".tmp"}
+        assert list(fit_dir.glob("*.tmp.*")), "killed while writing, it left its staged files"
+        after = {p.name: p.read_bytes() for p in fit_dir.iterdir() if ".tmp." not in p.name}
+        assert "fitted-from.json" not in after, "a fit cut short must not pass for current"
+        before.pop("fitted-from.json")
         assert after == before, "a killed task changed the previous fit"
         r = slurm.sbatch("--wait", "--array=0", f"--output={root}/resubmitted-%a.out", str(SCRIPT), str(listing),
                          options="--atlas 1024 --max-clusters 1")
@@ -219,7 +224,7 @@ def test_three_scans_refit_as_an_array_each_as_a_local_fit_and_a_killed_task_kee
         assert "gonio-refit: fitted" in (root / "resubmitted-0.out").read_text()
         new = (fit_dir / "report.json").read_bytes()
         assert new == local_fit(scans[0], root / "local-again", "--atlas", "1024", "--max-clusters", "1")
-        assert not list(fit_dir.glob("*.tmp")), "the finished fit left staged files"
+        assert not list(fit_dir.glob("*.tmp.*")), "the killed task's staged files stayed"
 
 
 def test_the_indexed_job_manifest_runs_one_fit_per_index():

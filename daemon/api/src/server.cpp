@@ -494,10 +494,18 @@ struct ApiServer::Impl {
            d.handler == &Impl::transition<&gdm::ScanEngine::abort>;
   }
 
-  // SHA-256 of what the call asks: its method, path, content type and body, in hex.
+  // SHA-256 of what the call asks, in hex: its method, path, media type and body; of a multipart
+  // body (whose boundary differs from try to try) each part, by name.
   static std::string request_digest(const httplib::Request& req) {
-    const std::string text =
-        req.method + "\n" + req.path + "\n" + req.get_header_value("Content-Type") + "\n" + req.body;
+    const std::string type = req.get_header_value("Content-Type");
+    std::string text = req.method + "\n" + req.path + "\n" + type.substr(0, type.find(';')) + "\n";
+    if (req.is_multipart_form_data()) {
+      for (const auto& [name, part] : req.files)  // a multimap: in the order of their names
+        text += name + "\n" + part.filename + "\n" + part.content_type + "\n" + std::to_string(part.content.size()) +
+                "\n" + part.content + "\n";
+    } else {
+      text += req.body;
+    }
     unsigned char d[SHA256_DIGEST_LENGTH];
     SHA256(reinterpret_cast<const unsigned char*>(text.data()), text.size(), d);
     static const char* hex = "0123456789abcdef";

@@ -1,5 +1,7 @@
 #include "gonio/fit/results.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -54,16 +56,17 @@ class StagedFiles {
  public:
   template <typename Write>
   void add(const fs::path& path, Write&& write) {
-    const fs::path tmp = path.string() + ".tmp";
+    const fs::path tmp = path.string() + suffix_;  // this process's own: two writers never share one
     write(tmp);
     staged_.push_back(path);
   }
   void commit() {
-    for (const auto& p : staged_) fs::rename(p.string() + ".tmp", p);
+    for (const auto& p : staged_) fs::rename(p.string() + suffix_, p);
     staged_.clear();
   }
 
  private:
+  const std::string suffix_ = ".tmp." + std::to_string(::getpid());
   std::vector<fs::path> staged_;
 };
 

@@ -238,9 +238,8 @@ class Client:
         mesh_dirs, or uploaded with it. `spec`: the TOML text, or a path to it; `mesh`: a file to
         upload with it (the spec's [object] mesh names its file name). `idempotency_key`: the same
         key again (a retry after a lost reply) answers the first call's reply and creates nothing."""
-        text = Path(spec).read_text() if isinstance(spec, Path) or (
-            isinstance(spec, str) and "\n" not in spec and spec.endswith(".toml")
-        ) else str(spec)
+        is_file = isinstance(spec, os.PathLike) or ("\n" not in spec and os.path.isfile(spec))
+        text = Path(os.fspath(spec)).read_text() if is_file else str(spec)
         headers = self._key(idempotency_key)
         if mesh is None:
             return self._json("POST", "/v1/scans", text, content_type="application/toml", headers=headers)
@@ -369,8 +368,9 @@ class Client:
         each event is yielded once; events goniod no longer holds come as a snapshot whose data
         says "gap": true. Gives up (Unreachable) after `give_up_s` without an answer."""
         last = str(last_event_id) if last_event_id is not None else None
-        down_since: float | None = None
+        down_since: float | None = None  # since when no event has come
         while True:
+            why = "the stream ended"
             try:
                 conn = self._connection(timeout=max(self.timeout, 30.0))
                 h = self._headers({"Accept": "text/event-stream"})
@@ -381,28 +381,30 @@ class Client:
                 if r.status != 200:
                     body = r.read()
                     conn.close()
-                    raise error_for(r.status, body)
-                down_since = None
-                for e in _sse(r):
-                    if last is not None and e.id and e.type != "snapshot" and e.id <= int(last):
-                        continue  # already yielded before a reconnection
-                    if e.id:
-                        last = str(e.id)
-                    yield e
-                conn.close()
-            except GonioError:
-                raise
+                    err = error_for(r.status, body)
+                    if r.status not in (502, 503, 504) or not reconnect:
+                        raise err
+                    why = str(err)  # too many streams, goniod stopping: it may take this one later
+                else:
+                    for e in _sse(r):
+                        if last is not None and e.id and e.type != "snapshot" and e.id <= int(last):
+                            continue  # already yielded before a reconnection
+                        if e.id:
+                            last = str(e.id)
+                        down_since = None
+                        yield e
+                    conn.close()
+            except ssl.SSLCertVerificationError as e:
+                raise Unreachable(f"goniod at {self.where()}: its certificate is refused: {e.verify_message}") from e
             except (OSError, http.client.HTTPException) as e:
-                if not reconnect:
-                    raise Unreachable(f"the event stream from goniod at {self.where()} ended: {e}") from e
-                now = time.monotonic()
-                down_since = down_since or now
-                if now - down_since > give_up_s:
-                    raise Unreachable(f"no answer from goniod at {self.where()} for {give_up_s:.0f} s: {e}") from e
-                time.sleep(retry_s)
-                continue
+                why = str(e)
             if not reconnect:
-                return
+                raise Unreachable(f"the event stream from goniod at {self.where()} ended: {why}")
+            now = time.monotonic()
+            down_since = down_since or now
+            if now - down_since > give_up_s:
+                raise Unreachable(f"no event from goniod at {self.where()} for {give_up_s:.0f} s: {why}")
+            time.sleep(retry_s)
 
 
 def _sse(response: http.client.HTTPResponse) -> Iterator[Event]:

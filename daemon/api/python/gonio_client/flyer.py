@@ -10,7 +10,7 @@ import time
 from typing import Any, Callable, Iterator
 
 from .client import Client
-from .errors import GonioError
+from .errors import Conflict, GonioError, NotFound
 
 _ENDED = ("completed", "aborted", "failed")
 
@@ -87,11 +87,17 @@ class ScanFlyer:
         self.client, self.spec, self.mesh, self.name = client, spec, mesh, name
         self.scan_id = scan_id
         self.parent = None
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._reset()
+
+    def _reset(self) -> None:
+        """A fresh run: what an earlier kickoff left (its views, its status, its follower) goes."""
+        if self._thread is not None:
+            self._stop.set()
         self._views: list[dict] = []  # committed views not yet collected, in order
         self._seen: set[int] = set()  # every view index taken, collected or not
-        self._lock = threading.Lock()
         self._complete = Status()
-        self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
     # --- the flyer protocol ------------------------------------------------------------------
@@ -100,17 +106,20 @@ class ScanFlyer:
         """Creates (where given a spec) and starts the scan; done once goniod has queued it, its
         events followed from before the start so that no view is missed."""
         st = Status()
+        self._reset()
         try:
-            if self.scan_id is None:
+            if self.spec is not None:  # each run its own scan
                 self.scan_id = self.client.create_scan(self.spec, mesh=self.mesh)["id"]
             last = self.client.status()["daemon"]["last_event_id"]
-            self._thread = threading.Thread(target=self._follow, args=(last,), daemon=True)
-            self._thread.start()
             self.client.start(self.scan_id)
-            st.set_finished()
         except GonioError as e:
             st.set_exception(e)
             self._complete.set_exception(e)
+            return st
+        # Followed from before the start: no view of it is missed.
+        self._thread = threading.Thread(target=self._follow, args=(last, self._stop, self._complete), daemon=True)
+        self._thread.start()
+        st.set_finished()
         return st
 
     def complete(self) -> Status:
@@ -149,20 +158,31 @@ class ScanFlyer:
             yield {"time": t, "data": data, "timestamps": {k: t for k in data}}
 
     def pause(self) -> None:
-        """Pauses the scan after the view in flight (a Bluesky pause)."""
-        self.client.pause(self.scan_id)
+        """Pauses the scan after the view in flight (the RunEngine pauses every object of a run:
+        a scan not started or already ended has nothing to pause)."""
+        if self.scan_id is None or self._complete.done:
+            return
+        try:
+            self.client.pause(self.scan_id)
+        except Conflict:
+            pass  # not running: ended meanwhile, or paused already
 
     def resume(self) -> None:
-        self.client.resume(self.scan_id)
+        if self.scan_id is None or self._complete.done:
+            return
+        try:
+            self.client.resume(self.scan_id)
+        except Conflict:
+            pass  # not paused: it went on or ended
 
     def stop(self, success: bool = False) -> None:
         """Aborts the scan (keeping its committed views); complete() then fails unless
-        `success`."""
-        if self.scan_id is not None:
+        `success`. Raises where goniod cannot be told (the scan may still run)."""
+        if self.scan_id is not None and not self._complete.done:
             try:
                 self.client.abort(self.scan_id)
-            except GonioError:
-                pass  # already ended: nothing to stop
+            except (Conflict, NotFound):
+                pass  # already ended, or gone: nothing to stop
         self._stop.set()
         if success:
             self._complete.set_finished()
@@ -171,24 +191,24 @@ class ScanFlyer:
 
     # --- following the scan ------------------------------------------------------------------
 
-    def _follow(self, last_event_id: int) -> None:
+    def _follow(self, last_event_id: int, stop: threading.Event, complete: Status) -> None:
         try:
             for e in self.client.events(last_event_id=last_event_id):
-                if self._stop.is_set():
+                if stop.is_set():
                     return
                 if e.type == "view" and e.data.get("scan") == self.scan_id:
                     self._take(dict(e.data, time=time.time()))
                 elif e.type == "scan" and e.data.get("id") == self.scan_id and e.data.get("state") in _ENDED:
-                    self._end(e.data)
+                    self._end(e.data, complete)
                     return
                 elif e.type == "snapshot" and e.data.get("gap"):  # missed events: from the journal
                     self._catch_up()
                     for s in e.data.get("scans", []):
                         if s.get("id") == self.scan_id and s.get("state") in _ENDED:
-                            self._end(s)
+                            self._end(s, complete)
                             return
-        except GonioError as e:
-            self._complete.set_exception(e)
+        except Exception as e:  # noqa: BLE001 - whatever ends the follower ends the run, said
+            complete.set_exception(e)
 
     def _take(self, view: dict) -> None:
         with self._lock:
@@ -198,12 +218,12 @@ class ScanFlyer:
             self._views.append(view)
             self._views.sort(key=lambda v: v["index"])
 
-    def _end(self, scan: dict) -> None:
+    def _end(self, scan: dict, complete: Status) -> None:
         if scan["state"] == "completed":
             self._catch_up()  # a view committed just before the end is in the journal
-            self._complete.set_finished()
+            complete.set_finished()
         else:
-            self._complete.set_exception(RuntimeError(f"scan {self.scan_id} {scan['state']}: {scan.get('message', '')}"))
+            complete.set_exception(RuntimeError(f"scan {self.scan_id} {scan['state']}: {scan.get('message', '')}"))
 
     def _catch_up(self) -> None:
         """The views the journal holds that no event brought (goniod restarted between)."""

@@ -35,7 +35,10 @@ def decode_png(data: bytes) -> Any:
     channels = _CHANNELS[colour]
     bpp = channels * depth // 8  # bytes per pixel
     stride = width * bpp
-    raw = zlib.decompress(b"".join(idat))
+    try:
+        raw = zlib.decompress(b"".join(idat))
+    except zlib.error as e:
+        raise ValueError(f"a PNG whose image data does not inflate: {e}") from e
     if len(raw) != height * (stride + 1):
         raise ValueError("a PNG whose image data has the wrong length")
     rows = np.frombuffer(raw, dtype=np.uint8).reshape(height, stride + 1)
@@ -49,18 +52,19 @@ def decode_png(data: bytes) -> Any:
             cur = line.reshape(width, bpp).cumsum(axis=0).reshape(stride) & 0xFF
         elif f == 2:
             cur = (line + prev) & 0xFF
-        elif f in (3, 4):  # each byte depends on the one bpp before it, decoded: done in order
-            cur = line.copy()
+        elif f in (3, 4):  # each byte depends on the one bpp before it, decoded: in order, on ints
+            out_row, up = bytearray(line.astype(np.uint8).tobytes()), prev.astype(np.uint8).tobytes()
             for x in range(stride):
-                a = cur[x - bpp] if x >= bpp else 0
-                b = prev[x]
+                a = out_row[x - bpp] if x >= bpp else 0
+                b = up[x]
                 if f == 3:
                     p = (a + b) >> 1
                 else:
-                    c = prev[x - bpp] if x >= bpp else 0
+                    c = up[x - bpp] if x >= bpp else 0
                     pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
                     p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-                cur[x] = (cur[x] + p) & 0xFF
+                out_row[x] = (out_row[x] + p) & 0xFF
+            cur = np.frombuffer(bytes(out_row), dtype=np.uint8).astype(np.int32)
         else:
             raise ValueError(f"a PNG row with filter {f}")
         out[y] = cur
