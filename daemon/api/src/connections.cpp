@@ -31,7 +31,9 @@ namespace gonio::api {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr std::size_t kMaxHead = 64 << 10;  // a request line and headers past this are refused (431)
+constexpr std::size_t kMaxHead = 64 << 10;         // a request line and headers past this are refused (431)
+constexpr auto kLinger = std::chrono::seconds(2);  // a closing connection drains the client's bytes this long
+constexpr std::size_t kMaxLingerBytes = 64 << 20;  // or this much
 
 int millis_until(Clock::time_point t) {
   const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(t - Clock::now()).count();
@@ -161,6 +163,10 @@ class ConnectionStream final : public httplib::Stream {
     slow_ = over_ = false;
   }
   bool slow() const { return slow_; }
+  // Whether httplib left part of a stated body unread (a refusal by its length): what follows on
+  // the connection is the rest of it, not a request.
+  bool left_body_unread(const RequestHead& h) const { return !h.chunked && taken_ < head_ + h.content_length; }
+  std::size_t unread_body(const RequestHead& h) const { return head_ + h.content_length - taken_; }
   bool over() const { return over_; }
   bool wait_request(double seconds) const { return buffered() || wait_for(fd_, POLLIN, millis(seconds)); }
 
@@ -359,6 +365,7 @@ struct GuardedServer::Gate {
   std::mutex mutex;  // guards what follows
   std::condition_variable changed;
   std::set<int> open;                     // connections' sockets, shut down at stop
+  std::set<int> lingering;                // closing sockets draining their client's bytes, cut at stop
   std::map<std::string, int> per_client;  // open connections by address
   int busy = 0;                           // workers serving a request
   int large = 0;                          // of those, reading a large body
@@ -447,6 +454,7 @@ class ConnectionThreads final : public httplib::TaskQueue {
       std::lock_guard lock(gate_->mutex);
       gate_->stopping = true;
       for (int fd : gate_->open) ::shutdown(fd, SHUT_RDWR);
+      for (int fd : gate_->lingering) ::shutdown(fd, SHUT_RD);
     }
     gate_->changed.notify_all();
     for (auto& r : running_) r.thread.join();
@@ -510,12 +518,41 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
   const ConnectionLimits& l = g.limits;
   const Clock::time_point accepted = Clock::now();
   struct Close {  // last, whatever httplib throws: after the gate has let the socket go
+    Gate& g;
     int fd;
+    std::size_t linger = 0;  // bytes of a body refused unread, still to come from the client
     ~Close() {
-      ::shutdown(fd, SHUT_RDWR);
+      if (linger == 0) {
+        ::shutdown(fd, SHUT_RDWR);
+        ::close(fd);
+        return;
+      }
+      // A lingering close (RFC 9112 §9.6): the rest of a body refused by its stated length is
+      // read and dropped, for a while, so that its reply is not lost to a reset. Stopping cuts
+      // it short.
+      ::shutdown(fd, SHUT_WR);
+      {
+        std::lock_guard lock(g.mutex);
+        if (g.stopping) ::shutdown(fd, SHUT_RD);
+        g.lingering.insert(fd);
+      }
+      const auto until = Clock::now() + kLinger;
+      char scratch[16384];
+      for (std::size_t drained = 0; drained < std::min(linger, kMaxLingerBytes);) {
+        const int wait = millis_until(until);
+        if (wait <= 0 || !wait_for(fd, POLLIN, wait)) break;
+        const ssize_t r = ::recv(fd, scratch, sizeof scratch, MSG_DONTWAIT);
+        if (r < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+        if (r <= 0) break;  // the client has closed its side, or reset
+        drained += static_cast<std::size_t>(r);
+      }
+      {
+        std::lock_guard lock(g.mutex);
+        g.lingering.erase(fd);
+      }
       ::close(fd);
     }
-  } close_at_end{sock};
+  } close_at_end{g, sock};
   ConnectionStream stream(sock, l);
   std::string client;
   int port = 0;
@@ -579,6 +616,10 @@ bool GuardedServer::process_and_close_socket(socket_t sock) {
       if (stream.slow()) ++g.slow_bodies;
       if (stream.over()) break;
       if (!ret || closed) break;
+      if (head && stream.left_body_unread(*head)) {
+        close_at_end.linger = stream.unread_body(*head);
+        break;
+      }
     }
   }
   return ret;

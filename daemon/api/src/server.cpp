@@ -284,6 +284,9 @@ struct ApiServer::Impl {
       if (res.status == 404)  // a path httplib's routes cannot match at all (a line break in it)
         return send_error(res, 404, "no_route", "no route " + req.method + " " + base::visible(req.path));
       const bool large = res.status == 413, long_uri = res.status == 414;
+      // httplib refuses a body by its length without reading it: the connection ends after the
+      // reply (its unread rest is drained, not taken for a request), and the client is told.
+      if (large) res.set_header("Connection", "close");
       // httplib refuses a body over max_body_bytes + max_mesh_bytes: for an upload, that is its mesh's limit.
       const bool upload =
           req.get_header_value("Content-Type").rfind("multipart/form-data", 0) == 0 && !options.uploads.empty();
