@@ -94,8 +94,8 @@ def test_every_route_through_the_client(goniod, transport):
     assert [v["view"] for v in report["views"]] == [0, 1, 2] and report["atlas"] == 32
     assert c.fit_file(s["id"], "object.obj").startswith(b"# ")
     assert c.map(s["id"], "rank", as_array=False)[:4] == b"\x89PNG"
-    with pytest.raises(Conflict, match="pause or abort it first|running|completed|not"):
-        c.pause(s["id"])  # a completed scan cannot be paused
+    with pytest.raises(Conflict, match="is completed: only a running or queued scan pauses"):
+        c.pause(s["id"])
 
     t = c.create_scan(spec(6, seed=2))
     c.start(t["id"])
@@ -104,8 +104,8 @@ def test_every_route_through_the_client(goniod, transport):
     c.resume(t["id"])
     c.abort(t["id"])
     wait_state(events, t["id"], "aborted")
-    with pytest.raises(Conflict):
-        c.resume(t["id"])  # an aborted scan does not resume
+    with pytest.raises(Conflict, match="is aborted: only a paused scan resumes"):
+        c.resume(t["id"])
     assert c.delete(t["id"])["deleted"] == t["id"]
     with pytest.raises(NotFound, match=f"there is no scan '{t['id']}'"):
         c.scan(t["id"])
@@ -236,11 +236,10 @@ def test_the_same_idempotency_key_creates_one_scan_even_across_a_restart(goniod)
     start_key = str(uuid.uuid4())
     assert c.start(a["id"], idempotency_key=start_key)["state"] in ("queued", "running")
     assert c.start(a["id"], idempotency_key=start_key)["state"] in ("queued", "running")  # the first reply again
-    with pytest.raises(Conflict):
+    with pytest.raises(Conflict, match="only a validated scan starts"):
         c.start(a["id"])  # without the key: done twice, refused
-    with pytest.raises(BadRequest, match="takes none"):
-        c.request("POST", "/v1/rig/home", None, headers={"Idempotency-Key": "k"}) and c.call(
-            "POST", "/v1/rig/home", headers={"Idempotency-Key": "k"})
+    with pytest.raises(BadRequest, match="Idempotency-Key: POST /v1/rig/home takes none"):
+        c.call("POST", "/v1/rig/home", headers={"Idempotency-Key": "k"})
 
 
 def test_over_tls_the_certificate_and_its_name_are_checked(pki):

@@ -90,7 +90,8 @@ ApiToken legacy_token(std::string secret) {
 
 const ApiToken* find_token(const std::vector<ApiToken>& tokens, const std::string& secret) {
   const ApiToken* found = nullptr;
-  for (const auto& t : tokens) {  // every token compared, whichever matches: the time tells nothing
+  for (const auto& t : tokens) {     // every token compared, whichever matches: the time tells nothing
+    if (t.secret.empty()) continue;  // no secret: no token (and no modulus below)
     unsigned char diff = t.secret.size() == secret.size() ? 0 : 1;
     for (std::size_t i = 0; i < secret.size(); ++i)
       diff |= static_cast<unsigned char>(t.secret[i % t.secret.size()] ^ secret[i]);

@@ -17,6 +17,7 @@
 #include <numbers>
 #include <optional>
 #include <set>
+#include <span>
 #include <sstream>
 #include <string_view>
 #include <thread>
@@ -193,19 +194,21 @@ std::string read_whole(const fs::path& p) {
   return s.str();
 }
 
+// Bytes as two lowercase hex digits each.
+std::string hex(std::span<const unsigned char> bytes) {
+  static const char* digits = "0123456789abcdef";
+  std::string out;
+  for (unsigned char b : bytes) out += {digits[b >> 4], digits[b & 15]};
+  return out;
+}
+
 // n random bytes from /dev/urandom as 2n hex digits.
 std::string random_hex(std::size_t n) {
   std::vector<unsigned char> random(n);
   std::ifstream urandom("/dev/urandom", std::ios::binary);
   if (!urandom.read(reinterpret_cast<char*>(random.data()), static_cast<std::streamsize>(n)))
     throw ApiError("cannot read /dev/urandom");
-  std::string out;
-  for (unsigned char b : random) {
-    static const char* hex = "0123456789abcdef";
-    out += hex[b >> 4];
-    out += hex[b & 15];
-  }
-  return out;
+  return hex(random);
 }
 
 std::string sse(const Event& e) {
@@ -377,8 +380,7 @@ struct ApiServer::Impl {
                             std::to_string(options.config.max_body_bytes) + " bytes)");
       // A call without a valid token is refused before anything is written: nobody without
       // one can fill the trail. A token's holder is on record, refused or not.
-      if (tcp && !caller.role && (caller.bad_token || found->mutating() || found->role == Role::admin))
-        authorise(*found, caller, res);
+      if (tcp && !caller.role) authorise(*found, caller, res);
       // Written before the call acts (the e-stop's after: nothing goes before it).
       if (found->mutating() && !estop) entry = audit_begin(*found, params, caller, req);
       if (tcp) authorise(*found, caller, res);
@@ -426,7 +428,7 @@ struct ApiServer::Impl {
     if (claimed) finish_idempotency(*claimed, res);
     if (entry) audit_end(*entry, res);
     // The e-stop's entry is written by the audit's own thread: its reply waits on no disk.
-    if (found && found->handler == &Impl::estop && (caller.role || !tcp)) {
+    if (found && found->handler == &Impl::estop && caller.role) {  // the socket's caller has one
       gdm::AuditEntry e = audit_entry(*found, params, caller, req);
       e.time = when;
       deferred.push([this, e = std::move(e), status = res.status, outcome = outcome_of(res)] {
@@ -511,10 +513,7 @@ struct ApiServer::Impl {
     }
     unsigned char d[SHA256_DIGEST_LENGTH];
     SHA256(reinterpret_cast<const unsigned char*>(text.data()), text.size(), d);
-    static const char* hex = "0123456789abcdef";
-    std::string out;
-    for (unsigned char b : d) out += {hex[b >> 4], hex[b & 15]};
-    return out;
+    return hex(d);
   }
 
   // The key claimed for this call; or nothing, the reply recorded for the key having been put
