@@ -346,8 +346,8 @@ int run_fit(const FitCommand& c) {
   std::printf("%zu views (%d resampled now), %zu of %zu texels fitted, %zu clusters, rms normalised residual %.3f\n",
               r.sampled_views().size(), added, fit.fitted(), fit.texels(), fit.clusters.size(), fit.rms);
   for (const auto& k : fit.clusters)
-    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.1f\n", k.texels, k.diffuse[0], k.lobe.c_xy,
-                k.lobe.c_z, k.lobe.n);
+    std::printf("  cluster: %zu texels, rho_d %.4f, lobes (c_xy, c_z, N) %s\n", k.texels, k.diffuse[0],
+                fit::describe(k.lobes).c_str());
   std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, uncertainty.png, rank.png, report.json}\n",
               r.fit_dir().c_str());
   return 0;

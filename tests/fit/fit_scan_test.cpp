@@ -111,8 +111,8 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
   EXPECT_EQ(r.sampled_views().size(), static_cast<std::size_t>(views));
   const fit::SvbrdfFit& fit = r.refit();
   for (const auto& k : fit.clusters)
-    std::printf("  cluster: %zu texels, rho_d %.4f, c_xy %.4f, c_z %.4f, N %.2f%s\n", k.texels, k.diffuse[0],
-                k.lobe.c_xy, k.lobe.c_z, k.lobe.n, k.lost ? " (lost its highlight)" : "");
+    std::printf("  cluster: %zu texels, rho_d %.4f, lobes (c_xy, c_z, N) %s%s\n", k.texels, k.diffuse[0],
+                fit::describe(k.lobes).c_str(), k.lost ? " (lost its highlight)" : "");
   const gp::PreparedObject& obj = r.object();
   for (const char* file :
        {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})

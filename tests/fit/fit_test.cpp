@@ -32,6 +32,7 @@ void direction(double u, double v, float out[3]) {
 struct Truth {
   std::vector<std::array<double, 3>> rho;  // per texel, per channel
   std::vector<Lobe> lobe;                  // per texel
+  std::vector<Lobe> shared;                // lobes every texel has beside its own
 };
 
 // `per_texel` samples for each texel: random light, and a camera near the mirror direction
@@ -57,7 +58,7 @@ std::vector<Sample> draw(const Truth& truth, int per_texel, int channels, std::u
       } else {
         direction(unit(), unit(), s.wo);
       }
-      const double lobe = lafortune_lobe(truth.lobe[i], s.wi, s.wo);
+      const double lobe = lafortune_lobe(truth.lobe[i], s.wi, s.wo) + lafortune_lobes(truth.shared, s.wi, s.wo);
       for (int c = 0; c < channels; ++c) s.value[c] = static_cast<float>((truth.rho[i][c] + lobe) * (1 + noise(rng)));
       s.weight = s.wi[2] * s.wo[2];
       out.push_back(s);
@@ -83,11 +84,9 @@ double relative_brdf_error(const SvbrdfFit& fit, const Truth& truth, int channel
   const auto probe = draw(truth, 30, channels, 99);
   double err = 0, sum = 0;
   for (const Sample& s : probe) {
-    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[s.texel])].lobe;
-    const double lobe = fit.scale[s.texel] * lafortune_lobe(l, s.wi, s.wo);
-    const double want = lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo);
+    const double want = lafortune_lobe(truth.lobe[s.texel], s.wi, s.wo) + lafortune_lobes(truth.shared, s.wi, s.wo);
     for (int c = 0; c < channels; ++c) {
-      err += std::abs(fit.rho(s.texel, c) + lobe - (truth.rho[s.texel][c] + want));
+      err += std::abs(fit.value(s.texel, c, s.wi, s.wo) - (truth.rho[s.texel][c] + want));
       sum += truth.rho[s.texel][c] + want;
     }
   }
@@ -176,10 +175,11 @@ TEST(Fit, LobesOfOneMaterialStayOneCluster) {
   const SvbrdfFit split = fit_svbrdf(samples, 160, 1, cost_only);
   const SvbrdfFit one = fit_svbrdf(samples, 160, 1, {});
   std::printf("clusters: %zu by cost alone, %zu with the contrast; exponent %.2f\n", split.clusters.size(),
-              one.clusters.size(), one.clusters.front().lobe.n);
+              one.clusters.size(), one.clusters.front().lobes.front().n);
   EXPECT_GE(split.clusters.size(), 2u);
   ASSERT_EQ(one.clusters.size(), 1u);
-  EXPECT_NEAR(one.clusters.front().lobe.n, 60.0, 1.5);
+  EXPECT_EQ(one.clusters.front().lobes.size(), 1u);
+  EXPECT_NEAR(one.clusters.front().lobes.front().n, 60.0, 1.5);
   EXPECT_LT(lobe_contrast(Lobe{-1.0, 1.0, 57.0}, Lobe{-1.0, 1.0, 63.0}), FitOptions{}.min_lobe_contrast);
   EXPECT_GT(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-0.4, 0.4, 4.0}), 1.0);
   EXPECT_EQ(lobe_contrast(Lobe{-1.0, 1.0, 60.0}, Lobe{-1.0, 1.0, 60.0}), 0.0);
@@ -283,11 +283,11 @@ TEST(Fit, AWeakLobeOnFewTexelsIsNotSplitByNoise) {
   // The contrast itself: 1 % apart is one material, paint against clay is not.
   ClusterFit clay, near, paint;
   clay.diffuse = {0.55};
-  clay.lobe = {-0.25, 0.25, 2.0};
+  clay.lobes = {{-0.25, 0.25, 2.0}};
   near = clay;
   near.diffuse = {0.555};
   paint.diffuse = {0.2};
-  paint.lobe = {-1.0, 1.0, 60.0};
+  paint.lobes = {{-1.0, 1.0, 60.0}};
   EXPECT_NEAR(brdf_contrast(clay, near), std::log(0.555 / 0.55) + 0.0, 1e-3);
   EXPECT_GT(brdf_contrast(clay, paint), 0.5);
   EXPECT_DOUBLE_EQ(brdf_contrast(clay, paint), brdf_contrast(paint, clay));
@@ -334,6 +334,7 @@ TEST_P(FitOffMirror, TheLobeComesOutAsTheSamplesShowIt) {
   std::printf("truth |c_xy| / c_z %.2f, N %.0f: fitted %.4f, N %.2f, %zu clusters\n", ratio, n, -b[1] / b[2], b[3],
               fit.clusters.size());
   EXPECT_EQ(fit.clusters.size(), 1u);
+  EXPECT_EQ(fit.clusters[0].lobes.size(), 1u) << "a lobe more than the truth has";
   EXPECT_FALSE(fit.clusters[0].lost);
   EXPECT_NEAR(-b[1] / b[2], ratio, 0.02 * ratio);
   EXPECT_NEAR(b[3], n, 0.1 * n);
@@ -348,6 +349,39 @@ INSTANTIATE_TEST_SUITE_P(Shapes, FitOffMirror,
                            return "ratio" + std::to_string(static_cast<int>(info.param.ratio * 10)) + "_N" +
                                   std::to_string(static_cast<int>(info.param.n));
                          });
+
+// A forward lobe and a broad retro-reflective one (a 40 % rise at back-scatter on the diffuse):
+// one lobe cannot hold both, so the cluster takes a second, and the BRDF comes out as the truth
+// is; a third is refused (the samples do not pay for it). With one lobe allowed the fit is
+// several times as far off.
+TEST(Fit, ASecondLobeIsTakenWhereTheSamplesPayForIt) {
+  Truth truth;
+  for (std::size_t i = 0; i < 100; ++i) {
+    truth.rho.push_back({0.3, 0, 0});
+    truth.lobe.push_back({-1.0, 1.0, 40.0});
+  }
+  truth.shared = {{0.5, 0.5, 3.0}};
+  const auto samples = draw(truth, 60, 1, 17);
+  const SvbrdfFit two = fit_svbrdf(samples, 100, 1, {});
+  FitOptions one_lobe;
+  one_lobe.max_lobes = 1;
+  const SvbrdfFit one = fit_svbrdf(samples, 100, 1, one_lobe);
+  const double e2 = relative_brdf_error(two, truth, 1), e1 = relative_brdf_error(one, truth, 1);
+  std::printf("%zu clusters, lobes %s: BRDF error %.2f %%; one lobe: %zu clusters, %.2f %%\n", two.clusters.size(),
+              describe(two.clusters.front().lobes).c_str(), 100 * e2, one.clusters.size(), 100 * e1);
+  ASSERT_EQ(two.clusters.size(), 1u);
+  ASSERT_EQ(two.clusters[0].lobes.size(), 2u);
+  EXPECT_LT(e2, 0.01);
+  EXPECT_GT(e1, 3 * e2);
+  // The lobes as the truth has them, in either order.
+  const auto& l = two.clusters[0].lobes;
+  const Lobe& forward = l[0].c_xy < 0 ? l[0] : l[1];
+  const Lobe& retro = l[0].c_xy < 0 ? l[1] : l[0];
+  EXPECT_NEAR(forward.n, 40.0, 2.0);
+  EXPECT_NEAR(retro.n, 3.0, 0.3);
+  EXPECT_NEAR(retro.c_xy / retro.c_z, 1.0, 0.05);
+  EXPECT_EQ(FitOptions{.max_lobes = 4}.validate(), "max_lobes must lie in [1, 3]");
+}
 
 // Texels seen once or twice, among texels seen often, of the same two materials: each takes the
 // cluster its samples and colour fit best, and its diffuse colour from its own samples under that
@@ -410,8 +444,7 @@ TEST(Fit, DegenerateDataGivesNoNaN) {
     if (!fit.is_fitted(i)) continue;
     for (double v : fit.beta(i)) EXPECT_TRUE(std::isfinite(v)) << i;
     // Identical samples cannot tell diffuse from lobe; their sum is what they show.
-    const Lobe& l = fit.clusters[static_cast<std::size_t>(fit.cluster[i])].lobe;
-    EXPECT_NEAR(fit.rho(i, 0) + fit.scale[i] * lafortune_lobe(l, samples[0].wi, samples[0].wo), 0.25, 1e-3);
+    EXPECT_NEAR(fit.value(i, 0, samples[0].wi, samples[0].wo), 0.25, 1e-3);
   }
   const auto beta = fit.planner_beta(std::vector<double>(planner::kPaperBeta, planner::kPaperBeta + 4));
   EXPECT_EQ(beta[3 * 4 + 3], planner::kPaperBeta[3]);  // the unfitted texel keeps the fallback

@@ -119,32 +119,42 @@ std::vector<fit::Sample> dense_samples(const planner::PreparedObject& obj, const
   return out;
 }
 
-// Per-texel parameter maps of a fit for the renderer, channel c's diffuse (or the mean).
-std::vector<float> fit_maps(const planner::PreparedObject& obj, const fit::SvbrdfFit& f, int c) {
+// Per-texel parameter maps of a fit's lobe j for the renderer, with channel c's diffuse (or the
+// mean) for the first lobe, none for the others; unfitted texels the paper's beta on the first.
+std::vector<float> fit_maps(const planner::PreparedObject& obj, const fit::SvbrdfFit& f, int c, std::size_t j) {
   const int R = obj.atlas.resolution;
   std::vector<float> maps(static_cast<std::size_t>(R) * R * 4, 0.0f);
-  const auto beta = f.planner_beta(std::vector<double>(planner::kPaperBeta, planner::kPaperBeta + 4));
   for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
     const std::size_t at = (static_cast<std::size_t>(obj.atlas.texels[i].y) * R + obj.atlas.texels[i].x) * 4;
-    for (int k = 0; k < 4; ++k) maps[at + k] = static_cast<float>(beta[4 * i + k]);
-    if (f.is_fitted(i) && c >= 0) maps[at] = f.rho(i, c);
+    if (!f.is_fitted(i)) {
+      const std::array<double, 4> none{0.0, 0.0, 0.0, 1.0};
+      const double* b = j == 0 ? planner::kPaperBeta : none.data();
+      for (int k = 0; k < 4; ++k) maps[at + k] = static_cast<float>(b[k]);
+      continue;
+    }
+    const auto beta = f.beta(i, j);
+    for (int k = 0; k < 4; ++k) maps[at + k] = static_cast<float>(beta[k]);
+    if (j == 0 && c >= 0) maps[at] = f.rho(i, c);
   }
   return maps;
 }
 
-// The fit rendered at a pose, `channels` values a pixel; the masks from the first channel.
+// The fit rendered at a pose, `channels` values a pixel; the masks from the first channel. The
+// renderer draws one lobe a pass; radiance is linear in the BRDF, so the passes add up.
 gpu::RenderedImage render_fit(gpu::Renderer& renderer, const planner::PreparedObject& obj, const fit::SvbrdfFit& f,
                               int channels, const gpu::PinholeCamera& camera, const gpu::PointLight& light) {
   gpu::RenderedImage out;
-  for (int c = 0; c < channels; ++c) {
-    renderer.set_parameters(fit_maps(obj, f, channels == 1 ? -1 : c));
-    gpu::RenderedImage img = renderer.render(camera, light);
-    if (c == 0) {
-      out = img;
-      out.radiance.assign(img.radiance.size() * channels, 0.0f);
+  const std::size_t lobes = std::max<std::size_t>(1, f.max_lobes());
+  for (int c = 0; c < channels; ++c)
+    for (std::size_t j = 0; j < lobes; ++j) {
+      renderer.set_parameters(fit_maps(obj, f, channels == 1 ? -1 : c, j));
+      gpu::RenderedImage img = renderer.render(camera, light);
+      if (c == 0 && j == 0) {
+        out = img;
+        out.radiance.assign(img.radiance.size() * channels, 0.0f);
+      }
+      for (std::size_t p = 0; p < img.radiance.size(); ++p) out.radiance[p * channels + c] += img.radiance[p];
     }
-    for (std::size_t p = 0; p < img.radiance.size(); ++p) out.radiance[p * channels + c] = img.radiance[p];
-  }
   return out;
 }
 
@@ -251,8 +261,8 @@ class Bench {
                  truth.material->description(), truth.floor.fitted(), truth.floor.texels(), truth.floor.clusters.size(),
                  samples.size());
       for (const auto& k : truth.floor.clusters)
-        log_->info("  floor cluster: {} texels, rho_d {:.4f}, c_xy {:.4f}, c_z {:.4f}, N {:.2f}", k.texels,
-                   k.diffuse[0], k.lobe.c_xy, k.lobe.c_z, k.lobe.n);
+        log_->info("  floor cluster: {} texels, rho_d {:.4f}, lobes (c_xy, c_z, N) {}", k.texels, k.diffuse[0],
+                   fit::describe(k.lobes));
     } catch (const std::exception& e) {
       truth.failure = std::string("the truth of ") + truth.material->description() + ": " + e.what();
     }
@@ -315,7 +325,10 @@ class Bench {
     std::size_t largest = 0;
     for (std::size_t k = 0; k < f.clusters.size(); ++k)
       if (f.clusters[k].texels > f.clusters[largest].texels) largest = k;
-    if (!f.clusters.empty()) cell.lobe_n = f.clusters[largest].lobe.n;
+    if (!f.clusters.empty()) {
+      cell.lobe_n = f.clusters[largest].lobes.front().n;
+      cell.lobes = f.clusters[largest].lobes.size();
+    }
 
     // rho_d and the mirror direction, texel by texel.
     std::vector<double> rho;
@@ -328,14 +341,14 @@ class Bench {
       for (int c = 0; c < ch; ++c) fit_rho += f.rho(i, c) / ch;
       if (const auto d = b.diffuse_term(); d && (*d)[0] + (*d)[1] + (*d)[2] > 0)
         rho.push_back(std::abs(fit_rho / (((*d)[0] + (*d)[1] + (*d)[2]) / 3) - 1));
-      const auto beta = f.beta(i);
       for (std::size_t a = 0; a < std::size(kMirrorDegrees); ++a) {
         const double th = kMirrorDegrees[a] * kPi / 180;
         const Eigen::Vector3d wi(std::sin(th), 0, std::cos(th)), wo(-std::sin(th), 0, std::cos(th));
         const sim::Rgb t = b.value(wi, wo);
         const double tv = (t[0] + t[1] + t[2]) / 3;
-        const double base = beta[1] * (wi.x() * wo.x()) + beta[2] * wi.z() * wo.z();
-        const double fv = fit_rho + (base > 0 ? std::pow(base, beta[3]) : 0.0);
+        const float wif[3] = {float(wi.x()), 0.0f, float(wi.z())}, wof[3] = {float(wo.x()), 0.0f, float(wo.z())};
+        double fv = 0;
+        for (int c = 0; c < ch; ++c) fv += f.value(i, c, wif, wof) / ch;
         mirror_fit[a].push_back(fv);
         mirror_truth[a].push_back(tv);
         if (tv > 0) mirror_err[a].push_back(fv / tv - 1);
@@ -381,6 +394,7 @@ nlohmann::json to_json(const Cell& c) {
       {"through_clusters_share", c.through_share},
       {"clusters", c.clusters},
       {"lobe_n", c.lobe_n},
+      {"lobes", c.lobes},
       {"mirror", mirror},
       {"seconds", {{"motion", c.motion_seconds}, {"capture", c.capture_seconds}, {"fit", c.fit_seconds}}}};
   if (c.rho_median >= 0) j["rho"] = {{"median", c.rho_median}, {"p90", c.rho_p90}};
@@ -481,14 +495,14 @@ std::string bench_table(const std::vector<Cell>& cells) {
   }
   std::ostringstream s;
   char line[400];
-  std::snprintf(line, sizeof line, "%-24s %-8s %5s %-24s %7s %9s %7s %6s %6s %7s %7s %8s %6s %7s\n", "material",
+  std::snprintf(line, sizeof line, "%-24s %-8s %5s %-24s %7s %9s %7s %6s %6s %7s %7s %8s %5s %6s %7s\n", "material",
                 "strategy", "views", "error [seeds]", "floor", "on fitted", "floor", "ratio", "fitted", "rho_d",
-                "mirror", "clusters", "N", "seconds");
+                "mirror", "clusters", "lobes", "N", "seconds");
   s << line;
   for (const auto& key : order) {
     const Row& r = rows[key];
     double e = 0, lo = 1e300, hi = -1e300, fl = 0, ef = 0, ff = 0, share = 0, rho = 0, worst = 0, clusters = 0, n = 0,
-           secs = 0;
+           lobes = 0, secs = 0;
     int ok = 0, with_rho = 0;
     std::string failed;
     for (const Cell* c : r.seeds) {
@@ -511,6 +525,7 @@ std::string bench_table(const std::vector<Cell>& cells) {
       for (const auto& m : c->mirror) worst = std::max(worst, std::abs(m.error));
       clusters += static_cast<double>(c->clusters);
       n += c->lobe_n;
+      lobes += static_cast<double>(c->lobes);
       secs += c->scan_seconds();
     }
     // A file's name without its folder and extension: the table's column is narrow.
@@ -528,10 +543,11 @@ std::string bench_table(const std::vector<Cell>& cells) {
     char rho_text[16] = "-", ratio_text[16] = "-";
     if (ff / ok > 1e-4) std::snprintf(ratio_text, sizeof ratio_text, "%.2f", ef / ff);
     if (with_rho) std::snprintf(rho_text, sizeof rho_text, "%.2f%%", 100 * rho / with_rho);
-    std::snprintf(
-        line, sizeof line, "%-24.24s %-8s %5d %-24s %7.4f %9.4f %7.4f %6s %5.0f%% %7s %6.1f%% %8.1f %6.1f %7.0f\n",
-        material.c_str(), std::string(base::enum_name(std::get<1>(key))).c_str(), std::get<2>(key), spread, fl / ok,
-        ef / ok, ff / ok, ratio_text, 100 * share / ok, rho_text, 100 * worst, clusters / ok, n / ok, secs / ok);
+    std::snprintf(line, sizeof line,
+                  "%-24.24s %-8s %5d %-24s %7.4f %9.4f %7.4f %6s %5.0f%% %7s %6.1f%% %8.1f %5.1f %6.1f %7.0f\n",
+                  material.c_str(), std::string(base::enum_name(std::get<1>(key))).c_str(), std::get<2>(key), spread,
+                  fl / ok, ef / ok, ff / ok, ratio_text, 100 * share / ok, rho_text, 100 * worst, clusters / ok,
+                  lobes / ok, n / ok, secs / ok);
     s << line;
   }
   return s.str();

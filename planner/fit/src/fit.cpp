@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <mutex>
 #include <numbers>
@@ -17,6 +18,7 @@ namespace gonio::fit {
 
 std::string FitOptions::validate() const {
   if (max_clusters < 1 || max_clusters > 64) return "max_clusters must lie in [1, 64]";
+  if (max_lobes < 1 || max_lobes > 3) return "max_lobes must lie in [1, 3]";
   if (min_cluster_texels < 1) return "min_cluster_texels must be at least 1";
   if (initial_clusters < 1) return "initial_clusters must be at least 1";
   if (rounds < 0 || rounds > 20) return "rounds must lie in [0, 20]";
@@ -46,6 +48,12 @@ double lafortune_lobe(const Lobe& l, const float wi[3], const float wo[3]) {
   return base > 1e-12 ? std::exp(std::min(300.0, l.n * std::log(base))) : 0.0;
 }
 
+double lafortune_lobes(std::span<const Lobe> lobes, const float wi[3], const float wo[3]) {
+  double sum = 0;
+  for (const Lobe& l : lobes) sum += lafortune_lobe(l, wi, wo);
+  return sum;
+}
+
 double lobe_contrast(const Lobe& a, const Lobe& b) {
   double contrast = (a.n > 0 && b.n > 0) ? std::abs(std::log(a.n / b.n)) : std::numeric_limits<double>::infinity();
   // Log values, without the exponential's underflow or cap; a base at or below the lobe's guard
@@ -58,6 +66,23 @@ double lobe_contrast(const Lobe& a, const Lobe& b) {
     contrast =
         std::max(contrast, std::abs(a.n * std::log(std::max(1e-12, base_a)) - b.n * std::log(std::max(1e-12, base_b))));
   }
+  return contrast;
+}
+
+std::string describe(std::span<const Lobe> lobes) {
+  std::string out;
+  char buf[96];
+  for (const Lobe& l : lobes) {
+    std::snprintf(buf, sizeof buf, "%s(%.4f, %.4f, %.2f)", out.empty() ? "" : " + ", l.c_xy, l.c_z, l.n);
+    out += buf;
+  }
+  return out;
+}
+
+double lobe_contrast(std::span<const Lobe> a, std::span<const Lobe> b) {
+  if (a.size() != b.size()) return std::numeric_limits<double>::infinity();
+  double contrast = 0;
+  for (std::size_t j = 0; j < a.size(); ++j) contrast = std::max(contrast, lobe_contrast(a[j], b[j]));
   return contrast;
 }
 
@@ -78,7 +103,8 @@ double brdf_contrast(const ClusterFit& a, const ClusterFit& b) {
   const std::size_t channels = std::min(a.diffuse.size(), b.diffuse.size());
   double contrast = 0;
   for (const auto& [wi, wo] : probes) {
-    const double la = lafortune_lobe(a.lobe, wi.data(), wo.data()), lb = lafortune_lobe(b.lobe, wi.data(), wo.data());
+    const double la = lafortune_lobes(a.lobes, wi.data(), wo.data()),
+                 lb = lafortune_lobes(b.lobes, wi.data(), wo.data());
     for (std::size_t c = 0; c < channels; ++c) {
       const double fa = a.diffuse[c] + la, fb = b.diffuse[c] + lb;
       if (fa == fb) continue;  // both 0 there, say
@@ -97,12 +123,25 @@ std::size_t SvbrdfFit::fitted_alone() const {
   return static_cast<std::size_t>(std::count(how.begin(), how.end(), TexelFit::own));
 }
 
-std::array<double, 4> SvbrdfFit::beta(std::size_t i) const {
-  const Lobe& l = clusters[static_cast<std::size_t>(cluster[i])].lobe;
+std::array<double, 4> SvbrdfFit::beta(std::size_t i, std::size_t j) const {
+  const auto& lobes = clusters[static_cast<std::size_t>(cluster[i])].lobes;
   double rho = 0;
-  for (int c = 0; c < channels; ++c) rho += diffuse[i * channels + c];
+  if (j == 0)
+    for (int c = 0; c < channels; ++c) rho += diffuse[i * channels + c] / channels;
+  if (j >= lobes.size()) return {rho, 0.0, 0.0, 1.0};
+  const Lobe& l = lobes[j];
   const double k = scale[i] > 0 ? std::pow(double(scale[i]), 1.0 / l.n) : 0.0;
-  return {rho / channels, l.c_xy * k, l.c_z * k, l.n};
+  return {rho, l.c_xy * k, l.c_z * k, l.n};
+}
+
+std::size_t SvbrdfFit::max_lobes() const {
+  std::size_t most = 0;
+  for (const auto& c : clusters) most = std::max(most, c.lobes.size());
+  return most;
+}
+
+double SvbrdfFit::value(std::size_t i, int c, const float wi[3], const float wo[3]) const {
+  return rho(i, c) + scale[i] * lafortune_lobes(clusters[static_cast<std::size_t>(cluster[i])].lobes, wi, wo);
 }
 
 std::vector<double> SvbrdfFit::planner_beta(std::span<const double> fallback) const {
@@ -143,12 +182,16 @@ struct SampleTerm {
   double offset = 0, scale = 1;  // the texel's own diffuse and lobe weight (lobe-only fits)
 };
 
-// value ~ rho + lobe: the cluster's diffuse (one channel) and lobe together.
-struct DiffuseLobeResidual {
+// value ~ rho + lobes: the cluster's diffuse (one channel) and its L lobes (one block of 3 L)
+// together.
+template <int L>
+struct DiffuseLobesResidual {
   SampleTerm s;
   template <typename T>
-  bool operator()(const T* rho, const T* lobe, T* r) const {
-    r[0] = (rho[0] + lobe_of(lobe, s.wi, s.wo) - s.value) * s.inv_sigma;
+  bool operator()(const T* rho, const T* lobes, T* r) const {
+    T sum = rho[0];
+    for (int j = 0; j < L; ++j) sum += lobe_of(lobes + 3 * j, s.wi, s.wo);
+    r[0] = (sum - s.value) * s.inv_sigma;
     return true;
   }
 };
@@ -159,10 +202,14 @@ struct DiffuseLobeResidual {
 // take to any height from a small excess of c_xy. Its loss (prior_loss) is Cauchy's: a lobe the
 // samples show far from the mirror shape (a Fresnel rise of e^30) costs some eighty samples'
 // worth, not the ninety thousand of a quadratic, which held such lobes to the mirror shape.
+// One prior a lobe (j of L), each with its own loss.
+template <int L>
 struct MirrorPrior {
+  int j;
   template <typename T>
-  bool operator()(const T* lobe, T* r) const {
+  bool operator()(const T* lobes, T* r) const {
     using std::abs;
+    const T* lobe = lobes + 3 * j;
     r[0] = lobe[2] * (lobe[0] + lobe[1]) / (T(0.1) * abs(lobe[1]) + T(1e-3));
     return true;
   }
@@ -175,15 +222,28 @@ ceres::ScaledLoss prior_loss(double weight) {
   return ceres::ScaledLoss(new ceres::CauchyLoss(kPriorReach), weight, ceres::TAKE_OWNERSHIP);
 }
 
-// value ~ offset + scale * lobe: the lobe alone, each texel's diffuse and weight held.
-struct LobeResidual {
+// value ~ offset + scale * lobes: the lobes alone, each texel's diffuse and weight held.
+template <int L>
+struct LobesResidual {
   SampleTerm s;
   template <typename T>
-  bool operator()(const T* lobe, T* r) const {
-    r[0] = (s.offset + s.scale * lobe_of(lobe, s.wi, s.wo) - s.value) * s.inv_sigma;
+  bool operator()(const T* lobes, T* r) const {
+    T sum = T(0.0);
+    for (int j = 0; j < L; ++j) sum += lobe_of(lobes + 3 * j, s.wi, s.wo);
+    r[0] = (s.offset + s.scale * sum - s.value) * s.inv_sigma;
     return true;
   }
 };
+
+// A cluster's lobes as one parameter block (c_xy, c_z, N of each) and back.
+std::vector<double> lobe_block(const std::vector<Lobe>& lobes) {
+  std::vector<double> x;
+  for (const Lobe& l : lobes) x.insert(x.end(), {l.c_xy, l.c_z, l.n});
+  return x;
+}
+void from_block(const std::vector<double>& x, std::vector<Lobe>& lobes) {
+  for (std::size_t j = 0; j < lobes.size(); ++j) lobes[j] = {x[3 * j], x[3 * j + 1], x[3 * j + 2]};
+}
 
 class Fitter {
  public:
@@ -216,15 +276,15 @@ class Fitter {
     return out;
   }
 
-  // The texel's own diffuse colour and lobe weight for a given lobe: non-negative least squares,
+  // The texel's own diffuse colour and lobes' weight for given lobes: non-negative least squares,
   // exact by trying every set of free unknowns (at most 4).
-  double texel_fit(std::size_t i, const Lobe& lobe, std::vector<double>& rho, double& t) const {
+  double texel_fit(std::size_t i, std::span<const Lobe> lobes, std::vector<double>& rho, double& t) const {
     const int C = channels_, n = C + 1;
     Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
     Eigen::Vector4d b = Eigen::Vector4d::Zero();
     double vv = 0;
     for_samples(i, [&](const Sample& s) {
-      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      const double l = lafortune_lobes(lobes, s.wi, s.wo);
       for (int c = 0; c < C; ++c) {
         const double sg = sigma(s.value[c]), a = s.weight / (sg * sg), v = s.value[c];
         A(c, c) += a;
@@ -280,11 +340,11 @@ class Fitter {
   // channel's weighted mean of value - lobe, not below 0. Returns the cost, with the colour's
   // distance from `colour` (a cluster's diffuse) in units of colour_tolerance, weighted as
   // colour_prior samples.
-  double texel_diffuse(std::size_t i, const Lobe& lobe, const std::vector<double>& colour,
+  double texel_diffuse(std::size_t i, std::span<const Lobe> lobes, const std::vector<double>& colour,
                        std::vector<double>& rho) const {
     std::vector<double> sw(channels_, 0.0), swr(channels_, 0.0);
     for_samples(i, [&](const Sample& s) {
-      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      const double l = lafortune_lobes(lobes, s.wi, s.wo);
       for (int c = 0; c < channels_; ++c) {
         const double sg = sigma(s.value[c]), a = s.weight / (sg * sg);
         sw[c] += a;
@@ -295,7 +355,7 @@ class Fitter {
     for (int c = 0; c < channels_; ++c) rho[c] = sw[c] > 0 ? std::max(0.0, swr[c] / sw[c]) : 0.0;
     double cost = 0;
     for_samples(i, [&](const Sample& s) {
-      const double l = lafortune_lobe(lobe, s.wi, s.wo);
+      const double l = lafortune_lobes(lobes, s.wi, s.wo);
       for (int c = 0; c < channels_; ++c) {
         const double r = (rho[c] + l - s.value[c]) / sigma(s.value[c]);
         cost += s.weight * r * r;
@@ -332,13 +392,23 @@ class Fitter {
     return t;
   }
 
-  void bound_lobe(ceres::Problem& p, double* lobe) const {
-    p.SetParameterLowerBound(lobe, 0, -10.0);
-    p.SetParameterUpperBound(lobe, 0, 10.0);
-    p.SetParameterLowerBound(lobe, 1, -10.0);
-    p.SetParameterUpperBound(lobe, 1, 10.0);
-    p.SetParameterLowerBound(lobe, 2, 1.0);
-    p.SetParameterUpperBound(lobe, 2, o_.max_exponent);
+  void bound_lobes(ceres::Problem& p, double* lobes, int count) const {
+    for (int j = 0; j < count; ++j) {
+      p.SetParameterLowerBound(lobes, 3 * j, -10.0);
+      p.SetParameterUpperBound(lobes, 3 * j, 10.0);
+      p.SetParameterLowerBound(lobes, 3 * j + 1, -10.0);
+      p.SetParameterUpperBound(lobes, 3 * j + 1, 10.0);
+      p.SetParameterLowerBound(lobes, 3 * j + 2, 1.0);
+      p.SetParameterUpperBound(lobes, 3 * j + 2, o_.max_exponent);
+    }
+  }
+
+  template <int L>
+  void add_priors(ceres::Problem& p, ceres::LossFunction* prior, double* lobes) const {
+    if (o_.mirror_prior > 0)
+      for (int j = 0; j < L; ++j)
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior<L>, 1, 3 * L>(new MirrorPrior<L>{j}), prior,
+                           lobes);
   }
 
   static ceres::Solver::Options solver_options() {
@@ -350,51 +420,82 @@ class Fitter {
     return s;
   }
 
-  // The cluster's diffuse and lobe together; returns the robust cost. With `covariance`, also
-  // the lobe's 3 x 3 covariance (false where Ceres cannot estimate it).
+  // The cluster's diffuse and lobes together; returns the robust cost. With `covariance`, also
+  // the lobes' 3 L x 3 L covariance (0 where Ceres cannot estimate it).
   double fit_diffuse_lobe(const std::vector<std::size_t>& texels, ClusterFit& c,
-                          Eigen::Matrix3d* covariance = nullptr) const {
+                          Eigen::MatrixXd* covariance = nullptr) const {
+    switch (c.lobes.size()) {
+      case 1:
+        return fit_diffuse_lobes<1>(texels, c, covariance);
+      case 2:
+        return fit_diffuse_lobes<2>(texels, c, covariance);
+      case 3:
+        return fit_diffuse_lobes<3>(texels, c, covariance);
+      default:
+        throw std::logic_error("a cluster has 1 to 3 lobes");
+    }
+  }
+
+  template <int L>
+  double fit_diffuse_lobes(const std::vector<std::size_t>& texels, ClusterFit& c, Eigen::MatrixXd* covariance) const {
     const auto picked = cluster_samples(texels);
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem p(po);
     ceres::HuberLoss loss(o_.huber);
     ceres::ScaledLoss prior = prior_loss(o_.mirror_prior);
-    double lobe[3] = {c.lobe.c_xy, c.lobe.c_z, c.lobe.n};
+    std::vector<double> lobes = lobe_block(c.lobes);
     c.diffuse.resize(channels_);
     for (std::size_t k : picked)
       for (int ch = 0; ch < channels_; ++ch)
-        p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobeResidual, 1, 1, 3>(
-                               new DiffuseLobeResidual{term(samples_[k], ch)}),
-                           &loss, &c.diffuse[ch], lobe);
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobesResidual<L>, 1, 1, 3 * L>(
+                               new DiffuseLobesResidual<L>{term(samples_[k], ch)}),
+                           &loss, &c.diffuse[ch], lobes.data());
     if (picked.empty()) return 0;
-    if (o_.mirror_prior > 0)
-      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior), &prior, lobe);
+    add_priors<L>(p, &prior, lobes.data());
     for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
-    bound_lobe(p, lobe);
+    bound_lobes(p, lobes.data(), L);
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options(), &p, &summary);
-    c.lobe = {lobe[0], lobe[1], lobe[2]};
+    from_block(lobes, c.lobes);
     if (covariance) {
       ceres::Covariance::Options co;
       co.num_threads = 1;
       ceres::Covariance cov(co);
-      std::vector<std::pair<const double*, const double*>> blocks = {{lobe, lobe}};
-      if (!cov.Compute(blocks, &p) || !cov.GetCovarianceBlock(lobe, lobe, covariance->data()))
-        *covariance = Eigen::Matrix3d::Zero();
+      std::vector<std::pair<const double*, const double*>> blocks = {{lobes.data(), lobes.data()}};
+      Eigen::Matrix<double, 3 * L, 3 * L, Eigen::RowMajor> m;
+      if (cov.Compute(blocks, &p) && cov.GetCovarianceBlock(lobes.data(), lobes.data(), m.data()))
+        *covariance = m;
+      else
+        *covariance = Eigen::MatrixXd::Zero(3 * L, 3 * L);
     }
     return summary.final_cost;
   }
 
-  // The lobe alone against each texel's own diffuse and weight.
+  // The lobes alone against each texel's own diffuse and weight.
   void fit_lobe(const std::vector<std::size_t>& texels, const std::vector<std::vector<double>>& rho,
-                const std::vector<double>& t, Lobe& l) const {
+                const std::vector<double>& t, std::vector<Lobe>& lobes) const {
+    switch (lobes.size()) {
+      case 1:
+        return fit_lobes<1>(texels, rho, t, lobes);
+      case 2:
+        return fit_lobes<2>(texels, rho, t, lobes);
+      case 3:
+        return fit_lobes<3>(texels, rho, t, lobes);
+      default:
+        throw std::logic_error("a cluster has 1 to 3 lobes");
+    }
+  }
+
+  template <int L>
+  void fit_lobes(const std::vector<std::size_t>& texels, const std::vector<std::vector<double>>& rho,
+                 const std::vector<double>& t, std::vector<Lobe>& l) const {
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem p(po);
     ceres::HuberLoss loss(o_.huber);
     ceres::ScaledLoss prior = prior_loss(o_.mirror_prior);
-    double lobe[3] = {l.c_xy, l.c_z, l.n};
+    std::vector<double> lobes = lobe_block(l);
     const auto picked = cluster_samples(texels);
     std::size_t added = 0;
     for (std::size_t k : picked) {
@@ -406,22 +507,25 @@ class Fitter {
         SampleTerm term_ = term(s, ch);
         term_.offset = rho[pos][ch];
         term_.scale = t[pos];
-        p.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeResidual, 1, 3>(new LobeResidual{term_}), &loss, lobe);
+        p.AddResidualBlock(new ceres::AutoDiffCostFunction<LobesResidual<L>, 1, 3 * L>(new LobesResidual<L>{term_}),
+                           &loss, lobes.data());
         ++added;
       }
     }
-    if (added < 3) return;
-    if (o_.mirror_prior > 0)
-      p.AddResidualBlock(new ceres::AutoDiffCostFunction<MirrorPrior, 1, 3>(new MirrorPrior), &prior, lobe);
-    bound_lobe(p, lobe);
+    if (added < 3 * L) return;
+    add_priors<L>(p, &prior, lobes.data());
+    bound_lobes(p, lobes.data(), L);
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options(), &p, &summary);
-    l = {lobe[0], lobe[1], lobe[2]};
+    from_block(lobes, l);
   }
 
-  // The lobe of shape (|c_xy| / c_z, n) scaled to the samples, each channel's diffuse with it,
-  // by linear least squares (the scale c_z^n and the diffuse enter linearly): its cost.
-  double shape_cost(const std::vector<std::size_t>& picked, double ratio, double n, ClusterFit& c) const {
+  // A lobe of shape (c_xy / c_z = -ratio, n) scaled to the samples beside the lobes `held`
+  // (kept as they are), each channel's diffuse with it, by linear least squares (the scale
+  // c_z^n and the diffuse enter linearly): c's diffuse and lobes (held, then the new one), and
+  // their cost.
+  double shape_cost(const std::vector<std::size_t>& picked, double ratio, double n, const std::vector<Lobe>& held,
+                    ClusterFit& c) const {
     const int C = channels_;
     Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
     Eigen::Vector4d b = Eigen::Vector4d::Zero();
@@ -429,13 +533,14 @@ class Fitter {
       const Sample& s = samples_[k];
       const double u = -ratio * (s.wi[0] * s.wo[0] + s.wi[1] * s.wo[1]) + s.wi[2] * s.wo[2];
       const double g = u > 0 ? std::pow(u, n) : 0.0;
+      const double rest = lafortune_lobes(held, s.wi, s.wo);
       for (int ch = 0; ch < C; ++ch) {
-        const double sg = sigma(s.value[ch]), a = s.weight / (sg * sg);
+        const double sg = sigma(s.value[ch]), a = s.weight / (sg * sg), v = s.value[ch] - rest;
         A(ch, ch) += a;
         A(ch, C) += a * g;
         A(C, C) += a * g * g;
-        b[ch] += a * s.value[ch];
-        b[C] += a * g * s.value[ch];
+        b[ch] += a * v;
+        b[C] += a * g * v;
       }
     }
     for (int ch = 0; ch < C; ++ch) A(C, ch) = A(ch, C);
@@ -446,13 +551,15 @@ class Fitter {
       for (int ch = 0; ch < C; ++ch) x[ch] = A(ch, ch) > 0 ? b[ch] / A(ch, ch) : 0.0;
     }
     for (int ch = 0; ch < C; ++ch) x[ch] = std::max(0.0, x[ch]);
-    const double cz = std::clamp(x[C] > 0 ? std::pow(x[C], 1.0 / n) : 1e-3, 1e-3, 10.0 / ratio);
+    const double cz =
+        std::clamp(x[C] > 0 ? std::pow(x[C], 1.0 / n) : 1e-3, 1e-3, 10.0 / std::max(1.0, std::abs(ratio)));
     c.diffuse.assign(x.data(), x.data() + C);
-    c.lobe = {-ratio * cz, cz, n};
+    c.lobes = held;
+    c.lobes.push_back({-ratio * cz, cz, n});
     double cost = 0;
     for (std::size_t k : picked) {
       const Sample& s = samples_[k];
-      const double l = lafortune_lobe(c.lobe, s.wi, s.wo);
+      const double l = lafortune_lobes(c.lobes, s.wi, s.wo);
       for (int ch = 0; ch < C; ++ch) {
         const double r = (c.diffuse[ch] + l - s.value[ch]) / sigma(s.value[ch]);
         cost += s.weight * r * r;
@@ -468,7 +575,7 @@ class Fitter {
     std::size_t bright = 0, shown = 0;
     for (std::size_t k : picked) {
       const Sample& s = samples_[k];
-      const double l = lafortune_lobe(c.lobe, s.wi, s.wo);
+      const double l = lafortune_lobes(c.lobes, s.wi, s.wo);
       for (int ch = 0; ch < channels_; ++ch) {
         const double excess = s.value[ch] - c.diffuse[ch];
         if (excess > 5 * sigma(s.value[ch])) {
@@ -477,42 +584,140 @@ class Fitter {
         }
       }
     }
-    const bool at_bound = c.lobe.n >= 0.999 * o_.max_exponent || c.lobe.n <= 1.001;
+    const bool at_bound = degenerate(c) || c.lobes.front().n <= 1.001;
     return bright >= std::max<std::size_t>(10, picked.size() / 200) && (at_bound || shown * 4 < bright);
   }
 
-  // From lobe shapes broad to sharp, each as a mirror lobe and rising towards grazing
-  // (|c_xy| / c_z above 1, as Fresnel makes real lobes), each scaled to the samples: the three
-  // that fit best refined by Ceres, the best kept.
-  double fit_cold(const std::vector<std::size_t>& texels, ClusterFit& c) const {
+  // How far apart two clusters' BRDFs (diffuse and lobes) are where both were measured: samples
+  // of either binned by their half-angle and difference-angle coordinates (theta_h on a
+  // square-root scale, theta_d, phi_d), and in each bin that holds samples of both, the two
+  // BRDFs' means over those samples compared; the largest |ln| ratio over bins and channels (0
+  // where no bin is shared). Two halves of one material under a model that cannot hold it fit
+  // each its own directions, and differ where only one of them was seen: there, no sample tells
+  // which is right. (The models' means, not the samples', so the bins' noise does not count.)
+  double measured_contrast(const std::vector<std::size_t>& ta, const ClusterFit& a, const std::vector<std::size_t>& tb,
+                           const ClusterFit& b) const {
+    constexpr int kTheta = 10, kDiff = 9, kPhi = 6, kBins = kTheta * kDiff * kPhi;
+    constexpr std::size_t kLeast = 3;  // samples of each cluster a shared bin holds
+    auto bin = [](const Sample& s) {
+      const Eigen::Vector3d wi(s.wi[0], s.wi[1], s.wi[2]), wo(s.wo[0], s.wo[1], s.wo[2]);
+      const Eigen::Vector3d h = (wi + wo).normalized();
+      const double th = std::acos(std::clamp(h.z(), -1.0, 1.0)), td = std::acos(std::clamp(wi.dot(h), -1.0, 1.0));
+      // phi_d: wi's azimuth about h, from the plane of h and the normal (0 .. pi: reciprocity).
+      Eigen::Vector3d u = Eigen::Vector3d::UnitZ() - h * h.z();
+      if (u.norm() < 1e-9) u = Eigen::Vector3d::UnitX() - h * h.x();
+      u.normalize();
+      const Eigen::Vector3d v = h.cross(u);
+      const double pd = std::abs(std::atan2(wi.dot(v), wi.dot(u)));
+      const int i = std::min(kTheta - 1, static_cast<int>(std::sqrt(th / (std::numbers::pi / 2)) * kTheta));
+      const int j = std::min(kDiff - 1, static_cast<int>(td / (std::numbers::pi / 2) * kDiff));
+      const int k = std::min(kPhi - 1, static_cast<int>(pd / std::numbers::pi * kPhi));
+      return static_cast<std::size_t>((i * kDiff + j) * kPhi + k);
+    };
+    const auto sa = cluster_samples(ta), sb = cluster_samples(tb);
+    std::vector<std::size_t> na(kBins, 0), nb(kBins, 0);
+    for (std::size_t k : sa) ++na[bin(samples_[k])];
+    for (std::size_t k : sb) ++nb[bin(samples_[k])];
+    std::vector<double> fa(kBins * channels_, 0.0), fb = fa;
+    for (const auto* picked : {&sa, &sb})
+      for (std::size_t k : *picked) {
+        const Sample& s = samples_[k];
+        const std::size_t at = bin(s);
+        if (na[at] < kLeast || nb[at] < kLeast) continue;
+        const double la = lafortune_lobes(a.lobes, s.wi, s.wo), lb = lafortune_lobes(b.lobes, s.wi, s.wo);
+        for (int c = 0; c < channels_; ++c) {
+          fa[at * channels_ + c] += a.diffuse[c] + la;
+          fb[at * channels_ + c] += b.diffuse[c] + lb;
+        }
+      }
+    double contrast = 0;
+    for (std::size_t at = 0; at < fa.size(); ++at) {
+      if (fa[at] == fb[at]) continue;  // not shared, or equal
+      if (!(fa[at] > 0) || !(fb[at] > 0)) return std::numeric_limits<double>::infinity();
+      contrast = std::max(contrast, std::abs(std::log(fa[at] / fb[at])));
+    }
+    return contrast;
+  }
+
+  // A lobe at the exponent's upper bound: a peak no sample holds.
+  bool degenerate(const ClusterFit& c) const {
+    return std::any_of(c.lobes.begin(), c.lobes.end(), [&](const Lobe& l) { return l.n >= 0.999 * o_.max_exponent; });
+  }
+
+  // Lobe shapes broad to sharp (N), each scaled to the samples beside the lobes `held`, the
+  // `refined` that fit best refined with them by Ceres (all c's lobes and its diffuse), the best
+  // kept in c (and, with none held, the shape it began from as c.start): its cost.
+  double fit_shapes(const std::vector<std::size_t>& texels, std::span<const double> ratios,
+                    const std::vector<Lobe>& held, std::size_t refined, ClusterFit& c) const {
     static constexpr double kExponents[] = {2, 5, 12, 30, 80, 200};
-    static constexpr double kRatios[] = {1.0, 1.25, 1.5};
     const auto picked = cluster_samples(texels);
     std::vector<std::pair<double, ClusterFit>> shapes;
     for (double n : kExponents)
-      for (double r : kRatios) {
+      for (double r : ratios) {
         ClusterFit trial = c;
-        const double cost = shape_cost(picked, r, std::min(n, o_.max_exponent), trial);
+        const double cost = shape_cost(picked, r, std::min(n, o_.max_exponent), held, trial);
         shapes.emplace_back(cost, trial);
       }
     std::stable_sort(shapes.begin(), shapes.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
     double best_cost = std::numeric_limits<double>::infinity();
-    for (std::size_t k = 0; k < std::min<std::size_t>(3, shapes.size()); ++k) {
+    for (std::size_t k = 0; k < std::min(refined, shapes.size()); ++k) {
       ClusterFit trial = shapes[k].second;
-      const Lobe start = trial.lobe;
       const double cost = fit_diffuse_lobe(texels, trial);
       if (cost < best_cost) {
         best_cost = cost;
         c = trial;
-        c.start = start;
+        if (held.empty()) c.start = shapes[k].second.lobes.back();
       }
     }
     return best_cost;
   }
 
-  // A cluster fitted to its texels (sorted): diffuse and lobe (cold: from the shapes of
-  // fit_cold; else from its lobe, and cold too where that lost the highlight), then each texel's
-  // own diffuse and weight, the lobe again against those, the weights normalised to a median of 1.
+  // From lobe shapes broad to sharp, each as a mirror lobe and rising towards grazing
+  // (|c_xy| / c_z above 1, as Fresnel makes real lobes), each scaled to the samples: the three
+  // that fit best refined by Ceres, the best kept, as c's one lobe.
+  double fit_cold(const std::vector<std::size_t>& texels, ClusterFit& c) const {
+    static constexpr double kRatios[] = {1.0, 1.25, 1.5};
+    return fit_shapes(texels, kRatios, {}, 3, c);
+  }
+
+  // One more lobe for cluster c (its texels sorted, c fitted to them) where the samples pay for
+  // it as they would for a split: from shapes forward (mirror and rising towards grazing),
+  // towards the normal and retro-reflective, against what c's lobes leave, refined with them; kept
+  // where the cluster's cost falls by split_gain, the new lobe is unlike each of the others
+  // (min_lobe_contrast), apart from each by split_significance standard deviations, and not at
+  // the exponent's bound. Returns whether c took it.
+  bool add_lobe(const std::vector<std::size_t>& texels, ClusterFit& c) const {
+    if (static_cast<int>(c.lobes.size()) >= o_.max_lobes || c.lost) return false;
+    static constexpr double kRatios[] = {1.0, 1.5, 0.0, -1.0};
+    ClusterFit more = c;
+    fit_shapes(texels, kRatios, c.lobes, 2, more);
+    fit_cluster(texels, more, false);
+    if (more.lost || degenerate(more) || !(more.cost < (1.0 - o_.split_gain) * c.cost)) return false;
+    const std::size_t L = more.lobes.size(), added = L - 1;
+    for (std::size_t j = 0; j < added; ++j)
+      if (lobe_contrast(more.lobes[added], more.lobes[j]) < o_.min_lobe_contrast) return false;
+    if (o_.split_significance > 0) {
+      ClusterFit joint = more;
+      Eigen::MatrixXd cov;
+      fit_diffuse_lobe(texels, joint, &cov);
+      if (!cov.allFinite() || cov.isZero()) return false;
+      const Eigen::Index a = 3 * static_cast<Eigen::Index>(added);
+      for (std::size_t j = 0; j < added; ++j) {
+        const Eigen::Index b = 3 * static_cast<Eigen::Index>(j);
+        const Lobe &x = joint.lobes[added], &y = joint.lobes[j];
+        const Eigen::Vector3d d(x.c_xy - y.c_xy, x.c_z - y.c_z, x.n - y.n);
+        const Eigen::Matrix3d s =
+            cov.block<3, 3>(a, a) + cov.block<3, 3>(b, b) - cov.block<3, 3>(a, b) - cov.block<3, 3>(b, a);
+        if (!(d.dot(s.ldlt().solve(d)) >= o_.split_significance * o_.split_significance)) return false;
+      }
+    }
+    c = more;
+    return true;
+  }
+
+  // A cluster fitted to its texels (sorted): diffuse and lobes (cold: one lobe from the shapes of
+  // fit_cold; else from its lobes, and cold too where they lost the highlight), then each texel's
+  // own diffuse and weight, the lobes again against those, the weights normalised to a median of 1.
   double fit_cluster(const std::vector<std::size_t>& texels, ClusterFit& c, bool cold) const {
     if (cold) {
       fit_cold(texels, c);
@@ -525,22 +730,24 @@ class Fitter {
     }
     std::vector<std::vector<double>> rho(texels.size());
     std::vector<double> t(texels.size());
-    for (std::size_t j = 0; j < texels.size(); ++j) texel_fit(texels[j], c.lobe, rho[j], t[j]);
-    fit_lobe(texels, rho, t, c.lobe);
+    for (std::size_t j = 0; j < texels.size(); ++j) texel_fit(texels[j], c.lobes, rho[j], t[j]);
+    fit_lobe(texels, rho, t, c.lobes);
     std::vector<double> positive;
     for (std::size_t j = 0; j < texels.size(); ++j) {
-      texel_fit(texels[j], c.lobe, rho[j], t[j]);
+      texel_fit(texels[j], c.lobes, rho[j], t[j]);
       if (t[j] > 0) positive.push_back(t[j]);
     }
     if (!positive.empty()) {
       std::nth_element(positive.begin(), positive.begin() + positive.size() / 2, positive.end());
       const double m = positive[positive.size() / 2];
-      const double k = std::pow(m, 1.0 / c.lobe.n);
-      c.lobe.c_xy *= k;
-      c.lobe.c_z *= k;
+      for (Lobe& l : c.lobes) {
+        const double k = std::pow(m, 1.0 / l.n);
+        l.c_xy *= k;
+        l.c_z *= k;
+      }
     }
     c.cost = 0;
-    for (std::size_t j = 0; j < texels.size(); ++j) c.cost += texel_fit(texels[j], c.lobe, rho[j], t[j]);
+    for (std::size_t j = 0; j < texels.size(); ++j) c.cost += texel_fit(texels[j], c.lobes, rho[j], t[j]);
     c.texels = texels.size();
     c.lost = lost_highlight(texels, c);
     return c.cost;
@@ -719,7 +926,16 @@ class Clustering {
       fitter_.fit_cluster(members(static_cast<int>(k)), clusters_[k], is_fresh[k]);
   }
 
-  // Splits the worst cluster along its lobe's covariance while a split pays.
+  // Each cluster's lobes, one more while one pays (Fitter::add_lobe).
+  void add_lobes() {
+    for (std::size_t k = 0; k < clusters_.size(); ++k) {
+      const auto texels_of = members(static_cast<int>(k));
+      while (fitter_.add_lobe(texels_of, clusters_[k])) {
+      }
+    }
+  }
+
+  // Splits the worst cluster along its lobes' covariance while a split pays.
   void split() {
     std::vector<bool> final_(clusters_.size(), false);
     while (static_cast<int>(clusters_.size()) < o_.max_clusters) {
@@ -731,23 +947,30 @@ class Clustering {
       if (worst < 0) break;
       const auto texels_of = members(worst);
       ClusterFit parent = clusters_[static_cast<std::size_t>(worst)];
-      Eigen::Matrix3d cov;
+      Eigen::MatrixXd cov;
       fitter_.fit_diffuse_lobe(texels_of, parent, &cov);
       parent = clusters_[static_cast<std::size_t>(worst)];
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-      Eigen::Vector3d step = eig.eigenvectors().col(2) * std::sqrt(std::max(0.0, eig.eigenvalues()[2]));
-      if (!step.allFinite() || step.norm() < 1e-9)
-        step = Eigen::Vector3d(0.1 * parent.lobe.c_xy, 0.1 * parent.lobe.c_z, 0.3 * parent.lobe.n);
+      // Along the lobes' least certain direction, one standard deviation each way.
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(cov);
+      const Eigen::Index top = cov.rows() - 1;
+      Eigen::VectorXd step = eig.eigenvectors().col(top) * std::sqrt(std::max(0.0, eig.eigenvalues()[top]));
+      if (!step.allFinite() || step.norm() < 1e-9) {
+        step = Eigen::VectorXd::Zero(cov.rows());
+        const Lobe& first = parent.lobes.front();
+        step.head<3>() = Eigen::Vector3d(0.1 * first.c_xy, 0.1 * first.c_z, 0.3 * first.n);
+      }
       ClusterFit a = parent, b = parent;
-      a.lobe = {parent.lobe.c_xy + step[0], parent.lobe.c_z + step[1],
-                std::clamp(parent.lobe.n + step[2], 1.0, o_.max_exponent)};
-      b.lobe = {parent.lobe.c_xy - step[0], parent.lobe.c_z - step[1],
-                std::clamp(parent.lobe.n - step[2], 1.0, o_.max_exponent)};
+      for (std::size_t j = 0; j < parent.lobes.size(); ++j) {
+        const Lobe& l = parent.lobes[j];
+        const Eigen::Vector3d d = step.segment<3>(3 * static_cast<Eigen::Index>(j));
+        a.lobes[j] = {l.c_xy + d[0], l.c_z + d[1], std::clamp(l.n + d[2], 1.0, o_.max_exponent)};
+        b.lobes[j] = {l.c_xy - d[0], l.c_z - d[1], std::clamp(l.n - d[2], 1.0, o_.max_exponent)};
+      }
       std::vector<std::size_t> in_a, in_b;
       std::vector<double> rho;
       double t;
       for (auto i : texels_of)
-        (fitter_.texel_fit(i, a.lobe, rho, t) <= fitter_.texel_fit(i, b.lobe, rho, t) ? in_a : in_b).push_back(i);
+        (fitter_.texel_fit(i, a.lobes, rho, t) <= fitter_.texel_fit(i, b.lobes, rho, t) ? in_a : in_b).push_back(i);
       if (static_cast<int>(std::min(in_a.size(), in_b.size())) < o_.min_cluster_texels) {
         final_[static_cast<std::size_t>(worst)] = true;
         continue;
@@ -761,15 +984,18 @@ class Clustering {
       auto significant = [&] {
         if (!(o_.split_significance > 0)) return true;
         ClusterFit ca = a, cb = b;
-        Eigen::Matrix3d sa, sb;
+        Eigen::MatrixXd sa, sb;
         fitter_.fit_diffuse_lobe(in_a, ca, &sa);
         fitter_.fit_diffuse_lobe(in_b, cb, &sb);
         if (!sa.allFinite() || !sb.allFinite() || sa.isZero() || sb.isZero()) return false;
-        const Eigen::Vector3d d(ca.lobe.c_xy - cb.lobe.c_xy, ca.lobe.c_z - cb.lobe.c_z, ca.lobe.n - cb.lobe.n);
+        if (sa.rows() != sb.rows()) return true;  // one refitted cold, to another count of lobes
+        const std::vector<double> xa = lobe_block(ca.lobes), xb = lobe_block(cb.lobes);
+        const Eigen::VectorXd d = Eigen::Map<const Eigen::VectorXd>(xa.data(), sa.rows()) -
+                                  Eigen::Map<const Eigen::VectorXd>(xb.data(), sb.rows());
         return d.dot((sa + sb).ldlt().solve(d)) >= o_.split_significance * o_.split_significance;
       };
-      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast ||
-          one_material(a, b) || !significant()) {
+      if (!(cost < (1.0 - o_.split_gain) * parent.cost) || lobe_contrast(a.lobes, b.lobes) < o_.min_lobe_contrast ||
+          one_material(a, b) || one_measured_material(in_a, a, in_b, b) || !significant()) {
         final_[static_cast<std::size_t>(worst)] = true;
         continue;
       }
@@ -807,14 +1033,16 @@ class Clustering {
         for (std::size_t b = 0; b < n; ++b) {
           if (a == b) continue;
           double cost = 0;
-          for (auto i : texels_of) cost += fitter_.texel_fit(i, clusters_[b].lobe, rho, t);
+          for (auto i : texels_of) cost += fitter_.texel_fit(i, clusters_[b].lobes, rho, t);
           excess[a][b] = (cost - clusters_[a].cost) / std::max(clusters_[a].cost + clusters_[b].cost, 1e-300);
         }
       }
       for (std::size_t a = 0; a < n; ++a)
         for (std::size_t b = 0; b < n; ++b) {
           if (a == b) continue;
-          const bool distinct = !one_material(clusters_[a], clusters_[b]);
+          const bool distinct = !one_material(clusters_[a], clusters_[b]) &&
+                                !one_measured_material(members(static_cast<int>(a)), clusters_[a],
+                                                       members(static_cast<int>(b)), clusters_[b]);
           // Were each cluster's cost quadratic about its lobe, one lobe for both would cost at
           // least e f / (e + f) more than the two apart: distinct pairs beyond twice the
           // merge's margin are not refitted.
@@ -865,12 +1093,13 @@ class Clustering {
         std::vector<std::pair<std::size_t, int>> moves;
         for (std::size_t j = 0; j < fitted_.size(); ++j) {
           if (label_[j] != static_cast<int>(k)) continue;
-          own += fitter_.texel_fit(fitted_[j], lost.lobe, rho, t) + colour_cost(j, lost);
+          own += fitter_.texel_fit(fitted_[j], lost.lobes, rho, t) + colour_cost(j, lost);
           double best = std::numeric_limits<double>::infinity();
           int into = -1;
           for (std::size_t o = 0; o < clusters_.size(); ++o) {
             if (o == k || clusters_[o].lost) continue;
-            const double cost = fitter_.texel_fit(fitted_[j], clusters_[o].lobe, rho, t) + colour_cost(j, clusters_[o]);
+            const double cost =
+                fitter_.texel_fit(fitted_[j], clusters_[o].lobes, rho, t) + colour_cost(j, clusters_[o]);
             if (cost < best) {
               best = cost;
               into = static_cast<int>(o);
@@ -880,8 +1109,7 @@ class Clustering {
           elsewhere += best;
           moves.emplace_back(j, into);
         }
-        const bool degenerate = lost.lobe.n >= 0.999 * o_.max_exponent;
-        if (moves.empty() || (!degenerate && !(elsewhere <= (1.0 + o_.split_gain) * own))) continue;
+        if (moves.empty() || (!fitter_.degenerate(lost) && !(elsewhere <= (1.0 + o_.split_gain) * own))) continue;
         std::vector<int> touched;
         for (const auto& [j, into] : moves) {
           label_[j] = into;
@@ -917,7 +1145,7 @@ class Clustering {
     for (std::size_t j = 0; j < fitted_.size(); ++j) {
       const std::size_t i = fitted_[j];
       double t = 0;
-      cost += fitter_.texel_fit(i, clusters_[static_cast<std::size_t>(label_[j])].lobe, rho, t);
+      cost += fitter_.texel_fit(i, clusters_[static_cast<std::size_t>(label_[j])].lobes, rho, t);
       terms += fitter_.count(i) * channels_;
       out.cluster[i] = label_[j];
       for (int c = 0; c < channels_; ++c) out.diffuse[i * channels_ + c] = static_cast<float>(rho[c]);
@@ -942,9 +1170,16 @@ class Clustering {
 
   // Two clusters the fit cannot tell apart: colours alike, and lobes alike or the whole BRDFs
   // (a weak lobe on a bright diffuse, whose shape no sample pins down).
+  // Or colours alike and BRDFs alike wherever both clusters were measured (a model that cannot
+  // hold the material fits its parts apart, each to the directions its texels were seen from).
+  bool one_measured_material(const std::vector<std::size_t>& ta, const ClusterFit& a,
+                             const std::vector<std::size_t>& tb, const ClusterFit& b) const {
+    return alike(a.diffuse, b.diffuse) && fitter_.measured_contrast(ta, a, tb, b) < o_.min_brdf_contrast;
+  }
+
   bool one_material(const ClusterFit& a, const ClusterFit& b) const {
     return alike(a.diffuse, b.diffuse) &&
-           (lobe_contrast(a.lobe, b.lobe) < o_.min_lobe_contrast || brdf_contrast(a, b) < o_.min_brdf_contrast);
+           (lobe_contrast(a.lobes, b.lobes) < o_.min_lobe_contrast || brdf_contrast(a, b) < o_.min_brdf_contrast);
   }
 
   std::vector<std::size_t> members(int k) const {
@@ -971,7 +1206,7 @@ class Clustering {
     for (std::size_t j = 0; j < fitted_.size(); ++j) {
       double best = std::numeric_limits<double>::infinity();
       for (std::size_t k = 0; k < clusters_.size(); ++k) {
-        const double cost = fitter_.texel_fit(fitted_[j], clusters_[k].lobe, rho, t) + colour_cost(j, clusters_[k]);
+        const double cost = fitter_.texel_fit(fitted_[j], clusters_[k].lobes, rho, t) + colour_cost(j, clusters_[k]);
         if (cost < best) {
           best = cost;
           label_[j] = static_cast<int>(k);
@@ -1014,7 +1249,7 @@ void fit_through_clusters(const Fitter& fitter, SvbrdfFit& out) {
     int into = -1;
     for (std::size_t k = 0; k < out.clusters.size(); ++k) {
       if (out.clusters[k].lost) continue;
-      const double cost = fitter.texel_diffuse(i, out.clusters[k].lobe, out.clusters[k].diffuse, rho);
+      const double cost = fitter.texel_diffuse(i, out.clusters[k].lobes, out.clusters[k].diffuse, rho);
       if (cost < best) {
         best = cost;
         into = static_cast<int>(k);
@@ -1064,6 +1299,7 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
 
   Clustering clustering(fitter, std::move(fitted), channels, options);
   clustering.start(warm);
+  clustering.add_lobes();
   clustering.split();
   clustering.merge();
   clustering.refine();

@@ -103,28 +103,35 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
   const int R = object.atlas.resolution, C = f.channels;
   const std::size_t n = static_cast<std::size_t>(R) * R;
   StagedFiles files;
-  std::vector<std::vector<float>> planes(C + 4, std::vector<float>(n, 0.0f));
+  // Per texel: the diffuse colour, each lobe's c_xy, c_z and N with its weight folded in (the
+  // first as "c_xy", "c_z", "N"; a second and third, where a cluster has them, as "lobe2.c_xy"
+  // and so on, 0 where a texel's cluster has fewer), and how it was fitted.
+  const std::size_t L = std::max<std::size_t>(1, f.max_lobes());
+  const int fitted_plane = C + 3 * static_cast<int>(L);
+  std::vector<std::vector<float>> planes(fitted_plane + 1, std::vector<float>(n, 0.0f));
   std::vector<std::uint8_t> png(n * 3, 0);
   for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
     if (!f.is_fitted(i)) continue;
     const geometry::Texel& t = object.atlas.texels[i];
     const std::size_t p = static_cast<std::size_t>(t.y) * R + t.x;
-    const auto b = f.beta(i);
     for (int c = 0; c < C; ++c) planes[c][p] = static_cast<float>(f.rho(i, c));
-    planes[C][p] = static_cast<float>(b[1]);
-    planes[C + 1][p] = static_cast<float>(b[2]);
-    planes[C + 2][p] = static_cast<float>(b[3]);
-    planes[C + 3][p] = f.fitted_alone(i) ? 1.0f : 0.5f;  // fitted alone, through its cluster (0: not at all)
+    for (std::size_t j = 0; j < L; ++j) {
+      const auto b = f.beta(i, j);
+      for (int k = 0; k < 3; ++k) planes[C + 3 * j + k][p] = static_cast<float>(b[1 + k]);
+    }
+    planes[fitted_plane][p] = f.fitted_alone(i) ? 1.0f : 0.5f;  // fitted alone, through its cluster (0: not at all)
     for (int c = 0; c < 3; ++c) {
       const double rho = f.rho(i, C == 3 ? c : 0);
       png[3 * p + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::pow(std::clamp(rho, 0.0, 1.0), 1 / 2.2)));
     }
   }
-  for (int k = 0; k < C + 3; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
+  for (int k = 0; k < fitted_plane; ++k) dilate(planes[k], R, 1, object.atlas.texel_at);
   dilate(png, R, 3, object.atlas.texel_at);
   std::vector<std::string> names =
       C == 3 ? std::vector<std::string>{"rho_d.R", "rho_d.G", "rho_d.B"} : std::vector<std::string>{"rho_d.Y"};
-  for (const char* k : {"c_xy", "c_z", "N", "fitted"}) names.emplace_back(k);
+  for (std::size_t j = 0; j < L; ++j)
+    for (const char* k : {"c_xy", "c_z", "N"}) names.push_back(j == 0 ? k : "lobe" + std::to_string(j + 1) + "." + k);
+  names.emplace_back("fitted");
   std::vector<std::pair<std::string, const float*>> channels;
   for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
   files.add(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
@@ -160,15 +167,16 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
     rank_fraction.push_back(static_cast<double>(c) / std::max<std::size_t>(1, object.atlas.texels.size()));
 
   nlohmann::json clusters = nlohmann::json::array();
-  for (const auto& c : f.clusters)
+  for (const auto& c : f.clusters) {
+    nlohmann::json lobes = nlohmann::json::array();
+    for (const Lobe& l : c.lobes) lobes.push_back({{"c_xy", l.c_xy}, {"c_z", l.c_z}, {"N", l.n}});
     clusters.push_back({{"diffuse", c.diffuse},
-                        {"c_xy", c.lobe.c_xy},
-                        {"c_z", c.lobe.c_z},
-                        {"N", c.lobe.n},
+                        {"lobes", lobes},
                         {"texels", c.texels},
                         // Where its last cold fit began, and whether its lobe lost the samples' highlight.
                         {"start", {{"c_xy", c.start.c_xy}, {"c_z", c.start.c_z}, {"N", c.start.n}}},
                         {"lost", c.lost}});
+  }
   // Per view: how well the fit renders its samples (RMS of model - value over their mean, on
   // fitted texels), and what the planner expected of the surface after it (its view.json).
   nlohmann::json per_view = nlohmann::json::array();
@@ -179,11 +187,8 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
     std::size_t terms = 0;
     for (const Sample& smp : samples.of_view(k)) {
       if (!f.is_fitted(smp.texel)) continue;
-      const double lobe =
-          f.scale[smp.texel] *
-          lafortune_lobe(f.clusters[static_cast<std::size_t>(f.cluster[smp.texel])].lobe, smp.wi, smp.wo);
       for (int c = 0; c < C; ++c) {
-        se += std::pow(f.rho(smp.texel, c) + lobe - smp.value[c], 2);
+        se += std::pow(f.value(smp.texel, c, smp.wi, smp.wo) - smp.value[c], 2);
         sum += smp.value[c];
         ++terms;
       }

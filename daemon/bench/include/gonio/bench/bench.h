@@ -62,7 +62,8 @@ struct Cell {
   double rho_median = -1, rho_p90 = -1;
   std::vector<MirrorError> mirror;  // at 10, 30, 50 and 65 degrees
   std::size_t clusters = 0;
-  double lobe_n = 0;  // the largest cluster's exponent
+  double lobe_n = 0;      // the largest cluster's first lobe's exponent
+  std::size_t lobes = 0;  // the largest cluster's lobes
   double motion_seconds = 0, capture_seconds = 0, fit_seconds = 0;
   std::string failure;  // a cell that did not complete: why
   double scan_seconds() const { return motion_seconds + capture_seconds + fit_seconds; }

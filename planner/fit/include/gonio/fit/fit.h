@@ -1,13 +1,13 @@
 #pragma once
 // The spatially varying BRDF fitted to a scan's samples, in the manner of Lensch et al. (ACM ToG
 // 2003, "Image-based reconstruction of spatial appearance and geometric detail"): texels are
-// clustered by diffuse colour (k-means), each cluster gets one Lafortune lobe by non-linear least
-// squares (Ceres); the cluster that fits worst is split along its parameter covariance while a
-// split pays; a cluster goes into another whose lobe fits it as well; texels go to the
-// cluster that fits them best; finally each texel keeps its own
-// diffuse colour and a non-negative weight of its cluster's lobe:
-//   f_i,c(wi, wo) = rho_i,c + t_i max(0, c_xy (wi.x wo.x + wi.y wo.y) + c_z wi.z wo.z)^N.
-// RGB: a diffuse value per channel, the lobe shared.
+// clustered by diffuse colour (k-means), each cluster gets a Lafortune lobe by non-linear least
+// squares (Ceres), and up to max_lobes where each added lobe pays as a split must; the cluster
+// that fits worst is split along its parameter covariance while a split pays; a cluster goes
+// into another whose lobes fit it as well; texels go to the cluster that fits them best; finally
+// each texel keeps its own diffuse colour and a non-negative weight of its cluster's lobes:
+//   f_i,c(wi, wo) = rho_i,c + t_i sum_j max(0, c_xy,j (wi.x wo.x + wi.y wo.y) + c_z,j wi.z wo.z)^N_j.
+// RGB: a diffuse value per channel, the lobes shared.
 
 #include <array>
 #include <cstdint>
@@ -21,6 +21,10 @@ namespace gonio::fit {
 
 struct FitOptions {
   int max_clusters = 6;
+  // A cluster starts with one lobe and gains another (up to this many) where the samples pay for
+  // it by the tests a split passes: its cost lower by split_gain, the new lobe unlike the others
+  // (min_lobe_contrast) and apart from each by split_significance standard deviations.
+  int max_lobes = 3;
   // The k-means on diffuse colour starts this many clusters at most (and no more than
   // max_clusters); centres of like colour (colour_tolerance) are one.
   int initial_clusters = 6;
@@ -73,11 +77,11 @@ struct Lobe {
 };
 
 struct ClusterFit {
-  std::vector<double> diffuse;  // the cluster's, per channel
-  Lobe lobe;
+  std::vector<double> diffuse;                     // the cluster's, per channel
+  std::vector<Lobe> lobes = std::vector<Lobe>(1);  // one at least; the first is the one it started with
   std::size_t texels = 0;
   double cost = 0.0;  // of its texels, each with its own diffuse and weight
-  Lobe start;         // the shape its last cold fit began from
+  Lobe start;         // the shape its first lobe's last cold fit began from
   // The samples hold a highlight the lobe does not show (N at a bound, or the lobe below half
   // the excess at most bright samples): a failed fit, not a material.
   bool lost = false;
@@ -109,9 +113,15 @@ struct SvbrdfFit {
   std::size_t fitted_alone() const;
   bool is_fitted(std::size_t texel) const { return cluster[texel] >= 0; }
   bool fitted_alone(std::size_t texel) const { return how[texel] == TexelFit::own; }
-  // One-lobe Lafortune parameters of a fitted texel (rho_d the channels' mean; the weight folded
-  // into the lobe: c t^(1/N)).
-  std::array<double, 4> beta(std::size_t texel) const;
+  // One-lobe Lafortune parameters of a fitted texel's lobe j (rho_d the channels' mean for the
+  // first lobe, 0 for the others, so the lobes' values add up to the texel's BRDF; the weight
+  // folded into the lobe: c t^(1/N)); a lobe the cluster lacks is 0. The planner plans on the
+  // first lobe's.
+  std::array<double, 4> beta(std::size_t texel, std::size_t lobe = 0) const;
+  // The most lobes any cluster has.
+  std::size_t max_lobes() const;
+  // A fitted texel's BRDF in channel c.
+  double value(std::size_t texel, int c, const float wi[3], const float wo[3]) const;
   // The diffuse colour of a fitted texel's channel c.
   double rho(std::size_t texel, int c) const { return diffuse[texel * channels + c]; }
   // Per texel beta for the planner (texels x 4, row-major): fitted texels their own, the rest
@@ -126,11 +136,18 @@ SvbrdfFit fit_svbrdf(std::span<const Sample> samples, std::size_t texels, int ch
 
 // Lafortune value with the guard the fit uses: 0 where the lobe's base is <= 0.
 double lafortune_lobe(const Lobe& lobe, const float wi[3], const float wo[3]);
+// The sum of lobes.
+double lafortune_lobes(std::span<const Lobe> lobes, const float wi[3], const float wo[3]);
+// "(c_xy, c_z, N) + ...", for logs and the CLI.
+std::string describe(std::span<const Lobe> lobes);
 
 // How far apart two lobes look: the largest |ln| ratio of their values in the mirror direction at
 // incidence 0, 30 and 60 degrees, and of their exponents (a width); infinite where one lobe is 0
 // and the other not.
 double lobe_contrast(const Lobe& a, const Lobe& b);
+// Of two clusters' lobes, pair by pair in order (a split's halves start from their parent's);
+// infinite where their counts differ.
+double lobe_contrast(std::span<const Lobe> a, std::span<const Lobe> b);
 
 // How far apart two clusters' BRDFs (diffuse and lobe) look: the largest |ln| ratio over the
 // channels, in the mirror direction from the normal to 75 degrees, back-scatter at 30 and 60
