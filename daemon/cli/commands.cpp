@@ -348,8 +348,10 @@ int run_fit(const FitCommand& c) {
   for (const auto& k : fit.clusters)
     std::printf("  cluster: %zu texels, rho_d %.4f, lobes (c_xy, c_z, N) %s\n", k.texels, k.diffuse[0],
                 fit::describe(k.lobes).c_str());
-  std::printf("wrote %s/{svbrdf.exr, diffuse.png, object.obj, object.mtl, uncertainty.png, rank.png, report.json}\n",
-              r.fit_dir().c_str());
+  std::printf(
+      "wrote %s/{svbrdf.exr, diffuse.png, fitted.png, object.obj, object.mtl, uncertainty.png, rank.png, "
+      "report.json}\n",
+      r.fit_dir().c_str());
   return 0;
 }
 

@@ -43,6 +43,19 @@ async function shown(page) {
       scan_rows: document.querySelectorAll('#scans tbody tr').length,
       protocol: location.protocol,
       audit: [...document.querySelectorAll('#audit li')].map((li) => li.textContent),
+      fit: (() => {
+        const s = document.getElementById('fit-summary');
+        return {
+          summary: s.textContent,
+          counts: { texels: Number(s.dataset.texels), own: Number(s.dataset.own || 0),
+            through: Number(s.dataset.through || 0), none: Number(s.dataset.none || 0) },
+          clusters: [...document.querySelectorAll('#fit-clusters tbody tr')].map((tr) =>
+            [...tr.children].map((td) => td.textContent)),
+          mask: document.getElementById('fit-mask').getAttribute('src'),
+          mask_width: document.getElementById('fit-mask').naturalWidth,
+          diffuse_width: document.getElementById('fit-diffuse').naturalWidth,
+        };
+      })(),
     };
   });
 }
@@ -88,7 +101,10 @@ async function main() {
       (n, scan) => document.getElementById('view-count').dataset.views === String(n) &&
              document.getElementById('surface').dataset.index === String(n - 1) &&
              document.getElementById('scan-state').textContent.startsWith('completed') &&
-             document.getElementById('frame-view').dataset.src === `/v1/scans/${scan}/views/${n - 1}/frame.png`,
+             document.getElementById('frame-view').dataset.src === `/v1/scans/${scan}/views/${n - 1}/frame.png` &&
+             document.getElementById('fit-summary').textContent.includes(` ${n} views `) &&
+             document.getElementById('fit-mask').complete && document.getElementById('fit-mask').naturalWidth > 0 &&
+             document.getElementById('fit-diffuse').complete && document.getElementById('fit-diffuse').naturalWidth > 0,
       { timeout: WAIT_MS }, total, scan);
     await surface.screenshot({ path: path.join(out, 'last.png') });
     await page.screenshot({ path: path.join(out, 'page.png'), fullPage: true });

@@ -9,6 +9,7 @@
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <algorithm>
 
 #include <cstring>
 
@@ -236,6 +237,33 @@ TEST(ApiDashboard, AScanStartedOnThePageShowsItsViewsAndTheUncertaintyShrinking)
   EXPECT_GT(last["frame_lit"].get<double>(), 0.05) << "the last frame is drawn black";
   EXPECT_EQ(done["errors"], json::array()) << "the page's script failed";
   EXPECT_EQ(h.engine->info(id).state, gdm::ScanState::completed);
+  // The fit after the last view, as its report says: texels fitted on their own, through their
+  // cluster and not at all; a row per cluster with its lobes; the two maps at the atlas's size.
+  const json& fit = last["fit"];
+  r = Client(tls).get("/v1/scans/" + id + "/fit/report.json");  // the first client's connection has idled out
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json report_json = r.json();
+  const int texels = report_json["texels"], own = report_json["fitted_texels"],
+            through = report_json["fitted_through_clusters"];
+  std::printf("fit panel: %s; %zu cluster rows\n", fit["summary"].get<std::string>().c_str(), fit["clusters"].size());
+  EXPECT_EQ(fit["counts"]["texels"], texels);
+  EXPECT_EQ(fit["counts"]["own"], own);
+  EXPECT_EQ(fit["counts"]["through"], through);
+  EXPECT_EQ(fit["counts"]["none"], texels - own - through);
+  EXPECT_GT(own, 0);
+  EXPECT_TRUE(Contains(fit["summary"].get<std::string>(), "fitted on their own")) << fit.dump();
+  ASSERT_EQ(fit["clusters"].size(), report_json["clusters"].size()) << fit.dump();
+  for (std::size_t k = 0; k < fit["clusters"].size(); ++k) {
+    const json& row = fit["clusters"][k];
+    EXPECT_EQ(row[1], std::to_string(report_json["clusters"][k]["texels"].get<int>()));
+    const std::string lobes = row[3];
+    EXPECT_EQ(static_cast<std::size_t>(std::count(lobes.begin(), lobes.end(), '(')),
+              report_json["clusters"][k]["lobes"].size())
+        << row.dump();
+  }
+  EXPECT_EQ(fit["mask"], "/v1/scans/" + id + "/fit/fitted.png?views=" + std::to_string(kViews));
+  EXPECT_EQ(fit["mask_width"], report_json["atlas"]);
+  EXPECT_EQ(fit["diffuse_width"], report_json["atlas"]);
 
   // The pictures, two rows of the object from three sides: log10 ||CoV|| (all black after one
   // view: one view cannot give a point full rank) and the rank (higher as views complete).

@@ -114,8 +114,8 @@ Figures scan_and_fit(const Scan& s, std::vector<Eigen::Vector3d>* cameras = null
     std::printf("  cluster: %zu texels, rho_d %.4f, lobes (c_xy, c_z, N) %s%s\n", k.texels, k.diffuse[0],
                 fit::describe(k.lobes).c_str(), k.lost ? " (lost its highlight)" : "");
   const gp::PreparedObject& obj = r.object();
-  for (const char* file :
-       {"svbrdf.exr", "diffuse.png", "object.obj", "object.mtl", "report.json", "report.png", "samples.bin"})
+  for (const char* file : {"svbrdf.exr", "diffuse.png", "fitted.png", "object.obj", "object.mtl", "report.json",
+                           "report.png", "samples.bin"})
     EXPECT_TRUE(fs::exists(r.fit_dir() / file)) << file;
   {
     // The report: each view's samples as the fit renders them, and its plot (a PNG, three panels).

@@ -132,6 +132,9 @@ async function select(id) {
     if (state.views.length) {
       showFrame(id, state.views[state.views.length - 1].index);
       loadSurface();
+      loadFit();
+    } else {
+      renderFit(id, null);
     }
   } catch (e) {
     say(e.message);
@@ -202,11 +205,60 @@ function connect() {
     renderAll();
     showFrame(d.scan, d.index);
     loadSurface();
+    loadFit();  // the view's event comes once its fit is written
     showJoints(d.joints_deg);
   });
   on('fault', (d) => { logEvent('fault', d.message); say('fault: ' + d.message); });
   on('estop', (d) => { logEvent('estop', d.source || ''); say('e-stop'); loadStatus(); loadAudit(); });
   on('rig', (d) => { logEvent('rig', d.action); loadStatus(); loadAudit(); });
+}
+
+// --- the fit --------------------------------------------------------------------------------
+
+// The selected scan's fit: its report, its diffuse map and how each texel was fitted.
+function loadFit() {
+  const id = state.selected;
+  if (!id) return;
+  api('GET', `/v1/scans/${id}/fit/report.json`)
+    .then((r) => { if (state.selected === id) renderFit(id, r); })
+    .catch(() => { if (state.selected === id) renderFit(id, null); });  // none yet (or no fit)
+}
+
+function renderFit(id, r) {
+  const summary = $('fit-summary'), body = $('fit-clusters').tBodies[0];
+  body.textContent = '';
+  if (!r) {
+    summary.textContent = 'no fit yet';
+    summary.dataset.texels = '0';
+    for (const img of ['fit-diffuse', 'fit-mask']) $(img).removeAttribute('src');
+    return;
+  }
+  const n = r.texels, own = r.fitted_texels, through = r.fitted_through_clusters, none = n - own - through;
+  const share = (k) => `${((100 * k) / Math.max(1, n)).toFixed(1)} %`;
+  summary.textContent = `${n} texels at ${r.atlas}²: ${share(own)} fitted on their own, ${share(through)} through ` +
+    `their cluster, ${share(none)} not at all · ${r.views.length} views · residual ${r.rms_normalised_residual.toFixed(3)} σ`;
+  Object.assign(summary.dataset, { texels: String(n), own: String(own), through: String(through), none: String(none) });
+  const fresh = `?views=${r.views.length}`;  // a new fit, a new picture
+  $('fit-diffuse').src = `/v1/scans/${id}/fit/diffuse.png${fresh}`;
+  $('fit-mask').src = `/v1/scans/${id}/fit/fitted.png${fresh}`;
+  const display = (v) => Math.round(255 * Math.pow(Math.min(1, Math.max(0, v)), 1 / 2.2));
+  r.clusters.forEach((c, k) => {
+    const tr = document.createElement('tr');
+    const rgb = c.diffuse.length === 3 ? c.diffuse : [c.diffuse[0], c.diffuse[0], c.diffuse[0]];
+    const swatch = document.createElement('span');
+    swatch.className = 'swatch';
+    swatch.style.background = `rgb(${rgb.map(display).join(',')})`;
+    const cells = [String(k + 1), String(c.texels), c.diffuse.map((v) => v.toFixed(3)).join(' '),
+      c.lobes.map((l) => `(${l.c_xy.toFixed(3)}, ${l.c_z.toFixed(3)}, ${l.N.toFixed(1)})`).join(' + ') +
+        (c.lost ? ' lost its highlight' : '')];
+    cells.forEach((text, j) => {
+      const td = document.createElement('td');
+      td.textContent = text;
+      if (j === 2) td.prepend(swatch);
+      tr.append(td);
+    });
+    body.append(tr);
+  });
 }
 
 // --- progress, rig, frame -------------------------------------------------------------------

@@ -1020,13 +1020,14 @@ struct ApiServer::Impl {
   void rank_map(Call& c) { c.res.set_content(read_whole(fit_file(c, "rank.png")), "image/png"); }
   void fit_result(Call& c) {
     static const std::vector<std::pair<std::string, std::string>> files = {
-        {"svbrdf.exr", "image/x-exr"}, {"diffuse.png", "image/png"},        {"object.obj", "model/obj"},
-        {"object.mtl", "model/mtl"},   {"report.json", "application/json"}, {"report.png", "image/png"}};
+        {"svbrdf.exr", "image/x-exr"}, {"diffuse.png", "image/png"}, {"fitted.png", "image/png"},
+        {"object.obj", "model/obj"},   {"object.mtl", "model/mtl"},  {"report.json", "application/json"},
+        {"report.png", "image/png"}};
     for (const auto& [name, type] : files)
       if (c.params[1] == name) return c.res.set_content(read_whole(fit_file(c, name)), type);
     throw HttpError(404, "no_file",
                     "no fitted result '" + c.params[1] +
-                        "' (svbrdf.exr, diffuse.png, object.obj, object.mtl, report.json, report.png)");
+                        "' (svbrdf.exr, diffuse.png, fitted.png, object.obj, object.mtl, report.json, report.png)");
   }
   void document(Call& c) { c.res.set_content(kOpenApiDocument, "application/json"); }
 

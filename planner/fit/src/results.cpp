@@ -136,6 +136,16 @@ void write_results(const std::filesystem::path& dir, const planner::PreparedObje
   for (std::size_t k = 0; k < names.size(); ++k) channels.emplace_back(names[k], planes[k].data());
   files.add(dir / "svbrdf.exr", [&](const fs::path& p) { write_exr(p.string(), R, R, channels); });
   files.add(dir / "diffuse.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, png.data()); });
+  // How each texel was fitted: green on its own, amber through its cluster, grey not at all;
+  // white where the atlas has no surface (as in rank.png).
+  std::vector<std::uint8_t> how(n * 3, 255);
+  for (std::size_t i = 0; i < object.atlas.texels.size(); ++i) {
+    static constexpr std::uint8_t kColour[3][3] = {{80, 80, 80}, {230, 160, 40}, {40, 160, 70}};
+    const std::size_t p = static_cast<std::size_t>(object.atlas.texels[i].y) * R + object.atlas.texels[i].x;
+    const auto& c = kColour[static_cast<int>(f.how[i])];
+    std::copy(c, c + 3, &how[3 * p]);
+  }
+  files.add(dir / "fitted.png", [&](const fs::path& p) { write_png(p.string(), R, R, 3, 8, how.data()); });
   write_mesh(files, dir, object);
 
   // What the samples say of each texel's parameters: H = sum of w g g^T at the fitted beta, as

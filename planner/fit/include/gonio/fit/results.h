@@ -1,8 +1,8 @@
 #pragma once
 // What a user takes away from a fit, written into a folder, each file written beside and renamed
-// over so that a reader never sees half of one: svbrdf.exr (rho_d, c_xy, c_z, N and a fitted mask
-// on the atlas), diffuse.png, object.obj + object.mtl (the mesh with the atlas's UVs, diffuse.png
-// its texture), uncertainty.png and rank.png (what the samples taken say of each texel's
+// over so that a reader never sees half of one: svbrdf.exr (rho_d, each lobe's c_xy, c_z, N and a
+// fitted mask on the atlas), diffuse.png, fitted.png (the mask in colour), object.obj + object.mtl (the mesh with the
+// atlas's UVs, diffuse.png its texture), uncertainty.png and rank.png (what the samples taken say of each texel's
 // parameters), report.png and report.json.
 
 #include <filesystem>
