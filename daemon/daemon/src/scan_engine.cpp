@@ -99,6 +99,9 @@ class Feedback {
     // The planner needs the material roughly and soon: fewer clusters and one reassignment.
     o.fit.max_clusters = 3;
     o.fit.rounds = 1;
+    // The planner's model is one lobe a texel (its beta): a cluster's further lobes would cost
+    // the fit time and give the planner nothing.
+    o.fit.max_lobes = 1;
     // Only texels fitted on their own count as known: a texel seen once or twice stays at the
     // prior, so the views go on to measure it rather than plan around a guess.
     o.fit.through_clusters = false;

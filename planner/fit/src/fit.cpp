@@ -689,8 +689,12 @@ class Fitter {
   bool add_lobe(const std::vector<std::size_t>& texels, ClusterFit& c) const {
     if (static_cast<int>(c.lobes.size()) >= o_.max_lobes || c.lost) return false;
     static constexpr double kRatios[] = {1.0, 1.5, 0.0, -1.0};
-    ClusterFit more = c;
-    fit_shapes(texels, kRatios, c.lobes, 2, more);
+    // The cluster's diffuse and lobes against the same with one more, each refined by Ceres
+    // (c's from where it stands, in a step or two): most candidates fail here, before the
+    // texels' weights are fitted.
+    ClusterFit now = c, more = c;
+    const double cost_now = fit_diffuse_lobe(texels, now);
+    if (!(fit_shapes(texels, kRatios, c.lobes, 1, more) < (1.0 - o_.split_gain) * cost_now)) return false;
     fit_cluster(texels, more, false);
     if (more.lost || degenerate(more) || !(more.cost < (1.0 - o_.split_gain) * c.cost)) return false;
     const std::size_t L = more.lobes.size(), added = L - 1;
