@@ -157,7 +157,7 @@ gonio_add_test(NAME materials_tests
   LABELS imaging)
 
 gonio_add_test(NAME rig_tests
-  SOURCES rig/device_registry_test.cpp rig/rig_reachability_test.cpp
+  SOURCES rig/calibration_file_test.cpp rig/device_registry_test.cpp rig/rig_reachability_test.cpp
   LIBS gonio::rig
   LABELS rig)
 target_compile_definitions(rig_tests PRIVATE GONIO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

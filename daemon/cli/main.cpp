@@ -178,6 +178,8 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--time-scale", bench.options.time_scale, "the simulated rig's seconds per second")
       ->capture_default_str();
   bench_cmd->add_flag("--keep", bench.options.keep_scans, "keep each cell's scan and fit under OUT/cells/");
+  bench_cmd->add_flag("--colour", bench.options.colour,
+                      "an RGB16 camera in place of the rig file's: coloured truths fitted per channel");
   bench_cmd->add_option("--rig", bench.options.rig_file, "the simulated rig's file")->capture_default_str();
   bench_cmd->add_option("--out", bench.options.out, "the folder for bench.json and bench.png")->required();
 

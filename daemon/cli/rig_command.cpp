@@ -102,6 +102,7 @@ int run_radiometry(rig::Rig& rig, const daemon::ScanSpec& spec, const RigCommand
   if (!r.warning.empty()) std::printf("warning: %s\n", r.warning.c_str());
   gd::CameraCalibration calibration = *rig.calibration();  // calibrate_radiometry needed one
   calibration.counts_per_radiance = r.counts_per_radiance;
+  calibration.channel_balance = r.channel_balance();
   base::write_json_file(c.out, rig::calibration_to_json(calibration));
   std::printf("wrote %s\n", c.out.c_str());
   return 0;

@@ -113,6 +113,8 @@ class RigCamera final : public drivers::Camera {
     // Merged HDR values are counts per second above black: expected_counts is linear in radiance.
     c.counts_per_radiance = (sensor_.expected_counts(1.0) - sensor_.expected_counts(0.0)) / exposure_;
     if (drivers::bits_per_value(format_) == 8) c.counts_per_radiance *= 255.0 / (std::pow(2.0, s.bits) - 1);
+    // A colour format's channels each behind its filter (a monochrome one sees them unfiltered).
+    if (drivers::is_bayer(format_) || drivers::channels(format_) == 3) c.channel_balance = s.colour_filters;
     return c;
   }
 

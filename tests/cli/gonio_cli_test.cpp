@@ -314,4 +314,29 @@ TEST(GonioCli, BenchMeasuresHeldOutErrorAgainstTheFloor) {
   std::filesystem::remove_all(dir);
 }
 
+// --colour: an RGB camera, so a coloured truth is fitted per channel: its diffuse colour comes
+// back channel by channel (in mono the fit holds only the channels' mean).
+TEST(GonioCli, BenchInColourFitsEachChannel) {
+  const auto dir = std::filesystem::temp_directory_path() / ("bench-colour-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto material = dir / "orange.toml";
+  std::ofstream(material) << "model = \"lafortune\"\ndiffuse = [0.45, 0.2, 0.05]\n"
+                             "lobes = [{ cx = -1.1, cy = -1.1, cz = 0.9, n = 12 }]\n";
+  const std::string grid = "bench --colour --material " + material.string() +
+                           " --views 12 --held-out 6 --atlas 64 --jobs 2 --out " + (dir / "out").string();
+  const Result r = gonio(grid);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json a = read_json(dir / "out" / "bench.json");
+  EXPECT_EQ(a.at("colour"), true);
+  ASSERT_EQ(a.at("cells").size(), 1u);
+  const json& c = a.at("cells")[0];
+  EXPECT_FALSE(c.contains("failure")) << c;
+  EXPECT_EQ(c.at("channels"), 3) << c;
+  EXPECT_EQ(c.at("clusters"), 1) << c;
+  EXPECT_LT(c.at("rho").at("median").get<double>(), 0.02) << c;  // the worst channel of each texel
+  EXPECT_LT(c.at("error_fitted").get<double>(), 0.02) << c;
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace

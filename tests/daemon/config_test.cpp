@@ -207,6 +207,23 @@ TEST(Radiometry, TheScaleIsTheWeightedMedianOfEverySample) {
       gonio::fit::radiometric_scale({view({{float(100 * k), 1}}), view({{float(110 * k), 1}})}, 1, albedo);
   EXPECT_EQ(apart.warning,
             "the views disagree by 10.0 % (100 to 110): is the reference diffuse, and where its [object] says?");
+  // A colour camera: each channel's own scale, and the balance of the three to the median.
+  std::vector<Sample> colour;
+  for (float w : {1.0f, 1.0f, 1.0f}) {
+    Sample s;
+    s.value[0] = static_cast<float>(45 * k);
+    s.value[1] = static_cast<float>(100 * k);
+    s.value[2] = static_cast<float>(70 * k);
+    s.weight = w;
+    colour.push_back(s);
+  }
+  const auto rgb = gonio::fit::radiometric_scale({colour}, 3, albedo);
+  EXPECT_NEAR(rgb.counts_per_radiance, 70.0, 1e-3);
+  const auto balance = rgb.channel_balance();
+  EXPECT_NEAR(balance[0], 45.0 / 70, 1e-5);
+  EXPECT_NEAR(balance[1], 100.0 / 70, 1e-5);
+  EXPECT_NEAR(balance[2], 1.0, 1e-5);
+  EXPECT_EQ(c.channel_balance(), (std::array<double, 3>{1.0, 1.0, 1.0}));  // mono
   EXPECT_THROW(gonio::fit::radiometric_scale({view({{1.0f, 1}})}, 1, 0.0), std::invalid_argument);
   EXPECT_THROW(gonio::fit::radiometric_scale({view({{1.0f, 1}})}, 1, 1.2), std::invalid_argument);
   EXPECT_THROW(gonio::fit::radiometric_scale({{}, {}}, 1, 0.5), std::invalid_argument);

@@ -166,6 +166,7 @@ class Bench {
     sim_.scene.up = o.up;
     sim_.scene.turn = 0;
     sim_.scene.offset = Eigen::Vector3d::Zero();
+    if (o.colour) rig_.camera.format = drivers::PixelFormat::rgb16;
     for (const auto& spec : o.materials) {
       auto t = std::make_unique<MaterialTruth>();
       t->material = sim::material_from_spec(spec);
@@ -322,6 +323,7 @@ class Bench {
     cell.fitted_share = static_cast<double>(f.fitted_alone()) / std::max<std::size_t>(1, f.texels());
     cell.through_share = static_cast<double>(f.fitted() - f.fitted_alone()) / std::max<std::size_t>(1, f.texels());
     cell.clusters = f.clusters.size();
+    cell.channels = ch;
     std::size_t largest = 0;
     for (std::size_t k = 0; k < f.clusters.size(); ++k)
       if (f.clusters[k].texels > f.clusters[largest].texels) largest = k;
@@ -337,10 +339,15 @@ class Bench {
     for (std::size_t i = 0; i < obj.atlas.texels.size(); ++i) {
       if (!f.fitted_alone(i)) continue;
       const sim::Brdf& b = truth.material->at(obj.atlas.texels[i].position);
-      double fit_rho = 0;
-      for (int c = 0; c < ch; ++c) fit_rho += f.rho(i, c) / ch;
-      if (const auto d = b.diffuse_term(); d && (*d)[0] + (*d)[1] + (*d)[2] > 0)
-        rho.push_back(std::abs(fit_rho / (((*d)[0] + (*d)[1] + (*d)[2]) / 3) - 1));
+      // rho_d per channel in colour (the worst channel's error), the channels' mean in mono.
+      if (const auto d = b.diffuse_term(); d && (*d)[0] + (*d)[1] + (*d)[2] > 0) {
+        double worst = 0, fit_mean = 0;
+        for (int c = 0; c < ch; ++c) fit_mean += f.rho(i, c) / ch;
+        if (ch == 1) worst = std::abs(fit_mean / (((*d)[0] + (*d)[1] + (*d)[2]) / 3) - 1);
+        for (int c = 0; c < ch && ch == 3; ++c)
+          if ((*d)[c] > 0) worst = std::max(worst, std::abs(f.rho(i, c) / (*d)[c] - 1));
+        rho.push_back(worst);
+      }
       for (std::size_t a = 0; a < std::size(kMirrorDegrees); ++a) {
         const double th = kMirrorDegrees[a] * kPi / 180;
         const Eigen::Vector3d wi(std::sin(th), 0, std::cos(th)), wo(-std::sin(th), 0, std::cos(th));
@@ -393,6 +400,7 @@ nlohmann::json to_json(const Cell& c) {
       {"fitted_share", c.fitted_share},
       {"through_clusters_share", c.through_share},
       {"clusters", c.clusters},
+      {"channels", c.channels},
       {"lobe_n", c.lobe_n},
       {"lobes", c.lobes},
       {"mirror", mirror},
@@ -471,8 +479,12 @@ std::vector<Cell> run_bench(const BenchOptions& o, const std::function<void(cons
                      {"light_m", {p.light_in_object.x(), p.light_in_object.y(), p.light_in_object.z()}}});
   nlohmann::json all = nlohmann::json::array();
   for (const auto& c : cells) all.push_back(to_json(c));
-  const nlohmann::json doc = {
-      {"mesh", o.mesh}, {"atlas", o.atlas}, {"held_out", poses}, {"seconds", seconds_since(start)}, {"cells", all}};
+  const nlohmann::json doc = {{"mesh", o.mesh},
+                              {"atlas", o.atlas},
+                              {"colour", o.colour},
+                              {"held_out", poses},
+                              {"seconds", seconds_since(start)},
+                              {"cells", all}};
   {
     std::ofstream out(o.out / "bench.json");
     out << doc.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";

@@ -235,7 +235,7 @@ fit::ResampleStats Reconstruction::add_view(int index) {
     for (int c = 0; c < img.channels; ++c) {
       const float v = (*planes[c])[i];
       if (!std::isfinite(v)) img.valid[i] = 0;
-      img.values[i * img.channels + c] = static_cast<float>(v / cal.counts_per_radiance);
+      img.values[i * img.channels + c] = static_cast<float>(v / cal.counts_per_radiance_of(c, img.channels));
     }
   }
   std::vector<fit::Sample> s;

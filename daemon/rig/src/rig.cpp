@@ -60,7 +60,8 @@ nlohmann::json calibration_to_json(const gd::CameraCalibration& c) {
           {"cx", c.cx},
           {"cy", c.cy},
           {"distortion", c.distortion},
-          {"counts_per_radiance", c.counts_per_radiance}};
+          {"counts_per_radiance", c.counts_per_radiance},
+          {"channel_balance", c.channel_balance}};
 }
 
 gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
@@ -81,6 +82,15 @@ gd::CameraCalibration calibration_from_json(const nlohmann::json& j) {
   c.cx = number("cx", -1e9);
   c.cy = number("cy", -1e9);
   c.counts_per_radiance = number("counts_per_radiance", 0);
+  if (const auto it = j.find("channel_balance"); it != j.end()) {
+    if (!it->is_array() || it->size() != 3)
+      throw std::invalid_argument("channel_balance: takes three numbers, red green blue");
+    for (std::size_t k = 0; k < 3; ++k) {
+      if (!(*it)[k].is_number() || !((*it)[k].get<double>() > 0) || !std::isfinite((*it)[k].get<double>()))
+        throw std::invalid_argument("channel_balance: takes three finite numbers > 0");
+      c.channel_balance[k] = (*it)[k].get<double>();
+    }
+  }
   if (const auto it = j.find("distortion"); it != j.end()) {
     if (!it->is_array() || it->size() != 5)
       throw std::invalid_argument("distortion: takes five numbers, k1 k2 p1 p2 k3");

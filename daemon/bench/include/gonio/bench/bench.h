@@ -30,10 +30,13 @@ struct BenchOptions {
   std::vector<std::uint64_t> seeds{1};
   int held_out = 16;  // held-out (camera, light) pairs, the same for every cell
   std::uint64_t held_out_seed = 1;
-  int atlas = 128;            // the reconstruction atlas, texels per side
-  int jobs = 1;               // cells at once
-  double time_scale = 40.0;   // the simulated rig's seconds per wall-clock second
-  bool keep_scans = false;    // leave each cell's scan and fit under out/cells/
+  int atlas = 128;           // the reconstruction atlas, texels per side
+  int jobs = 1;              // cells at once
+  double time_scale = 40.0;  // the simulated rig's seconds per wall-clock second
+  bool keep_scans = false;   // leave each cell's scan and fit under out/cells/
+  // An RGB16 camera in place of the rig file's (Mono16 in config/sim.toml): a coloured truth is
+  // then fitted and compared per channel, not as its channels' mean.
+  bool colour = false;
   std::filesystem::path out;  // bench.json, bench.png and one folder per cell
   // Empty where the options can run; otherwise what is wrong, naming the option.
   std::string validate() const;
@@ -58,10 +61,12 @@ struct Cell {
   std::size_t pixels = 0;    // valid held-out pixels
   double fitted_share = 0;   // texels fitted on their own
   double through_share = 0;  // texels fitted through their cluster (fewer samples)
-  // Relative rho_d errors over texels fitted on their own; -1 where the truth has no constant term.
+  // Relative rho_d errors over texels fitted on their own (in colour, each texel's worst
+  // channel); -1 where the truth has no constant term.
   double rho_median = -1, rho_p90 = -1;
   std::vector<MirrorError> mirror;  // at 10, 30, 50 and 65 degrees
   std::size_t clusters = 0;
+  int channels = 1;       // the fit's: 3 with a colour camera
   double lobe_n = 0;      // the largest cluster's first lobe's exponent
   std::size_t lobes = 0;  // the largest cluster's lobes
   double motion_seconds = 0, capture_seconds = 0, fit_seconds = 0;

@@ -47,6 +47,14 @@ struct CameraCalibration {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   std::array<double, 5> distortion{};  // k1, k2, p1, p2, k3
   double counts_per_radiance = 0;
+  // A colour camera's channels (red, green, blue) each see radiance through their own filter: a
+  // channel's counts per radiance are counts_per_radiance times its balance (1 for every
+  // channel of a monochrome camera, and where it is not measured).
+  std::array<double, 3> channel_balance{1.0, 1.0, 1.0};
+  // Counts per radiance of channel c of a frame of `channels` (1 or 3).
+  double counts_per_radiance_of(int c, int channels) const {
+    return counts_per_radiance * (channels == 3 ? channel_balance[static_cast<std::size_t>(c)] : 1.0);
+  }
 };
 
 class Camera {

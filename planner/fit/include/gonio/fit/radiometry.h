@@ -6,6 +6,7 @@
 // everywhere, every sample says counts per radiance:
 //   value (counts per second per irradiance) = counts_per_radiance * albedo / pi.
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,12 @@ struct RadiometryCalibration {
   double counts_per_radiance = 0.0;  // the weighted median over every sample and channel
   std::vector<double> per_view;      // each view's own
   std::vector<double> per_channel;   // each channel's own (a colour camera's white balance)
+  // Each channel's own over counts_per_radiance: the calibration's channel_balance (1 in mono).
+  std::array<double, 3> channel_balance() const {
+    if (per_channel.size() != 3 || !(counts_per_radiance > 0)) return {1.0, 1.0, 1.0};
+    return {per_channel[0] / counts_per_radiance, per_channel[1] / counts_per_radiance,
+            per_channel[2] / counts_per_radiance};
+  }
   std::size_t samples = 0;
   std::vector<std::string> skipped;  // views not taken or without samples, each saying why
   // Not empty where the views disagree by more than kRadiometrySpreadWarning (a reference that
