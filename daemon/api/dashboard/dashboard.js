@@ -219,9 +219,10 @@ function connect() {
 function loadFit() {
   const id = state.selected;
   if (!id) return;
-  api('GET', `/v1/scans/${id}/fit/report.json`)
-    .then((r) => { if (state.selected === id) renderFit(id, r); })
-    .catch(() => { if (state.selected === id) renderFit(id, null); });  // none yet (or no fit)
+  const asked = (state.fitAsked = (state.fitAsked || 0) + 1);  // an older reply arriving late is dropped
+  api('GET', `/v1/scans/${id}/fit/report.json`).then(
+    (r) => { if (state.selected === id && asked === state.fitAsked) renderFit(id, r); },
+    () => { if (state.selected === id && asked === state.fitAsked) renderFit(id, null); });  // none yet (or no fit)
 }
 
 function renderFit(id, r) {
@@ -229,7 +230,7 @@ function renderFit(id, r) {
   body.textContent = '';
   if (!r) {
     summary.textContent = 'no fit yet';
-    summary.dataset.texels = '0';
+    Object.assign(summary.dataset, { texels: '0', own: '0', through: '0', none: '0' });
     for (const img of ['fit-diffuse', 'fit-mask']) $(img).removeAttribute('src');
     return;
   }

@@ -451,7 +451,10 @@ class Fitter {
         p.AddResidualBlock(new ceres::AutoDiffCostFunction<DiffuseLobesResidual<L>, 1, 1, 3 * L>(
                                new DiffuseLobesResidual<L>{term(samples_[k], ch)}),
                            &loss, &c.diffuse[ch], lobes.data());
-    if (picked.empty()) return 0;
+    if (picked.empty()) {
+      if (covariance) *covariance = Eigen::MatrixXd::Zero(3 * L, 3 * L);
+      return 0;
+    }
     add_priors<L>(p, &prior, lobes.data());
     for (int ch = 0; ch < channels_; ++ch) p.SetParameterLowerBound(&c.diffuse[ch], 0, 0.0);
     bound_lobes(p, lobes.data(), L);
@@ -630,6 +633,9 @@ class Fitter {
           fb[at * channels_ + c] += b.diffuse[c] + lb;
         }
       }
+    bool shared = false;
+    for (std::size_t at = 0; at < kBins; ++at) shared = shared || (na[at] >= kLeast && nb[at] >= kLeast);
+    if (!shared) return std::numeric_limits<double>::infinity();  // no direction says they are alike
     double contrast = 0;
     for (std::size_t at = 0; at < fa.size(); ++at) {
       if (fa[at] == fb[at]) continue;  // not shared, or equal
@@ -696,7 +702,10 @@ class Fitter {
     const double cost_now = fit_diffuse_lobe(texels, now);
     if (!(fit_shapes(texels, kRatios, c.lobes, 1, more) < (1.0 - o_.split_gain) * cost_now)) return false;
     fit_cluster(texels, more, false);
-    if (more.lost || degenerate(more) || !(more.cost < (1.0 - o_.split_gain) * c.cost)) return false;
+    // (A refit that lost the highlight starts again cold, from one lobe: not one more.)
+    if (more.lobes.size() != c.lobes.size() + 1 || more.lost || degenerate(more) ||
+        !(more.cost < (1.0 - o_.split_gain) * c.cost))
+      return false;
     const std::size_t L = more.lobes.size(), added = L - 1;
     for (std::size_t j = 0; j < added; ++j)
       if (lobe_contrast(more.lobes[added], more.lobes[j]) < o_.min_lobe_contrast) return false;
@@ -889,6 +898,8 @@ class Clustering {
     // every texel of a cold fit: k-means on their colours starts new clusters, fitted cold.
     std::vector<std::size_t> fresh;
     if (!cold) clusters_ = warm->clusters;
+    for (ClusterFit& k : clusters_)
+      if (static_cast<int>(k.lobes.size()) > o_.max_lobes) k.lobes.resize(static_cast<std::size_t>(o_.max_lobes));
     // Room for new clusters within max_clusters; without it, the new colours join the nearest.
     const int room = o_.max_clusters - static_cast<int>(clusters_.size());
     for (std::size_t j = 0; j < fitted_.size() && room > 0; ++j)
@@ -992,7 +1003,7 @@ class Clustering {
         fitter_.fit_diffuse_lobe(in_a, ca, &sa);
         fitter_.fit_diffuse_lobe(in_b, cb, &sb);
         if (!sa.allFinite() || !sb.allFinite() || sa.isZero() || sb.isZero()) return false;
-        if (sa.rows() != sb.rows()) return true;  // one refitted cold, to another count of lobes
+        if (sa.rows() != sb.rows()) return false;  // one refitted cold, to another count: not shown apart
         const std::vector<double> xa = lobe_block(ca.lobes), xb = lobe_block(cb.lobes);
         const Eigen::VectorXd d = Eigen::Map<const Eigen::VectorXd>(xa.data(), sa.rows()) -
                                   Eigen::Map<const Eigen::VectorXd>(xb.data(), sb.rows());

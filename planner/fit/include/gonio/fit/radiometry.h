@@ -7,6 +7,7 @@
 //   value (counts per second per irradiance) = counts_per_radiance * albedo / pi.
 
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -18,11 +19,14 @@ struct RadiometryCalibration {
   double counts_per_radiance = 0.0;  // the weighted median over every sample and channel
   std::vector<double> per_view;      // each view's own
   std::vector<double> per_channel;   // each channel's own (a colour camera's white balance)
-  // Each channel's own over counts_per_radiance: the calibration's channel_balance (1 in mono).
+  // Each channel's own over counts_per_radiance: the calibration's channel_balance (1 in mono,
+  // and for a channel without a scale of its own).
   std::array<double, 3> channel_balance() const {
-    if (per_channel.size() != 3 || !(counts_per_radiance > 0)) return {1.0, 1.0, 1.0};
-    return {per_channel[0] / counts_per_radiance, per_channel[1] / counts_per_radiance,
-            per_channel[2] / counts_per_radiance};
+    std::array<double, 3> b{1.0, 1.0, 1.0};
+    if (per_channel.size() != 3 || !(counts_per_radiance > 0)) return b;
+    for (std::size_t c = 0; c < 3; ++c)
+      if (per_channel[c] > 0 && std::isfinite(per_channel[c])) b[c] = per_channel[c] / counts_per_radiance;
+    return b;
   }
   std::size_t samples = 0;
   std::vector<std::string> skipped;  // views not taken or without samples, each saying why
