@@ -1,12 +1,11 @@
 // The camera's calibration file: what `gonio rig calibrate` and `gonio rig radiometry` write is
 // read back as it was, a colour camera's channel balance included; a broken one is refused
-// naming its key.
+// naming its key. (The balance applied to a colour scan's frames: GonioCli.BenchInColourFitsEachChannel.)
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
 #include "gonio/rig/rig.h"
-#include "gonio/rig/rig_views.h"
 
 namespace gonio::rig {
 namespace {
@@ -48,25 +47,6 @@ TEST(CalibrationFile, ABrokenChannelBalanceIsRefusedByName) {
       EXPECT_EQ(std::string(e.what()).rfind("channel_balance: takes three", 0), 0u) << e.what();
     }
   }
-}
-
-// A colour HDR frame is divided channel by channel: a grey surface photographed behind filters
-// of 0.45, 1 and 0.7 comes out grey.
-TEST(CalibrationFile, AColourFrameIsRadianceInEveryChannel) {
-  drivers::HdrImage img;
-  img.width = 2;
-  img.height = 1;
-  img.format = drivers::PixelFormat::rgb16;
-  const std::array<double, 3> balance{0.45, 1.0, 0.7};
-  for (int p = 0; p < 2; ++p)
-    for (int c = 0; c < 3; ++c) {
-      img.radiance.push_back(static_cast<float>(200.0 * balance[static_cast<std::size_t>(c)] * (p + 1)));
-      img.flags.push_back(drivers::kHdrValid);
-    }
-  const fit::RadianceImage r = radiance_image(img, 100.0, balance);
-  ASSERT_EQ(r.channels, 3);
-  for (int p = 0; p < 2; ++p)
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(r.values[static_cast<std::size_t>(3 * p + c)], 2.0 * (p + 1), 1e-5);
 }
 
 }  // namespace

@@ -101,8 +101,7 @@ std::vector<std::string> capture_around(Rig& rig, const AroundOptions& o,
   return skipped;
 }
 
-fit::RadianceImage radiance_image(const gd::HdrImage& image, double counts_per_radiance,
-                                  const std::array<double, 3>& channel_balance) {
+fit::RadianceImage radiance_image(const gd::HdrImage& image, double counts_per_radiance) {
   if (!(counts_per_radiance > 0)) throw std::invalid_argument("counts_per_radiance must be positive");
   const std::size_t n = static_cast<std::size_t>(image.width) * image.height;
   const bool bayer = gd::is_bayer(image.format);
@@ -127,8 +126,7 @@ fit::RadianceImage radiance_image(const gd::HdrImage& image, double counts_per_r
       const float v = values[i * out.channels + c];
       if (valid[i * out.channels + c] != 1.0f || !std::isfinite(v))
         out.valid[i] = 0;  // a mean of ones is one only if all are
-      const double balance = out.channels == 3 ? channel_balance[static_cast<std::size_t>(c)] : 1.0;
-      out.values[i * out.channels + c] = static_cast<float>(v / (counts_per_radiance * balance));
+      out.values[i * out.channels + c] = static_cast<float>(v / counts_per_radiance);
     }
   return out;
 }

@@ -3,7 +3,6 @@
 // `gonio rig radiometry`): the turntable in even steps, the camera at alternating elevations, the
 // light beside it at the same elevation; each an HDR capture at the gantry's pose.
 
-#include <array>
 #include <functional>
 #include <string>
 #include <vector>
@@ -50,7 +49,6 @@ double azimuth_apart(double separation, double elevation);
 
 // An HDR capture as the resampler reads it: radiance in calibrated units (counts per second over
 // counts_per_radiance), a Bayer mosaic demosaiced, a pixel valid where each of its values is.
-fit::RadianceImage radiance_image(const drivers::HdrImage& image, double counts_per_radiance,
-                                  const std::array<double, 3>& channel_balance = {1.0, 1.0, 1.0});
+fit::RadianceImage radiance_image(const drivers::HdrImage& image, double counts_per_radiance);
 
 }  // namespace gonio::rig
